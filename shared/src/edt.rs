@@ -1,0 +1,374 @@
+//! Exact Euclidean distance transform of a land mask in linear time (Felzenszwalb–Huttenlocher).
+//!
+//! Given a row-major boolean grid where `true` marks land (an obstacle), the
+//! transform gives every cell its Euclidean distance to the nearest land cell,
+//! with the same meaning as MATLAB's `bwdist` applied to the land mask.
+//!
+//! The algorithm is separable: the exact 1-D squared distance transform
+//! (the lower envelope of parabolas of Felzenszwalb & Huttenlocher, "Distance
+//! Transforms of Sampled Functions", 2012) is applied down every column and
+//! then along every row. Each pass is linear, so the whole transform costs
+//! `O(rows * cols)`. Scratch buffers are allocated once per call.
+//!
+//! Squared distances are integers well inside the range where `f64` is exact,
+//! and the parabola intersections are compared exactly enough that the result
+//! equals a brute-force transform bit for bit.
+
+/// Squared Euclidean distance (in cells) from every cell to the nearest land cell.
+///
+/// `land` is row-major (`land[r * cols + c]`), `true` = land. The result has
+/// the same layout and length: `0.0` on land cells, the squared distance in
+/// cells to the nearest land cell elsewhere (always a whole number).
+///
+/// Sentinels:
+/// - If the map contains no land at all, every cell is `f64::INFINITY`.
+/// - If `rows == 0`, `cols == 0`, `rows * cols` overflows, or
+///   `land.len() != rows * cols`, the input is rejected and an empty `Vec` is
+///   returned. This function never panics.
+pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
+    let n = match rows.checked_mul(cols) {
+        Some(n) if n > 0 && n == land.len() => n,
+        _ => return Vec::new(),
+    };
+
+    // Pass 1: down every column. The sampled function of a column is 0 on
+    // land and infinite elsewhere, so the lower envelope of its parabolas is
+    // simply the squared distance to the nearest land cell in that column.
+    // It is computed exactly with two sweeps (down, then up) that walk whole
+    // rows at a time, which keeps memory access contiguous; `run[c]` is the
+    // distance in cells to the last land cell met in column `c` (infinite if
+    // none yet). The down sweep stores its distances in `grid`.
+    let mut grid: Vec<f64> = Vec::with_capacity(n);
+    let mut run = vec![f64::INFINITY; cols];
+    for land_row in land.chunks_exact(cols) {
+        for (r, &is_land) in run.iter_mut().zip(land_row) {
+            let next = *r + 1.0;
+            *r = if is_land { 0.0 } else { next };
+        }
+        grid.extend_from_slice(&run);
+    }
+
+    // The up sweep finishes the column pass one row at a time, bottom to
+    // top, and hands each finished row straight to pass 2, the general
+    // lower-envelope transform along the row, which overwrites that row of
+    // `grid` with the final squared distances.
+    run.fill(f64::INFINITY);
+    let mut scratch = Scratch::new(cols);
+    for (row, land_row) in grid
+        .chunks_exact_mut(cols)
+        .zip(land.chunks_exact(cols))
+        .rev()
+    {
+        for (((column_sq, r), &down), &is_land) in scratch
+            .input
+            .iter_mut()
+            .zip(run.iter_mut())
+            .zip(row.iter())
+            .zip(land_row)
+        {
+            let next = *r + 1.0;
+            *r = if is_land { 0.0 } else { next };
+            let nearest = down.min(*r);
+            *column_sq = nearest * nearest;
+        }
+        scratch.transform(row);
+    }
+
+    grid
+}
+
+/// Euclidean distance in metres from every cell to the nearest land cell.
+///
+/// Equals `sqrt(squared_edt(..)) * resolution`, where `resolution` is the
+/// side of one cell in metres (expected positive and finite). Land cells are
+/// `0.0`. If the map has no land at all every cell is `f64::INFINITY`
+/// (whatever the resolution). Invalid dimensions give an empty `Vec`, exactly
+/// as for [`squared_edt`].
+pub fn distance_transform(land: &[bool], rows: usize, cols: usize, resolution: f64) -> Vec<f64> {
+    let mut out = squared_edt(land, rows, cols);
+    for value in &mut out {
+        let metres = value.sqrt() * resolution;
+        *value = if *value == f64::INFINITY {
+            f64::INFINITY
+        } else {
+            metres
+        };
+    }
+    out
+}
+
+/// Buffers for the 1-D transform along a row, allocated once per call.
+///
+/// The lower envelope is kept as parallel arrays indexed by envelope slot
+/// `k`: parabola `k` has its vertex at `pos[k]` with height `height[k]`
+/// (`lift[k] = height[k] + pos[k]^2`), and it is the lowest parabola from
+/// the bound `bound_num[k] / bound_den[k]` up to the bound of slot `k + 1`.
+/// Bounds are fractions with a positive denominator, so no division is
+/// needed and every comparison is exact. Slot 0 starts at minus infinity and
+/// the slot after the last one at plus infinity (sentinels), so the loops
+/// need no range checks.
+struct Scratch {
+    /// Sampled function to transform (`INFINITY` = no parabola here).
+    input: Vec<f64>,
+    pos: Vec<f64>,
+    height: Vec<f64>,
+    lift: Vec<f64>,
+    bound_num: Vec<f64>,
+    bound_den: Vec<f64>,
+}
+
+impl Scratch {
+    fn new(len: usize) -> Self {
+        let slots = len + 1;
+        Self {
+            input: vec![0.0; len],
+            pos: vec![0.0; slots],
+            height: vec![0.0; slots],
+            lift: vec![0.0; slots],
+            bound_num: vec![0.0; slots],
+            bound_den: vec![1.0; slots],
+        }
+    }
+
+    /// Exact 1-D squared distance transform of `input[..n]` into `out`
+    /// (`n = out.len()`): `out[q] = min_p (q - p)^2 + input[p]`.
+    ///
+    /// Infinite samples contribute no parabola (they could never be the
+    /// minimum), so no `inf - inf` intersection is ever formed and no NaN can
+    /// arise. A line with no finite sample comes out all-infinite.
+    ///
+    /// Parabolas `p < q` intersect at `s = num / den` with
+    /// `num = (f[q] + q^2) - (f[p] + p^2)` and `den = 2 (q - p) > 0`. All
+    /// of these are integers, and the cross-multiplied comparisons below stay
+    /// exact in `f64` while `(rows^2 + cols^2) * 2 * cols < 2^53`, i.e. for
+    /// any map up to about 10^5 cells on a side.
+    fn transform(&mut self, out: &mut [f64]) {
+        let n = out.len();
+        let (Some(f), Some(pos), Some(height), Some(lift), Some(zn), Some(zd)) = (
+            self.input.get(..n),
+            self.pos.get_mut(..=n),
+            self.height.get_mut(..=n),
+            self.lift.get_mut(..=n),
+            self.bound_num.get_mut(..=n),
+            self.bound_den.get_mut(..=n),
+        ) else {
+            // Unreachable: the scratch is sized for the row length.
+            return;
+        };
+
+        // Build the lower envelope from the finite samples only.
+        zn[0] = f64::NEG_INFINITY;
+        zd[0] = 1.0;
+        let mut k = 0usize;
+        let mut have_any = false;
+        let mut qf = 0.0f64;
+        for &fq in f {
+            let here = qf;
+            qf += 1.0;
+            if fq == f64::INFINITY {
+                continue;
+            }
+            let lift_q = fq + here * here;
+            if have_any {
+                loop {
+                    let num = lift_q - lift[k];
+                    let den = 2.0 * (here - pos[k]);
+                    // Pop slot k while the new parabola undercuts it at or
+                    // before its start: num / den <= bound[k]. The slot-0
+                    // bound is minus infinity, so this stops there.
+                    if num * zd[k] <= zn[k] * den {
+                        k -= 1;
+                    } else {
+                        k += 1;
+                        zn[k] = num;
+                        zd[k] = den;
+                        break;
+                    }
+                }
+            } else {
+                have_any = true;
+            }
+            pos[k] = here;
+            height[k] = fq;
+            lift[k] = lift_q;
+        }
+
+        if !have_any {
+            out.fill(f64::INFINITY);
+            return;
+        }
+
+        // Read the envelope off at every sample: move to slot k + 1 while
+        // its bound is strictly below q. The slot after the last one starts
+        // at plus infinity, so this never runs past the envelope.
+        zn[k + 1] = f64::INFINITY;
+        zd[k + 1] = 1.0;
+        let mut k = 0usize;
+        let mut qf = 0.0f64;
+        for slot in out.iter_mut() {
+            // Usually at most one step per sample: take it without a branch.
+            k += usize::from(zn[k + 1] < qf * zd[k + 1]);
+            while zn[k + 1] < qf * zd[k + 1] {
+                k += 1;
+            }
+            let dq = qf - pos[k];
+            *slot = dq * dq + height[k];
+            qf += 1.0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// O(N^2) reference: squared distance to the nearest land cell.
+    fn brute_force(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
+        let lands: Vec<(i64, i64)> = (0..rows * cols)
+            .filter(|&i| land[i])
+            .map(|i| ((i / cols) as i64, (i % cols) as i64))
+            .collect();
+        (0..rows * cols)
+            .map(|i| {
+                let (r, c) = ((i / cols) as i64, (i % cols) as i64);
+                lands
+                    .iter()
+                    .map(|&(lr, lc)| ((r - lr).pow(2) + (c - lc).pow(2)) as f64)
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn matches_brute_force_on_random_maps_of_random_sizes_and_densities() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_ed7);
+        let densities = [0.0, 0.001, 0.02, 0.1, 0.3, 0.5, 0.8, 0.97, 1.0];
+        for trial in 0..600 {
+            let rows = rng.gen_range(1..=40);
+            let cols = rng.gen_range(1..=40);
+            let density = densities[trial % densities.len()];
+            let land: Vec<bool> = (0..rows * cols).map(|_| rng.gen_bool(density)).collect();
+            let fast = squared_edt(&land, rows, cols);
+            let slow = brute_force(&land, rows, cols);
+            assert_eq!(fast, slow, "trial {trial}: {rows}x{cols} density {density}");
+        }
+    }
+
+    #[test]
+    fn matches_brute_force_on_sparse_maps_with_far_apart_land() {
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        for trial in 0..200 {
+            let rows = rng.gen_range(1..=40);
+            let cols = rng.gen_range(1..=40);
+            let mut land = vec![false; rows * cols];
+            for _ in 0..rng.gen_range(1..=3) {
+                let i = rng.gen_range(0..rows * cols);
+                land[i] = true;
+            }
+            assert_eq!(
+                squared_edt(&land, rows, cols),
+                brute_force(&land, rows, cols),
+                "trial {trial}: {rows}x{cols}"
+            );
+        }
+    }
+
+    #[test]
+    fn map_without_land_is_infinite_everywhere() {
+        let land = vec![false; 6 * 9];
+        assert!(squared_edt(&land, 6, 9).iter().all(|d| *d == f64::INFINITY));
+        let metres = distance_transform(&land, 6, 9, 2.5);
+        assert_eq!(metres.len(), 54);
+        assert!(metres.iter().all(|d| *d == f64::INFINITY));
+    }
+
+    #[test]
+    fn all_land_map_is_zero_everywhere() {
+        let land = vec![true; 4 * 11];
+        assert!(squared_edt(&land, 4, 11).iter().all(|d| *d == 0.0));
+        assert!(distance_transform(&land, 4, 11, 3.0)
+            .iter()
+            .all(|d| *d == 0.0));
+    }
+
+    #[test]
+    fn one_pixel_land_map_is_zero() {
+        assert_eq!(squared_edt(&[true], 1, 1), vec![0.0]);
+        assert_eq!(distance_transform(&[true], 1, 1, 5.0), vec![0.0]);
+    }
+
+    #[test]
+    fn one_pixel_water_map_is_infinite() {
+        assert_eq!(squared_edt(&[false], 1, 1), vec![f64::INFINITY]);
+        assert_eq!(distance_transform(&[false], 1, 1, 5.0), vec![f64::INFINITY]);
+    }
+
+    #[test]
+    fn single_land_pixel_in_middle_of_7x5_map_gives_known_distances() {
+        let (rows, cols) = (7, 5);
+        let mut land = vec![false; rows * cols];
+        land[3 * cols + 2] = true; // centre of the map
+        let sq = squared_edt(&land, rows, cols);
+        let at = |r: usize, c: usize| sq[r * cols + c];
+        assert_eq!(at(3, 2), 0.0);
+        assert_eq!(at(3, 3), 1.0);
+        assert_eq!(at(2, 2), 1.0);
+        assert_eq!(at(2, 3), 2.0);
+        assert_eq!(at(3, 0), 4.0);
+        assert_eq!(at(0, 2), 9.0);
+        assert_eq!(at(0, 0), 13.0);
+        assert_eq!(at(6, 4), 13.0);
+        assert_eq!(at(5, 1), 5.0);
+
+        let metres = distance_transform(&land, rows, cols, 0.5);
+        assert_eq!(metres[3 * cols + 2], 0.0);
+        assert_eq!(metres[3 * cols + 4], 1.0);
+        assert_eq!(metres[0], 13f64.sqrt() * 0.5);
+        assert_eq!(metres[2 * cols + 3], 2f64.sqrt() * 0.5);
+    }
+
+    #[test]
+    fn one_row_map_gives_distance_along_the_row() {
+        let land = [false, false, true, false, false, false, false, true, false];
+        let sq = squared_edt(&land, 1, land.len());
+        assert_eq!(sq, vec![4.0, 1.0, 0.0, 1.0, 4.0, 4.0, 1.0, 0.0, 1.0]);
+        let metres = distance_transform(&land, 1, land.len(), 10.0);
+        assert_eq!(metres[0], 20.0);
+        assert_eq!(metres[4], 20.0);
+    }
+
+    #[test]
+    fn one_column_map_gives_distance_down_the_column() {
+        let land = [true, false, false, false, false, true];
+        let sq = squared_edt(&land, land.len(), 1);
+        assert_eq!(sq, vec![0.0, 1.0, 4.0, 4.0, 1.0, 0.0]);
+        let water = [false; 5];
+        assert!(squared_edt(&water, 5, 1).iter().all(|d| d.is_infinite()));
+    }
+
+    #[test]
+    fn mismatched_length_or_zero_dimension_returns_empty() {
+        assert!(squared_edt(&[true, false, true], 2, 2).is_empty());
+        assert!(squared_edt(&[true; 5], 2, 2).is_empty());
+        assert!(squared_edt(&[], 0, 3).is_empty());
+        assert!(squared_edt(&[], 3, 0).is_empty());
+        assert!(squared_edt(&[], 0, 0).is_empty());
+        assert!(squared_edt(&[true], usize::MAX, 2).is_empty());
+        assert!(distance_transform(&[true, false, true], 2, 2, 1.0).is_empty());
+        assert!(distance_transform(&[], 0, 0, 1.0).is_empty());
+    }
+
+    #[test]
+    fn distance_transform_is_root_of_squared_times_resolution() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (rows, cols) = (23, 31);
+        let land: Vec<bool> = (0..rows * cols).map(|_| rng.gen_bool(0.05)).collect();
+        let sq = squared_edt(&land, rows, cols);
+        let metres = distance_transform(&land, rows, cols, 0.25);
+        for (m, s) in metres.iter().zip(&sq) {
+            assert_eq!(*m, s.sqrt() * 0.25);
+        }
+    }
+}

@@ -1,0 +1,22 @@
+//! Pure core of the shoal fleet: maps, distance transform, potential fields, the leader's
+//! planner, the communication graph, formation shapes, the consensus law, the ship's
+//! control step, scenario files, metrics and the in-process simulator.
+//!
+//! Architecture invariant: nothing here does I/O, spawns tasks, reads clocks or depends on
+//! an async runtime or zenoh. Time and randomness come in as arguments.
+
+pub mod consensus;
+pub mod edt;
+pub mod field;
+pub mod formation;
+pub mod graph;
+pub mod map;
+pub mod metrics;
+pub mod pchip;
+pub mod planner;
+pub mod scenario;
+pub mod ship;
+pub mod sim;
+pub mod telemetry;
+
+pub use map::Vec2;

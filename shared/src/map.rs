@@ -1,0 +1,441 @@
+//! Grid map of water and land, world/cell transforms, and rasterisation of vector obstacles.
+//!
+//! Conventions (the whole project uses them):
+//! - World frame: metres, x to the right, y up, origin at the bottom-left corner of the map.
+//! - Cells are stored row-major in *image order*: row 0 is the top row of the image
+//!   (largest y), column 0 the left column.
+//! - A cell covers a square of side `resolution`; its centre is at
+//!   `x = (col + 0.5) * res`, `y = (rows - row - 0.5) * res`. Obstacles are rasterised by
+//!   testing cell centres; bilinear sampling interpolates between cell centres.
+
+use nalgebra::Vector2;
+
+/// A 2-D world vector in metres (or metres per second).
+pub type Vec2 = Vector2<f64>;
+
+/// Errors building a map.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MapError {
+    #[error("map resolution must be a positive finite number of metres per cell, got {0}")]
+    BadResolution(f64),
+    #[error("map size must be positive and finite, got {width} m x {height} m")]
+    BadSize { width: f64, height: f64 },
+    #[error("map of {rows} x {cols} cells is too large (at most {max} cells)")]
+    TooLarge {
+        rows: usize,
+        cols: usize,
+        max: usize,
+    },
+    #[error("map has no cells")]
+    Empty,
+    #[error("cell data has {got} entries, expected rows*cols = {expected}")]
+    LengthMismatch { got: usize, expected: usize },
+    #[error("not a readable PNG or BMP image: {0}")]
+    Image(String),
+    #[error("obstacle {index}: {reason}")]
+    BadObstacle { index: usize, reason: String },
+}
+
+/// Largest map accepted, in cells (a 10k x 10k map); guards against absurd sizes in files.
+pub const MAX_CELLS: usize = 100_000_000;
+
+/// Vector obstacle shapes, in world metres.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Obstacle {
+    /// Axis-aligned rectangle between two corners.
+    Rect { min: Vec2, max: Vec2 },
+    /// Disc.
+    Circle { center: Vec2, radius: f64 },
+    /// Simple polygon (even-odd rule), at least three vertices.
+    Polygon { points: Vec<Vec2> },
+}
+
+impl Obstacle {
+    /// Whether a world point is inside the obstacle.
+    pub fn contains(&self, p: Vec2) -> bool {
+        match self {
+            Obstacle::Rect { min, max } => {
+                p.x >= min.x && p.x <= max.x && p.y >= min.y && p.y <= max.y
+            }
+            Obstacle::Circle { center, radius } => (p - center).norm_squared() <= radius * radius,
+            Obstacle::Polygon { points } => {
+                let mut inside = false;
+                let n = points.len();
+                let mut j = n - 1;
+                for i in 0..n {
+                    let (a, b) = (points[i], points[j]);
+                    if (a.y > p.y) != (b.y > p.y) {
+                        let x_cross = a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y);
+                        if p.x < x_cross {
+                            inside = !inside;
+                        }
+                    }
+                    j = i;
+                }
+                inside
+            }
+        }
+    }
+
+    fn validate(&self, index: usize) -> Result<(), MapError> {
+        let bad = |reason: &str| MapError::BadObstacle {
+            index,
+            reason: reason.to_string(),
+        };
+        let finite = |v: &Vec2| v.x.is_finite() && v.y.is_finite();
+        match self {
+            Obstacle::Rect { min, max } => {
+                if !finite(min) || !finite(max) {
+                    return Err(bad("rect corners must be finite"));
+                }
+                if min.x > max.x || min.y > max.y {
+                    return Err(bad("rect min must be below and left of max"));
+                }
+            }
+            Obstacle::Circle { center, radius } => {
+                if !finite(center) || !radius.is_finite() || *radius <= 0.0 {
+                    return Err(bad("circle needs a finite centre and a positive radius"));
+                }
+            }
+            Obstacle::Polygon { points } => {
+                if points.len() < 3 {
+                    return Err(bad("polygon needs at least three points"));
+                }
+                if !points.iter().all(finite) {
+                    return Err(bad("polygon points must be finite"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A water/land grid with its resolution.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridMap {
+    rows: usize,
+    cols: usize,
+    resolution: f64,
+    land: Vec<bool>,
+}
+
+impl GridMap {
+    /// Build from a row-major land mask in image order.
+    pub fn from_cells(
+        rows: usize,
+        cols: usize,
+        resolution: f64,
+        land: Vec<bool>,
+    ) -> Result<Self, MapError> {
+        if !(resolution.is_finite() && resolution > 0.0) {
+            return Err(MapError::BadResolution(resolution));
+        }
+        if rows == 0 || cols == 0 {
+            return Err(MapError::Empty);
+        }
+        if rows.saturating_mul(cols) > MAX_CELLS {
+            return Err(MapError::TooLarge {
+                rows,
+                cols,
+                max: MAX_CELLS,
+            });
+        }
+        if land.len() != rows * cols {
+            return Err(MapError::LengthMismatch {
+                got: land.len(),
+                expected: rows * cols,
+            });
+        }
+        Ok(Self {
+            rows,
+            cols,
+            resolution,
+            land,
+        })
+    }
+
+    /// Build from greyscale pixels (row-major, image order): value >= 128 is water.
+    pub fn from_luma(
+        rows: usize,
+        cols: usize,
+        resolution: f64,
+        luma: &[u8],
+    ) -> Result<Self, MapError> {
+        let land = luma.iter().map(|&v| v < 128).collect();
+        Self::from_cells(rows, cols, resolution, land)
+    }
+
+    /// Decode a PNG or BMP (any colour type; converted to greyscale) and threshold it:
+    /// luma >= 128 is water.
+    pub fn from_image_bytes(bytes: &[u8], resolution: f64) -> Result<Self, MapError> {
+        let img = image::load_from_memory(bytes).map_err(|e| MapError::Image(e.to_string()))?;
+        let luma = img.to_luma8();
+        let (cols, rows) = (luma.width() as usize, luma.height() as usize);
+        Self::from_luma(rows, cols, resolution, luma.as_raw())
+    }
+
+    /// Rasterise vector obstacles on a map of `width` x `height` metres: a cell is land
+    /// when its centre lies inside any obstacle.
+    pub fn from_obstacles(
+        width: f64,
+        height: f64,
+        resolution: f64,
+        obstacles: &[Obstacle],
+    ) -> Result<Self, MapError> {
+        if !(resolution.is_finite() && resolution > 0.0) {
+            return Err(MapError::BadResolution(resolution));
+        }
+        if !(width.is_finite() && height.is_finite() && width > 0.0 && height > 0.0) {
+            return Err(MapError::BadSize { width, height });
+        }
+        for (i, o) in obstacles.iter().enumerate() {
+            o.validate(i)?;
+        }
+        let cols = (width / resolution).round().max(1.0);
+        let rows = (height / resolution).round().max(1.0);
+        if rows * cols > MAX_CELLS as f64 {
+            return Err(MapError::TooLarge {
+                rows: rows as usize,
+                cols: cols as usize,
+                max: MAX_CELLS,
+            });
+        }
+        let (rows, cols) = (rows as usize, cols as usize);
+        let mut land = vec![false; rows * cols];
+        for r in 0..rows {
+            for c in 0..cols {
+                let p = cell_centre(rows, resolution, r, c);
+                land[r * cols + c] = obstacles.iter().any(|o| o.contains(p));
+            }
+        }
+        Self::from_cells(rows, cols, resolution, land)
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+    pub fn resolution(&self) -> f64 {
+        self.resolution
+    }
+    /// Row-major land mask in image order.
+    pub fn land(&self) -> &[bool] {
+        &self.land
+    }
+    /// Width and height in metres.
+    pub fn size(&self) -> (f64, f64) {
+        (
+            self.cols as f64 * self.resolution,
+            self.rows as f64 * self.resolution,
+        )
+    }
+
+    /// Whether a world point lies inside the map rectangle.
+    pub fn contains(&self, p: Vec2) -> bool {
+        let (w, h) = self.size();
+        p.x >= 0.0 && p.y >= 0.0 && p.x < w && p.y < h
+    }
+
+    /// The cell holding a world point, or `None` outside the map.
+    pub fn cell_of(&self, p: Vec2) -> Option<(usize, usize)> {
+        if !self.contains(p) {
+            return None;
+        }
+        let c = ((p.x / self.resolution) as usize).min(self.cols - 1);
+        let from_bottom = ((p.y / self.resolution) as usize).min(self.rows - 1);
+        Some((self.rows - 1 - from_bottom, c))
+    }
+
+    /// Whether a world point is on land; points outside the map count as not water
+    /// (`None`), which callers treat as unsafe.
+    pub fn is_land(&self, p: Vec2) -> Option<bool> {
+        self.cell_of(p).map(|(r, c)| self.land[r * self.cols + c])
+    }
+
+    /// Whether a world point is inside the map and on water.
+    pub fn is_water(&self, p: Vec2) -> bool {
+        self.is_land(p) == Some(false)
+    }
+
+    /// World position of a cell centre.
+    pub fn centre(&self, row: usize, col: usize) -> Vec2 {
+        cell_centre(self.rows, self.resolution, row, col)
+    }
+
+    /// Number of land cells.
+    pub fn land_cells(&self) -> usize {
+        self.land.iter().filter(|&&l| l).count()
+    }
+}
+
+fn cell_centre(rows: usize, res: f64, row: usize, col: usize) -> Vec2 {
+    Vec2::new(
+        (col as f64 + 0.5) * res,
+        (rows as f64 - row as f64 - 0.5) * res,
+    )
+}
+
+/// A scalar grid in image order with bilinear sampling between cell centres.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    pub rows: usize,
+    pub cols: usize,
+    pub resolution: f64,
+    pub data: Vec<f64>,
+}
+
+impl Grid {
+    pub fn at(&self, row: usize, col: usize) -> f64 {
+        self.data[row * self.cols + col]
+    }
+
+    /// Bilinear interpolation at a world point; positions outside the grid are clamped
+    /// to the border cells.
+    pub fn sample(&self, p: Vec2) -> f64 {
+        let fc = (p.x / self.resolution - 0.5).clamp(0.0, (self.cols - 1) as f64);
+        let fr =
+            (self.rows as f64 - p.y / self.resolution - 0.5).clamp(0.0, (self.rows - 1) as f64);
+        let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
+        let (c1, r1) = ((c0 + 1).min(self.cols - 1), (r0 + 1).min(self.rows - 1));
+        let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
+        // Terms with zero weight are skipped so that infinite cells (no land) never turn
+        // into NaN through `inf * 0`.
+        let mut acc = 0.0;
+        for (w, r, c) in [
+            ((1.0 - tx) * (1.0 - ty), r0, c0),
+            (tx * (1.0 - ty), r0, c1),
+            ((1.0 - tx) * ty, r1, c0),
+            (tx * ty, r1, c1),
+        ] {
+            if w > 0.0 {
+                acc += w * self.at(r, c);
+            }
+        }
+        acc
+    }
+
+    /// Central-difference gradient in world units (d/dx, d/dy with y up), one-sided at the
+    /// borders, as MATLAB's `gradient` divided by the resolution.
+    pub fn gradient(&self) -> (Grid, Grid) {
+        let (rows, cols, res) = (self.rows, self.cols, self.resolution);
+        let mut gx = vec![0.0; rows * cols];
+        let mut gy = vec![0.0; rows * cols];
+        for r in 0..rows {
+            for c in 0..cols {
+                let (cl, ch) = (c.saturating_sub(1), (c + 1).min(cols - 1));
+                let (rl, rh) = (r.saturating_sub(1), (r + 1).min(rows - 1));
+                if ch > cl {
+                    gx[r * cols + c] = (self.at(r, ch) - self.at(r, cl)) / ((ch - cl) as f64 * res);
+                }
+                if rh > rl {
+                    // Row index grows downwards, y grows upwards.
+                    gy[r * cols + c] = (self.at(rl, c) - self.at(rh, c)) / ((rh - rl) as f64 * res);
+                }
+            }
+        }
+        let mk = |data| Grid {
+            rows,
+            cols,
+            resolution: res,
+            data,
+        };
+        (mk(gx), mk(gy))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cell_centres_follow_the_documented_convention() {
+        let map = GridMap::from_cells(2, 3, 2.0, vec![false; 6]).unwrap();
+        assert_eq!(map.centre(0, 0), Vec2::new(1.0, 3.0));
+        assert_eq!(map.centre(1, 2), Vec2::new(5.0, 1.0));
+        assert_eq!(map.cell_of(Vec2::new(1.0, 3.0)), Some((0, 0)));
+        assert_eq!(map.cell_of(Vec2::new(5.9, 0.1)), Some((1, 2)));
+        assert_eq!(map.cell_of(Vec2::new(6.0, 0.1)), None);
+        assert_eq!(map.cell_of(Vec2::new(-0.1, 0.1)), None);
+    }
+
+    #[test]
+    fn obstacles_rasterise_by_cell_centre() {
+        let obstacles = [
+            Obstacle::Rect {
+                min: Vec2::new(0.0, 0.0),
+                max: Vec2::new(2.0, 2.0),
+            },
+            Obstacle::Circle {
+                center: Vec2::new(8.5, 8.5),
+                radius: 0.6,
+            },
+            Obstacle::Polygon {
+                points: vec![
+                    Vec2::new(5.0, 0.0),
+                    Vec2::new(7.0, 0.0),
+                    Vec2::new(6.0, 2.0),
+                ],
+            },
+        ];
+        let map = GridMap::from_obstacles(10.0, 10.0, 1.0, &obstacles).unwrap();
+        assert_eq!((map.rows(), map.cols()), (10, 10));
+        assert_eq!(map.is_land(Vec2::new(0.5, 0.5)), Some(true));
+        assert_eq!(map.is_land(Vec2::new(1.5, 1.5)), Some(true));
+        assert_eq!(map.is_land(Vec2::new(2.5, 1.5)), Some(false));
+        assert_eq!(map.is_land(Vec2::new(8.5, 8.5)), Some(true));
+        assert_eq!(map.is_land(Vec2::new(9.5, 8.5)), Some(false));
+        assert_eq!(map.is_land(Vec2::new(6.5, 0.5)), Some(true));
+        assert_eq!(map.is_land(Vec2::new(5.5, 1.5)), Some(false));
+        assert_eq!(map.land_cells(), 4 + 1 + 2);
+    }
+
+    #[test]
+    fn bad_maps_are_rejected_with_a_reason() {
+        assert_eq!(
+            GridMap::from_cells(2, 2, 0.0, vec![false; 4]),
+            Err(MapError::BadResolution(0.0))
+        );
+        assert_eq!(
+            GridMap::from_cells(2, 2, 1.0, vec![false; 3]),
+            Err(MapError::LengthMismatch {
+                got: 3,
+                expected: 4
+            })
+        );
+        let err = GridMap::from_obstacles(
+            10.0,
+            10.0,
+            1.0,
+            &[Obstacle::Polygon {
+                points: vec![Vec2::zeros(), Vec2::new(1.0, 1.0)],
+            }],
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("obstacle 0"), "{err}");
+        assert!(matches!(
+            GridMap::from_obstacles(-1.0, 10.0, 1.0, &[]),
+            Err(MapError::BadSize { .. })
+        ));
+    }
+
+    #[test]
+    fn bilinear_sampling_interpolates_between_centres_and_clamps_outside() {
+        let g = Grid {
+            rows: 2,
+            cols: 2,
+            resolution: 1.0,
+            // top row (y = 1.5): 0, 1; bottom row (y = 0.5): 2, 3
+            data: vec![0.0, 1.0, 2.0, 3.0],
+        };
+        assert_eq!(g.sample(Vec2::new(0.5, 1.5)), 0.0);
+        assert_eq!(g.sample(Vec2::new(1.5, 0.5)), 3.0);
+        assert!((g.sample(Vec2::new(1.0, 1.0)) - 1.5).abs() < 1e-12);
+        assert_eq!(g.sample(Vec2::new(-5.0, 10.0)), 0.0);
+        let (gx, gy) = g.gradient();
+        assert!(gx.data.iter().all(|&v| (v - 1.0).abs() < 1e-12));
+        // y up: value decreases as y increases (2 -> 0), so d/dy = -2.
+        assert!(gy.data.iter().all(|&v| (v + 2.0).abs() < 1e-12));
+    }
+}

@@ -1,0 +1,193 @@
+//! Run metrics: clearance to land, pairwise separation, formation error, leader arrival,
+//! the end-of-run rule, and the summary written as `summary.json`.
+//!
+//! The same [`Monitor`] decides when a run ends in the simulator and in the coordinator,
+//! so both stop at the same step.
+
+use serde::Serialize;
+
+use crate::field::Fields;
+use crate::graph::ShipId;
+use crate::map::{GridMap, Vec2};
+use crate::scenario::Scenario;
+use crate::ship::ShipState;
+
+/// Per-ship figures of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ShipSummary {
+    pub ship: ShipId,
+    pub role: &'static str,
+    pub min_clearance_m: f64,
+    pub path_length_m: f64,
+    pub obstacle_collisions: u64,
+    /// Against the normal shape at the end (0 for the leader).
+    pub final_formation_error_m: f64,
+}
+
+/// The run summary (`summary.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    /// Last step recorded (steps 0..=steps are in the telemetry).
+    pub steps: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub reached_goal: bool,
+    /// Simulated time at which the leader first came within `goal_tolerance` of the goal.
+    pub arrival_time_s: Option<f64>,
+    /// Whether the run ended by the end rule (arrived and settled) rather than `max_steps`.
+    pub settled: bool,
+    pub min_clearance_m: f64,
+    /// Ship-steps on land or outside the map.
+    pub obstacle_collisions: u64,
+    pub min_separation_m: f64,
+    /// Ship-step pairs closer than `safety.min_separation`.
+    pub ship_collisions: u64,
+    /// Max over followers at the end, against the normal shape.
+    pub final_formation_error_m: f64,
+    pub ships: Vec<ShipSummary>,
+}
+
+/// Accumulates metrics step by step.
+#[derive(Debug, Clone)]
+pub struct Monitor {
+    name: String,
+    dt: f64,
+    goal: Vec2,
+    goal_tolerance: f64,
+    settle_tolerance: f64,
+    min_separation: f64,
+    normal: Vec<Vec2>,
+    last: Vec<Option<ShipState>>,
+    ships: Vec<ShipSummary>,
+    step: Option<u64>,
+    arrival: Option<f64>,
+    min_sep: f64,
+    ship_collisions: u64,
+    settled: bool,
+}
+
+impl Monitor {
+    pub fn new(s: &Scenario) -> Self {
+        let n = s.ships();
+        let normal = (1..=n as ShipId)
+            .map(|id| {
+                if id == s.leader_id() {
+                    Vec2::zeros()
+                } else {
+                    s.follower_params(id).normal
+                }
+            })
+            .collect();
+        Self {
+            name: s.name.clone(),
+            dt: s.dt,
+            goal: s.leader.goal,
+            goal_tolerance: s.leader.goal_tolerance,
+            settle_tolerance: s.formation.settle_tolerance,
+            min_separation: s.min_separation,
+            normal,
+            last: vec![None; n],
+            ships: (1..=n as ShipId)
+                .map(|id| ShipSummary {
+                    ship: id,
+                    role: if id == s.leader_id() {
+                        "leader"
+                    } else {
+                        "follower"
+                    },
+                    min_clearance_m: f64::INFINITY,
+                    path_length_m: 0.0,
+                    obstacle_collisions: 0,
+                    final_formation_error_m: 0.0,
+                })
+                .collect(),
+            step: None,
+            arrival: None,
+            min_sep: f64::INFINITY,
+            ship_collisions: 0,
+            settled: false,
+        }
+    }
+
+    /// Record one step: `states[i]` is ship i+1's state of that step (leader last).
+    pub fn record(&mut self, map: &GridMap, fields: &Fields, states: &[ShipState]) {
+        let n = states.len();
+        let leader = states[n - 1];
+        for (i, s) in states.iter().enumerate() {
+            let sum = &mut self.ships[i];
+            let on_water = map.is_water(s.pos);
+            let clearance = if on_water {
+                fields.clearance(s.pos)
+            } else {
+                0.0
+            };
+            sum.min_clearance_m = sum.min_clearance_m.min(clearance);
+            if !on_water {
+                sum.obstacle_collisions += 1;
+            }
+            if let Some(prev) = self.last[i] {
+                sum.path_length_m += (s.pos - prev.pos).norm();
+            }
+            self.last[i] = Some(*s);
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                let d = (states[i].pos - states[j].pos).norm();
+                self.min_sep = self.min_sep.min(d);
+                if d < self.min_separation {
+                    self.ship_collisions += 1;
+                }
+            }
+        }
+        if self.arrival.is_none() && (leader.pos - self.goal).norm() <= self.goal_tolerance {
+            self.arrival = Some(leader.t);
+        }
+        let tol = self.settle_tolerance;
+        self.settled = self.arrival.is_some()
+            && states[..n - 1]
+                .iter()
+                .all(|s| (s.pos - leader.pos - s.dev).norm() <= tol && s.vel.norm() <= tol);
+        self.step = Some(leader.step);
+    }
+
+    /// Whether the run is over by the end rule: the leader has arrived and every follower
+    /// is within `settle_tolerance` of its place (current deviation) and nearly at rest.
+    pub fn finished(&self) -> bool {
+        self.settled
+    }
+
+    /// The summary so far; `wall_time_s` is filled in by the caller.
+    pub fn summary(&self, wall_time_s: f64) -> Summary {
+        let n = self.last.len();
+        let leader = self.last[n - 1];
+        let mut ships = self.ships.clone();
+        for (i, sum) in ships.iter_mut().enumerate().take(n - 1) {
+            if let (Some(s), Some(l)) = (self.last[i], leader) {
+                sum.final_formation_error_m = (s.pos - l.pos - self.normal[i]).norm();
+            }
+        }
+        let steps = self.step.unwrap_or(0);
+        Summary {
+            scenario: self.name.clone(),
+            steps,
+            sim_time_s: steps as f64 * self.dt,
+            wall_time_s,
+            reached_goal: self.arrival.is_some(),
+            arrival_time_s: self.arrival,
+            settled: self.settled,
+            min_clearance_m: ships
+                .iter()
+                .map(|s| s.min_clearance_m)
+                .fold(f64::INFINITY, f64::min),
+            obstacle_collisions: ships.iter().map(|s| s.obstacle_collisions).sum(),
+            min_separation_m: self.min_sep,
+            ship_collisions: self.ship_collisions,
+            final_formation_error_m: ships[..n - 1]
+                .iter()
+                .map(|s| s.final_formation_error_m)
+                .fold(0.0, f64::max),
+            ships,
+        }
+    }
+}

@@ -1,0 +1,480 @@
+//! Leader path planner: gradient descent on the total potential from start to goal with
+//! trap detection, waypoint picking, PCHIP smoothing and re-timing at cruise speed.
+//!
+//! Differences from the thesis's MATLAB (E-2), chosen on purpose:
+//! - the descent takes fixed-length steps along the negative gradient (E-2 steps by
+//!   0.01·gradient, whose length shrinks towards the goal so it never arrives in its
+//!   iteration budget);
+//! - the smoothed curve is PCHIP in x(u), y(u) over the chord length u between waypoints,
+//!   so paths that are not monotone in x work too;
+//! - the leader moves along the curve at a constant cruise speed instead of one raw
+//!   descent point per time step.
+
+use crate::field::Fields;
+use crate::map::{GridMap, Vec2};
+use crate::pchip::Pchip;
+
+/// Planner parameters (scenario section `[planner]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerParams {
+    /// Length of one descent step in metres.
+    pub step: f64,
+    /// The descent stops within this distance of the goal (thesis: 2 m).
+    pub tolerance: f64,
+    /// Distance along the raw path between picked waypoints, in metres.
+    pub waypoint_spacing: f64,
+    /// Window, in metres of travelled path, over which progress is judged: a descent whose
+    /// net displacement over the window is under a quarter of it is trapped.
+    pub trap_window: f64,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        Self {
+            step: 0.5,
+            tolerance: 2.0,
+            waypoint_spacing: 25.0,
+            trap_window: 40.0,
+        }
+    }
+}
+
+/// Why no path could be planned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error("{which} ({x:.2}, {y:.2}) is outside the {w} m x {h} m map")]
+    OutsideMap {
+        which: &'static str,
+        x: f64,
+        y: f64,
+        w: f64,
+        h: f64,
+    },
+    #[error("{which} ({x:.2}, {y:.2}) is on land")]
+    OnLand { which: &'static str, x: f64, y: f64 },
+    #[error("planner parameter {name} = {value} must be positive and finite")]
+    BadParam { name: &'static str, value: f64 },
+    #[error("gradient descent is trapped near ({x:.2}, {y:.2}), {dist:.1} m from the goal, after {iterations} steps: {reason}")]
+    Trapped {
+        x: f64,
+        y: f64,
+        dist: f64,
+        iterations: usize,
+        reason: &'static str,
+    },
+    #[error("gradient descent ran onto land or off the map at ({x:.2}, {y:.2}) after {iterations} steps")]
+    LeftWater { x: f64, y: f64, iterations: usize },
+    #[error("the smoothed path crosses land near ({x:.2}, {y:.2}) even with waypoints every {spacing:.1} m")]
+    SmoothingHitsLand { x: f64, y: f64, spacing: f64 },
+}
+
+/// A planned leader path: the raw descent, the waypoints, and the smoothed timed curve.
+#[derive(Debug, Clone)]
+pub struct PlannedPath {
+    pub raw: Vec<Vec2>,
+    pub waypoints: Vec<Vec2>,
+    pub timed: TimedPath,
+}
+
+/// Plan from `start` to `goal`.
+pub fn plan(
+    map: &GridMap,
+    fields: &Fields,
+    start: Vec2,
+    goal: Vec2,
+    speed: f64,
+    params: &PlannerParams,
+) -> Result<PlannedPath, PlanError> {
+    for (name, value) in [
+        ("step", params.step),
+        ("tolerance", params.tolerance),
+        ("waypoint_spacing", params.waypoint_spacing),
+        ("trap_window", params.trap_window),
+        ("leader.speed", speed),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(PlanError::BadParam { name, value });
+        }
+    }
+    check_point(map, "start", start)?;
+    check_point(map, "goal", goal)?;
+    let raw = descend(map, fields, start, goal, params)?;
+    let mut spacing = params.waypoint_spacing;
+    loop {
+        let waypoints = pick_waypoints(&raw, goal, spacing);
+        let timed = TimedPath::smooth(&waypoints, speed, map.resolution().min(1.0) / 2.0);
+        match timed.samples.iter().find(|p| !map.is_water(**p)) {
+            None => {
+                return Ok(PlannedPath {
+                    raw,
+                    waypoints,
+                    timed,
+                })
+            }
+            Some(p) if spacing <= 2.0 * params.step => {
+                return Err(PlanError::SmoothingHitsLand {
+                    x: p.x,
+                    y: p.y,
+                    spacing,
+                })
+            }
+            Some(_) => spacing /= 2.0,
+        }
+    }
+}
+
+fn check_point(map: &GridMap, which: &'static str, p: Vec2) -> Result<(), PlanError> {
+    let (w, h) = map.size();
+    match map.is_land(p) {
+        None => Err(PlanError::OutsideMap {
+            which,
+            x: p.x,
+            y: p.y,
+            w,
+            h,
+        }),
+        Some(true) => Err(PlanError::OnLand {
+            which,
+            x: p.x,
+            y: p.y,
+        }),
+        Some(false) => Ok(()),
+    }
+}
+
+/// Fixed-step descent along the total force until within `tolerance` of the goal.
+fn descend(
+    map: &GridMap,
+    fields: &Fields,
+    start: Vec2,
+    goal: Vec2,
+    p: &PlannerParams,
+) -> Result<Vec<Vec2>, PlanError> {
+    let (w, h) = map.size();
+    // A generous budget: fifty times the map's half perimeter in steps.
+    let max_iterations = ((w + h) * 50.0 / p.step).ceil() as usize;
+    let window = ((p.trap_window / p.step).ceil() as usize).max(4);
+    let mut path = vec![start];
+    let mut q = start;
+    let trapped = |q: Vec2, iterations, reason| PlanError::Trapped {
+        x: q.x,
+        y: q.y,
+        dist: (goal - q).norm(),
+        iterations,
+        reason,
+    };
+    for it in 1..=max_iterations {
+        if (goal - q).norm() <= p.tolerance {
+            return Ok(path);
+        }
+        let f = fields.total_force(q, goal);
+        let len = f.norm();
+        if !(len > 1e-12) {
+            return Err(trapped(
+                q,
+                it,
+                "the potential is flat here (a local minimum or saddle)",
+            ));
+        }
+        q += f * (p.step / len);
+        if !map.is_water(q) {
+            return Err(PlanError::LeftWater {
+                x: q.x,
+                y: q.y,
+                iterations: it,
+            });
+        }
+        path.push(q);
+        if path.len() > window {
+            let back = path[path.len() - 1 - window];
+            if (q - back).norm() < 0.25 * window as f64 * p.step {
+                return Err(trapped(
+                    q,
+                    it,
+                    "it oscillates without progress (a local minimum of the potential)",
+                ));
+            }
+        }
+    }
+    Err(trapped(q, max_iterations, "the iteration budget ran out"))
+}
+
+/// Waypoints every `spacing` metres of arc length along `raw`, its last point, and the
+/// goal itself (the descent stops within tolerance, in open water).
+fn pick_waypoints(raw: &[Vec2], goal: Vec2, spacing: f64) -> Vec<Vec2> {
+    let mut out = vec![raw[0]];
+    let mut since = 0.0;
+    for pair in raw.windows(2) {
+        since += (pair[1] - pair[0]).norm();
+        if since >= spacing {
+            out.push(pair[1]);
+            since = 0.0;
+        }
+    }
+    let last = *raw.last().unwrap_or(&raw[0]);
+    if (last - *out.last().unwrap_or(&last)).norm() > 1e-9 {
+        out.push(last);
+    }
+    if (goal - last).norm() > 1e-9 {
+        // Replace a final waypoint that is too close to the goal to give a clean tangent.
+        if out.len() > 2 && (goal - last).norm() < spacing / 4.0 {
+            out.pop();
+        }
+        out.push(goal);
+    }
+    out
+}
+
+/// A curve re-timed at constant speed: position as a function of time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimedPath {
+    /// Dense samples of the smoothed curve.
+    pub samples: Vec<Vec2>,
+    /// Cumulative arc length at each sample.
+    arclen: Vec<f64>,
+    speed: f64,
+}
+
+impl TimedPath {
+    /// PCHIP through `waypoints` parameterised by chord length, sampled every `ds` metres
+    /// of chord, then timed at `speed` m/s.
+    pub fn smooth(waypoints: &[Vec2], speed: f64, ds: f64) -> Self {
+        let mut u = vec![0.0];
+        let mut pts = vec![waypoints[0]];
+        for w in &waypoints[1..] {
+            let d = (*w - *pts.last().unwrap_or(w)).norm();
+            if d > 1e-9 {
+                u.push(u.last().copied().unwrap_or(0.0) + d);
+                pts.push(*w);
+            }
+        }
+        let samples = if pts.len() < 2 {
+            pts
+        } else {
+            let xs: Vec<f64> = pts.iter().map(|p| p.x).collect();
+            let ys: Vec<f64> = pts.iter().map(|p| p.y).collect();
+            match (Pchip::new(&u, &xs), Pchip::new(&u, &ys)) {
+                (Ok(px), Ok(py)) => {
+                    let total = *u.last().unwrap_or(&0.0);
+                    let n = (total / ds).ceil().max(1.0) as usize;
+                    (0..=n)
+                        .map(|k| {
+                            let s = total * k as f64 / n as f64;
+                            Vec2::new(px.eval(s), py.eval(s))
+                        })
+                        .collect()
+                }
+                // Unreachable with strictly increasing u; fall back to the polyline.
+                _ => pts,
+            }
+        };
+        Self::from_polyline(samples, speed)
+    }
+
+    /// Time a polyline at constant speed.
+    pub fn from_polyline(samples: Vec<Vec2>, speed: f64) -> Self {
+        let mut arclen = Vec::with_capacity(samples.len());
+        let mut acc = 0.0;
+        for (i, p) in samples.iter().enumerate() {
+            if i > 0 {
+                acc += (p - samples[i - 1]).norm();
+            }
+            arclen.push(acc);
+        }
+        Self {
+            samples,
+            arclen,
+            speed,
+        }
+    }
+
+    pub fn length(&self) -> f64 {
+        self.arclen.last().copied().unwrap_or(0.0)
+    }
+    pub fn speed(&self) -> f64 {
+        self.speed
+    }
+    /// Time to reach the end.
+    pub fn duration(&self) -> f64 {
+        self.length() / self.speed
+    }
+    pub fn start(&self) -> Vec2 {
+        self.samples[0]
+    }
+    pub fn end(&self) -> Vec2 {
+        self.samples[self.samples.len() - 1]
+    }
+
+    /// Position at time `t` (clamped to the ends).
+    pub fn position(&self, t: f64) -> Vec2 {
+        let s = (t * self.speed).clamp(0.0, self.length());
+        let i = self.arclen.partition_point(|&a| a <= s);
+        if i == 0 {
+            return self.samples[0];
+        }
+        if i >= self.samples.len() {
+            return self.end();
+        }
+        let (a0, a1) = (self.arclen[i - 1], self.arclen[i]);
+        let w = if a1 > a0 { (s - a0) / (a1 - a0) } else { 0.0 };
+        self.samples[i - 1] * (1.0 - w) + self.samples[i] * w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::PotentialParams;
+    use crate::map::Obstacle;
+
+    fn open_water() -> (GridMap, Fields) {
+        let map = GridMap::from_obstacles(200.0, 100.0, 1.0, &[]).unwrap();
+        let f = Fields::new(&map, PotentialParams::default());
+        (map, f)
+    }
+
+    #[test]
+    fn open_water_path_is_a_straight_line_to_the_goal() {
+        let (map, f) = open_water();
+        let (start, goal) = (Vec2::new(10.0, 20.0), Vec2::new(190.0, 80.0));
+        let p = plan(&map, &f, start, goal, 2.0, &PlannerParams::default()).unwrap();
+        let dir = (goal - start).normalize();
+        for q in p.raw.iter().chain(&p.timed.samples) {
+            let off = (q - start).perp(&dir).abs();
+            assert!(off < 1e-6, "point {q:?} is {off} m off the line");
+        }
+        assert!((p.timed.end() - goal).norm() < 1e-9);
+        assert!((p.timed.length() - (goal - start).norm()).abs() < 1e-6);
+        assert!((p.timed.duration() - p.timed.length() / 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn timed_path_moves_at_cruise_speed() {
+        let path = TimedPath::from_polyline(
+            vec![
+                Vec2::new(0.0, 0.0),
+                Vec2::new(10.0, 0.0),
+                Vec2::new(10.0, 10.0),
+            ],
+            2.0,
+        );
+        assert_eq!(path.position(0.0), Vec2::new(0.0, 0.0));
+        assert!((path.position(2.5) - Vec2::new(5.0, 0.0)).norm() < 1e-12);
+        assert!((path.position(7.5) - Vec2::new(10.0, 5.0)).norm() < 1e-12);
+        assert_eq!(path.position(100.0), Vec2::new(10.0, 10.0));
+        assert_eq!(path.duration(), 10.0);
+    }
+
+    #[test]
+    fn u_shaped_obstacle_is_reported_as_a_trap_not_an_endless_loop() {
+        // A U open towards the start: the goal is behind its bottom wall.
+        let obstacles = [
+            Obstacle::Rect {
+                min: Vec2::new(100.0, 20.0),
+                max: Vec2::new(110.0, 180.0),
+            },
+            Obstacle::Rect {
+                min: Vec2::new(40.0, 170.0),
+                max: Vec2::new(110.0, 180.0),
+            },
+            Obstacle::Rect {
+                min: Vec2::new(40.0, 20.0),
+                max: Vec2::new(110.0, 30.0),
+            },
+        ];
+        let map = GridMap::from_obstacles(300.0, 200.0, 1.0, &obstacles).unwrap();
+        let f = Fields::new(&map, PotentialParams::default());
+        let err = plan(
+            &map,
+            &f,
+            Vec2::new(50.0, 100.0),
+            Vec2::new(250.0, 100.0),
+            2.0,
+            &PlannerParams::default(),
+        )
+        .unwrap_err();
+        match err {
+            PlanError::Trapped { x, y, dist, .. } => {
+                assert!(
+                    (60.0..100.0).contains(&x) && (30.0..170.0).contains(&y),
+                    "{x} {y}"
+                );
+                assert!(dist > 140.0);
+            }
+            other => panic!("expected a trap, got {other}"),
+        }
+    }
+
+    #[test]
+    fn start_or_goal_on_land_or_outside_is_rejected() {
+        let map = GridMap::from_obstacles(
+            100.0,
+            100.0,
+            1.0,
+            &[Obstacle::Circle {
+                center: Vec2::new(50.0, 50.0),
+                radius: 10.0,
+            }],
+        )
+        .unwrap();
+        let f = Fields::new(&map, PotentialParams::default());
+        let pp = PlannerParams::default();
+        let on_land = plan(
+            &map,
+            &f,
+            Vec2::new(50.0, 50.0),
+            Vec2::new(90.0, 90.0),
+            1.0,
+            &pp,
+        );
+        assert!(matches!(
+            on_land,
+            Err(PlanError::OnLand { which: "start", .. })
+        ));
+        let outside = plan(
+            &map,
+            &f,
+            Vec2::new(5.0, 5.0),
+            Vec2::new(190.0, 90.0),
+            1.0,
+            &pp,
+        );
+        assert!(matches!(
+            outside,
+            Err(PlanError::OutsideMap { which: "goal", .. })
+        ));
+    }
+
+    #[test]
+    fn path_around_an_island_stays_on_water_and_reaches_the_goal() {
+        let map = GridMap::from_obstacles(
+            400.0,
+            200.0,
+            1.0,
+            &[Obstacle::Circle {
+                center: Vec2::new(200.0, 95.0),
+                radius: 30.0,
+            }],
+        )
+        .unwrap();
+        let f = Fields::new(&map, PotentialParams::default());
+        let p = plan(
+            &map,
+            &f,
+            Vec2::new(20.0, 100.0),
+            Vec2::new(380.0, 100.0),
+            3.0,
+            &PlannerParams::default(),
+        )
+        .unwrap();
+        assert!(p.timed.samples.iter().all(|q| map.is_water(*q)));
+        let min_clear = p
+            .timed
+            .samples
+            .iter()
+            .map(|q| f.clearance(*q))
+            .fold(f64::INFINITY, f64::min);
+        assert!(min_clear > 5.0, "{min_clear}");
+        assert!((p.timed.end() - Vec2::new(380.0, 100.0)).norm() < 1e-9);
+    }
+}

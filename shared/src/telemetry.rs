@@ -1,0 +1,57 @@
+//! Telemetry rows (`telemetry.csv`): one line per ship per step, formatted the same way by
+//! the simulator and the coordinator so their files compare byte for byte.
+//!
+//! Floats use Rust's shortest round-trip form (`{:?}`), so a parsed value is the exact f64.
+
+use std::fmt::Write;
+
+use crate::ship::ShipState;
+
+/// The CSV header line (without newline).
+pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy";
+
+/// Append one row (with newline) for a state.
+pub fn push_row(out: &mut String, s: &ShipState) {
+    // Writing into a String cannot fail.
+    let _ = writeln!(
+        out,
+        "{},{:?},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+        s.step,
+        s.t,
+        s.ship,
+        s.pos.x,
+        s.pos.y,
+        s.vel.x,
+        s.vel.y,
+        s.dev.x,
+        s.dev.y,
+        s.dev_rate.x,
+        s.dev_rate.y
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::Vec2;
+
+    #[test]
+    fn rows_round_trip_exactly() {
+        let s = ShipState {
+            ship: 3,
+            step: 7,
+            t: 0.35000000000000003,
+            pos: Vec2::new(1.0 / 3.0, 1e-7),
+            vel: Vec2::new(-2.5, 0.0),
+            dev: Vec2::new(-50.0, 100.0),
+            dev_rate: Vec2::zeros(),
+        };
+        let mut out = String::new();
+        push_row(&mut out, &s);
+        let fields: Vec<&str> = out.trim_end().split(',').collect();
+        assert_eq!(fields.len(), HEADER.split(',').count());
+        assert_eq!(fields[1].parse::<f64>().unwrap(), s.t);
+        assert_eq!(fields[3].parse::<f64>().unwrap(), 1.0 / 3.0);
+        assert_eq!(fields[4].parse::<f64>().unwrap(), 1e-7);
+    }
+}
