@@ -59,16 +59,12 @@ pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
         .zip(land.chunks_exact(cols))
         .rev()
     {
-        for (((column_sq, r), &down), &is_land) in scratch
-            .input
-            .iter_mut()
-            .zip(run.iter_mut())
-            .zip(row.iter())
-            .zip(land_row)
-        {
+        for (r, &is_land) in run.iter_mut().zip(land_row) {
             let next = *r + 1.0;
             *r = if is_land { 0.0 } else { next };
-            let nearest = down.min(*r);
+        }
+        for ((column_sq, &up), &down) in scratch.input.iter_mut().zip(&run).zip(row.iter()) {
+            let nearest = down.min(up);
             *column_sq = nearest * nearest;
         }
         scratch.transform(row);
@@ -115,6 +111,8 @@ struct Scratch {
     lift: Vec<f64>,
     bound_num: Vec<f64>,
     bound_den: Vec<f64>,
+    /// Per sample, the last envelope slot that starts there (0 if none).
+    marks: Vec<usize>,
 }
 
 impl Scratch {
@@ -127,6 +125,7 @@ impl Scratch {
             lift: vec![0.0; slots],
             bound_num: vec![0.0; slots],
             bound_den: vec![1.0; slots],
+            marks: vec![0; slots],
         }
     }
 
@@ -198,21 +197,32 @@ impl Scratch {
             return;
         }
 
-        // Read the envelope off at every sample: move to slot k + 1 while
-        // its bound is strictly below q. The slot after the last one starts
-        // at plus infinity, so this never runs past the envelope.
-        zn[k + 1] = f64::INFINITY;
-        zd[k + 1] = 1.0;
-        let mut k = 0usize;
+        // Read the envelope off. Slot j is the lowest for the samples q with
+        // bound[j] < q <= bound[j + 1], so it starts at floor(bound[j]) + 1,
+        // and since the bounds increase strictly the slot in charge of q is
+        // the largest j whose start is <= q. Mark each slot at its start
+        // (later slots overwrite earlier ones with the same start, which is
+        // right: those earlier ones own no sample) and take a running
+        // maximum. There is no data-dependent branch and no serial
+        // dependency but the maximum itself, which keeps this fast on
+        // cluttered maps. `floor` of the quotient of two exact integers is
+        // exact under the size limit above; the float-to-int cast saturates
+        // and the `min` keeps every mark inside the buffer (index n is a
+        // dump slot for starts past the row).
+        let last = k;
+        let marks = &mut self.marks[..=n];
+        marks.fill(0);
+        for j in 1..=last {
+            let first = (zn[j] / zd[j]).floor() + 1.0;
+            let at = (first.max(0.0) as usize).min(n);
+            marks[at] = j;
+        }
+        let mut owner = 0usize;
         let mut qf = 0.0f64;
-        for slot in out.iter_mut() {
-            // Usually at most one step per sample: take it without a branch.
-            k += usize::from(zn[k + 1] < qf * zd[k + 1]);
-            while zn[k + 1] < qf * zd[k + 1] {
-                k += 1;
-            }
-            let dq = qf - pos[k];
-            *slot = dq * dq + height[k];
+        for (slot, &mark) in out.iter_mut().zip(marks.iter()) {
+            owner = owner.max(mark);
+            let dq = qf - pos[owner];
+            *slot = dq * dq + height[owner];
             qf += 1.0;
         }
     }

@@ -1,0 +1,106 @@
+//! File input and output of the coordinator: scenario and map loading, CSV, JSON and
+//! NumPy `.npy` writers.
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use shared::map::{Grid, GridMap};
+use shared::scenario::{MapSpec, Scenario};
+
+/// A scenario with its map, loaded from disk.
+pub struct Loaded {
+    pub scenario: Scenario,
+    pub map: GridMap,
+}
+
+/// Read and validate a scenario file and build its map (reading the image next to it).
+pub fn load(path: &Path) -> Result<Loaded> {
+    let text = fs::read_to_string(path)
+        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+    let scenario =
+        Scenario::parse(&text).with_context(|| format!("invalid scenario {}", path.display()))?;
+    let image = match &scenario.map {
+        MapSpec::Image { path: rel, .. } => {
+            let full = resolve(path, rel);
+            Some(fs::read(&full).with_context(|| {
+                format!(
+                    "invalid scenario {}: map.image: cannot read {}",
+                    path.display(),
+                    full.display()
+                )
+            })?)
+        }
+        MapSpec::Obstacles { .. } => None,
+    };
+    let map = scenario
+        .build_map(image.as_deref())
+        .with_context(|| format!("invalid scenario {}", path.display()))?;
+    scenario
+        .check_map(&map)
+        .with_context(|| format!("invalid scenario {}", path.display()))?;
+    Ok(Loaded { scenario, map })
+}
+
+/// A path in the scenario file, relative to the file's directory.
+pub fn resolve(scenario: &Path, rel: &str) -> PathBuf {
+    scenario.parent().unwrap_or(Path::new(".")).join(rel)
+}
+
+/// Create the output directory.
+pub fn out_dir(dir: &Path) -> Result<()> {
+    fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))
+}
+
+/// A buffered output file that names itself in errors.
+pub struct Output {
+    path: PathBuf,
+    w: BufWriter<File>,
+}
+
+impl Output {
+    pub fn create(path: PathBuf) -> Result<Self> {
+        let f = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(Self {
+            path,
+            w: BufWriter::with_capacity(1 << 16, f),
+        })
+    }
+    pub fn write(&mut self, s: &str) -> Result<()> {
+        self.w
+            .write_all(s.as_bytes())
+            .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+    pub fn flush(&mut self) -> Result<()> {
+        self.w
+            .flush()
+            .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+}
+
+/// Write a JSON value, pretty-printed.
+pub fn write_json(path: PathBuf, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).context("serialising JSON")?;
+    fs::write(&path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Write a grid as a float32 `.npy` array of shape [rows, cols] (image row order).
+pub fn write_npy(path: PathBuf, grid: &Grid) -> Result<()> {
+    let mut header = format!(
+        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}",
+        grid.rows, grid.cols
+    );
+    // Magic (6) + version (2) + length (2) + header + '\n' must be a multiple of 64.
+    let total = 10 + header.len() + 1;
+    header.push_str(&" ".repeat((64 - total % 64) % 64));
+    header.push('\n');
+    let mut bytes = Vec::with_capacity(10 + header.len() + grid.data.len() * 4);
+    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
+    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+    bytes.extend_from_slice(header.as_bytes());
+    for v in &grid.data {
+        bytes.extend_from_slice(&(*v as f32).to_le_bytes());
+    }
+    fs::write(&path, bytes).with_context(|| format!("cannot write {}", path.display()))
+}

@@ -1,0 +1,170 @@
+//! The commands that need no network: `simulate`, `plan`, `check`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use shared::scenario::MapSpec;
+use shared::sim::{simulate, World};
+use shared::telemetry;
+
+use crate::cli::{Cli, Command};
+use crate::files::{self, Output};
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Simulate { scenario, out } => simulate_cmd(&scenario, &out),
+        Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
+        Command::Check { scenario } => check_cmd(&scenario),
+    }
+}
+
+fn prepare(path: &Path) -> Result<(shared::scenario::Scenario, World)> {
+    let loaded = files::load(path)?;
+    let world = World::prepare(&loaded.scenario, loaded.map)
+        .with_context(|| format!("scenario {}", path.display()))?;
+    Ok((loaded.scenario, world))
+}
+
+fn simulate_cmd(path: &Path, out: &Path) -> Result<()> {
+    let started = Instant::now();
+    let (s, world) = prepare(path)?;
+    files::out_dir(out)?;
+    write_path_csv(out, &s, &world)?;
+    let mut csv = Output::create(out.join("telemetry.csv"))?;
+    csv.write(telemetry::HEADER)?;
+    csv.write("\n")?;
+    let mut buf = String::with_capacity(1 << 16);
+    let mut failure = None;
+    let mut summary = simulate(&s, &world, |states| {
+        for st in states {
+            telemetry::push_row(&mut buf, st);
+        }
+        if buf.len() > 1 << 15 && failure.is_none() {
+            if let Err(e) = csv.write(&buf) {
+                failure = Some(e);
+            }
+            buf.clear();
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    csv.write(&buf)?;
+    csv.flush()?;
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    files::write_json(out.join("summary.json"), &summary)?;
+    eprintln!(
+        "{}: {} steps, {:.1} s simulated; reached goal: {}; obstacle collisions: {}; ship collisions: {}; min clearance {:.2} m; final formation error {:.3} m -> {}",
+        s.name,
+        summary.steps,
+        summary.sim_time_s,
+        summary.reached_goal,
+        summary.obstacle_collisions,
+        summary.ship_collisions,
+        summary.min_clearance_m,
+        summary.final_formation_error_m,
+        out.display()
+    );
+    Ok(())
+}
+
+fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World) -> Result<()> {
+    let timed = &world.path.timed;
+    let mut text = String::from("t,x,y,vx,vy\n");
+    let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
+    for k in 0..=steps {
+        let st = shared::ship::leader_state(s.leader_id(), timed, s.dt, k);
+        let _ = writeln!(text, "{:?},{:?},{:?},{:?},{:?}", st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y);
+    }
+    std::fs::write(out.join("path.csv"), text)
+        .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
+}
+
+fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
+    let (s, world) = prepare(path)?;
+    files::out_dir(out)?;
+    write_path_csv(out, &s, &world)?;
+    for (name, pts) in [("raw_path.csv", &world.path.raw), ("waypoints.csv", &world.path.waypoints)] {
+        let mut text = String::from("x,y\n");
+        for p in pts.iter() {
+            let _ = writeln!(text, "{:?},{:?}", p.x, p.y);
+        }
+        std::fs::write(out.join(name), text)
+            .with_context(|| format!("cannot write {}", out.join(name).display()))?;
+    }
+    files::write_npy(out.join("distance.npy"), &world.fields.distance)?;
+    files::write_npy(
+        out.join("potential.npy"),
+        &world.fields.total_potential(&world.map, s.leader.goal),
+    )?;
+    eprintln!(
+        "{}: path of {:.1} m ({} waypoints, {} descent steps), {:.1} s at {} m/s -> {}",
+        s.name,
+        world.path.timed.length(),
+        world.path.waypoints.len(),
+        world.path.raw.len(),
+        world.path.timed.duration(),
+        s.leader.speed,
+        out.display()
+    );
+    Ok(())
+}
+
+fn check_cmd(path: &Path) -> Result<()> {
+    let loaded = files::load(path)?;
+    let s = &loaded.scenario;
+    let map = &loaded.map;
+    let (w, h) = map.size();
+    println!("scenario {:?}: dt {} s, max_steps {}, seed {}", s.name, s.dt, s.max_steps, s.seed);
+    match &s.map {
+        MapSpec::Image { path: p, .. } => println!("map: image {p}"),
+        MapSpec::Obstacles { obstacles, .. } => println!("map: {} vector obstacles", obstacles.len()),
+    }
+    println!(
+        "  {} x {} cells at {} m/cell = {} m x {} m, {:.1}% land",
+        map.cols(),
+        map.rows(),
+        map.resolution(),
+        w,
+        h,
+        100.0 * map.land_cells() as f64 / (map.rows() * map.cols()) as f64
+    );
+    println!(
+        "leader: ship {}, start ({}, {}), goal ({}, {}), {} m/s, goal tolerance {} m",
+        s.leader_id(),
+        s.leader.start.x,
+        s.leader.start.y,
+        s.leader.goal.x,
+        s.leader.goal.y,
+        s.leader.speed,
+        s.leader.goal_tolerance
+    );
+    let f = &s.formation;
+    println!(
+        "formation: normal {:?}, safe {:?}, shapes {:?}; adaptive {}, gain {}, max deviation rate {} m/s, gamma {}, max speed {} m/s",
+        f.normal, f.safe, f.shapes, f.adapt.adaptive, f.adapt.gain, f.adapt.max_rate, f.gamma, f.max_speed
+    );
+    let g = &f.graph;
+    println!("graph: {} followers + leader, spanning tree rooted at the leader: yes", g.followers());
+    for (i, fol) in s.followers.iter().enumerate() {
+        let id = i as u32 + 1;
+        let links: Vec<String> = g
+            .in_links(id)
+            .iter()
+            .map(|(j, a)| if *j == s.leader_id() { format!("leader({a})") } else { format!("{j}({a})") })
+            .collect();
+        let shapes: Vec<String> = fol.shapes.iter().map(|(n, d)| format!("{n}=({}, {})", d.x, d.y)).collect();
+        println!(
+            "  follower {id}: start ({}, {}), hears {}, eta {}; {}",
+            fol.start.x,
+            fol.start.y,
+            links.join(" "),
+            g.eta(id),
+            shapes.join(" ")
+        );
+    }
+    println!("ok");
+    Ok(())
+}
