@@ -50,7 +50,8 @@ pub fn resolve(scenario: &Path, rel: &str) -> PathBuf {
 
 /// Create the output directory.
 pub fn out_dir(dir: &Path) -> Result<()> {
-    fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))
+    fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create output directory {}", dir.display()))
 }
 
 /// A buffered output file that names itself in errors.

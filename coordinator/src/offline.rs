@@ -76,7 +76,11 @@ fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World) -> 
     let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
     for k in 0..=steps {
         let st = shared::ship::leader_state(s.leader_id(), timed, s.dt, k);
-        let _ = writeln!(text, "{:?},{:?},{:?},{:?},{:?}", st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y);
+        let _ = writeln!(
+            text,
+            "{:?},{:?},{:?},{:?},{:?}",
+            st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y
+        );
     }
     std::fs::write(out.join("path.csv"), text)
         .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
@@ -86,7 +90,10 @@ fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
     let (s, world) = prepare(path)?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
-    for (name, pts) in [("raw_path.csv", &world.path.raw), ("waypoints.csv", &world.path.waypoints)] {
+    for (name, pts) in [
+        ("raw_path.csv", &world.path.raw),
+        ("waypoints.csv", &world.path.waypoints),
+    ] {
         let mut text = String::from("x,y\n");
         for p in pts.iter() {
             let _ = writeln!(text, "{:?},{:?}", p.x, p.y);
@@ -117,10 +124,15 @@ fn check_cmd(path: &Path) -> Result<()> {
     let s = &loaded.scenario;
     let map = &loaded.map;
     let (w, h) = map.size();
-    println!("scenario {:?}: dt {} s, max_steps {}, seed {}", s.name, s.dt, s.max_steps, s.seed);
+    println!(
+        "scenario {:?}: dt {} s, max_steps {}, seed {}",
+        s.name, s.dt, s.max_steps, s.seed
+    );
     match &s.map {
         MapSpec::Image { path: p, .. } => println!("map: image {p}"),
-        MapSpec::Obstacles { obstacles, .. } => println!("map: {} vector obstacles", obstacles.len()),
+        MapSpec::Obstacles { obstacles, .. } => {
+            println!("map: {} vector obstacles", obstacles.len())
+        }
     }
     println!(
         "  {} x {} cells at {} m/cell = {} m x {} m, {:.1}% land",
@@ -147,15 +159,28 @@ fn check_cmd(path: &Path) -> Result<()> {
         f.normal, f.safe, f.shapes, f.adapt.adaptive, f.adapt.gain, f.adapt.max_rate, f.gamma, f.max_speed
     );
     let g = &f.graph;
-    println!("graph: {} followers + leader, spanning tree rooted at the leader: yes", g.followers());
+    println!(
+        "graph: {} followers + leader, spanning tree rooted at the leader: yes",
+        g.followers()
+    );
     for (i, fol) in s.followers.iter().enumerate() {
         let id = i as u32 + 1;
         let links: Vec<String> = g
             .in_links(id)
             .iter()
-            .map(|(j, a)| if *j == s.leader_id() { format!("leader({a})") } else { format!("{j}({a})") })
+            .map(|(j, a)| {
+                if *j == s.leader_id() {
+                    format!("leader({a})")
+                } else {
+                    format!("{j}({a})")
+                }
+            })
             .collect();
-        let shapes: Vec<String> = fol.shapes.iter().map(|(n, d)| format!("{n}=({}, {})", d.x, d.y)).collect();
+        let shapes: Vec<String> = fol
+            .shapes
+            .iter()
+            .map(|(n, d)| format!("{n}=({}, {})", d.x, d.y))
+            .collect();
         println!(
             "  follower {id}: start ({}, {}), hears {}, eta {}; {}",
             fol.start.x,

@@ -26,10 +26,33 @@
 ///   `land.len() != rows * cols`, the input is rejected and an empty `Vec` is
 ///   returned. This function never panics.
 pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
+    transform(land, rows, cols, |squared| squared)
+}
+
+/// Euclidean distance in metres from every cell to the nearest land cell.
+///
+/// Equals `sqrt(squared_edt(..)) * resolution`, where `resolution` is the
+/// side of one cell in metres (expected positive and finite). Land cells are
+/// `0.0`. If the map has no land at all every cell is `f64::INFINITY`
+/// (whatever the resolution). Invalid dimensions give an empty `Vec`, exactly
+/// as for [`squared_edt`].
+pub fn distance_transform(land: &[bool], rows: usize, cols: usize, resolution: f64) -> Vec<f64> {
+    transform(land, rows, cols, |squared| squared.sqrt() * resolution)
+}
+
+/// The two-pass transform; `finish` maps each finite squared distance to the
+/// value stored (it is fused into the last pass to save a sweep over the map).
+fn transform(land: &[bool], rows: usize, cols: usize, finish: impl Fn(f64) -> f64) -> Vec<f64> {
     let n = match rows.checked_mul(cols) {
         Some(n) if n > 0 && n == land.len() => n,
         _ => return Vec::new(),
     };
+    // Without land every distance is infinite. With land, some column has
+    // land, so every row gets at least one finite sample in pass 2 and every
+    // output is finite.
+    if !land.contains(&true) {
+        return vec![f64::INFINITY; n];
+    }
 
     // Pass 1: down every column. The sampled function of a column is 0 on
     // land and infinite elsewhere, so the lower envelope of its parabolas is
@@ -51,7 +74,7 @@ pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
     // The up sweep finishes the column pass one row at a time, bottom to
     // top, and hands each finished row straight to pass 2, the general
     // lower-envelope transform along the row, which overwrites that row of
-    // `grid` with the final squared distances.
+    // `grid` with the final values.
     run.fill(f64::INFINITY);
     let mut scratch = Scratch::new(cols);
     for (row, land_row) in grid
@@ -67,134 +90,125 @@ pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
             let nearest = down.min(up);
             *column_sq = nearest * nearest;
         }
-        scratch.transform(row);
+        scratch.envelope(row, &finish);
     }
 
     grid
 }
 
-/// Euclidean distance in metres from every cell to the nearest land cell.
-///
-/// Equals `sqrt(squared_edt(..)) * resolution`, where `resolution` is the
-/// side of one cell in metres (expected positive and finite). Land cells are
-/// `0.0`. If the map has no land at all every cell is `f64::INFINITY`
-/// (whatever the resolution). Invalid dimensions give an empty `Vec`, exactly
-/// as for [`squared_edt`].
-pub fn distance_transform(land: &[bool], rows: usize, cols: usize, resolution: f64) -> Vec<f64> {
-    let mut out = squared_edt(land, rows, cols);
-    for value in &mut out {
-        let metres = value.sqrt() * resolution;
-        *value = if *value == f64::INFINITY {
-            f64::INFINITY
-        } else {
-            metres
-        };
-    }
-    out
+/// One parabola of the lower envelope: vertex at `pos` with height `height`
+/// (`lift = height + pos^2`), lowest from the bound `num / den` (`den > 0`)
+/// up to the bound of the next slot. Bounds are kept as fractions so that
+/// building the envelope needs no division and every comparison is exact.
+#[derive(Clone, Copy)]
+struct Slot {
+    pos: f64,
+    height: f64,
+    lift: f64,
+    num: f64,
+    den: f64,
 }
 
 /// Buffers for the 1-D transform along a row, allocated once per call.
-///
-/// The lower envelope is kept as parallel arrays indexed by envelope slot
-/// `k`: parabola `k` has its vertex at `pos[k]` with height `height[k]`
-/// (`lift[k] = height[k] + pos[k]^2`), and it is the lowest parabola from
-/// the bound `bound_num[k] / bound_den[k]` up to the bound of slot `k + 1`.
-/// Bounds are fractions with a positive denominator, so no division is
-/// needed and every comparison is exact. Slot 0 starts at minus infinity and
-/// the slot after the last one at plus infinity (sentinels), so the loops
-/// need no range checks.
 struct Scratch {
     /// Sampled function to transform (`INFINITY` = no parabola here).
     input: Vec<f64>,
-    pos: Vec<f64>,
-    height: Vec<f64>,
-    lift: Vec<f64>,
-    bound_num: Vec<f64>,
-    bound_den: Vec<f64>,
-    /// Per sample, the last envelope slot that starts there (0 if none).
+    /// The lower envelope; slot 0 starts at minus infinity (a sentinel, so
+    /// the pop loop needs no range check).
+    slots: Vec<Slot>,
+    /// Per sample, the last envelope slot that starts there (0 if none);
+    /// one extra entry collects slots that start past the row.
     marks: Vec<usize>,
 }
 
 impl Scratch {
     fn new(len: usize) -> Self {
-        let slots = len + 1;
+        let empty = Slot {
+            pos: 0.0,
+            height: 0.0,
+            lift: 0.0,
+            num: f64::NEG_INFINITY,
+            den: 1.0,
+        };
         Self {
             input: vec![0.0; len],
-            pos: vec![0.0; slots],
-            height: vec![0.0; slots],
-            lift: vec![0.0; slots],
-            bound_num: vec![0.0; slots],
-            bound_den: vec![1.0; slots],
-            marks: vec![0; slots],
+            slots: vec![empty; len],
+            marks: vec![0; len + 1],
         }
     }
 
     /// Exact 1-D squared distance transform of `input[..n]` into `out`
-    /// (`n = out.len()`): `out[q] = min_p (q - p)^2 + input[p]`.
+    /// (`n = out.len()`): `out[q] = finish(min_p (q - p)^2 + input[p])`.
     ///
     /// Infinite samples contribute no parabola (they could never be the
     /// minimum), so no `inf - inf` intersection is ever formed and no NaN can
-    /// arise. A line with no finite sample comes out all-infinite.
+    /// arise. The caller guarantees at least one finite sample; if there is
+    /// none the row is filled with infinity anyway.
     ///
     /// Parabolas `p < q` intersect at `s = num / den` with
     /// `num = (f[q] + q^2) - (f[p] + p^2)` and `den = 2 (q - p) > 0`. All
-    /// of these are integers, and the cross-multiplied comparisons below stay
-    /// exact in `f64` while `(rows^2 + cols^2) * 2 * cols < 2^53`, i.e. for
-    /// any map up to about 10^5 cells on a side.
-    fn transform(&mut self, out: &mut [f64]) {
+    /// of these are integers, and the cross-multiplied comparisons below (and
+    /// the floor of the quotient in the read-off) stay exact in `f64` while
+    /// `(rows^2 + cols^2) * 2 * cols < 2^53`, i.e. for any map up to about
+    /// 10^5 cells on a side.
+    fn envelope(&mut self, out: &mut [f64], finish: &impl Fn(f64) -> f64) {
         let n = out.len();
-        let (Some(f), Some(pos), Some(height), Some(lift), Some(zn), Some(zd)) = (
+        let (Some(f), Some(slots), Some(marks)) = (
             self.input.get(..n),
-            self.pos.get_mut(..=n),
-            self.height.get_mut(..=n),
-            self.lift.get_mut(..=n),
-            self.bound_num.get_mut(..=n),
-            self.bound_den.get_mut(..=n),
+            self.slots.get_mut(..n),
+            self.marks.get_mut(..=n),
         ) else {
             // Unreachable: the scratch is sized for the row length.
             return;
         };
+        let Some(first) = f.iter().position(|v| v.is_finite()) else {
+            out.fill(f64::INFINITY);
+            return;
+        };
 
-        // Build the lower envelope from the finite samples only.
-        zn[0] = f64::NEG_INFINITY;
-        zd[0] = 1.0;
+        // Build the lower envelope from the finite samples only. The top of
+        // the stack is kept in `top` (registers) as well as in `slots[k]`:
+        // reading a just-written slot straight back from memory would stall
+        // on store-to-load forwarding, and the top is read on every step.
+        let here = first as f64;
+        let mut top = Slot {
+            pos: here,
+            height: f[first],
+            lift: f[first] + here * here,
+            num: f64::NEG_INFINITY,
+            den: 1.0,
+        };
+        slots[0] = top;
         let mut k = 0usize;
-        let mut have_any = false;
-        let mut qf = 0.0f64;
-        for &fq in f {
-            let here = qf;
+        let mut qf = here;
+        for &fq in &f[first + 1..] {
             qf += 1.0;
             if fq == f64::INFINITY {
                 continue;
             }
-            let lift_q = fq + here * here;
-            if have_any {
-                loop {
-                    let num = lift_q - lift[k];
-                    let den = 2.0 * (here - pos[k]);
-                    // Pop slot k while the new parabola undercuts it at or
-                    // before its start: num / den <= bound[k]. The slot-0
-                    // bound is minus infinity, so this stops there.
-                    if num * zd[k] <= zn[k] * den {
-                        k -= 1;
-                    } else {
-                        k += 1;
-                        zn[k] = num;
-                        zd[k] = den;
-                        break;
-                    }
+            let lift = fq + qf * qf;
+            loop {
+                let num = lift - top.lift;
+                let den = 2.0 * (qf - top.pos);
+                // Pop the top while the new parabola undercuts it at or
+                // before its start: num / den <= top.num / top.den. The
+                // slot-0 bound is minus infinity, so this stops there.
+                if num * top.den <= top.num * den {
+                    k -= 1;
+                    top = slots[k];
+                } else {
+                    k += 1;
+                    top = Slot {
+                        pos: qf,
+                        height: fq,
+                        lift,
+                        num,
+                        den,
+                    };
+                    slots[k] = top;
+                    break;
                 }
-            } else {
-                have_any = true;
             }
-            pos[k] = here;
-            height[k] = fq;
-            lift[k] = lift_q;
-        }
-
-        if !have_any {
-            out.fill(f64::INFINITY);
-            return;
         }
 
         // Read the envelope off. Slot j is the lowest for the samples q with
@@ -203,26 +217,27 @@ impl Scratch {
         // the largest j whose start is <= q. Mark each slot at its start
         // (later slots overwrite earlier ones with the same start, which is
         // right: those earlier ones own no sample) and take a running
-        // maximum. There is no data-dependent branch and no serial
-        // dependency but the maximum itself, which keeps this fast on
-        // cluttered maps. `floor` of the quotient of two exact integers is
-        // exact under the size limit above; the float-to-int cast saturates
-        // and the `min` keeps every mark inside the buffer (index n is a
-        // dump slot for starts past the row).
-        let last = k;
-        let marks = &mut self.marks[..=n];
+        // maximum: no data-dependent branch, and no serial dependency but
+        // the maximum itself. The float-to-int cast truncates (= floor for
+        // the non-negative bounds that need it) and saturates, and the `min`
+        // sends starts past the row to the spare last mark.
         marks.fill(0);
-        for j in 1..=last {
-            let first = (zn[j] / zd[j]).floor() + 1.0;
-            let at = (first.max(0.0) as usize).min(n);
-            marks[at] = j;
+        for (j, slot) in slots.iter().enumerate().take(k + 1).skip(1) {
+            let bound = slot.num / slot.den;
+            let start = if bound < 0.0 {
+                0
+            } else {
+                ((bound as usize).saturating_add(1)).min(n)
+            };
+            marks[start] = j;
         }
         let mut owner = 0usize;
         let mut qf = 0.0f64;
-        for (slot, &mark) in out.iter_mut().zip(marks.iter()) {
+        for (value, &mark) in out.iter_mut().zip(marks.iter()) {
             owner = owner.max(mark);
-            let dq = qf - pos[owner];
-            *slot = dq * dq + height[owner];
+            let slot = slots[owner];
+            let dq = qf - slot.pos;
+            *value = finish(dq * dq + slot.height);
             qf += 1.0;
         }
     }
@@ -253,7 +268,7 @@ mod tests {
 
     #[test]
     fn matches_brute_force_on_random_maps_of_random_sizes_and_densities() {
-        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_ed7);
+        let mut rng = ChaCha8Rng::seed_from_u64(0x05ee_ded7);
         let densities = [0.0, 0.001, 0.02, 0.1, 0.3, 0.5, 0.8, 0.97, 1.0];
         for trial in 0..600 {
             let rows = rng.gen_range(1..=40);

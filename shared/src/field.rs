@@ -45,8 +45,9 @@ impl PotentialParams {
     /// Repulsive potential at a distance `d` (metres) from land.
     pub fn repulsive(&self, d: f64) -> f64 {
         let d2 = d / self.scale + 1.0;
-        if !(d2 <= self.d0) {
-            return 0.0; // also covers d = +inf (no land)
+        // Also zero for d = +inf (no land) and NaN.
+        if d2.is_nan() || d2 > self.d0 {
+            return 0.0;
         }
         let v = 1.0 / d2 - 1.0 / self.d0;
         self.k_rep * v * v

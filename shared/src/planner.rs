@@ -169,7 +169,7 @@ fn descend(
         }
         let f = fields.total_force(q, goal);
         let len = f.norm();
-        if !(len > 1e-12) {
+        if len.is_nan() || len <= 1e-12 {
             return Err(trapped(
                 q,
                 it,
