@@ -7,12 +7,17 @@
 //! The algorithm is separable: the exact 1-D squared distance transform
 //! (the lower envelope of parabolas of Felzenszwalb & Huttenlocher, "Distance
 //! Transforms of Sampled Functions", 2012) is applied down every column and
-//! then along every row. Each pass is linear, so the whole transform costs
-//! `O(rows * cols)`. Scratch buffers are allocated once per call.
+//! then along every row. Down a column the sampled function is 0 on land and
+//! infinite elsewhere, whose lower envelope is simply the squared distance to
+//! the nearest land cell of that column; it is computed with two sweeps that
+//! walk whole rows, so memory is read contiguously. Along each row the
+//! general envelope construction is used. Each pass is linear, so the whole
+//! transform costs `O(rows * cols)`. Scratch buffers are allocated once per
+//! call.
 //!
 //! Squared distances are integers well inside the range where `f64` is exact,
-//! and the parabola intersections are compared exactly enough that the result
-//! equals a brute-force transform bit for bit.
+//! and the parabola intersections are compared exactly (as fractions), so the
+//! result equals a brute-force transform bit for bit.
 
 /// Squared Euclidean distance (in cells) from every cell to the nearest land cell.
 ///
@@ -25,6 +30,7 @@
 /// - If `rows == 0`, `cols == 0`, `rows * cols` overflows, or
 ///   `land.len() != rows * cols`, the input is rejected and an empty `Vec` is
 ///   returned. This function never panics.
+#[must_use]
 pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
     transform(land, rows, cols, |squared| squared)
 }
@@ -36,6 +42,7 @@ pub fn squared_edt(land: &[bool], rows: usize, cols: usize) -> Vec<f64> {
 /// `0.0`. If the map has no land at all every cell is `f64::INFINITY`
 /// (whatever the resolution). Invalid dimensions give an empty `Vec`, exactly
 /// as for [`squared_edt`].
+#[must_use]
 pub fn distance_transform(land: &[bool], rows: usize, cols: usize, resolution: f64) -> Vec<f64> {
     transform(land, rows, cols, |squared| squared.sqrt() * resolution)
 }
@@ -100,13 +107,18 @@ fn transform(land: &[bool], rows: usize, cols: usize, finish: impl Fn(f64) -> f6
 /// (`lift = height + pos^2`), lowest from the bound `num / den` (`den > 0`)
 /// up to the bound of the next slot. Bounds are kept as fractions so that
 /// building the envelope needs no division and every comparison is exact.
+///
+/// The field order is deliberate: with `num` and `den` apart, the compiler
+/// cannot fuse their loads into one 16-byte load, which would miss
+/// store-to-load forwarding from the two 8-byte stores that wrote them.
 #[derive(Clone, Copy)]
+#[repr(C)]
 struct Slot {
-    pos: f64,
-    height: f64,
-    lift: f64,
     num: f64,
+    pos: f64,
     den: f64,
+    lift: f64,
+    height: f64,
 }
 
 /// Buffers for the 1-D transform along a row, allocated once per call.
@@ -222,12 +234,12 @@ impl Scratch {
         // the non-negative bounds that need it) and saturates, and the `min`
         // sends starts past the row to the spare last mark.
         marks.fill(0);
-        for (j, slot) in slots.iter().enumerate().take(k + 1).skip(1) {
+        for (j, slot) in (1..).zip(slots.get(1..=k).unwrap_or_default()) {
             let bound = slot.num / slot.den;
             let start = if bound < 0.0 {
                 0
             } else {
-                ((bound as usize).saturating_add(1)).min(n)
+                (bound as usize).saturating_add(1).min(n)
             };
             marks[start] = j;
         }
@@ -298,6 +310,66 @@ mod tests {
                 "trial {trial}: {rows}x{cols}"
             );
         }
+    }
+
+    #[test]
+    fn matches_brute_force_on_larger_sparse_and_long_thin_maps() {
+        let mut rng = ChaCha8Rng::seed_from_u64(99);
+        for &(rows, cols, density) in &[
+            (150, 110, 0.002),
+            (97, 203, 0.004),
+            (1, 500, 0.01),
+            (500, 1, 0.01),
+            (2, 300, 0.005),
+            (300, 3, 0.005),
+        ] {
+            let mut land: Vec<bool> = (0..rows * cols).map(|_| rng.gen_bool(density)).collect();
+            land[rng.gen_range(0..rows * cols)] = true;
+            assert_eq!(
+                squared_edt(&land, rows, cols),
+                brute_force(&land, rows, cols),
+                "{rows}x{cols} density {density}"
+            );
+        }
+    }
+
+    #[test]
+    fn very_long_rows_and_columns_stay_exact() {
+        let cols = 100_000;
+        let mut row = vec![false; cols];
+        for &c in &[0, 31_337, 31_338, 99_999] {
+            row[c] = true;
+        }
+        assert_eq!(squared_edt(&row, 1, cols), brute_force(&row, 1, cols));
+
+        let (rows, cols) = (40_000, 2);
+        let mut column = vec![false; rows * cols];
+        column[2 * 17_001] = true; // row 17001, column 0
+        column[2 * 39_000 + 1] = true; // row 39000, column 1
+        let sq = squared_edt(&column, rows, cols);
+        assert_eq!(sq, brute_force(&column, rows, cols));
+        assert_eq!(sq[0], 17_001f64 * 17_001.0);
+        assert_eq!(sq[1], 17_001f64 * 17_001.0 + 1.0);
+    }
+
+    #[test]
+    fn columns_without_land_take_their_distance_from_other_columns() {
+        // Land only in column 0 (rows 0 and 2): other columns have no land.
+        let land = [
+            true, false, false, false, //
+            false, false, false, false, //
+            true, false, false, false, //
+        ];
+        let sq = squared_edt(&land, 3, 4);
+        assert_eq!(
+            sq,
+            vec![
+                0.0, 1.0, 4.0, 9.0, //
+                1.0, 2.0, 5.0, 10.0, //
+                0.0, 1.0, 4.0, 9.0,
+            ]
+        );
+        assert!(sq.iter().all(|d| d.is_finite()));
     }
 
     #[test]

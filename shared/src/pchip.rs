@@ -17,8 +17,6 @@
 //!   that in magnitude;
 //! - with only two points, the straight line through them.
 
-use std::cmp::Ordering;
-
 /// Why a [`Pchip`] could not be built from the given data.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PchipError {
@@ -69,6 +67,14 @@ impl Pchip {
     /// least two points are needed (two points give the straight line between
     /// them). Checks are made in the order: lengths, count, finiteness,
     /// ordering, and the first failure is reported.
+    ///
+    /// # Errors
+    ///
+    /// - [`PchipError::LengthMismatch`] if `xs.len() != ys.len()`;
+    /// - [`PchipError::TooFewPoints`] if fewer than two points are given;
+    /// - [`PchipError::NotFinite`] if any value is NaN or infinite, or a
+    ///   secant slope overflows (e.g. `ys` spanning most of the `f64` range);
+    /// - [`PchipError::NotIncreasing`] if `xs` is not strictly increasing.
     pub fn new(xs: &[f64], ys: &[f64]) -> Result<Pchip, PchipError> {
         if xs.len() != ys.len() {
             return Err(PchipError::LengthMismatch {
@@ -119,6 +125,7 @@ impl Pchip {
     /// the first ordinate is returned, above the last point the last one (no
     /// extrapolation). At a data point the data value is returned exactly.
     /// A NaN `x` gives NaN.
+    #[must_use]
     pub fn eval(&self, x: f64) -> f64 {
         match self.locate(x) {
             Located::Nan => f64::NAN,
@@ -136,6 +143,7 @@ impl Pchip {
     /// [`eval`](Self::eval), so outside the range this is the one-sided
     /// derivative at the nearer end point. At a data point it is the slope
     /// chosen there. A NaN `x` gives NaN.
+    #[must_use]
     pub fn derivative(&self, x: f64) -> f64 {
         match self.locate(x) {
             Located::Nan => f64::NAN,
@@ -148,6 +156,7 @@ impl Pchip {
     }
 
     /// The interval `(first x, last x)` covered by the data.
+    #[must_use]
     pub fn x_range(&self) -> (f64, f64) {
         (self.xs[0], self.xs[self.xs.len() - 1])
     }
@@ -166,7 +175,7 @@ impl Pchip {
         // (x < xs[n - 1]), so k is a valid interval index.
         let k = self
             .xs
-            .partition_point(|&xi| xi.partial_cmp(&x) != Some(Ordering::Greater))
+            .partition_point(|&xi| xi <= x)
             .saturating_sub(1)
             .min(self.xs.len() - 2);
         Located::Inside {
