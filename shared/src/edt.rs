@@ -131,6 +131,9 @@ struct Scratch {
     /// Per sample, the last envelope slot that starts there (0 if none);
     /// one extra entry collects slots that start past the row.
     marks: Vec<usize>,
+    /// Positions and values of the samples that pass the prefilter.
+    cand_pos: Vec<f64>,
+    cand_val: Vec<f64>,
 }
 
 impl Scratch {
@@ -146,6 +149,8 @@ impl Scratch {
             input: vec![0.0; len],
             slots: vec![empty; len],
             marks: vec![0; len + 1],
+            cand_pos: vec![0.0; len],
+            cand_val: vec![0.0; len],
         }
     }
 
@@ -155,7 +160,9 @@ impl Scratch {
     /// Infinite samples contribute no parabola (they could never be the
     /// minimum), so no `inf - inf` intersection is ever formed and no NaN can
     /// arise. The caller guarantees at least one finite sample; if there is
-    /// none the row is filled with infinity anyway.
+    /// none the row is filled with infinity anyway. `out` must not be longer
+    /// than the scratch (it is sized for the row); if it were, nothing is
+    /// written.
     ///
     /// Parabolas `p < q` intersect at `s = num / den` with
     /// `num = (f[q] + q^2) - (f[p] + p^2)` and `den = 2 (q - p) > 0`. All
@@ -173,31 +180,56 @@ impl Scratch {
             // Unreachable: the scratch is sized for the row length.
             return;
         };
-        let Some(first) = f.iter().position(|v| v.is_finite()) else {
+        // Candidate parabolas, compacted without branches. Parabola q can
+        // only be the lowest somewhere if it dips below both neighbours
+        // q - 1 and q + 1 somewhere; since it differs from each of them by a
+        // linear function, that is exactly 2 f[q] < 2 + f[q-1] + f[q+1]
+        // (integers, so exact). Every parabola that is the strict minimum
+        // somewhere passes, so the envelope is unchanged; on cluttered maps
+        // this drops many parabolas before the branchy stack work below.
+        // Infinite samples never pass (`inf < x` is false), an infinite
+        // neighbour never rejects, and the end samples have one neighbour
+        // only, which cannot dominate them.
+        let cand_pos = &mut self.cand_pos[..n];
+        let cand_val = &mut self.cand_val[..n];
+        let mut m = 0usize;
+        cand_pos[0] = 0.0;
+        cand_val[0] = f[0];
+        m += usize::from(f[0] < f64::INFINITY);
+        if n > 2 {
+            let mut qf = 1.0f64;
+            for ((&left, &fq), &right) in f[..n - 2].iter().zip(&f[1..n - 1]).zip(&f[2..]) {
+                cand_pos[m] = qf;
+                cand_val[m] = fq;
+                m += usize::from(2.0 * fq < 2.0 + left + right);
+                qf += 1.0;
+            }
+        }
+        if n > 1 {
+            cand_pos[m] = (n - 1) as f64;
+            cand_val[m] = f[n - 1];
+            m += usize::from(f[n - 1] < f64::INFINITY);
+        }
+        if m == 0 {
             out.fill(f64::INFINITY);
             return;
-        };
+        }
 
-        // Build the lower envelope from the finite samples only. The top of
-        // the stack is kept in `top` (registers) as well as in `slots[k]`:
-        // reading a just-written slot straight back from memory would stall
-        // on store-to-load forwarding, and the top is read on every step.
-        let here = first as f64;
+        // Build the lower envelope of the candidates. The top of the stack
+        // is kept in `top` (registers) as well as in `slots[k]`: reading a
+        // just-written slot straight back from memory would stall on
+        // store-to-load forwarding, and the top is read on every step.
+        let here = cand_pos[0];
         let mut top = Slot {
             pos: here,
-            height: f[first],
-            lift: f[first] + here * here,
+            height: cand_val[0],
+            lift: cand_val[0] + here * here,
             num: f64::NEG_INFINITY,
             den: 1.0,
         };
         slots[0] = top;
         let mut k = 0usize;
-        let mut qf = here;
-        for &fq in &f[first + 1..] {
-            qf += 1.0;
-            if fq == f64::INFINITY {
-                continue;
-            }
+        for (&qf, &fq) in cand_pos[1..m].iter().zip(&cand_val[1..m]) {
             let lift = fq + qf * qf;
             loop {
                 let num = lift - top.lift;

@@ -10,6 +10,7 @@ pub mod edt;
 pub mod field;
 pub mod formation;
 pub mod graph;
+pub mod keys;
 pub mod map;
 pub mod metrics;
 pub mod pchip;
@@ -18,5 +19,6 @@ pub mod scenario;
 pub mod ship;
 pub mod sim;
 pub mod telemetry;
+pub mod wire;
 
 pub use map::Vec2;

@@ -130,9 +130,11 @@ impl Pchip {
         match self.locate(x) {
             Located::Nan => f64::NAN,
             Located::Last => self.ys[self.ys.len() - 1],
-            Located::Inside { k, t } => {
-                let (c, b) = self.coefficients(k);
-                self.ys[k] + t * (self.slopes[k] + t * (c + t * b))
+            Located::Inside { k, s } => {
+                let (h, dy, d0, d1) = self.interval(k);
+                let r = 1.0 - s;
+                // Cubic Hermite basis, written so that s = 0 gives y_k exactly.
+                self.ys[k] + s * s * (3.0 - 2.0 * s) * dy + h * s * r * (r * d0 - s * d1)
             }
         }
     }
@@ -148,9 +150,10 @@ impl Pchip {
         match self.locate(x) {
             Located::Nan => f64::NAN,
             Located::Last => self.slopes[self.slopes.len() - 1],
-            Located::Inside { k, t } => {
-                let (c, b) = self.coefficients(k);
-                self.slopes[k] + t * (2.0 * c + 3.0 * t * b)
+            Located::Inside { k, s } => {
+                let (h, dy, d0, d1) = self.interval(k);
+                let r = 1.0 - s;
+                6.0 * s * r * (dy / h) + r * (1.0 - 3.0 * s) * d0 + s * (3.0 * s - 2.0) * d1
             }
         }
     }
@@ -178,21 +181,22 @@ impl Pchip {
             .partition_point(|&xi| xi <= x)
             .saturating_sub(1)
             .min(self.xs.len() - 2);
+        let h = self.xs[k + 1] - self.xs[k];
         Located::Inside {
             k,
-            t: x - self.xs[k],
+            s: (x - self.xs[k]) / h,
         }
     }
 
-    /// Quadratic `c` and cubic `b` coefficients of the cubic
-    /// `y_k + t (d_k + t (c + t b))` on interval `k`.
-    fn coefficients(&self, k: usize) -> (f64, f64) {
-        let h = self.xs[k + 1] - self.xs[k];
-        let del = (self.ys[k + 1] - self.ys[k]) / h;
-        let (d0, d1) = (self.slopes[k], self.slopes[k + 1]);
-        let c = (3.0 * del - 2.0 * d0 - d1) / h;
-        let b = (d0 - 2.0 * del + d1) / (h * h);
-        (c, b)
+    /// Width `h`, rise `dy` and end slopes `d0`, `d1` of interval `k`.
+    /// (The constructor checked that `h` and `dy / h` are finite.)
+    fn interval(&self, k: usize) -> (f64, f64, f64, f64) {
+        (
+            self.xs[k + 1] - self.xs[k],
+            self.ys[k + 1] - self.ys[k],
+            self.slopes[k],
+            self.slopes[k + 1],
+        )
     }
 }
 
@@ -202,8 +206,8 @@ enum Located {
     Nan,
     /// At or beyond the last data point.
     Last,
-    /// On interval `k`, at offset `t >= 0` from its left end.
-    Inside { k: usize, t: f64 },
+    /// On interval `k`, at fraction `s` in `[0, 1)` of its width.
+    Inside { k: usize, s: f64 },
 }
 
 /// MATLAB-style sign: -1, 0 or 1.
@@ -482,6 +486,30 @@ mod tests {
             let left = p.derivative(x - 1e-9);
             let right = p.derivative(x + 1e-9);
             assert!((left - right).abs() < 1e-6, "at {x}: {left} vs {right}");
+        }
+    }
+
+    #[test]
+    fn extreme_but_accepted_inputs_give_finite_results() {
+        let cases: [(&[f64], &[f64]); 3] = [
+            (&[-1e300, 0.0, 1e300], &[0.0, 1e300, -1e300]),
+            (
+                &[0.0, 1e-300, 2e-300, 3e-300],
+                &[0.0, 1e-300, 1e-300, 5e-300],
+            ),
+            (&[0.0, 1.0, 2.0], &[1e307, -1e307, 1e307]),
+        ];
+        for (xs, ys) in cases {
+            let p = Pchip::new(xs, ys).expect("accepted data");
+            let (lo, hi) = p.x_range();
+            for i in 0..=1000 {
+                let x = lo + (hi - lo) * (i as f64 / 1000.0);
+                assert!(p.eval(x).is_finite(), "eval at {x}");
+                assert!(p.derivative(x).is_finite(), "derivative at {x}");
+            }
+            for (x, y) in xs.iter().zip(ys) {
+                assert_eq!(p.eval(*x), *y);
+            }
         }
     }
 

@@ -152,7 +152,7 @@ pub enum Receipt {
     Accepted,
     /// From a ship that is not an in-neighbour: ignored (a ship never uses it).
     NotNeighbour,
-    /// For a step this ship has already passed: ignored.
+    /// Not newer than a state of that neighbour already used: ignored.
     Stale,
     /// A second copy of a step already held: ignored.
     Duplicate,
@@ -164,9 +164,11 @@ pub struct Ship {
     role: Role,
     dt: f64,
     state: ShipState,
-    /// Per in-link (same order as `links`), received states for the current step onwards,
-    /// in step order.
+    /// Per in-link (same order as `links`), received states not yet superseded, in step
+    /// order.
     inbox: Vec<VecDeque<ShipState>>,
+    /// Per in-link, the newest step already used by a control step.
+    used: Vec<Option<u64>>,
 }
 
 impl Ship {
@@ -178,6 +180,7 @@ impl Ship {
             dt,
             state,
             inbox: Vec::new(),
+            used: Vec::new(),
         }
     }
 
@@ -191,7 +194,9 @@ impl Ship {
         dt: f64,
     ) -> Self {
         let inbox = vec![VecDeque::new(); links.len()];
+        let used = vec![None; links.len()];
         Self {
+            used,
             state: ShipState::at_rest(id, start, params.normal),
             role: Role::Follower {
                 fields,
@@ -232,7 +237,7 @@ impl Ship {
         let Some(idx) = self.links().iter().position(|(j, _)| *j == s.ship) else {
             return Receipt::NotNeighbour;
         };
-        if s.step < self.state.step {
+        if self.used[idx].is_some_and(|u| s.step <= u) {
             return Receipt::Stale;
         }
         let q = &mut self.inbox[idx];
@@ -276,11 +281,50 @@ impl Ship {
                 links.iter().zip(&self.inbox).map(|((_, w), q)| (*w, &q[0])),
             ),
         };
-        for q in &mut self.inbox {
-            q.pop_front();
+        for (q, used) in self.inbox.iter_mut().zip(&mut self.used) {
+            *used = q.pop_front().map(|s| s.step);
         }
         self.state = next;
         Some(next)
+    }
+
+    /// Realtime: compute step k+1 from the latest state held of each in-neighbour whose
+    /// time is at most `max_age` seconds behind this ship's; η is taken over those live
+    /// links only. Older states are dropped. Returns the new state and the number of live
+    /// links used.
+    pub fn step_latest(&mut self, max_age: f64) -> (ShipState, usize) {
+        let now = self.state.t;
+        for (q, used) in self.inbox.iter_mut().zip(&mut self.used) {
+            while q.len() > 1 {
+                q.pop_front();
+            }
+            if q.front().is_some_and(|s| now - s.t > max_age) {
+                q.clear();
+            }
+            if let Some(s) = q.front() {
+                *used = Some(s.step);
+            }
+        }
+        let live = self.inbox.iter().filter(|q| !q.is_empty()).count();
+        let next = match &self.role {
+            Role::Leader { path } => leader_state(self.id(), path, self.dt, self.state.step + 1),
+            Role::Follower {
+                fields,
+                params,
+                links,
+            } => follower_step(
+                fields,
+                params,
+                self.dt,
+                &self.state,
+                links
+                    .iter()
+                    .zip(&self.inbox)
+                    .filter_map(|((_, w), q)| q.front().map(|s| (*w, s))),
+            ),
+        };
+        self.state = next;
+        (next, live)
     }
 
     /// Largest number of states held for any one neighbour (for flow-control checks).
@@ -343,6 +387,32 @@ mod tests {
             "moves towards its place behind the others"
         );
         assert_eq!(f.receive(s2), Receipt::Stale);
+    }
+
+    #[test]
+    fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
+        let fields = open_fields();
+        let mut f = Ship::follower(1, fields, params(Vec2::zeros()), vec![(2, 1.0), (3, 1.0)], Vec2::zeros(), 0.1);
+        // Ship 2 sits at x = 10, ship 3 at x = -10: with both, the pulls cancel.
+        let s2 = ShipState::at_rest(2, Vec2::new(10.0, 0.0), Vec2::zeros());
+        let s3 = ShipState::at_rest(3, Vec2::new(-10.0, 0.0), Vec2::zeros());
+        f.receive(s2);
+        f.receive(s3);
+        let (next, live) = f.step_latest(0.5);
+        assert_eq!(live, 2);
+        assert!(next.vel.norm() < 1e-12);
+        // Ten steps later (t = 1.0 s) only ship 2 has sent again: ship 3's state is 1 s old.
+        for _ in 0..9 {
+            f.step_latest(10.0);
+        }
+        let mut fresh2 = s2;
+        fresh2.step = 10;
+        fresh2.t = 1.0;
+        f.receive(fresh2);
+        let (next, live) = f.step_latest(0.5);
+        assert_eq!(live, 1);
+        // η = 1 over the live link: u = γ (ξ_2 - ξ_1) = +10 saturated to 8.
+        assert_eq!(next.vel, Vec2::new(8.0, 0.0));
     }
 
     #[test]

@@ -49,19 +49,24 @@ impl World {
     }
 }
 
-/// Build ship `id` of a scenario: the leader needs the timed path, a follower its fields.
+/// Build follower `id` of a scenario (its start, shapes, gains and adjacency row).
+pub fn build_follower(s: &Scenario, id: ShipId, fields: Arc<Fields>) -> Ship {
+    Ship::follower(
+        id,
+        fields,
+        s.follower_params(id),
+        s.formation.graph.in_links(id).to_vec(),
+        s.followers[id as usize - 1].start,
+        s.dt,
+    )
+}
+
+/// Build ship `id` of a scenario: the leader on the timed path, a follower on its fields.
 pub fn build_ship(s: &Scenario, id: ShipId, fields: Arc<Fields>, path: Arc<TimedPath>) -> Ship {
     if id == s.leader_id() {
         Ship::leader(id, path, s.dt)
     } else {
-        Ship::follower(
-            id,
-            fields,
-            s.follower_params(id),
-            s.formation.graph.in_links(id).to_vec(),
-            s.followers[id as usize - 1].start,
-            s.dt,
-        )
+        build_follower(s, id, fields)
     }
 }
 

@@ -1,0 +1,320 @@
+//! Wire messages and their codec: bincode 2 in serde mode with fixed-width little-endian
+//! integers, inside a versioned envelope. Call sites use [`encode`] and [`decode`] only.
+//!
+//! Every message is `Envelope<T>`:
+//! `version: u16, run: string, sender: u32, step: u64, time: f64, body: T`
+//! (a string is a u64 byte length then UTF-8; see ARCHITECTURE.md for each body).
+//! Decoding is strict: wrong version, trailing bytes, another run id, or a sender that does
+//! not match the key are errors the caller counts; nothing here panics on any input.
+
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+use crate::graph::ShipId;
+use crate::map::{GridMap, MapError, Vec2};
+use crate::ship::ShipState;
+
+/// Protocol version carried by every envelope.
+pub const VERSION: u16 = 1;
+
+/// Sender id of the coordinator (ships are 1..=n+1).
+pub const COORDINATOR: ShipId = 0;
+
+/// Largest state/control/event message accepted, in bytes.
+const SMALL_LIMIT: usize = 64 * 1024;
+/// Largest map message accepted, in bytes.
+const MAP_LIMIT: usize = 256 * 1024 * 1024;
+
+/// The envelope around every message.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Envelope<T> {
+    pub version: u16,
+    pub run: String,
+    pub sender: ShipId,
+    pub step: u64,
+    pub time: f64,
+    pub body: T,
+}
+
+/// A ship's state (`.../ship/<id>/state`); the envelope's sender, step and time are the
+/// ship's id, step and simulated time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StateMsg {
+    pub pos: [f64; 2],
+    pub vel: [f64; 2],
+    pub dev: [f64; 2],
+    pub dev_rate: [f64; 2],
+}
+
+/// The map (reply to a query on `.../map`): land mask row-major in image order, one byte
+/// per cell (1 = land).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MapMsg {
+    pub rows: u32,
+    pub cols: u32,
+    pub resolution: f64,
+    pub land: Vec<u8>,
+}
+
+/// Which clock a run uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Clock {
+    /// Step k+1 once every in-neighbour's step k is held; deterministic.
+    Lockstep,
+    /// One step every dt / time_warp of wall time, with the latest neighbour states.
+    Realtime,
+}
+
+/// Commands from the coordinator (`.../control`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ControlMsg {
+    /// Begin the run. In realtime, step 0 is at `t0_unix_ns` wall time.
+    Start {
+        clock: Clock,
+        time_warp: f64,
+        t0_unix_ns: u64,
+    },
+    /// End the run after step `at_step` (telemetry holds steps 0..=at_step).
+    Stop { at_step: u64 },
+    /// Flow control: the coordinator has recorded every ship's steps up to `step`; ships
+    /// may run at most the window ahead of it.
+    Frontier { step: u64 },
+}
+
+/// Events from ships (`.../events`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum EventMsg {
+    /// The ship has the map, its fields (and path) and is subscribed: it can start.
+    Ready,
+    /// The leader is within goal tolerance.
+    Arrived,
+    /// The ship has stopped; its counters.
+    Finished(ShipCounters),
+    /// The ship gave up with an error.
+    Failed { message: String },
+}
+
+/// A ship's message counters, reported when it finishes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ShipCounters {
+    /// State messages published.
+    pub sent: u64,
+    /// Neighbour state messages accepted.
+    pub received: u64,
+    /// Messages that failed to decode or had a wrong version or trailing bytes.
+    pub decode_errors: u64,
+    /// Well-formed messages of another run or with a sender not matching their key.
+    pub foreign: u64,
+    /// Peak resident set size in KiB (0 where unknown).
+    pub peak_rss_kib: u64,
+}
+
+/// Why a message was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    #[error("malformed message: {0}")]
+    Malformed(String),
+    #[error("message has {0} trailing bytes")]
+    TrailingBytes(usize),
+    #[error("protocol version {got}, expected {VERSION}")]
+    Version { got: u16 },
+    #[error("message of run {got:?}, expected {expected:?}")]
+    ForeignRun { got: String, expected: String },
+    #[error("sender {got} does not match the key's ship {expected}")]
+    SenderMismatch { got: ShipId, expected: ShipId },
+}
+
+impl WireError {
+    /// Well-formed but not ours (counted apart from decode errors).
+    pub fn is_foreign(&self) -> bool {
+        matches!(self, WireError::ForeignRun { .. } | WireError::SenderMismatch { .. })
+    }
+}
+
+fn config<const LIMIT: usize>() -> impl bincode::config::Config {
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<LIMIT>()
+}
+
+/// Encode a message in its envelope.
+pub fn encode<T: Serialize>(run: &str, sender: ShipId, step: u64, time: f64, body: T) -> Vec<u8> {
+    let env = Envelope {
+        version: VERSION,
+        run: run.to_string(),
+        sender,
+        step,
+        time,
+        body,
+    };
+    // Serialising plain data into a Vec cannot fail.
+    bincode::serde::encode_to_vec(&env, config::<MAP_LIMIT>()).unwrap_or_default()
+}
+
+/// Decode and check a message: version, no trailing bytes, the expected run, and (when
+/// given) the sender the key names.
+pub fn decode<T: DeserializeOwned>(
+    bytes: &[u8],
+    run: &str,
+    sender: Option<ShipId>,
+) -> Result<Envelope<T>, WireError> {
+    // Peek at the version first so that a future format fails as a version mismatch.
+    if bytes.len() >= 2 {
+        let v = u16::from_le_bytes([bytes[0], bytes[1]]);
+        if v != VERSION {
+            return Err(WireError::Version { got: v });
+        }
+    }
+    let result = if bytes.len() > SMALL_LIMIT {
+        bincode::serde::decode_from_slice::<Envelope<T>, _>(bytes, config::<MAP_LIMIT>())
+    } else {
+        bincode::serde::decode_from_slice::<Envelope<T>, _>(bytes, config::<SMALL_LIMIT>())
+    };
+    let (env, used) = result.map_err(|e| WireError::Malformed(e.to_string()))?;
+    if used != bytes.len() {
+        return Err(WireError::TrailingBytes(bytes.len() - used));
+    }
+    if env.run != run {
+        return Err(WireError::ForeignRun {
+            got: env.run,
+            expected: run.to_string(),
+        });
+    }
+    if let Some(expected) = sender {
+        if env.sender != expected {
+            return Err(WireError::SenderMismatch {
+                got: env.sender,
+                expected,
+            });
+        }
+    }
+    Ok(env)
+}
+
+fn arr(v: Vec2) -> [f64; 2] {
+    [v.x, v.y]
+}
+
+/// Encode a ship state.
+pub fn encode_state(run: &str, s: &ShipState) -> Vec<u8> {
+    encode(
+        run,
+        s.ship,
+        s.step,
+        s.t,
+        StateMsg {
+            pos: arr(s.pos),
+            vel: arr(s.vel),
+            dev: arr(s.dev),
+            dev_rate: arr(s.dev_rate),
+        },
+    )
+}
+
+/// Decode a ship state received on ship `ship`'s state key.
+pub fn decode_state(bytes: &[u8], run: &str, ship: ShipId) -> Result<ShipState, WireError> {
+    let env: Envelope<StateMsg> = decode(bytes, run, Some(ship))?;
+    let b = env.body;
+    let v = |a: [f64; 2]| Vec2::new(a[0], a[1]);
+    Ok(ShipState {
+        ship: env.sender,
+        step: env.step,
+        t: env.time,
+        pos: v(b.pos),
+        vel: v(b.vel),
+        dev: v(b.dev),
+        dev_rate: v(b.dev_rate),
+    })
+}
+
+impl MapMsg {
+    pub fn from_map(map: &GridMap) -> Self {
+        Self {
+            rows: map.rows() as u32,
+            cols: map.cols() as u32,
+            resolution: map.resolution(),
+            land: map.land().iter().map(|&l| l as u8).collect(),
+        }
+    }
+
+    pub fn to_map(&self) -> Result<GridMap, MapError> {
+        GridMap::from_cells(
+            self.rows as usize,
+            self.cols as usize,
+            self.resolution,
+            self.land.iter().map(|&b| b != 0).collect(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> ShipState {
+        ShipState {
+            ship: 3,
+            step: 42,
+            t: 2.1,
+            pos: Vec2::new(1.5, -2.25),
+            vel: Vec2::new(0.1, 0.2),
+            dev: Vec2::new(-25.0, 50.0),
+            dev_rate: Vec2::new(0.0, -2.5),
+        }
+    }
+
+    #[test]
+    fn state_round_trips_exactly() {
+        let bytes = encode_state("run-1", &state());
+        assert_eq!(decode_state(&bytes, "run-1", 3).unwrap(), state());
+    }
+
+    #[test]
+    fn layout_is_fixed_width_little_endian() {
+        let bytes = encode_state("ab", &state());
+        assert_eq!(&bytes[0..2], &VERSION.to_le_bytes());
+        assert_eq!(&bytes[2..10], &2u64.to_le_bytes());
+        assert_eq!(&bytes[10..12], b"ab");
+        assert_eq!(&bytes[12..16], &3u32.to_le_bytes());
+        assert_eq!(&bytes[16..24], &42u64.to_le_bytes());
+        assert_eq!(&bytes[24..32], &2.1f64.to_le_bytes());
+        assert_eq!(&bytes[32..40], &1.5f64.to_le_bytes());
+        assert_eq!(bytes.len(), 32 + 8 * 8);
+        let ctl = encode("ab", COORDINATOR, 0, 0.0, ControlMsg::Stop { at_step: 7 });
+        // After the 32-byte header with a 2-byte run id: u32 variant index 1, then u64.
+        assert_eq!(&ctl[32..36], &1u32.to_le_bytes());
+        assert_eq!(&ctl[36..44], &7u64.to_le_bytes());
+    }
+
+    #[test]
+    fn strict_decode_rejects_bad_messages_without_panicking() {
+        let good = encode_state("run-1", &state());
+        assert!(matches!(decode_state(&good, "run-2", 3), Err(WireError::ForeignRun { .. })));
+        assert!(matches!(
+            decode_state(&good, "run-1", 4),
+            Err(WireError::SenderMismatch { got: 3, expected: 4 })
+        ));
+        let mut long = good.clone();
+        long.push(0);
+        assert_eq!(decode_state(&long, "run-1", 3), Err(WireError::TrailingBytes(1)));
+        let mut old = good.clone();
+        old[0] = 9;
+        assert_eq!(decode_state(&old, "run-1", 3), Err(WireError::Version { got: 9 }));
+        for n in 0..good.len() {
+            assert!(decode_state(&good[..n], "run-1", 3).is_err());
+        }
+        // A huge claimed string length is refused, not allocated.
+        let mut huge = good.clone();
+        huge[2..10].copy_from_slice(&u64::MAX.to_le_bytes());
+        assert!(matches!(decode_state(&huge, "run-1", 3), Err(WireError::Malformed(_))));
+        assert!(decode::<ControlMsg>(b"garbage!", "run-1", None).is_err());
+    }
+
+    #[test]
+    fn map_round_trips() {
+        let map = GridMap::from_cells(2, 3, 0.5, vec![true, false, false, false, true, false]).unwrap();
+        let bytes = encode("r", COORDINATOR, 0, 0.0, MapMsg::from_map(&map));
+        let env: Envelope<MapMsg> = decode(&bytes, "r", Some(COORDINATOR)).unwrap();
+        assert_eq!(env.body.to_map().unwrap(), map);
+    }
+}
