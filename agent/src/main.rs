@@ -1,1 +1,44 @@
-fn main() {}
+//! `agent`: one ship of a shoal fleet as its own process. It fetches the map from the
+//! coordinator over zenoh, hears only its in-neighbours, runs the shared ship step and
+//! publishes its state every step.
+
+mod cli;
+mod net;
+mod run;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let args = cli::Args::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,agent=info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run::run(args, run::shutdown_signal())) {
+        Ok(run::Outcome::Completed) => ExitCode::SUCCESS,
+        Ok(run::Outcome::Interrupted) => {
+            eprintln!("agent: interrupted, shut down cleanly");
+            ExitCode::from(130)
+        }
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

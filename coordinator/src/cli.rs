@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// Coordinated path planning for a fleet of unmanned surface ships (potential-field leader
 /// path, consensus formation tracking with adaptive deviations).
@@ -42,9 +42,71 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run a scenario over zenoh with one `agent` process per ship.
+    ///
+    /// Opens a zenoh router on --listen (default tcp/127.0.0.1:7447), serves the map,
+    /// launches one agent per ship (unless --no-launch), waits until every ship is alive
+    /// and has the map, starts the clock, and records every ship's state messages.
+    /// Writes DIR/telemetry.csv and DIR/summary.json with the schema of `simulate` (plus
+    /// messages_sent, messages_received, decode_errors, foreign_messages and per-ship
+    /// network figures), DIR/path.csv, and DIR/agent-<id>.log for launched agents.
+    /// Exits 0 when the run completed.
+    Run(RunArgs),
     /// Validate a scenario and print what it contains (ships, graph, shapes, map).
     Check {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+}
+
+/// Clock of a distributed run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ClockArg {
+    /// A ship computes step k+1 once it holds every in-neighbour's step k: as fast as
+    /// the network allows, and equal to `simulate` value for value.
+    Lockstep,
+    /// Every ship ticks every dt / time-warp of wall time with its neighbours' latest
+    /// states (older than comms.max_age are not used).
+    Realtime,
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Clock.
+    #[arg(long, value_enum, default_value_t = ClockArg::Lockstep)]
+    pub clock: ClockArg,
+    /// Realtime only: simulated seconds per wall-clock second.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_warp: f64,
+    /// Endpoint the coordinator's zenoh router listens on (repeatable).
+    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+    pub listen: Vec<String>,
+    /// Join an existing zenoh router at this endpoint as a client instead of being the
+    /// router (repeatable); agents are pointed there too.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Do not launch agents: wait for ships started by hand or on other hosts.
+    #[arg(long)]
+    pub no_launch: bool,
+    /// The agent binary to launch (default: `agent` next to this executable).
+    #[arg(long)]
+    pub agent_bin: Option<PathBuf>,
+    /// Run id (default: the scenario's name).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Key prefix of the fleet.
+    #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// Seconds to wait for every ship to be alive and have the map (default 30, or 600
+    /// with --no-launch).
+    #[arg(long)]
+    pub ready_timeout: Option<f64>,
+    /// Zenoh transport lease in milliseconds (for the coordinator and launched agents).
+    #[arg(long, default_value_t = 3000)]
+    pub lease_ms: u64,
 }

@@ -3,7 +3,10 @@
 
 mod cli;
 mod files;
+mod launch;
+mod net;
 mod offline;
+mod online;
 
 use std::process::ExitCode;
 
@@ -12,13 +15,31 @@ use clap::Parser;
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     init_tracing();
-    match offline::run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
+    let result = match cli.command {
+        cli::Command::Run(args) => run_online(args),
+        command => offline::run(cli::Cli { command }).map(|()| ExitCode::SUCCESS),
+    };
+    match result {
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }
+}
+
+fn run_online(args: cli::RunArgs) -> anyhow::Result<ExitCode> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))?;
+    let end = runtime.block_on(online::run(args, online::shutdown_signal()))?;
+    // Leave no zenoh task behind.
+    runtime.shutdown_timeout(std::time::Duration::from_millis(500));
+    Ok(match end {
+        online::End::Interrupted => ExitCode::from(130),
+        _ => ExitCode::SUCCESS,
+    })
 }
 
 fn init_tracing() {
@@ -27,5 +48,6 @@ fn init_tracing() {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
 }

@@ -17,6 +17,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate { scenario, out } => simulate_cmd(&scenario, &out),
         Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
         Command::Check { scenario } => check_cmd(&scenario),
+        Command::Run(_) => unreachable!("`run` is dispatched to online::run"),
     }
 }
 
@@ -70,7 +71,7 @@ fn simulate_cmd(path: &Path, out: &Path) -> Result<()> {
     Ok(())
 }
 
-fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World) -> Result<()> {
+pub fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World) -> Result<()> {
     let timed = &world.path.timed;
     let mut text = String::from("t,x,y,vx,vy\n");
     let steps = (timed.duration() / s.dt).ceil() as u64 + 1;

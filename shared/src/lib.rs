@@ -5,6 +5,7 @@
 //! Architecture invariant: nothing here does I/O, spawns tasks, reads clocks or depends on
 //! an async runtime or zenoh. Time and randomness come in as arguments.
 
+pub mod assemble;
 pub mod consensus;
 pub mod edt;
 pub mod field;

@@ -1,0 +1,55 @@
+//! Command-line arguments of the agent.
+
+use std::path::PathBuf;
+
+use clap::{Parser, ValueEnum};
+
+/// One ship of a shoal fleet: connects to the coordinator over zenoh, fetches the map,
+/// hears only its in-neighbours (its row of the adjacency matrix) and publishes its state
+/// every step until the coordinator stops the run or `max_steps` is reached.
+///
+/// Exits 0 after a clean run, 130 when interrupted (SIGINT/SIGTERM), 1 on error.
+#[derive(Debug, Parser)]
+#[command(name = "agent", version)]
+pub struct Args {
+    /// Scenario file (TOML); the agent reads its own parameters from it, not the map.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// This ship's id: followers 1..n, the leader n+1.
+    #[arg(long)]
+    pub ship: u32,
+    /// Run id (default: the scenario's name).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Key prefix of the fleet.
+    #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// Zenoh endpoint to connect to (repeatable). Default: tcp/127.0.0.1:7447.
+    #[arg(long)]
+    pub connect: Vec<String>,
+    /// Zenoh endpoint to listen on (repeatable; peer mode). Default: none for a client,
+    /// tcp/127.0.0.1:0 for a peer.
+    #[arg(long)]
+    pub listen: Vec<String>,
+    /// Zenoh session mode.
+    #[arg(long, value_enum, default_value_t = Mode::Client)]
+    pub mode: Mode,
+    /// Zenoh configuration file (JSON5); also taken from $ZENOH_CONFIG. Command-line
+    /// endpoints and mode override it; multicast and gossip scouting are always off.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    /// Zenoh transport lease in milliseconds: a frozen or cut-off ship is declared dead by
+    /// zenoh after this long.
+    #[arg(long, default_value_t = 3000)]
+    pub lease_ms: u64,
+    /// Give up if the coordinator has not answered (map, start) within this many seconds
+    /// (0 = wait for ever).
+    #[arg(long, default_value_t = 0)]
+    pub wait_s: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Mode {
+    Client,
+    Peer,
+}

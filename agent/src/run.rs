@@ -1,0 +1,311 @@
+//! The agent's life: load its parameters, join the fleet, wait for start, step the shared
+//! ship state machine with the chosen clock, report, leave.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{anyhow, bail, Context, Result};
+use shared::field::Fields;
+use shared::keys::Keys;
+use shared::planner::plan;
+use shared::scenario::Scenario;
+use shared::ship::{Receipt, Ship};
+use shared::sim::build_follower;
+use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
+use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::cli::Args;
+use crate::net::{self, Incoming, Net};
+
+/// How far (in steps) a ship may run ahead of the coordinator's recorded frontier in
+/// lockstep. Bounds the memory every receiver needs; large enough never to stall.
+pub const WINDOW: u64 = 256;
+
+/// How the agent ended without error.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Outcome {
+    Completed,
+    Interrupted,
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+            (Ok(mut int), Ok(mut term)) => {
+                tokio::select! {
+                    _ = int.recv() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            _ => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+fn peak_rss_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(0)
+}
+
+/// Run one agent until the run ends or `shutdown` resolves.
+pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outcome> {
+    let text = std::fs::read_to_string(&args.scenario)
+        .with_context(|| format!("cannot read scenario file {}", args.scenario.display()))?;
+    let scenario = Scenario::parse(&text)
+        .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+    let n = scenario.ships() as u32;
+    if args.ship == 0 || args.ship > n {
+        bail!(
+            "--ship {}: the scenario has ships 1..={n} (followers 1..={}, leader {n})",
+            args.ship,
+            n - 1
+        );
+    }
+    let run_id = args.run.clone().unwrap_or_else(|| scenario.name.clone());
+    let keys = Keys::new(&args.prefix, &run_id).context("--run / --prefix")?;
+    let config = net::config(&args)?;
+    let id = args.ship;
+    let in_neighbours: Vec<u32> = scenario
+        .formation
+        .graph
+        .in_links(id)
+        .iter()
+        .map(|(j, _)| *j)
+        .collect();
+
+    tokio::pin!(shutdown);
+    let wait = async {
+        if args.wait_s == 0 {
+            std::future::pending::<()>().await
+        } else {
+            tokio::time::sleep(Duration::from_secs(args.wait_s)).await
+        }
+    };
+    tokio::pin!(wait);
+
+    let (net, mut rx) = tokio::select! {
+        r = Net::open(config, keys, run_id.clone(), id, &in_neighbours) => r?,
+        _ = &mut shutdown => return Ok(Outcome::Interrupted),
+        _ = &mut wait => bail!("no coordinator reachable within {} s", args.wait_s),
+    };
+    tracing::info!(ship = id, run = %run_id, "joined; fetching the map");
+    let result = async {
+        let map = tokio::select! {
+            m = net.fetch_map() => m?,
+            _ = &mut shutdown => return Ok(Outcome::Interrupted),
+            _ = &mut wait => bail!("the coordinator did not serve the map within {} s", args.wait_s),
+        };
+        scenario.check_map(&map).context("the scenario does not fit the coordinator's map")?;
+        let fields = Arc::new(Fields::new(&map, scenario.potential));
+        let ship = if id == scenario.leader_id() {
+            let path = plan(
+                &map,
+                &fields,
+                scenario.leader.start,
+                scenario.leader.goal,
+                scenario.leader.speed,
+                &scenario.planner,
+            )
+            .context("planning the leader's path")?;
+            Ship::leader(id, Arc::new(path.timed), scenario.dt)
+        } else {
+            build_follower(&scenario, id, fields)
+        };
+        let mut agent = Agent {
+            net: &net,
+            ship,
+            scenario: &scenario,
+            counters: ShipCounters::default(),
+        };
+        agent.live(&mut rx, &mut shutdown).await
+    }
+    .await;
+    let (step, t) = (0, 0.0);
+    match &result {
+        Ok(_) => {}
+        Err(e) => {
+            let _ = net
+                .publish_event(step, t, EventMsg::Failed { message: format!("{e:#}") })
+                .await;
+        }
+    }
+    net.close().await;
+    result
+}
+
+struct Agent<'a> {
+    net: &'a Net,
+    ship: Ship,
+    scenario: &'a Scenario,
+    counters: ShipCounters,
+}
+
+impl Agent<'_> {
+    fn take(&mut self, msg: Incoming) -> Option<ControlMsg> {
+        match msg {
+            Incoming::State(s) => {
+                if self.ship.receive(s) == Receipt::Accepted {
+                    self.counters.received += 1;
+                }
+                None
+            }
+            Incoming::Control(c) => Some(c),
+            Incoming::Refused(e) => {
+                if e.is_foreign() {
+                    self.counters.foreign += 1;
+                } else {
+                    self.counters.decode_errors += 1;
+                }
+                tracing::debug!("refused a message: {e}");
+                None
+            }
+        }
+    }
+
+    async fn publish(&mut self) -> Result<()> {
+        let s = *self.ship.state();
+        self.net.publish_state(&s).await?;
+        self.counters.sent += 1;
+        if self.ship.is_leader() && (s.pos - self.scenario.leader.goal).norm() <= self.scenario.leader.goal_tolerance {
+            // Once, on the first arriving step.
+            let prev = s.pos - s.vel * self.scenario.dt;
+            if s.step == 0 || (prev - self.scenario.leader.goal).norm() > self.scenario.leader.goal_tolerance {
+                self.net.publish_event(s.step, s.t, EventMsg::Arrived).await?;
+            }
+        }
+        Ok(())
+    }
+
+    async fn finish(&mut self) -> Result<()> {
+        self.counters.peak_rss_kib = peak_rss_kib();
+        let s = *self.ship.state();
+        self.net
+            .publish_event(s.step, s.t, EventMsg::Finished(self.counters))
+            .await
+    }
+
+    /// Announce readiness until started, then run with the clock the coordinator chose.
+    async fn live(
+        &mut self,
+        rx: &mut UnboundedReceiver<Incoming>,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+    ) -> Result<Outcome> {
+        let mut ready = tokio::time::interval(Duration::from_millis(500));
+        let start = loop {
+            tokio::select! {
+                _ = ready.tick() => self.net.publish_event(0, 0.0, EventMsg::Ready).await?,
+                msg = rx.recv() => {
+                    let msg = msg.ok_or_else(|| anyhow!("zenoh session ended"))?;
+                    match self.take(msg) {
+                        Some(c @ ControlMsg::Start { .. }) => break c,
+                        Some(ControlMsg::Stop { .. }) => {
+                            self.finish().await?;
+                            return Ok(Outcome::Completed);
+                        }
+                        _ => {}
+                    }
+                }
+                _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
+            }
+        };
+        let ControlMsg::Start { clock, time_warp, t0_unix_ns } = start else {
+            unreachable!("matched above")
+        };
+        tracing::info!(ship = self.ship.id(), ?clock, "started");
+        let outcome = match clock {
+            Clock::Lockstep => self.lockstep(rx, shutdown).await?,
+            Clock::Realtime => self.realtime(rx, shutdown, time_warp, t0_unix_ns).await?,
+        };
+        self.finish().await?;
+        Ok(outcome)
+    }
+
+    async fn lockstep(
+        &mut self,
+        rx: &mut UnboundedReceiver<Incoming>,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+    ) -> Result<Outcome> {
+        let max = self.scenario.max_steps;
+        let mut frontier = 0u64;
+        self.publish().await?;
+        loop {
+            while self.ship.state().step < max
+                && self.ship.state().step < frontier + WINDOW
+                && self.ship.step().is_some()
+            {
+                self.publish().await?;
+            }
+            tokio::select! {
+                msg = rx.recv() => {
+                    let msg = msg.ok_or_else(|| anyhow!("zenoh session ended"))?;
+                    match self.take(msg) {
+                        Some(ControlMsg::Stop { .. }) => return Ok(Outcome::Completed),
+                        Some(ControlMsg::Frontier { step }) => frontier = frontier.max(step),
+                        _ => {}
+                    }
+                    // Drain whatever else is already queued before stepping again.
+                    while let Ok(msg) = rx.try_recv() {
+                        match self.take(msg) {
+                            Some(ControlMsg::Stop { .. }) => return Ok(Outcome::Completed),
+                            Some(ControlMsg::Frontier { step }) => frontier = frontier.max(step),
+                            _ => {}
+                        }
+                    }
+                }
+                _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
+            }
+        }
+    }
+
+    async fn realtime(
+        &mut self,
+        rx: &mut UnboundedReceiver<Incoming>,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+        time_warp: f64,
+        t0_unix_ns: u64,
+    ) -> Result<Outcome> {
+        let period = Duration::from_secs_f64(self.scenario.dt / time_warp);
+        let now_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let start = Instant::now() + Duration::from_nanos(t0_unix_ns.saturating_sub(now_ns));
+        let mut ticks = tokio::time::interval_at(start, period);
+        ticks.set_missed_tick_behavior(MissedTickBehavior::Burst);
+        ticks.tick().await;
+        self.publish().await?;
+        let max_age = self.scenario.comms.max_age;
+        loop {
+            tokio::select! {
+                _ = ticks.tick(), if self.ship.state().step < self.scenario.max_steps => {
+                    self.ship.step_latest(max_age);
+                    self.publish().await?;
+                }
+                msg = rx.recv() => {
+                    let msg = msg.ok_or_else(|| anyhow!("zenoh session ended"))?;
+                    if let Some(ControlMsg::Stop { .. }) = self.take(msg) {
+                        return Ok(Outcome::Completed);
+                    }
+                }
+                _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
+            }
+        }
+    }
+}

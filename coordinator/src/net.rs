@@ -1,0 +1,175 @@
+//! Everything zenoh of the coordinator: the router (or client) session, the map
+//! queryable, the telemetry, event and liveliness subscriptions, and control messages.
+
+use std::time::Duration;
+
+use anyhow::{anyhow, Result};
+use shared::graph::ShipId;
+use shared::keys::Keys;
+use shared::map::GridMap;
+use shared::ship::ShipState;
+use shared::wire::{self, ControlMsg, EventMsg, MapMsg, WireError, COORDINATOR};
+use tokio::sync::mpsc;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+use zenoh::Config;
+
+/// What the session hears, in arrival order.
+#[derive(Debug)]
+pub enum Heard {
+    State(ShipState),
+    Event(ShipId, EventMsg),
+    Alive(ShipId, bool),
+    /// A refused message on a key of this run.
+    Refused { key: String, error: WireError },
+}
+
+/// Zenoh configuration of the coordinator: a router listening on `listen`, or a client of
+/// the routers in `connect`. Multicast and gossip scouting off.
+pub fn config(listen: &[String], connect: &[String], lease_ms: u64) -> Result<Config> {
+    let mut c = Config::default();
+    let list = |v: &[String]| serde_json::to_string(v).unwrap_or_default();
+    let mut set = |key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| anyhow!("zenoh config {key} = {value}: {e}"))
+    };
+    if connect.is_empty() {
+        set("mode", "\"router\"".into())?;
+        set("listen/endpoints", list(listen))?;
+        set("connect/endpoints", "[]".into())?;
+        set("scouting/delay", "0".into())?;
+    } else {
+        set("mode", "\"client\"".into())?;
+        set("connect/endpoints", list(connect))?;
+        set("listen/endpoints", "[]".into())?;
+        set("connect/timeout_ms", "10000".into())?;
+    }
+    set("scouting/multicast/enabled", "false".into())?;
+    set("scouting/gossip/enabled", "false".into())?;
+    set("transport/link/tx/lease", lease_ms.to_string())?;
+    Ok(c)
+}
+
+/// The coordinator's session and declarations.
+pub struct Net {
+    session: zenoh::Session,
+    keys: Keys,
+    run: String,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _liveliness: zenoh::pubsub::Subscriber<()>,
+    map_task: tokio::task::JoinHandle<()>,
+}
+
+impl Net {
+    /// Open the session, serve `map`, and subscribe to every ship's state, the events and
+    /// the liveliness tokens of this run.
+    pub async fn open(
+        config: Config,
+        keys: Keys,
+        run: String,
+        map: &GridMap,
+    ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
+        let session = zenoh::open(config)
+            .await
+            .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))?;
+        let (tx, rx) = mpsc::unbounded_channel();
+
+        let mut subscribers = Vec::new();
+        let (k, r, t) = (keys.clone(), run.clone(), tx.clone());
+        subscribers.push(
+            session
+                .declare_subscriber(keys.all_states())
+                .callback(move |sample| {
+                    let key = sample.key_expr().as_str();
+                    let bytes = sample.payload().to_bytes();
+                    let msg = match k.ship_of(key, "state") {
+                        Some(id) => match wire::decode_state(&bytes, &r, id) {
+                            Ok(s) => Heard::State(s),
+                            Err(error) => Heard::Refused { key: key.to_string(), error },
+                        },
+                        None => return,
+                    };
+                    let _ = t.send(msg);
+                })
+                .await
+                .map_err(|e| anyhow!("cannot subscribe to ship states: {e}"))?,
+        );
+        let (r, t) = (run.clone(), tx.clone());
+        subscribers.push(
+            session
+                .declare_subscriber(keys.events())
+                .callback(move |sample| {
+                    let bytes = sample.payload().to_bytes();
+                    let msg = match wire::decode::<EventMsg>(&bytes, &r, None) {
+                        Ok(env) => Heard::Event(env.sender, env.body),
+                        Err(error) => Heard::Refused {
+                            key: sample.key_expr().as_str().to_string(),
+                            error,
+                        },
+                    };
+                    let _ = t.send(msg);
+                })
+                .await
+                .map_err(|e| anyhow!("cannot subscribe to events: {e}"))?,
+        );
+        let (k, t) = (keys.clone(), tx);
+        let liveliness = session
+            .liveliness()
+            .declare_subscriber(keys.all_alive())
+            .history(true)
+            .callback(move |sample| {
+                if let Some(id) = k.ship_of(sample.key_expr().as_str(), "alive") {
+                    let _ = t.send(Heard::Alive(id, sample.kind() == SampleKind::Put));
+                }
+            })
+            .await
+            .map_err(|e| anyhow!("cannot watch liveliness: {e}"))?;
+
+        let reply = wire::encode(&run, COORDINATOR, 0, 0.0, MapMsg::from_map(map));
+        let queryable = session
+            .declare_queryable(keys.map())
+            .await
+            .map_err(|e| anyhow!("cannot serve the map: {e}"))?;
+        let map_key = keys.map();
+        let map_task = tokio::spawn(async move {
+            while let Ok(query) = queryable.recv_async().await {
+                if let Err(e) = query.reply(map_key.clone(), reply.clone()).await {
+                    tracing::warn!("map reply failed: {e}");
+                }
+            }
+        });
+        Ok((
+            Self {
+                session,
+                keys,
+                run,
+                _subscribers: subscribers,
+                _liveliness: liveliness,
+                map_task,
+            },
+            rx,
+        ))
+    }
+
+    /// Publish a control message (never dropped).
+    pub async fn control(&self, msg: ControlMsg) -> Result<()> {
+        self.session
+            .put(self.keys.control(), wire::encode(&self.run, COORDINATOR, 0, 0.0, msg))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .map_err(|e| anyhow!("cannot publish control message: {e}"))
+    }
+
+    /// Close the session, bounded in time.
+    pub async fn close(self) {
+        self.map_task.abort();
+        drop(self._subscribers);
+        drop(self._liveliness);
+        if tokio::time::timeout(Duration::from_secs(2), self.session.close())
+            .await
+            .is_err()
+        {
+            tracing::warn!("zenoh session did not close within 2 s");
+        }
+    }
+}

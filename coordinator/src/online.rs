@@ -1,0 +1,485 @@
+//! `coordinator run`: one run over zenoh. Serve the map, launch or await the agents, start
+//! the clock, record every ship's states into telemetry, stop the fleet, report.
+
+use std::future::Future;
+use std::io::IsTerminal;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{bail, Context, Result};
+use serde::Serialize;
+use shared::assemble::{Assembler, Pushed};
+use shared::keys::Keys;
+use shared::metrics::{Monitor, Summary};
+use shared::sim::World;
+use shared::telemetry;
+use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
+use tokio::sync::mpsc::UnboundedReceiver;
+
+use crate::cli::{ClockArg, RunArgs};
+use crate::files::{self, Output};
+use crate::launch::{self, Launched};
+use crate::net::{self, Heard, Net};
+
+/// The coordinator publishes its recorded frontier every this many steps.
+const FRONTIER_EVERY: u64 = 32;
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum End {
+    /// Leader arrived and followers settled.
+    Settled,
+    MaxSteps,
+    /// Every ship stopped on a stop command from someone else (e.g. examples/watch.py).
+    StoppedExternally,
+    Interrupted,
+}
+
+/// Per-agent figures in `summary.json`.
+#[derive(Debug, Serialize)]
+struct AgentReport {
+    ship: u32,
+    #[serde(flatten)]
+    counters: Option<ShipCounters>,
+    exit: String,
+}
+
+#[derive(Debug, Serialize)]
+struct RunSummary {
+    #[serde(flatten)]
+    base: Summary,
+    run: String,
+    clock: &'static str,
+    time_warp: f64,
+    end: End,
+    /// State messages published by all ships (their own counts).
+    messages_sent: u64,
+    /// State messages recorded by the coordinator.
+    messages_received: u64,
+    /// Malformed messages seen by the coordinator and the agents.
+    decode_errors: u64,
+    /// Well-formed messages of another run, or whose sender did not match the key.
+    foreign_messages: u64,
+    agents: Vec<AgentReport>,
+}
+
+#[derive(Debug, Default)]
+struct Counts {
+    received: u64,
+    decode_errors: u64,
+    foreign: u64,
+    late_or_duplicate: u64,
+}
+
+impl Counts {
+    fn refused(&mut self, key: &str, error: &shared::wire::WireError) {
+        if error.is_foreign() {
+            self.foreign += 1;
+        } else {
+            self.decode_errors += 1;
+        }
+        if self.decode_errors + self.foreign <= 10 {
+            tracing::warn!("refused a message on {key}: {error}");
+        }
+    }
+}
+
+/// Endpoints for agents to connect to: the routers joined, or our own listen endpoints
+/// with wildcard addresses replaced by loopback.
+fn agent_endpoints(args: &RunArgs) -> Vec<String> {
+    if !args.connect.is_empty() {
+        return args.connect.clone();
+    }
+    args.listen
+        .iter()
+        .map(|e| e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "127.0.0.1"))
+        .collect()
+}
+
+fn unix_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<End> {
+    let started = Instant::now();
+    // Everything that can be wrong with the input is checked before any process starts.
+    let loaded = files::load(&args.scenario)?;
+    let s = loaded.scenario;
+    let world = World::prepare(&s, loaded.map).with_context(|| format!("scenario {}", args.scenario.display()))?;
+    if !(args.time_warp.is_finite() && args.time_warp > 0.0) {
+        bail!("--time-warp must be a positive number, got {}", args.time_warp);
+    }
+    let run_id = args.run.clone().unwrap_or_else(|| s.name.clone());
+    let keys = Keys::new(&args.prefix, &run_id).context("--run / --prefix (the run id defaults to the scenario name)")?;
+    let agent_bin = if args.no_launch {
+        None
+    } else {
+        Some(launch::agent_binary(args.agent_bin.as_deref())?)
+    };
+    for e in args.listen.iter().chain(&args.connect) {
+        if e.ends_with(":0") && agent_bin.is_some() {
+            bail!("endpoint {e}: launched agents need an explicit port");
+        }
+    }
+    files::out_dir(&args.out)?;
+    crate::offline::write_path_csv(&args.out, &s, &world)?;
+    let scenario_path = std::fs::canonicalize(&args.scenario)
+        .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
+
+    let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
+    let (net, mut rx) = Net::open(config, keys, run_id.clone(), &world.map).await?;
+    let endpoints = agent_endpoints(&args);
+    eprintln!(
+        "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
+        s.ships(),
+        match args.clock {
+            ClockArg::Lockstep => "lockstep",
+            ClockArg::Realtime => "realtime",
+        },
+        if args.connect.is_empty() { "router on" } else { "client of" },
+        endpoints.join(", ")
+    );
+
+    let mut agents = Vec::new();
+    if let Some(bin) = &agent_bin {
+        for id in 1..=s.ships() as u32 {
+            let mut a = vec![
+                "--scenario".to_string(),
+                scenario_path.display().to_string(),
+                "--ship".into(),
+                id.to_string(),
+                "--run".into(),
+                run_id.clone(),
+                "--prefix".into(),
+                args.prefix.clone(),
+                "--lease-ms".into(),
+                args.lease_ms.to_string(),
+            ];
+            for e in &endpoints {
+                a.push("--connect".into());
+                a.push(e.clone());
+            }
+            agents.push(launch::spawn(bin, &a, id, args.out.join(format!("agent-{id}.log")))?);
+        }
+    } else {
+        eprintln!(
+            "coordinator: waiting for {} ships started by hand, e.g.\n  agent --scenario {} --ship 1 --run {run_id} --connect {}",
+            s.ships(),
+            args.scenario.display(),
+            endpoints.first().map(String::as_str).unwrap_or("tcp/127.0.0.1:7447")
+        );
+    }
+
+    tokio::pin!(shutdown);
+    let mut session = Session {
+        args: &args,
+        s: &s,
+        world: &world,
+        run_id: &run_id,
+        net: &net,
+        agents: &mut agents,
+        counts: Counts::default(),
+        finished: vec![None; s.ships()],
+        alive: vec![false; s.ships()],
+    };
+    let result = session.drive(&mut rx, &mut shutdown, started).await;
+    // Whatever happened, stop the fleet and reap what we launched.
+    let _ = net.control(ControlMsg::Stop { at_step: u64::MAX }).await;
+    let exits = launch::reap(&mut agents, Duration::from_secs(3)).await;
+    for (ship, status) in &exits {
+        match status {
+            None => eprintln!("coordinator: agent of ship {ship} did not exit within 3 s and was killed"),
+            Some(st) if !st.success() && result.is_ok() => {
+                eprintln!("coordinator: agent of ship {ship} exited with {st}")
+            }
+            _ => {}
+        }
+    }
+    net.close().await;
+    let (end, mut report) = result?;
+    for a in &mut report.agents {
+        if let Some((_, st)) = exits.iter().find(|(ship, _)| *ship == a.ship) {
+            a.exit = st.map(|s| s.to_string()).unwrap_or_else(|| "killed".into());
+        }
+    }
+    report.base.wall_time_s = started.elapsed().as_secs_f64();
+    files::write_json(args.out.join("summary.json"), &report)?;
+    let b = &report.base;
+    eprintln!(
+        "{}: {:?} after {} steps, {:.1} s simulated in {:.1} s; reached goal: {}; obstacle collisions: {}; ship collisions: {}; final formation error {:.3} m; {} state messages sent, {} recorded, {} decode errors, {} foreign -> {}",
+        s.name,
+        end,
+        b.steps,
+        b.sim_time_s,
+        b.wall_time_s,
+        b.reached_goal,
+        b.obstacle_collisions,
+        b.ship_collisions,
+        b.final_formation_error_m,
+        report.messages_sent,
+        report.messages_received,
+        report.decode_errors,
+        report.foreign_messages,
+        args.out.display()
+    );
+    Ok(end)
+}
+
+struct Session<'a> {
+    args: &'a RunArgs,
+    s: &'a shared::scenario::Scenario,
+    world: &'a World,
+    run_id: &'a str,
+    net: &'a Net,
+    agents: &'a mut Vec<Launched>,
+    counts: Counts,
+    finished: Vec<Option<ShipCounters>>,
+    alive: Vec<bool>,
+}
+
+impl Session<'_> {
+    /// An agent process that has exited before the run ended is an error.
+    fn check_children(&mut self) -> Result<()> {
+        for a in self.agents.iter_mut() {
+            if let Ok(Some(status)) = a.child.try_wait() {
+                if self.finished[a.ship as usize - 1].is_none() {
+                    bail!(
+                        "the agent of ship {} exited with {status} before the run ended; last lines of {}:\n{}",
+                        a.ship,
+                        a.log.display(),
+                        launch::log_tail(&a.log, 15)
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Handle what every phase handles alike; returns the message if it needs more.
+    fn common(&mut self, heard: Heard) -> Result<Option<Heard>> {
+        match heard {
+            Heard::Alive(id, up) => {
+                if let Some(a) = self.alive.get_mut(id as usize - 1) {
+                    *a = up;
+                    tracing::info!(ship = id, up, "liveliness");
+                }
+                Ok(Some(Heard::Alive(id, up)))
+            }
+            Heard::Refused { key, error } => {
+                self.counts.refused(&key, &error);
+                Ok(None)
+            }
+            Heard::Event(id, EventMsg::Failed { message }) => bail!("ship {id} failed: {message}"),
+            Heard::Event(id, EventMsg::Finished(c)) => {
+                if let Some(slot) = self.finished.get_mut(id as usize - 1) {
+                    *slot = Some(c);
+                }
+                Ok(Some(Heard::Event(id, EventMsg::Finished(c))))
+            }
+            other => Ok(Some(other)),
+        }
+    }
+
+    async fn drive(
+        &mut self,
+        rx: &mut UnboundedReceiver<Heard>,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+        started: Instant,
+    ) -> Result<(End, RunSummary)> {
+        let n = self.s.ships();
+        // Phase 1: every ship alive and holding the map.
+        let timeout = self
+            .args
+            .ready_timeout
+            .unwrap_or(if self.args.no_launch { 600.0 } else { 30.0 });
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(timeout);
+        let mut ready = vec![false; n];
+        let mut tick = tokio::time::interval(Duration::from_millis(100));
+        while !(ready.iter().all(|r| *r) && self.alive.iter().all(|a| *a)) {
+            tokio::select! {
+                heard = rx.recv() => {
+                    let Some(heard) = heard else { bail!("zenoh session ended") };
+                    if let Some(Heard::Event(id, EventMsg::Ready)) = self.common(heard)? {
+                        if let Some(r) = ready.get_mut(id as usize - 1) {
+                            *r = true;
+                        }
+                    }
+                }
+                _ = tick.tick() => self.check_children()?,
+                _ = tokio::time::sleep_until(deadline) => {
+                    let missing: Vec<String> = (0..n)
+                        .filter(|&i| !(ready[i] && self.alive[i]))
+                        .map(|i| format!("{}{}", i + 1, if self.alive[i] { " (alive, no map yet)" } else { " (not alive)" }))
+                        .collect();
+                    bail!("ships not ready after {timeout} s: {}", missing.join(", "));
+                }
+                _ = shutdown.as_mut() => {
+                    return Ok((End::Interrupted, self.report(Monitor::new(self.s).summary(0.0), End::Interrupted)));
+                }
+            }
+        }
+        // Phase 2: start.
+        let clock = match self.args.clock {
+            ClockArg::Lockstep => Clock::Lockstep,
+            ClockArg::Realtime => Clock::Realtime,
+        };
+        self.net
+            .control(ControlMsg::Start {
+                clock,
+                time_warp: self.args.time_warp,
+                t0_unix_ns: unix_ns() + 300_000_000,
+            })
+            .await?;
+        tracing::info!("started after {:.2} s", started.elapsed().as_secs_f64());
+
+        // Phase 3: record.
+        let mut csv = Output::create(self.args.out.join("telemetry.csv"))?;
+        csv.write(telemetry::HEADER)?;
+        csv.write("\n")?;
+        let mut buf = String::with_capacity(1 << 16);
+        let mut last_flush = Instant::now();
+        let mut assembler = Assembler::new(n);
+        let mut monitor = Monitor::new(self.s);
+        let mut last_frontier = 0;
+        let progress = std::io::stderr().is_terminal();
+        let mut last_step = None;
+        let run_started = Instant::now();
+        let end = 'record: loop {
+            tokio::select! {
+                heard = rx.recv() => {
+                    let Some(heard) = heard else { bail!("zenoh session ended") };
+                    match self.common(heard)? {
+                        Some(Heard::State(st)) => match assembler.push(st) {
+                            Pushed::Held => self.counts.received += 1,
+                            Pushed::UnknownShip => self.counts.foreign += 1,
+                            Pushed::Late | Pushed::Duplicate => self.counts.late_or_duplicate += 1,
+                        },
+                        Some(Heard::Alive(id, false)) => {
+                            self.check_children()?;
+                            if self.finished[id as usize - 1].is_none() {
+                                bail!("ship {id} lost its liveliness during the run (process died or link cut)");
+                            }
+                        }
+                        Some(Heard::Event(_, EventMsg::Finished(_))) if self.finished.iter().all(Option::is_some) => {
+                            break 'record End::StoppedExternally;
+                        }
+                        _ => {}
+                    }
+                }
+                _ = tick.tick() => {
+                    self.check_children()?;
+                    if last_flush.elapsed() > Duration::from_secs(1) {
+                        csv.write(&buf)?;
+                        csv.flush()?;
+                        buf.clear();
+                        last_flush = Instant::now();
+                    }
+                    if progress {
+                        let alive = self.alive.iter().filter(|a| **a).count();
+                        eprint!(
+                            "\r  step {:>7}/{}  t = {:>8.2} s  ships alive {alive}/{n}  ({:.0} steps/s)   ",
+                            assembler.next_step(),
+                            self.s.max_steps,
+                            assembler.next_step() as f64 * self.s.dt,
+                            assembler.next_step() as f64 / run_started.elapsed().as_secs_f64().max(1e-9)
+                        );
+                    }
+                }
+                _ = shutdown.as_mut() => break 'record End::Interrupted,
+            }
+            while let Some(states) = assembler.pop_complete() {
+                monitor.record(&self.world.map, &self.world.fields, &states);
+                for st in &states {
+                    telemetry::push_row(&mut buf, st);
+                }
+                let k = states[0].step;
+                last_step = Some(k);
+                if monitor.finished() || k >= self.s.max_steps {
+                    break 'record if monitor.finished() { End::Settled } else { End::MaxSteps };
+                }
+            }
+            let next = assembler.next_step();
+            if next >= last_frontier + FRONTIER_EVERY {
+                last_frontier = next;
+                self.net.control(ControlMsg::Frontier { step: next.saturating_sub(1) }).await?;
+            }
+        };
+        if progress {
+            eprintln!();
+        }
+        csv.write(&buf)?;
+        csv.flush()?;
+        // Phase 4: stop and collect the ships' counters.
+        self.net
+            .control(ControlMsg::Stop {
+                at_step: last_step.unwrap_or(0),
+            })
+            .await?;
+        // Counters come in `Finished` events; a ship's liveliness may drop before its last
+        // event is delivered, so dead ships get a short grace rather than none.
+        let mut deadline = tokio::time::Instant::now() + Duration::from_secs(3);
+        let mut graced = false;
+        while self.finished.iter().any(Option::is_none) {
+            let waiting_on_live = self.finished.iter().zip(&self.alive).any(|(f, a)| f.is_none() && *a);
+            if !waiting_on_live && !graced {
+                graced = true;
+                deadline = deadline.min(tokio::time::Instant::now() + Duration::from_millis(300));
+            }
+            tokio::select! {
+                heard = rx.recv() => {
+                    let Some(heard) = heard else { break };
+                    if let Err(e) = self.common(heard) {
+                        tracing::warn!("after stop: {e:#}");
+                    }
+                }
+                _ = tokio::time::sleep_until(deadline) => break,
+            }
+        }
+        Ok((end, self.report(monitor.summary(0.0), end)))
+    }
+
+    fn report(&self, base: Summary, end: End) -> RunSummary {
+        let agents: Vec<AgentReport> = (1..=self.s.ships() as u32)
+            .map(|ship| AgentReport {
+                ship,
+                counters: self.finished[ship as usize - 1],
+                exit: if self.args.no_launch { "not launched".into() } else { "running".into() },
+            })
+            .collect();
+        let sum = |f: fn(&ShipCounters) -> u64| self.finished.iter().flatten().map(f).sum::<u64>();
+        RunSummary {
+            base,
+            run: self.run_id.to_string(),
+            clock: match self.args.clock {
+                ClockArg::Lockstep => "lockstep",
+                ClockArg::Realtime => "realtime",
+            },
+            time_warp: self.args.time_warp,
+            end,
+            messages_sent: sum(|c| c.sent),
+            messages_received: self.counts.received,
+            decode_errors: self.counts.decode_errors + sum(|c| c.decode_errors),
+            foreign_messages: self.counts.foreign + sum(|c| c.foreign),
+            agents,
+        }
+    }
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        if let (Ok(mut int), Ok(mut term)) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+            tokio::select! {
+                _ = int.recv() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
