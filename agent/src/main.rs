@@ -30,7 +30,10 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match runtime.block_on(run::run(args, run::shutdown_signal())) {
+    let outcome = runtime.block_on(async { run::run(args, run::shutdown_signal()).await });
+    // Do not wait for zenoh's background tasks.
+    runtime.shutdown_timeout(std::time::Duration::from_millis(200));
+    match outcome {
         Ok(run::Outcome::Completed) => ExitCode::SUCCESS,
         Ok(run::Outcome::Interrupted) => {
             eprintln!("agent: interrupted, shut down cleanly");

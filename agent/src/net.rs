@@ -94,14 +94,14 @@ impl Net {
         keys: Keys,
         run: String,
         ship: ShipId,
-        in_neighbours: &[ShipId],
+        in_neighbours: Vec<ShipId>,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Incoming>)> {
         let session = zenoh::open(config)
             .await
             .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))?;
         let (tx, rx) = mpsc::unbounded_channel();
         let mut subscribers = Vec::new();
-        for &j in in_neighbours {
+        for j in in_neighbours {
             let tx = tx.clone();
             let run = run.clone();
             let sub = session
@@ -167,12 +167,14 @@ impl Net {
                 .timeout(Duration::from_secs(5))
                 .await
                 .map_err(|e| anyhow!("map query failed: {e}"))?;
-            while let Ok(reply) = replies.recv_async().await {
+            // The first reply is the map (or the coordinator's refusal).
+            if let Ok(reply) = replies.recv_async().await {
                 match reply.result() {
                     Ok(sample) => {
                         let bytes = sample.payload().to_bytes();
-                        let env: Envelope<MapMsg> = wire::decode(&bytes, &self.run, Some(COORDINATOR))
-                            .context("the coordinator's map reply")?;
+                        let env: Envelope<MapMsg> =
+                            wire::decode(&bytes, &self.run, Some(COORDINATOR))
+                                .context("the coordinator's map reply")?;
                         return env.body.to_map().context("the coordinator's map");
                     }
                     Err(e) => bail!(
@@ -200,7 +202,10 @@ impl Net {
     /// Publish an event on the run's events key.
     pub async fn publish_event(&self, step: u64, time: f64, event: EventMsg) -> Result<()> {
         self.session
-            .put(self.keys.events(), wire::encode(&self.run, self.ship, step, time, event))
+            .put(
+                self.keys.events(),
+                wire::encode(&self.run, self.ship, step, time, event),
+            )
             .congestion_control(CongestionControl::Block)
             .await
             .map_err(|e| anyhow!("cannot publish event: {e}"))

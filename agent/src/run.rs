@@ -30,26 +30,35 @@ pub enum Outcome {
     Interrupted,
 }
 
-/// Resolves on SIGINT or SIGTERM.
-pub async fn shutdown_signal() {
+/// Resolves on SIGINT or SIGTERM. The handlers are installed when this is called, not
+/// when the future is first polled, so a signal during start-up is never lost.
+pub fn shutdown_signal() -> impl Future<Output = ()> {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};
-        match (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
-            (Ok(mut int), Ok(mut term)) => {
-                tokio::select! {
-                    _ = int.recv() => {}
-                    _ = term.recv() => {}
+        let streams = (
+            signal(SignalKind::interrupt()),
+            signal(SignalKind::terminate()),
+        );
+        async move {
+            match streams {
+                (Ok(mut int), Ok(mut term)) => {
+                    tokio::select! {
+                        _ = int.recv() => {}
+                        _ = term.recv() => {}
+                    }
                 }
-            }
-            _ => {
-                let _ = tokio::signal::ctrl_c().await;
+                _ => {
+                    let _ = tokio::signal::ctrl_c().await;
+                }
             }
         }
     }
     #[cfg(not(unix))]
     {
-        let _ = tokio::signal::ctrl_c().await;
+        async {
+            let _ = tokio::signal::ctrl_c().await;
+        }
     }
 }
 
@@ -100,8 +109,11 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
     };
     tokio::pin!(wait);
 
+    // zenoh::open may block its task while it retries the connection, so it runs in a
+    // task of its own and this one stays free to notice a signal.
+    let opening = tokio::spawn(Net::open(config, keys, run_id.clone(), id, in_neighbours));
     let (net, mut rx) = tokio::select! {
-        r = Net::open(config, keys, run_id.clone(), id, &in_neighbours) => r?,
+        r = opening => r.context("the zenoh session task failed")??,
         _ = &mut shutdown => return Ok(Outcome::Interrupted),
         _ = &mut wait => bail!("no coordinator reachable within {} s", args.wait_s),
     };
@@ -142,7 +154,13 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
         Ok(_) => {}
         Err(e) => {
             let _ = net
-                .publish_event(step, t, EventMsg::Failed { message: format!("{e:#}") })
+                .publish_event(
+                    step,
+                    t,
+                    EventMsg::Failed {
+                        message: format!("{e:#}"),
+                    },
+                )
                 .await;
         }
     }
@@ -183,11 +201,17 @@ impl Agent<'_> {
         let s = *self.ship.state();
         self.net.publish_state(&s).await?;
         self.counters.sent += 1;
-        if self.ship.is_leader() && (s.pos - self.scenario.leader.goal).norm() <= self.scenario.leader.goal_tolerance {
+        if self.ship.is_leader()
+            && (s.pos - self.scenario.leader.goal).norm() <= self.scenario.leader.goal_tolerance
+        {
             // Once, on the first arriving step.
             let prev = s.pos - s.vel * self.scenario.dt;
-            if s.step == 0 || (prev - self.scenario.leader.goal).norm() > self.scenario.leader.goal_tolerance {
-                self.net.publish_event(s.step, s.t, EventMsg::Arrived).await?;
+            if s.step == 0
+                || (prev - self.scenario.leader.goal).norm() > self.scenario.leader.goal_tolerance
+            {
+                self.net
+                    .publish_event(s.step, s.t, EventMsg::Arrived)
+                    .await?;
             }
         }
         Ok(())
@@ -199,6 +223,19 @@ impl Agent<'_> {
         self.net
             .publish_event(s.step, s.t, EventMsg::Finished(self.counters))
             .await
+    }
+
+    /// After `finish`, wait (at most a second) for the coordinator to confirm it has the
+    /// counters, so that closing the session does not drop them.
+    async fn await_release(&mut self, rx: &mut UnboundedReceiver<Incoming>) {
+        let _ = tokio::time::timeout(Duration::from_secs(1), async {
+            while let Some(msg) = rx.recv().await {
+                if let Some(ControlMsg::Release) = self.take(msg) {
+                    break;
+                }
+            }
+        })
+        .await;
     }
 
     /// Announce readiness until started, then run with the clock the coordinator chose.
@@ -217,6 +254,7 @@ impl Agent<'_> {
                         Some(c @ ControlMsg::Start { .. }) => break c,
                         Some(ControlMsg::Stop { .. }) => {
                             self.finish().await?;
+                            self.await_release(rx).await;
                             return Ok(Outcome::Completed);
                         }
                         _ => {}
@@ -225,7 +263,12 @@ impl Agent<'_> {
                 _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
             }
         };
-        let ControlMsg::Start { clock, time_warp, t0_unix_ns } = start else {
+        let ControlMsg::Start {
+            clock,
+            time_warp,
+            t0_unix_ns,
+        } = start
+        else {
             unreachable!("matched above")
         };
         tracing::info!(ship = self.ship.id(), ?clock, "started");
@@ -234,6 +277,9 @@ impl Agent<'_> {
             Clock::Realtime => self.realtime(rx, shutdown, time_warp, t0_unix_ns).await?,
         };
         self.finish().await?;
+        if outcome == Outcome::Completed {
+            self.await_release(rx).await;
+        }
         Ok(outcome)
     }
 

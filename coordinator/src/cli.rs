@@ -52,6 +52,16 @@ pub enum Command {
     /// network figures), DIR/path.csv, and DIR/agent-<id>.log for launched agents.
     /// Exits 0 when the run completed.
     Run(RunArgs),
+    /// Run a bare zenoh router (no scenario) until SIGINT/SIGTERM, for fleets whose runs
+    /// join it with `run --connect` (several runs, or a router on its own host).
+    Router {
+        /// Endpoint to listen on (repeatable).
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        listen: Vec<String>,
+        /// Zenoh transport lease in milliseconds.
+        #[arg(long, default_value_t = 3000)]
+        lease_ms: u64,
+    },
     /// Validate a scenario and print what it contains (ships, graph, shapes, map).
     Check {
         /// Scenario file (TOML).

@@ -33,8 +33,11 @@ pub struct Launched {
 
 /// Start one agent with its output in `log`.
 pub fn spawn(bin: &Path, args: &[String], ship: u32, log: PathBuf) -> Result<Launched> {
-    let out = std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
-    let err = out.try_clone().with_context(|| format!("cannot create {}", log.display()))?;
+    let out =
+        std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
+    let err = out
+        .try_clone()
+        .with_context(|| format!("cannot create {}", log.display()))?;
     let child = Command::new(bin)
         .args(args)
         .stdin(Stdio::null())

@@ -17,6 +17,11 @@ fn main() -> ExitCode {
     init_tracing();
     let result = match cli.command {
         cli::Command::Run(args) => run_online(args),
+        cli::Command::Router { listen, lease_ms } => runtime().and_then(|rt| {
+            rt.block_on(async { net::router(&listen, lease_ms, online::shutdown_signal()).await })?;
+            rt.shutdown_timeout(std::time::Duration::from_millis(500));
+            Ok(ExitCode::SUCCESS)
+        }),
         command => offline::run(cli::Cli { command }).map(|()| ExitCode::SUCCESS),
     };
     match result {
@@ -28,12 +33,16 @@ fn main() -> ExitCode {
     }
 }
 
-fn run_online(args: cli::RunArgs) -> anyhow::Result<ExitCode> {
-    let runtime = tokio::runtime::Builder::new_multi_thread()
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-        .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))?;
-    let end = runtime.block_on(online::run(args, online::shutdown_signal()))?;
+        .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))
+}
+
+fn run_online(args: cli::RunArgs) -> anyhow::Result<ExitCode> {
+    let runtime = runtime()?;
+    let end = runtime.block_on(async { online::run(args, online::shutdown_signal()).await })?;
     // Leave no zenoh task behind.
     runtime.shutdown_timeout(std::time::Duration::from_millis(500));
     Ok(match end {

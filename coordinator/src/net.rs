@@ -21,7 +21,10 @@ pub enum Heard {
     Event(ShipId, EventMsg),
     Alive(ShipId, bool),
     /// A refused message on a key of this run.
-    Refused { key: String, error: WireError },
+    Refused {
+        key: String,
+        error: WireError,
+    },
 }
 
 /// Zenoh configuration of the coordinator: a router listening on `listen`, or a client of
@@ -85,7 +88,10 @@ impl Net {
                     let msg = match k.ship_of(key, "state") {
                         Some(id) => match wire::decode_state(&bytes, &r, id) {
                             Ok(s) => Heard::State(s),
-                            Err(error) => Heard::Refused { key: key.to_string(), error },
+                            Err(error) => Heard::Refused {
+                                key: key.to_string(),
+                                error,
+                            },
                         },
                         None => return,
                     };
@@ -154,7 +160,10 @@ impl Net {
     /// Publish a control message (never dropped).
     pub async fn control(&self, msg: ControlMsg) -> Result<()> {
         self.session
-            .put(self.keys.control(), wire::encode(&self.run, COORDINATOR, 0, 0.0, msg))
+            .put(
+                self.keys.control(),
+                wire::encode(&self.run, COORDINATOR, 0, 0.0, msg),
+            )
             .congestion_control(CongestionControl::Block)
             .await
             .map_err(|e| anyhow!("cannot publish control message: {e}"))
@@ -172,4 +181,24 @@ impl Net {
             tracing::warn!("zenoh session did not close within 2 s");
         }
     }
+}
+
+/// Serve as a plain router until `shutdown` resolves.
+pub async fn router(
+    listen: &[String],
+    lease_ms: u64,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<()> {
+    let session = zenoh::open(config(listen, &[], lease_ms)?)
+        .await
+        .map_err(|e| anyhow!("cannot open the zenoh router: {e}"))?;
+    eprintln!("coordinator: zenoh router on {}", listen.join(", "));
+    shutdown.await;
+    if tokio::time::timeout(Duration::from_secs(2), session.close())
+        .await
+        .is_err()
+    {
+        tracing::warn!("zenoh router did not close within 2 s");
+    }
+    Ok(())
 }

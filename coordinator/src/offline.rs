@@ -17,7 +17,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate { scenario, out } => simulate_cmd(&scenario, &out),
         Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
         Command::Check { scenario } => check_cmd(&scenario),
-        Command::Run(_) => unreachable!("`run` is dispatched to online::run"),
+        Command::Run(_) | Command::Router { .. } => unreachable!("dispatched by main"),
     }
 }
 

@@ -54,7 +54,8 @@ struct RunSummary {
     end: End,
     /// State messages published by all ships (their own counts).
     messages_sent: u64,
-    /// State messages recorded by the coordinator.
+    /// State messages received by the coordinator (those after the final step are not
+    /// written to the telemetry). Equal to `messages_sent` when nothing was lost.
     messages_received: u64,
     /// Malformed messages seen by the coordinator and the agents.
     decode_errors: u64,
@@ -92,7 +93,10 @@ fn agent_endpoints(args: &RunArgs) -> Vec<String> {
     }
     args.listen
         .iter()
-        .map(|e| e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "127.0.0.1"))
+        .map(|e| {
+            e.replace("0.0.0.0", "127.0.0.1")
+                .replace("[::]", "127.0.0.1")
+        })
         .collect()
 }
 
@@ -108,12 +112,17 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     // Everything that can be wrong with the input is checked before any process starts.
     let loaded = files::load(&args.scenario)?;
     let s = loaded.scenario;
-    let world = World::prepare(&s, loaded.map).with_context(|| format!("scenario {}", args.scenario.display()))?;
+    let world = World::prepare(&s, loaded.map)
+        .with_context(|| format!("scenario {}", args.scenario.display()))?;
     if !(args.time_warp.is_finite() && args.time_warp > 0.0) {
-        bail!("--time-warp must be a positive number, got {}", args.time_warp);
+        bail!(
+            "--time-warp must be a positive number, got {}",
+            args.time_warp
+        );
     }
     let run_id = args.run.clone().unwrap_or_else(|| s.name.clone());
-    let keys = Keys::new(&args.prefix, &run_id).context("--run / --prefix (the run id defaults to the scenario name)")?;
+    let keys = Keys::new(&args.prefix, &run_id)
+        .context("--run / --prefix (the run id defaults to the scenario name)")?;
     let agent_bin = if args.no_launch {
         None
     } else {
@@ -139,7 +148,11 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
             ClockArg::Lockstep => "lockstep",
             ClockArg::Realtime => "realtime",
         },
-        if args.connect.is_empty() { "router on" } else { "client of" },
+        if args.connect.is_empty() {
+            "router on"
+        } else {
+            "client of"
+        },
         endpoints.join(", ")
     );
 
@@ -162,7 +175,12 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
                 a.push("--connect".into());
                 a.push(e.clone());
             }
-            agents.push(launch::spawn(bin, &a, id, args.out.join(format!("agent-{id}.log")))?);
+            agents.push(launch::spawn(
+                bin,
+                &a,
+                id,
+                args.out.join(format!("agent-{id}.log")),
+            )?);
         }
     } else {
         eprintln!(
@@ -191,7 +209,9 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let exits = launch::reap(&mut agents, Duration::from_secs(3)).await;
     for (ship, status) in &exits {
         match status {
-            None => eprintln!("coordinator: agent of ship {ship} did not exit within 3 s and was killed"),
+            None => eprintln!(
+                "coordinator: agent of ship {ship} did not exit within 3 s and was killed"
+            ),
             Some(st) if !st.success() && result.is_ok() => {
                 eprintln!("coordinator: agent of ship {ship} exited with {st}")
             }
@@ -209,7 +229,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     files::write_json(args.out.join("summary.json"), &report)?;
     let b = &report.base;
     eprintln!(
-        "{}: {:?} after {} steps, {:.1} s simulated in {:.1} s; reached goal: {}; obstacle collisions: {}; ship collisions: {}; final formation error {:.3} m; {} state messages sent, {} recorded, {} decode errors, {} foreign -> {}",
+        "{}: {:?} after {} steps, {:.1} s simulated in {:.1} s; reached goal: {}; obstacle collisions: {}; ship collisions: {}; final formation error {:.3} m; {} state messages sent, {} received, {} decode errors, {} foreign -> {}",
         s.name,
         end,
         b.steps,
@@ -291,10 +311,10 @@ impl Session<'_> {
     ) -> Result<(End, RunSummary)> {
         let n = self.s.ships();
         // Phase 1: every ship alive and holding the map.
-        let timeout = self
-            .args
-            .ready_timeout
-            .unwrap_or(if self.args.no_launch { 600.0 } else { 30.0 });
+        let timeout =
+            self.args
+                .ready_timeout
+                .unwrap_or(if self.args.no_launch { 600.0 } else { 30.0 });
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(timeout);
         let mut ready = vec![false; n];
         let mut tick = tokio::time::interval(Duration::from_millis(100));
@@ -398,13 +418,21 @@ impl Session<'_> {
                 let k = states[0].step;
                 last_step = Some(k);
                 if monitor.finished() || k >= self.s.max_steps {
-                    break 'record if monitor.finished() { End::Settled } else { End::MaxSteps };
+                    break 'record if monitor.finished() {
+                        End::Settled
+                    } else {
+                        End::MaxSteps
+                    };
                 }
             }
             let next = assembler.next_step();
             if next >= last_frontier + FRONTIER_EVERY {
                 last_frontier = next;
-                self.net.control(ControlMsg::Frontier { step: next.saturating_sub(1) }).await?;
+                self.net
+                    .control(ControlMsg::Frontier {
+                        step: next.saturating_sub(1),
+                    })
+                    .await?;
             }
         };
         if progress {
@@ -423,7 +451,11 @@ impl Session<'_> {
         let mut deadline = tokio::time::Instant::now() + Duration::from_secs(3);
         let mut graced = false;
         while self.finished.iter().any(Option::is_none) {
-            let waiting_on_live = self.finished.iter().zip(&self.alive).any(|(f, a)| f.is_none() && *a);
+            let waiting_on_live = self
+                .finished
+                .iter()
+                .zip(&self.alive)
+                .any(|(f, a)| f.is_none() && *a);
             if !waiting_on_live && !graced {
                 graced = true;
                 deadline = deadline.min(tokio::time::Instant::now() + Duration::from_millis(300));
@@ -431,13 +463,17 @@ impl Session<'_> {
             tokio::select! {
                 heard = rx.recv() => {
                     let Some(heard) = heard else { break };
-                    if let Err(e) = self.common(heard) {
-                        tracing::warn!("after stop: {e:#}");
+                    match self.common(heard) {
+                        // States the ships sent before they saw the stop: received, not recorded.
+                        Ok(Some(Heard::State(_))) => self.counts.received += 1,
+                        Ok(_) => {}
+                        Err(e) => tracing::warn!("after stop: {e:#}"),
                     }
                 }
                 _ = tokio::time::sleep_until(deadline) => break,
             }
         }
+        self.net.control(ControlMsg::Release).await?;
         Ok((end, self.report(monitor.summary(0.0), end)))
     }
 
@@ -446,7 +482,11 @@ impl Session<'_> {
             .map(|ship| AgentReport {
                 ship,
                 counters: self.finished[ship as usize - 1],
-                exit: if self.args.no_launch { "not launched".into() } else { "running".into() },
+                exit: if self.args.no_launch {
+                    "not launched".into()
+                } else {
+                    "running".into()
+                },
             })
             .collect();
         let sum = |f: fn(&ShipCounters) -> u64| self.finished.iter().flatten().map(f).sum::<u64>();
@@ -468,18 +508,25 @@ impl Session<'_> {
     }
 }
 
-/// Resolves on SIGINT or SIGTERM.
-pub async fn shutdown_signal() {
+/// Resolves on SIGINT or SIGTERM; the handlers are installed at the call.
+pub fn shutdown_signal() -> impl Future<Output = ()> {
     #[cfg(unix)]
-    {
+    let streams = {
         use tokio::signal::unix::{signal, SignalKind};
-        if let (Ok(mut int), Ok(mut term)) = (signal(SignalKind::interrupt()), signal(SignalKind::terminate())) {
+        (
+            signal(SignalKind::interrupt()),
+            signal(SignalKind::terminate()),
+        )
+    };
+    async move {
+        #[cfg(unix)]
+        if let (Ok(mut int), Ok(mut term)) = streams {
             tokio::select! {
                 _ = int.recv() => {}
                 _ = term.recv() => {}
             }
             return;
         }
+        let _ = tokio::signal::ctrl_c().await;
     }
-    let _ = tokio::signal::ctrl_c().await;
 }

@@ -28,21 +28,50 @@ fn time<T>(runs: usize, mut f: impl FnMut() -> T) -> Duration {
 }
 
 fn main() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/thesis-4-case1.toml");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/thesis-4-case1.toml"
+    );
     let text = std::fs::read_to_string(path).expect("configs/thesis-4-case1.toml");
     let s = Scenario::parse(&text).expect("valid scenario");
     let map = s.build_map(None).expect("vector map");
-    println!("map: {} x {} cells, {} land", map.cols(), map.rows(), map.land_cells());
+    println!(
+        "map: {} x {} cells, {} land",
+        map.cols(),
+        map.rows(),
+        map.land_cells()
+    );
 
-    let edt = time(50, || distance_transform(map.land(), map.rows(), map.cols(), map.resolution()));
-    println!("distance transform: {:.3} ms (median of 50)", edt.as_secs_f64() * 1e3);
+    let edt = time(50, || {
+        distance_transform(map.land(), map.rows(), map.cols(), map.resolution())
+    });
+    println!(
+        "distance transform: {:.3} ms (median of 50)",
+        edt.as_secs_f64() * 1e3
+    );
 
     let fields_t = time(20, || Fields::new(&map, s.potential));
-    println!("field build (EDT + repulsive potential + gradient): {:.3} ms (median of 20)", fields_t.as_secs_f64() * 1e3);
+    println!(
+        "field build (EDT + repulsive potential + gradient): {:.3} ms (median of 20)",
+        fields_t.as_secs_f64() * 1e3
+    );
 
     let fields = Fields::new(&map, s.potential);
-    let plan_t = time(10, || plan(&map, &fields, s.leader.start, s.leader.goal, s.leader.speed, &s.planner).expect("plan"));
-    println!("planning (descent + PCHIP + re-timing): {:.3} ms (median of 10)", plan_t.as_secs_f64() * 1e3);
+    let plan_t = time(10, || {
+        plan(
+            &map,
+            &fields,
+            s.leader.start,
+            s.leader.goal,
+            s.leader.speed,
+            &s.planner,
+        )
+        .expect("plan")
+    });
+    println!(
+        "planning (descent + PCHIP + re-timing): {:.3} ms (median of 10)",
+        plan_t.as_secs_f64() * 1e3
+    );
 
     let world = World::prepare(&s, map).expect("world");
     let mut steps = 0u64;

@@ -52,7 +52,10 @@ impl Assembler {
             return Pushed::Late;
         }
         let n = self.n;
-        let (count, slots) = self.pending.entry(s.step).or_insert_with(|| (0, vec![None; n]));
+        let (count, slots) = self
+            .pending
+            .entry(s.step)
+            .or_insert_with(|| (0, vec![None; n]));
         if slots[idx - 1].is_some() {
             return Pushed::Duplicate;
         }
@@ -63,7 +66,10 @@ impl Assembler {
 
     /// The next step, ship 1 first, once all its states are held.
     pub fn pop_complete(&mut self) -> Option<Vec<ShipState>> {
-        let complete = self.pending.get(&self.next).is_some_and(|(c, _)| *c == self.n);
+        let complete = self
+            .pending
+            .get(&self.next)
+            .is_some_and(|(c, _)| *c == self.n);
         if !complete {
             return None;
         }

@@ -392,7 +392,14 @@ mod tests {
     #[test]
     fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
         let fields = open_fields();
-        let mut f = Ship::follower(1, fields, params(Vec2::zeros()), vec![(2, 1.0), (3, 1.0)], Vec2::zeros(), 0.1);
+        let mut f = Ship::follower(
+            1,
+            fields,
+            params(Vec2::zeros()),
+            vec![(2, 1.0), (3, 1.0)],
+            Vec2::zeros(),
+            0.1,
+        );
         // Ship 2 sits at x = 10, ship 3 at x = -10: with both, the pulls cancel.
         let s2 = ShipState::at_rest(2, Vec2::new(10.0, 0.0), Vec2::zeros());
         let s3 = ShipState::at_rest(3, Vec2::new(-10.0, 0.0), Vec2::zeros());

@@ -78,6 +78,9 @@ pub enum ControlMsg {
     /// Flow control: the coordinator has recorded every ship's steps up to `step`; ships
     /// may run at most the window ahead of it.
     Frontier { step: u64 },
+    /// The coordinator has every ship's final counters: agents may close their sessions
+    /// (closing right after the last put can lose it).
+    Release,
 }
 
 /// Events from ships (`.../events`).
@@ -126,7 +129,10 @@ pub enum WireError {
 impl WireError {
     /// Well-formed but not ours (counted apart from decode errors).
     pub fn is_foreign(&self) -> bool {
-        matches!(self, WireError::ForeignRun { .. } | WireError::SenderMismatch { .. })
+        matches!(
+            self,
+            WireError::ForeignRun { .. } | WireError::SenderMismatch { .. }
+        )
     }
 }
 
@@ -289,30 +295,46 @@ mod tests {
     #[test]
     fn strict_decode_rejects_bad_messages_without_panicking() {
         let good = encode_state("run-1", &state());
-        assert!(matches!(decode_state(&good, "run-2", 3), Err(WireError::ForeignRun { .. })));
+        assert!(matches!(
+            decode_state(&good, "run-2", 3),
+            Err(WireError::ForeignRun { .. })
+        ));
         assert!(matches!(
             decode_state(&good, "run-1", 4),
-            Err(WireError::SenderMismatch { got: 3, expected: 4 })
+            Err(WireError::SenderMismatch {
+                got: 3,
+                expected: 4
+            })
         ));
         let mut long = good.clone();
         long.push(0);
-        assert_eq!(decode_state(&long, "run-1", 3), Err(WireError::TrailingBytes(1)));
+        assert_eq!(
+            decode_state(&long, "run-1", 3),
+            Err(WireError::TrailingBytes(1))
+        );
         let mut old = good.clone();
         old[0] = 9;
-        assert_eq!(decode_state(&old, "run-1", 3), Err(WireError::Version { got: 9 }));
+        assert_eq!(
+            decode_state(&old, "run-1", 3),
+            Err(WireError::Version { got: 9 })
+        );
         for n in 0..good.len() {
             assert!(decode_state(&good[..n], "run-1", 3).is_err());
         }
         // A huge claimed string length is refused, not allocated.
         let mut huge = good.clone();
         huge[2..10].copy_from_slice(&u64::MAX.to_le_bytes());
-        assert!(matches!(decode_state(&huge, "run-1", 3), Err(WireError::Malformed(_))));
+        assert!(matches!(
+            decode_state(&huge, "run-1", 3),
+            Err(WireError::Malformed(_))
+        ));
         assert!(decode::<ControlMsg>(b"garbage!", "run-1", None).is_err());
     }
 
     #[test]
     fn map_round_trips() {
-        let map = GridMap::from_cells(2, 3, 0.5, vec![true, false, false, false, true, false]).unwrap();
+        let map =
+            GridMap::from_cells(2, 3, 0.5, vec![true, false, false, false, true, false]).unwrap();
         let bytes = encode("r", COORDINATOR, 0, 0.0, MapMsg::from_map(&map));
         let env: Envelope<MapMsg> = decode(&bytes, "r", Some(COORDINATOR)).unwrap();
         assert_eq!(env.body.to_map().unwrap(), map);

@@ -54,3 +54,118 @@ pub fn summary(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json written");
     serde_json::from_str(&text).expect("summary.json is JSON")
 }
+
+/// A TCP port on 127.0.0.1 that was free a moment ago.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free loopback port")
+}
+
+/// Whether a loopback port can be bound again (nothing left listening on it).
+pub fn port_is_free(port: u16) -> bool {
+    std::net::TcpListener::bind(("127.0.0.1", port)).is_ok()
+}
+
+/// A fixture scenario under `tests/fixtures/`.
+pub fn fixture(name: &str) -> PathBuf {
+    workspace_root().join("tests/fixtures").join(name)
+}
+
+/// A shipped scenario under `configs/`.
+pub fn config(name: &str) -> PathBuf {
+    workspace_root().join("configs").join(name)
+}
+
+/// `coordinator simulate` into a fresh directory; returns it.
+pub fn simulate(scenario: &Path) -> tempfile::TempDir {
+    let out = tempfile::tempdir().expect("temp dir");
+    let o = coordinator(&[
+        "simulate",
+        scenario.to_str().expect("utf-8 path"),
+        "--out",
+        out.path().to_str().expect("utf-8 path"),
+    ]);
+    assert!(
+        o.status.success(),
+        "simulate failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}
+
+/// Wait for a child with a deadline; kill it and fail the test if it overruns.
+pub fn wait_with_deadline(mut child: std::process::Child, what: &str, secs: u64) -> Output {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    loop {
+        match child.try_wait().expect("try_wait") {
+            Some(_) => return child.wait_with_output().expect("output"),
+            None if std::time::Instant::now() > deadline => {
+                let _ = child.kill();
+                let out = child.wait_with_output().expect("output");
+                panic!(
+                    "{what} did not finish within {secs} s; stderr:\n{}",
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            None => std::thread::sleep(std::time::Duration::from_millis(20)),
+        }
+    }
+}
+
+/// Start `coordinator run SCENARIO --out OUT --listen tcp/127.0.0.1:PORT EXTRA...`.
+pub fn spawn_run(scenario: &Path, out: &Path, port: u16, extra: &[&str]) -> std::process::Child {
+    Command::new(bin("coordinator"))
+        .arg("run")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .arg("--listen")
+        .arg(format!("tcp/127.0.0.1:{port}"))
+        .args(extra)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("coordinator starts")
+}
+
+/// Assert two telemetry files are identical, pointing at the first differing line.
+pub fn assert_same_telemetry(a: &Path, b: &Path) {
+    let ta = std::fs::read_to_string(a.join("telemetry.csv")).expect("telemetry a");
+    let tb = std::fs::read_to_string(b.join("telemetry.csv")).expect("telemetry b");
+    if ta != tb {
+        let (la, lb): (Vec<&str>, Vec<&str>) = (ta.lines().collect(), tb.lines().collect());
+        let first = la.iter().zip(&lb).position(|(x, y)| x != y);
+        panic!(
+            "telemetry differs ({} vs {} lines); first difference at line {:?}: {:?} vs {:?}",
+            la.len(),
+            lb.len(),
+            first.map(|i| i + 1),
+            first.map(|i| la[i]),
+            first.map(|i| lb[i])
+        );
+    }
+}
+
+/// Processes whose command line mentions `needle` (Linux /proc).
+pub fn processes_mentioning(needle: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let me = std::process::id().to_string();
+    if let Ok(dir) = std::fs::read_dir("/proc") {
+        for e in dir.flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name == me || !name.chars().all(|c| c.is_ascii_digit()) {
+                continue;
+            }
+            if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+                let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+                if cmd.contains(needle) {
+                    out.push(format!("{name}: {cmd}"));
+                }
+            }
+        }
+    }
+    out
+}
