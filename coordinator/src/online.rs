@@ -52,6 +52,10 @@ struct RunSummary {
     clock: &'static str,
     time_warp: f64,
     end: End,
+    /// Wall time from the start command to the last recorded step, in seconds.
+    run_phase_s: f64,
+    /// Recorded fleet steps (steps + 1) per second of `run_phase_s`.
+    fleet_steps_per_s: f64,
     /// State messages published by all ships (their own counts).
     messages_sent: u64,
     /// State messages received by the coordinator (those after the final step are not
@@ -435,6 +439,7 @@ impl Session<'_> {
                     .await?;
             }
         };
+        let run_phase = run_started.elapsed().as_secs_f64();
         if progress {
             eprintln!();
         }
@@ -474,7 +479,10 @@ impl Session<'_> {
             }
         }
         self.net.control(ControlMsg::Release).await?;
-        Ok((end, self.report(monitor.summary(0.0), end)))
+        let mut report = self.report(monitor.summary(0.0), end);
+        report.run_phase_s = run_phase;
+        report.fleet_steps_per_s = last_step.map_or(0.0, |k| (k + 1) as f64 / run_phase.max(1e-9));
+        Ok((end, report))
     }
 
     fn report(&self, base: Summary, end: End) -> RunSummary {
@@ -499,6 +507,8 @@ impl Session<'_> {
             },
             time_warp: self.args.time_warp,
             end,
+            run_phase_s: 0.0,
+            fleet_steps_per_s: 0.0,
             messages_sent: sum(|c| c.sent),
             messages_received: self.counts.received,
             decode_errors: self.counts.decode_errors + sum(|c| c.decode_errors),

@@ -169,3 +169,10 @@ pub fn processes_mentioning(needle: &str) -> Vec<String> {
     }
     out
 }
+
+/// The distributed tests start many processes each; on a 2-core machine they run one at a
+/// time so that none starves another past its zenoh lease. Hold the guard for the test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
