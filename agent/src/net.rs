@@ -20,6 +20,8 @@ use crate::cli::{Args, Mode};
 pub enum Incoming {
     State(ShipState),
     Control(ControlMsg),
+    /// An in-neighbour's liveliness token appeared (true) or went away (false).
+    Alive(ShipId, bool),
     /// A message that was refused; counted by the loop.
     Refused(WireError),
 }
@@ -85,6 +87,11 @@ pub struct Net {
     _token: zenoh::liveliness::LivelinessToken,
 }
 
+/// Decode the ship id of a liveliness key, or 0.
+fn alive_ship(keys: &Keys, key: &str) -> ShipId {
+    keys.ship_of(key, "alive").unwrap_or(0)
+}
+
 impl Net {
     /// Open the session, subscribe to the in-neighbours' states and the control key, then
     /// declare the liveliness token (after the subscriptions, so that whoever sees the
@@ -101,7 +108,7 @@ impl Net {
             .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))?;
         let (tx, rx) = mpsc::unbounded_channel();
         let mut subscribers = Vec::new();
-        for j in in_neighbours {
+        for &j in &in_neighbours {
             let tx = tx.clone();
             let run = run.clone();
             let sub = session
@@ -116,6 +123,22 @@ impl Net {
                 })
                 .await
                 .map_err(|e| anyhow!("cannot subscribe to ship {j}: {e}"))?;
+            subscribers.push(sub);
+        }
+        for j in &in_neighbours {
+            let (tx, k, j) = (tx.clone(), keys.clone(), *j);
+            let sub = session
+                .liveliness()
+                .declare_subscriber(keys.alive(j))
+                .history(true)
+                .callback(move |sample| {
+                    if alive_ship(&k, sample.key_expr().as_str()) == j {
+                        let up = sample.kind() == zenoh::sample::SampleKind::Put;
+                        let _ = tx.send(Incoming::Alive(j, up));
+                    }
+                })
+                .await
+                .map_err(|e| anyhow!("cannot watch ship {j}'s liveliness: {e}"))?;
             subscribers.push(sub);
         }
         let ctl_run = run.clone();

@@ -145,6 +145,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             ship,
             scenario: &scenario,
             counters: ShipCounters::default(),
+            alive: Vec::new(),
         };
         agent.live(&mut rx, &mut shutdown).await
     }
@@ -173,6 +174,8 @@ struct Agent<'a> {
     ship: Ship,
     scenario: &'a Scenario,
     counters: ShipCounters,
+    /// In-neighbours whose liveliness token is up.
+    alive: Vec<u32>,
 }
 
 impl Agent<'_> {
@@ -185,6 +188,20 @@ impl Agent<'_> {
                 None
             }
             Incoming::Control(c) => Some(c),
+            Incoming::Alive(j, up) => {
+                self.alive.retain(|&a| a != j);
+                if up {
+                    self.alive.push(j);
+                }
+                if !up {
+                    tracing::warn!(
+                        ship = self.ship.id(),
+                        neighbour = j,
+                        "in-neighbour lost its liveliness"
+                    );
+                }
+                None
+            }
             Incoming::Refused(e) => {
                 if e.is_foreign() {
                     self.counters.foreign += 1;
@@ -271,6 +288,21 @@ impl Agent<'_> {
         else {
             unreachable!("matched above")
         };
+        // Data can outrun subscription propagation at start-up: step 0 waits until every
+        // in-neighbour's liveliness token (declared after its subscriptions) is seen.
+        let links: Vec<u32> = self.ship.links().iter().map(|(j, _)| *j).collect();
+        while !links.iter().all(|j| self.alive.contains(j)) {
+            tokio::select! {
+                msg = rx.recv() => {
+                    let msg = msg.ok_or_else(|| anyhow!("zenoh session ended"))?;
+                    if let Some(ControlMsg::Stop { .. }) = self.take(msg) {
+                        self.finish().await?;
+                        return Ok(Outcome::Completed);
+                    }
+                }
+                _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
+            }
+        }
         tracing::info!(ship = self.ship.id(), ?clock, "started");
         let outcome = match clock {
             Clock::Lockstep => self.lockstep(rx, shutdown).await?,

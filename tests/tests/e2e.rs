@@ -318,6 +318,50 @@ mod distributed {
     }
 
     #[test]
+    fn ctrl_c_on_the_coordinator_stops_the_whole_fleet_cleanly() {
+        let _serial = serial();
+        let port = free_port();
+        let out = tempfile::tempdir().unwrap();
+        let run_id = format!("sigint-{port}");
+        // Realtime at warp 1: the run would take minutes.
+        let child = spawn_run(
+            &config("thesis-4-case1.toml"),
+            out.path(),
+            port,
+            &["--run", &run_id, "--clock", "realtime"],
+        );
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while !std::fs::read_to_string(out.path().join("telemetry.csv"))
+            .is_ok_and(|t| t.lines().count() > 1)
+        {
+            assert!(Instant::now() < deadline, "the run never started");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::thread::sleep(Duration::from_millis(1500));
+        Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status()
+            .unwrap();
+        let o = wait_with_deadline(child, "interrupted coordinator", 10);
+        assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+        let sum = summary(out.path());
+        assert_eq!(sum["end"], "interrupted");
+        assert!(sum["steps"].as_u64().unwrap() > 0);
+        for a in sum["agents"].as_array().unwrap() {
+            assert_eq!(
+                a["exit"], "exit status: 0",
+                "every agent stopped on the coordinator's stop: {a}"
+            );
+        }
+        assert!(
+            processes_mentioning(&run_id).is_empty(),
+            "{:?}",
+            processes_mentioning(&run_id)
+        );
+        assert!(port_is_free(port));
+    }
+
+    #[test]
     fn agent_shuts_down_within_a_second_on_sigterm() {
         // Nothing listens on this port: the agent is waiting to connect.
         let port = free_port();
@@ -355,7 +399,9 @@ mod python_client {
     /// stop command ends the run.
     #[test]
     fn watch_py_prints_live_states_and_stops_the_fleet() {
-        let probe = Command::new("python3").args(["-c", "import zenoh"]).output();
+        let probe = Command::new("python3")
+            .args(["-c", "import zenoh"])
+            .output();
         assert!(
             probe.is_ok_and(|o| o.status.success()),
             "python3 with eclipse-zenoh is needed: pip install eclipse-zenoh==1.10.2 (.ci/run installs it)"
@@ -363,10 +409,20 @@ mod python_client {
         let _serial = serial();
         let port = free_port();
         let out = tempfile::tempdir().unwrap();
-        let run = spawn_run(&config("thesis-3.4-case1.toml"), out.path(), port, &["--run", "watched"]);
+        let run = spawn_run(
+            &config("thesis-3.4-case1.toml"),
+            out.path(),
+            port,
+            &["--run", "watched"],
+        );
         let watch = Command::new("python3")
             .arg(workspace_root().join("examples/watch.py"))
-            .args(["--run", "watched", "--connect", &format!("tcp/127.0.0.1:{port}")])
+            .args([
+                "--run",
+                "watched",
+                "--connect",
+                &format!("tcp/127.0.0.1:{port}"),
+            ])
             .args(["--count", "40", "--stop", "--timeout", "60"])
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
@@ -374,10 +430,17 @@ mod python_client {
             .unwrap();
         let w = wait_with_deadline(watch, "watch.py", 90);
         let printed = String::from_utf8_lossy(&w.stdout);
-        assert!(w.status.success(), "watch.py: {}", String::from_utf8_lossy(&w.stderr));
+        assert!(
+            w.status.success(),
+            "watch.py: {}",
+            String::from_utf8_lossy(&w.stderr)
+        );
         let lines: Vec<&str> = printed.lines().filter(|l| l.starts_with("ship")).collect();
         assert!(lines.len() >= 40, "{printed}");
-        assert!(lines.iter().any(|l| l.contains("ship   3")), "the leader's states: {printed}");
+        assert!(
+            lines.iter().any(|l| l.contains("ship   3")),
+            "the leader's states: {printed}"
+        );
         let o = wait_with_deadline(run, "coordinator run", 60);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let sum = summary(out.path());
