@@ -119,4 +119,18 @@ pub struct RunArgs {
     /// Zenoh transport lease in milliseconds (for the coordinator and launched agents).
     #[arg(long, default_value_t = 3000)]
     pub lease_ms: u64,
+    /// How launched agents join: `client` (a star around the router, the default) or
+    /// `peer` (each agent listens on 127.0.0.1:<peer-base-port + id - 1> and connects to
+    /// the router and every other agent, so neighbour states skip the router).
+    #[arg(long, value_enum, default_value_t = AgentMode::Client)]
+    pub agent_mode: AgentMode,
+    /// First listen port of peer-mode agents (default: the router's port + 1).
+    #[arg(long)]
+    pub peer_base_port: Option<u16>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum AgentMode {
+    Client,
+    Peer,
 }

@@ -15,7 +15,7 @@ use shared::telemetry;
 use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
 use tokio::sync::mpsc::UnboundedReceiver;
 
-use crate::cli::{ClockArg, RunArgs};
+use crate::cli::{AgentMode, ClockArg, RunArgs};
 use crate::files::{self, Output};
 use crate::launch::{self, Launched};
 use crate::net::{self, Heard, Net};
@@ -160,6 +160,24 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         endpoints.join(", ")
     );
 
+    let peer_base = match args.agent_mode {
+        AgentMode::Client => None,
+        AgentMode::Peer => {
+            let router_port = endpoints
+                .first()
+                .and_then(|e| e.rsplit(':').next())
+                .and_then(|p| p.parse::<u16>().ok());
+            match args
+                .peer_base_port
+                .or(router_port.map(|p| p.saturating_add(1)))
+            {
+                Some(p) if (p as usize) + s.ships() <= u16::MAX as usize => Some(p),
+                _ => bail!(
+                    "--agent-mode peer needs --peer-base-port (or a router port to count from)"
+                ),
+            }
+        }
+    };
     let mut agents = Vec::new();
     if let Some(bin) = &agent_bin {
         for id in 1..=s.ships() as u32 {
@@ -178,6 +196,15 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
             for e in &endpoints {
                 a.push("--connect".into());
                 a.push(e.clone());
+            }
+            if let Some(base) = peer_base {
+                a.extend(["--mode".into(), "peer".into(), "--listen".into()]);
+                a.push(format!("tcp/127.0.0.1:{}", base + id as u16 - 1));
+                // A clique: each agent dials those with lower ids; links are two-way.
+                for other in 1..id {
+                    a.push("--connect".into());
+                    a.push(format!("tcp/127.0.0.1:{}", base + other as u16 - 1));
+                }
             }
             agents.push(launch::spawn(
                 bin,

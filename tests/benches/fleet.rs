@@ -110,7 +110,10 @@ fn main() {
 
     let coordinator = release_bin("coordinator");
     release_bin("agent");
-    for run in 0..3 {
+    for (run, mode) in ["client", "client", "client", "peer", "peer"]
+        .into_iter()
+        .enumerate()
+    {
         let out = tempfile::tempdir().unwrap();
         let port = shoal_tests::free_port();
         let o = Command::new(&coordinator)
@@ -143,7 +146,7 @@ fn main() {
             })
             .collect();
         println!(
-            "distributed lockstep run {run}: {} steps in {:.2} s = {rate:.0} fleet steps/s ({:.0} us per step = {:.2}x the zenoh floor; in-process is {:.0}x faster); agent peak RSS {}",
+            "distributed lockstep run {run} ({mode} agents): {} steps in {:.2} s = {rate:.0} fleet steps/s ({:.0} us per step = {:.2}x the zenoh floor; in-process is {:.0}x faster); agent peak RSS {}",
             sum["steps"],
             sum["run_phase_s"].as_f64().unwrap(),
             per_step * 1e6,

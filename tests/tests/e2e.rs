@@ -93,6 +93,29 @@ mod distributed {
     }
 
     #[test]
+    fn lockstep_run_with_peer_agents_equals_simulate() {
+        let _serial = serial();
+        let scenario = fixture("short.toml");
+        let sim = simulate(&scenario);
+        let out = tempfile::tempdir().unwrap();
+        let port = free_port();
+        let base = free_port();
+        let args = [
+            "--agent-mode",
+            "peer",
+            "--peer-base-port",
+            &base.to_string(),
+        ];
+        let o = wait_with_deadline(
+            spawn_run(&scenario, out.path(), port, &args),
+            "peer run",
+            120,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_same_telemetry(sim.path(), out.path());
+    }
+
+    #[test]
     fn realtime_run_with_time_warp_reaches_the_goal_without_collision() {
         let _serial = serial();
         let out = tempfile::tempdir().unwrap();
