@@ -45,12 +45,18 @@ def decode_envelope(b: bytes):
     return run, sender, step, t, off + 4 + 8 + 8
 
 
+MODES = ["normal", "degraded", "hold", "stopped"]
+
+
 def decode_state(b: bytes):
     run, sender, step, t, off = decode_envelope(b)
-    if len(b) != off + 8 * 8:
-        raise ValueError("a state body is 8 f64")
-    x, y, vx, vy, dx, dy, ddx, ddy = struct.unpack_from("<8d", b, off)
-    return dict(run=run, ship=sender, step=step, t=t, x=x, y=y, vx=vx, vy=vy, dx=dx, dy=dy)
+    if len(b) != off + 8 * 8 + 2:
+        raise ValueError("a state body is 8 f64, a mode byte and a leader-path byte")
+    x, y, vx, vy, dx, dy, ddx, ddy, mode, leader_path = struct.unpack_from("<8dBB", b, off)
+    if mode >= len(MODES) or leader_path > 1:
+        raise ValueError(f"bad mode {mode} or flag {leader_path}")
+    return dict(run=run, ship=sender, step=step, t=t, x=x, y=y, vx=vx, vy=vy, dx=dx, dy=dy,
+                mode=MODES[mode], leader_path=bool(leader_path))
 
 
 def encode_stop(run: str, at_step: int) -> bytes:
@@ -101,7 +107,7 @@ def main() -> int:
             print(
                 f"ship {s['ship']:>3} step {s['step']:>7} t {s['t']:9.2f}  "
                 f"pos ({s['x']:9.2f}, {s['y']:9.2f})  vel ({s['vx']:6.2f}, {s['vy']:6.2f})  "
-                f"dev ({s['dx']:7.2f}, {s['dy']:7.2f})",
+                f"dev ({s['dx']:7.2f}, {s['dy']:7.2f})  {s['mode']}",
                 flush=True,
             )
             if args.count and seen >= args.count:

@@ -46,6 +46,16 @@ pub struct Args {
     /// (0 = wait for ever).
     #[arg(long, default_value_t = 0)]
     pub wait_s: u64,
+    /// Override the scenario's seed (fault injection); must match the coordinator's.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the random loss probability of every link; must match the coordinator's.
+    #[arg(long)]
+    pub drop: Option<f64>,
+    /// Rejoin a realtime run already under way (after a restart): take the run's clock and
+    /// this ship's last recorded state from the coordinator instead of waiting for start.
+    #[arg(long)]
+    pub rejoin: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

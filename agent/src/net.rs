@@ -8,7 +8,7 @@ use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
 use shared::ship::ShipState;
-use shared::wire::{self, ControlMsg, Envelope, EventMsg, MapMsg, WireError, COORDINATOR};
+use shared::wire::{self, ControlMsg, Envelope, EventMsg, MapMsg, StatusMsg, WireError, COORDINATOR};
 use tokio::sync::mpsc;
 use zenoh::qos::CongestionControl;
 use zenoh::Config;
@@ -212,6 +212,35 @@ impl Net {
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
+    }
+
+    /// Ask the coordinator for the run's clock and this ship's last recorded state.
+    pub async fn fetch_status(&self) -> Result<StatusMsg> {
+        let key = self.keys.status(self.ship);
+        for _ in 0..250 {
+            let replies = self
+                .session
+                .get(&key)
+                .timeout(Duration::from_secs(5))
+                .await
+                .map_err(|e| anyhow!("status query failed: {e}"))?;
+            if let Ok(reply) = replies.recv_async().await {
+                match reply.result() {
+                    Ok(sample) => {
+                        let bytes = sample.payload().to_bytes();
+                        let env: Envelope<StatusMsg> = wire::decode(&bytes, &self.run, Some(COORDINATOR))
+                            .context("the coordinator's status reply")?;
+                        return Ok(env.body);
+                    }
+                    Err(e) => bail!(
+                        "the coordinator cannot take this ship back: {}",
+                        e.payload().try_to_string().unwrap_or_default()
+                    ),
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        bail!("no coordinator answered the status query on {key}")
     }
 
     /// Publish this ship's state (never dropped: congestion control Block).

@@ -10,8 +10,8 @@ use shared::field::Fields;
 use shared::keys::Keys;
 use shared::planner::plan;
 use shared::scenario::Scenario;
-use shared::ship::{Receipt, Ship};
-use shared::sim::build_follower;
+use shared::ship::{Receipt, Ship, ShipState};
+use shared::sim::{build_ship, ship_comms};
 use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
 use tokio::sync::mpsc::UnboundedReceiver;
 use tokio::time::{Instant, MissedTickBehavior};
@@ -77,8 +77,14 @@ fn peak_rss_kib() -> u64 {
 pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outcome> {
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("cannot read scenario file {}", args.scenario.display()))?;
-    let scenario = Scenario::parse(&text)
+    let mut scenario = Scenario::parse(&text)
         .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+    if let Some(seed) = args.seed {
+        scenario.set_seed(seed);
+    }
+    if let Some(drop) = args.drop {
+        scenario.set_drop(drop)?;
+    }
     let n = scenario.ships() as u32;
     if args.ship == 0 || args.ship > n {
         bail!(
@@ -126,20 +132,18 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
         };
         scenario.check_map(&map).context("the scenario does not fit the coordinator's map")?;
         let fields = Arc::new(Fields::new(&map, scenario.potential));
-        let ship = if id == scenario.leader_id() {
-            let path = plan(
-                &map,
-                &fields,
-                scenario.leader.start,
-                scenario.leader.goal,
-                scenario.leader.speed,
-                &scenario.planner,
-            )
-            .context("planning the leader's path")?;
-            Ship::leader(id, Arc::new(path.timed), scenario.dt)
-        } else {
-            build_follower(&scenario, id, fields)
-        };
+        // Every ship plans the leader's path: the leader follows it, followers hold on it
+        // when they lose their path to the leader.
+        let path = plan(
+            &map,
+            &fields,
+            scenario.leader.start,
+            scenario.leader.goal,
+            scenario.leader.speed,
+            &scenario.planner,
+        )
+        .context("planning the leader's path")?;
+        let ship = build_ship(&scenario, id, fields, Arc::new(path.timed), ship_comms(&scenario));
         let mut agent = Agent {
             net: &net,
             ship,
@@ -147,6 +151,9 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             counters: ShipCounters::default(),
             alive: Vec::new(),
         };
+        if args.rejoin {
+            return agent.rejoin(&mut rx, &mut shutdown).await;
+        }
         agent.live(&mut rx, &mut shutdown).await
     }
     .await;
@@ -187,6 +194,11 @@ impl Agent<'_> {
                 }
                 None
             }
+            Incoming::Control(ControlMsg::Fault(cmd)) => {
+                tracing::info!(ship = self.ship.id(), ?cmd, "fault command");
+                self.ship.apply_fault(cmd);
+                None
+            }
             Incoming::Control(c) => Some(c),
             Incoming::Alive(j, up) => {
                 self.alive.retain(|&a| a != j);
@@ -214,21 +226,20 @@ impl Agent<'_> {
         }
     }
 
+    /// Publish the current state and whatever the last step changed (events, arrival).
     async fn publish(&mut self) -> Result<()> {
         let s = *self.ship.state();
         self.net.publish_state(&s).await?;
         self.counters.sent += 1;
-        if self.ship.is_leader()
-            && (s.pos - self.scenario.leader.goal).norm() <= self.scenario.leader.goal_tolerance
-        {
+        for e in self.ship.take_events() {
+            self.net.publish_event(e.step, e.t, EventMsg::Ship(e.event)).await?;
+        }
+        let (goal, tol) = (self.scenario.leader.goal, self.scenario.leader.goal_tolerance);
+        if self.ship.is_leader() && (s.pos - goal).norm() <= tol {
             // Once, on the first arriving step.
             let prev = s.pos - s.vel * self.scenario.dt;
-            if s.step == 0
-                || (prev - self.scenario.leader.goal).norm() > self.scenario.leader.goal_tolerance
-            {
-                self.net
-                    .publish_event(s.step, s.t, EventMsg::Arrived)
-                    .await?;
+            if s.step == 0 || (prev - goal).norm() > tol {
+                self.net.publish_event(s.step, s.t, EventMsg::Arrived).await?;
             }
         }
         Ok(())
@@ -236,9 +247,11 @@ impl Agent<'_> {
 
     async fn finish(&mut self) -> Result<()> {
         self.counters.peak_rss_kib = peak_rss_kib();
+        self.counters.degraded_s = self.ship.degraded_time();
+        self.counters.links = self.ship.link_stats();
         let s = *self.ship.state();
         self.net
-            .publish_event(s.step, s.t, EventMsg::Finished(self.counters))
+            .publish_event(s.step, s.t, EventMsg::Finished(self.counters.clone()))
             .await
     }
 
@@ -290,7 +303,7 @@ impl Agent<'_> {
         };
         // Data can outrun subscription propagation at start-up: step 0 waits until every
         // in-neighbour's liveliness token (declared after its subscriptions) is seen.
-        let links: Vec<u32> = self.ship.links().iter().map(|(j, _)| *j).collect();
+        let links: Vec<u32> = self.ship.in_neighbours().collect();
         while !links.iter().all(|j| self.alive.contains(j)) {
             tokio::select! {
                 msg = rx.recv() => {
@@ -321,7 +334,10 @@ impl Agent<'_> {
         shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
     ) -> Result<Outcome> {
         let max = self.scenario.max_steps;
+        let patience = Duration::from_secs_f64(self.scenario.comms.lockstep_timeout);
         let mut frontier = 0u64;
+        // When this ship started waiting for its neighbours' messages of the current step.
+        let mut waiting_since: Option<(u64, Instant)> = None;
         self.publish().await?;
         loop {
             while self.ship.state().step < max
@@ -330,22 +346,34 @@ impl Agent<'_> {
             {
                 self.publish().await?;
             }
+            let step = self.ship.state().step;
+            let blocked_on_neighbours = step < max && step < frontier + WINDOW;
+            let deadline = match waiting_since {
+                Some((k, since)) if k == step => since + patience,
+                _ => {
+                    let now = Instant::now();
+                    waiting_since = Some((step, now));
+                    now + patience
+                }
+            };
             tokio::select! {
                 msg = rx.recv() => {
                     let msg = msg.ok_or_else(|| anyhow!("zenoh session ended"))?;
-                    match self.take(msg) {
-                        Some(ControlMsg::Stop { .. }) => return Ok(Outcome::Completed),
-                        Some(ControlMsg::Frontier { step }) => frontier = frontier.max(step),
-                        _ => {}
-                    }
-                    // Drain whatever else is already queued before stepping again.
-                    while let Ok(msg) = rx.try_recv() {
+                    let mut next = Some(msg);
+                    // Take whatever else is already queued before stepping again.
+                    while let Some(msg) = next.take().or_else(|| rx.try_recv().ok()) {
                         match self.take(msg) {
                             Some(ControlMsg::Stop { .. }) => return Ok(Outcome::Completed),
                             Some(ControlMsg::Frontier { step }) => frontier = frontier.max(step),
                             _ => {}
                         }
                     }
+                }
+                _ = tokio::time::sleep_until(deadline), if blocked_on_neighbours => {
+                    // A message that has not come within the patience is lost (a cut link,
+                    // a frozen neighbour): step without it.
+                    tracing::debug!(ship = self.ship.id(), step, "giving up waiting for neighbours");
+                    self.ship.give_up_waiting();
                 }
                 _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
             }
@@ -364,16 +392,21 @@ impl Agent<'_> {
             .duration_since(UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
-        let start = Instant::now() + Duration::from_nanos(t0_unix_ns.saturating_sub(now_ns));
+        // Tick k is at t0 + k * period; a rejoining ship starts at its current step.
+        let first = t0_unix_ns as f64 + self.ship.state().step as f64 * period.as_nanos() as f64;
+        let start = if first >= now_ns as f64 {
+            Instant::now() + Duration::from_nanos((first - now_ns as f64) as u64)
+        } else {
+            Instant::now()
+        };
         let mut ticks = tokio::time::interval_at(start, period);
         ticks.set_missed_tick_behavior(MissedTickBehavior::Burst);
         ticks.tick().await;
         self.publish().await?;
-        let max_age = self.scenario.comms.max_age;
         loop {
             tokio::select! {
                 _ = ticks.tick(), if self.ship.state().step < self.scenario.max_steps => {
-                    self.ship.step_latest(max_age);
+                    self.ship.step_latest();
                     self.publish().await?;
                 }
                 msg = rx.recv() => {
@@ -385,5 +418,45 @@ impl Agent<'_> {
                 _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
             }
         }
+    }
+
+    /// A restarted ship: take the run's clock and this ship's last recorded state from the
+    /// coordinator, and continue in realtime from the current step.
+    async fn rejoin(
+        &mut self,
+        rx: &mut UnboundedReceiver<Incoming>,
+        shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+    ) -> Result<Outcome> {
+        let status = tokio::select! {
+            s = self.net.fetch_status() => s?,
+            _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
+        };
+        if status.clock != Clock::Realtime {
+            bail!("--rejoin needs a realtime run (this run is lockstep: a lost ship cannot catch up)");
+        }
+        let now_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let dt = self.scenario.dt;
+        let elapsed = now_ns.saturating_sub(status.t0_unix_ns) as f64 * 1e-9 * status.time_warp;
+        let step = (elapsed / dt).ceil() as u64 + 1;
+        let id = self.ship.id();
+        let mut state = match &status.last {
+            Some(m) => m.to_state(id, step, step as f64 * dt)?,
+            None => *self.ship.state(),
+        };
+        state.step = step;
+        state.t = step as f64 * dt;
+        state.vel = shared::Vec2::zeros();
+        state.dev_rate = shared::Vec2::zeros();
+        self.ship.resume(ShipState { ..state });
+        tracing::info!(ship = id, step, "rejoining the run");
+        let outcome = self.realtime(rx, shutdown, status.time_warp, status.t0_unix_ns).await?;
+        self.finish().await?;
+        if outcome == Outcome::Completed {
+            self.await_release(rx).await;
+        }
+        Ok(outcome)
     }
 }

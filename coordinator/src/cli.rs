@@ -28,6 +28,8 @@ pub enum Command {
         /// Output directory (created if missing).
         #[arg(long)]
         out: PathBuf,
+        #[command(flatten)]
+        faults: FaultArgs,
     },
     /// Plan the leader's path and export the fields.
     ///
@@ -62,6 +64,26 @@ pub enum Command {
         #[arg(long, default_value_t = 3000)]
         lease_ms: u64,
     },
+    /// Send a live fault command to a running fleet over its control key.
+    ///
+    /// COMMAND is one of: `cut 5->3` (cut the directed link 5 -> 3), `restore 5->3`,
+    /// `kill-link-of 2` (cut every link into and out of ship 2), `drop 0.2` (random loss
+    /// on every link; `drop off` clears it), `restore-all`. Receivers apply it where they
+    /// receive; the coordinator records it in events.jsonl.
+    Fault {
+        /// Run id of the fleet.
+        #[arg(long)]
+        run: String,
+        /// Key prefix of the fleet.
+        #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+        prefix: String,
+        /// Zenoh router of the fleet.
+        #[arg(long, default_value = "tcp/127.0.0.1:7447")]
+        connect: Vec<String>,
+        /// The command, e.g. `cut 5->3`.
+        #[arg(required = true, num_args = 1..)]
+        command: Vec<String>,
+    },
     /// Validate a scenario and print what it contains (ships, graph, shapes, map).
     Check {
         /// Scenario file (TOML).
@@ -78,6 +100,30 @@ pub enum ClockArg {
     /// Every ship ticks every dt / time-warp of wall time with its neighbours' latest
     /// states (older than comms.max_age are not used).
     Realtime,
+}
+
+/// Overrides of the scenario's fault plan.
+#[derive(Debug, Clone, Args)]
+pub struct FaultArgs {
+    /// Seed of the fault injection (default: the scenario's `seed`).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Random loss probability on every link, overriding `[comms] drop`.
+    #[arg(long)]
+    pub drop: Option<f64>,
+}
+
+impl FaultArgs {
+    /// Apply the overrides to a scenario.
+    pub fn apply(&self, s: &mut shared::scenario::Scenario) -> anyhow::Result<()> {
+        if let Some(seed) = self.seed {
+            s.set_seed(seed);
+        }
+        if let Some(drop) = self.drop {
+            s.set_drop(drop)?;
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Args)]
@@ -127,6 +173,81 @@ pub struct RunArgs {
     /// First listen port of peer-mode agents (default: the router's port + 1).
     #[arg(long)]
     pub peer_base_port: Option<u16>,
+    #[command(flatten)]
+    pub faults: FaultArgs,
+}
+
+/// Parse the words of `coordinator fault`.
+pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultCommand> {
+    use anyhow::{anyhow, bail};
+    use shared::faults::FaultCommand;
+    let link = |w: Option<&String>| -> anyhow::Result<(u32, u32)> {
+        let w = w.ok_or_else(|| anyhow!("expected a link like 5->3"))?;
+        let (a, b) = w
+            .split_once("->")
+            .ok_or_else(|| anyhow!("{w:?} is not a link like 5->3"))?;
+        let ship = |x: &str| x.trim().parse::<u32>().map_err(|_| anyhow!("{x:?} in {w:?} is not a ship id"));
+        Ok((ship(a)?, ship(b)?))
+    };
+    let verb = words.first().map(String::as_str).unwrap_or_default();
+    let cmd = match verb {
+        "cut" => {
+            let (from, to) = link(words.get(1))?;
+            FaultCommand::Cut { from, to }
+        }
+        "restore" => {
+            let (from, to) = link(words.get(1))?;
+            FaultCommand::Restore { from, to }
+        }
+        "kill-link-of" | "isolate" => {
+            let w = words.get(1).ok_or_else(|| anyhow!("{verb} needs a ship id"))?;
+            FaultCommand::Isolate {
+                ship: w.parse().map_err(|_| anyhow!("{w:?} is not a ship id"))?,
+            }
+        }
+        "drop" => {
+            let w = words.get(1).ok_or_else(|| anyhow!("drop needs a probability or `off`"))?;
+            let probability = if w == "off" {
+                -1.0
+            } else {
+                match w.parse::<f64>() {
+                    Ok(p) if (0.0..=1.0).contains(&p) => p,
+                    _ => bail!("{w:?} is not a probability in [0, 1]"),
+                }
+            };
+            FaultCommand::Drop { probability }
+        }
+        "restore-all" => FaultCommand::RestoreAll,
+        other => bail!("unknown fault command {other:?} (cut A->B, restore A->B, kill-link-of S, drop P, restore-all)"),
+    };
+    let expected = if matches!(cmd, FaultCommand::RestoreAll) { 1 } else { 2 };
+    if words.len() != expected {
+        bail!("fault command {:?}: unexpected words after it", words.join(" "));
+    }
+    Ok(cmd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::faults::FaultCommand;
+
+    fn p(s: &str) -> anyhow::Result<FaultCommand> {
+        parse_fault(&s.split_whitespace().map(String::from).collect::<Vec<_>>())
+    }
+
+    #[test]
+    fn fault_commands_parse_as_documented() {
+        assert_eq!(p("cut 5->3").unwrap(), FaultCommand::Cut { from: 5, to: 3 });
+        assert_eq!(p("restore 5->3").unwrap(), FaultCommand::Restore { from: 5, to: 3 });
+        assert_eq!(p("kill-link-of 2").unwrap(), FaultCommand::Isolate { ship: 2 });
+        assert_eq!(p("drop 0.2").unwrap(), FaultCommand::Drop { probability: 0.2 });
+        assert_eq!(p("drop off").unwrap(), FaultCommand::Drop { probability: -1.0 });
+        assert_eq!(p("restore-all").unwrap(), FaultCommand::RestoreAll);
+        for bad in ["cut 5-3", "cut x->3", "drop 2", "explode 3", "cut 5->3 now", "kill-link-of"] {
+            assert!(p(bad).is_err(), "{bad}");
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -17,6 +17,19 @@ fn main() -> ExitCode {
     init_tracing();
     let result = match cli.command {
         cli::Command::Run(args) => run_online(args),
+        cli::Command::Fault {
+            run,
+            prefix,
+            connect,
+            command,
+        } => cli::parse_fault(&command).and_then(|cmd| {
+            let keys = shared::keys::Keys::new(&prefix, &run)?;
+            let rt = runtime()?;
+            rt.block_on(async { net::send_fault(&connect, &keys, &run, cmd).await })?;
+            rt.shutdown_timeout(std::time::Duration::from_millis(500));
+            eprintln!("coordinator: sent {cmd:?} to run {run:?}");
+            Ok(ExitCode::SUCCESS)
+        }),
         cli::Command::Router { listen, lease_ms } => runtime().and_then(|rt| {
             rt.block_on(async { net::router(&listen, lease_ms, online::shutdown_signal()).await })?;
             rt.shutdown_timeout(std::time::Duration::from_millis(500));

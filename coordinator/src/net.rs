@@ -8,7 +8,10 @@ use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
 use shared::ship::ShipState;
-use shared::wire::{self, ControlMsg, EventMsg, MapMsg, WireError, COORDINATOR};
+use std::sync::{Arc, Mutex};
+
+use shared::faults::FaultCommand;
+use shared::wire::{self, Clock, ControlMsg, EventMsg, MapMsg, StateMsg, StatusMsg, WireError, COORDINATOR};
 use tokio::sync::mpsc;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -18,8 +21,11 @@ use zenoh::Config;
 #[derive(Debug)]
 pub enum Heard {
     State(ShipState),
-    Event(ShipId, EventMsg),
+    /// An event from a ship, with the step and time of its envelope.
+    Event(ShipId, u64, f64, EventMsg),
     Alive(ShipId, bool),
+    /// A live fault command someone sent to this run.
+    Fault(FaultCommand),
     /// A refused message on a key of this run.
     Refused {
         key: String,
@@ -61,6 +67,16 @@ pub struct Net {
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _liveliness: zenoh::pubsub::Subscriber<()>,
     map_task: tokio::task::JoinHandle<()>,
+    status_task: tokio::task::JoinHandle<()>,
+}
+
+/// What a rejoining ship asks for: the clock of the run and its last recorded state.
+#[derive(Debug, Default)]
+pub struct StatusBoard {
+    /// (clock, time warp, t0) once started.
+    pub start: Option<(Clock, f64, u64)>,
+    pub last: Vec<Option<ShipState>>,
+    pub last_step: u64,
 }
 
 impl Net {
@@ -71,6 +87,7 @@ impl Net {
         keys: Keys,
         run: String,
         map: &GridMap,
+        board: Arc<Mutex<StatusBoard>>,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
         let session = zenoh::open(config)
             .await
@@ -107,7 +124,7 @@ impl Net {
                 .callback(move |sample| {
                     let bytes = sample.payload().to_bytes();
                     let msg = match wire::decode::<EventMsg>(&bytes, &r, None) {
-                        Ok(env) => Heard::Event(env.sender, env.body),
+                        Ok(env) => Heard::Event(env.sender, env.step, env.time, env.body),
                         Err(error) => Heard::Refused {
                             key: sample.key_expr().as_str().to_string(),
                             error,
@@ -117,6 +134,21 @@ impl Net {
                 })
                 .await
                 .map_err(|e| anyhow!("cannot subscribe to events: {e}"))?,
+        );
+        let (r, t) = (run.clone(), tx.clone());
+        subscribers.push(
+            session
+                .declare_subscriber(keys.control())
+                .callback(move |sample| {
+                    let bytes = sample.payload().to_bytes();
+                    if let Ok(env) = wire::decode::<ControlMsg>(&bytes, &r, None) {
+                        if let ControlMsg::Fault(cmd) = env.body {
+                            let _ = t.send(Heard::Fault(cmd));
+                        }
+                    }
+                })
+                .await
+                .map_err(|e| anyhow!("cannot subscribe to the control key: {e}"))?,
         );
         let (k, t) = (keys.clone(), tx);
         let liveliness = session
@@ -144,6 +176,37 @@ impl Net {
                 }
             }
         });
+        let status = session
+            .declare_queryable(keys.all_status())
+            .await
+            .map_err(|e| anyhow!("cannot serve the run status: {e}"))?;
+        let (k, r) = (keys.clone(), run.clone());
+        let status_task = tokio::spawn(async move {
+            while let Ok(query) = status.recv_async().await {
+                let key = query.key_expr().as_str().to_string();
+                let reply = {
+                    let b = board.lock().unwrap_or_else(|e| e.into_inner());
+                    match (k.status_ship(&key), b.start) {
+                        (Some(id), Some((clock, time_warp, t0_unix_ns))) => Ok(StatusMsg {
+                            clock,
+                            time_warp,
+                            t0_unix_ns,
+                            last: b.last.get(id as usize - 1).copied().flatten().map(|s| StateMsg::from_state(&s)),
+                            last_step: b.last_step,
+                        }),
+                        (None, _) => Err(format!("{key} is not a ship's status key")),
+                        (_, None) => Err("the run has not started".to_string()),
+                    }
+                };
+                let sent = match reply {
+                    Ok(msg) => query.reply(key.clone(), wire::encode(&r, COORDINATOR, 0, 0.0, msg)).await,
+                    Err(e) => query.reply_err(e.into_bytes()).await,
+                };
+                if let Err(e) = sent {
+                    tracing::warn!("status reply failed: {e}");
+                }
+            }
+        });
         Ok((
             Self {
                 session,
@@ -152,6 +215,7 @@ impl Net {
                 _subscribers: subscribers,
                 _liveliness: liveliness,
                 map_task,
+                status_task,
             },
             rx,
         ))
@@ -172,6 +236,7 @@ impl Net {
     /// Close the session, bounded in time.
     pub async fn close(self) {
         self.map_task.abort();
+        self.status_task.abort();
         drop(self._subscribers);
         drop(self._liveliness);
         if tokio::time::timeout(Duration::from_secs(2), self.session.close())
@@ -201,4 +266,20 @@ pub async fn router(
         tracing::warn!("zenoh router did not close within 2 s");
     }
     Ok(())
+}
+
+/// Send one live fault command to run `run` through the router at `connect`.
+pub async fn send_fault(connect: &[String], keys: &Keys, run: &str, cmd: FaultCommand) -> Result<()> {
+    let session = zenoh::open(config(&[], connect, 3000)?)
+        .await
+        .map_err(|e| anyhow!("cannot reach the fleet at {}: {e}", connect.join(", ")))?;
+    let put = session
+        .put(keys.control(), wire::encode(run, COORDINATOR, 0, 0.0, ControlMsg::Fault(cmd)))
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| anyhow!("cannot send the fault command: {e}"));
+    // Let the put leave before the session closes (closing can drop what is queued).
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    let _ = tokio::time::timeout(Duration::from_secs(2), session.close()).await;
+    put
 }

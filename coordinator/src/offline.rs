@@ -9,38 +9,48 @@ use shared::scenario::MapSpec;
 use shared::sim::{simulate, World};
 use shared::telemetry;
 
-use crate::cli::{Cli, Command};
+use shared::events::Record;
+
+use crate::cli::{Cli, Command, FaultArgs};
 use crate::files::{self, Output};
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Simulate { scenario, out } => simulate_cmd(&scenario, &out),
+        Command::Simulate { scenario, out, faults } => simulate_cmd(&scenario, &out, &faults),
         Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
         Command::Check { scenario } => check_cmd(&scenario),
-        Command::Run(_) | Command::Router { .. } => unreachable!("dispatched by main"),
+        Command::Run(_) | Command::Router { .. } | Command::Fault { .. } => {
+            unreachable!("dispatched by main")
+        }
     }
 }
 
-fn prepare(path: &Path) -> Result<(shared::scenario::Scenario, World)> {
-    let loaded = files::load(path)?;
+fn prepare(path: &Path, faults: &FaultArgs) -> Result<(shared::scenario::Scenario, World)> {
+    let mut loaded = files::load(path)?;
+    faults.apply(&mut loaded.scenario)?;
     let world = World::prepare(&loaded.scenario, loaded.map)
         .with_context(|| format!("scenario {}", path.display()))?;
     Ok((loaded.scenario, world))
 }
 
-fn simulate_cmd(path: &Path, out: &Path) -> Result<()> {
+fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs) -> Result<()> {
     let started = Instant::now();
-    let (s, world) = prepare(path)?;
+    let (s, world) = prepare(path, faults)?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
     let mut csv = Output::create(out.join("telemetry.csv"))?;
     csv.write(telemetry::HEADER)?;
     csv.write("\n")?;
     let mut buf = String::with_capacity(1 << 16);
+    let mut events = String::new();
     let mut failure = None;
-    let mut summary = simulate(&s, &world, |states| {
+    let mut summary = simulate(&s, &world, |states, evs| {
         for st in states {
             telemetry::push_row(&mut buf, st);
+        }
+        for e in evs {
+            events.push_str(&Record::from(*e).to_json());
+            events.push('\n');
         }
         if buf.len() > 1 << 15 && failure.is_none() {
             if let Err(e) = csv.write(&buf) {
@@ -54,6 +64,8 @@ fn simulate_cmd(path: &Path, out: &Path) -> Result<()> {
     }
     csv.write(&buf)?;
     csv.flush()?;
+    std::fs::write(out.join("events.jsonl"), &events)
+        .with_context(|| format!("cannot write {}", out.join("events.jsonl").display()))?;
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
     eprintln!(
@@ -88,7 +100,7 @@ pub fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World)
 }
 
 fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
-    let (s, world) = prepare(path)?;
+    let (s, world) = prepare(path, &FaultArgs { seed: None, drop: None })?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
     for (name, pts) in [

@@ -3,13 +3,15 @@
 
 use std::future::Future;
 use std::io::IsTerminal;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use shared::assemble::{Assembler, Pushed};
+use shared::events::{Kind, Record};
 use shared::keys::Keys;
-use shared::metrics::{Monitor, Summary};
+use shared::metrics::{Monitor, ShipNetwork, Summary};
 use shared::sim::World;
 use shared::telemetry;
 use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
@@ -18,7 +20,7 @@ use tokio::sync::mpsc::UnboundedReceiver;
 use crate::cli::{AgentMode, ClockArg, RunArgs};
 use crate::files::{self, Output};
 use crate::launch::{self, Launched};
-use crate::net::{self, Heard, Net};
+use crate::net::{self, Heard, Net, StatusBoard};
 
 /// The coordinator publishes its recorded frontier every this many steps.
 const FRONTIER_EVERY: u64 = 32;
@@ -32,6 +34,9 @@ pub enum End {
     MaxSteps,
     /// Every ship stopped on a stop command from someone else (e.g. examples/watch.py).
     StoppedExternally,
+    /// Every follower left is in a safe stop: it lost its path to the leader (the leader
+    /// died or was cut off) for longer than `hold_time`.
+    SafeStop,
     Interrupted,
 }
 
@@ -65,6 +70,10 @@ struct RunSummary {
     decode_errors: u64,
     /// Well-formed messages of another run, or whose sender did not match the key.
     foreign_messages: u64,
+    /// Ships that died (liveliness lost or process exited) during the run, with the step.
+    dead_ships: Vec<(u32, u64)>,
+    /// Lines written to events.jsonl.
+    events: u64,
     agents: Vec<AgentReport>,
 }
 
@@ -114,7 +123,8 @@ fn unix_ns() -> u64 {
 pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<End> {
     let started = Instant::now();
     // Everything that can be wrong with the input is checked before any process starts.
-    let loaded = files::load(&args.scenario)?;
+    let mut loaded = files::load(&args.scenario)?;
+    args.faults.apply(&mut loaded.scenario)?;
     let s = loaded.scenario;
     let world = World::prepare(&s, loaded.map)
         .with_context(|| format!("scenario {}", args.scenario.display()))?;
@@ -143,7 +153,11 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
 
     let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
-    let (net, mut rx) = Net::open(config, keys, run_id.clone(), &world.map).await?;
+    let board = Arc::new(Mutex::new(StatusBoard {
+        last: vec![None; s.ships()],
+        ..Default::default()
+    }));
+    let (net, mut rx) = Net::open(config, keys, run_id.clone(), &world.map, board.clone()).await?;
     let endpoints = agent_endpoints(&args);
     eprintln!(
         "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
@@ -192,7 +206,13 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
                 args.prefix.clone(),
                 "--lease-ms".into(),
                 args.lease_ms.to_string(),
+                // The agents inject faults themselves: they need the same plan.
+                "--seed".into(),
+                s.seed.to_string(),
             ];
+            if let Some(drop) = args.faults.drop {
+                a.extend(["--drop".into(), drop.to_string()]);
+            }
             for e in &endpoints {
                 a.push("--connect".into());
                 a.push(e.clone());
@@ -233,6 +253,11 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         counts: Counts::default(),
         finished: vec![None; s.ships()],
         alive: vec![false; s.ships()],
+        board,
+        events: None,
+        event_lines: 0,
+        dead: Vec::new(),
+        next_step: 0,
     };
     let result = session.drive(&mut rx, &mut shutdown, started).await;
     // Whatever happened, stop the fleet and reap what we launched.
@@ -258,6 +283,17 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     }
     report.base.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(args.out.join("summary.json"), &report)?;
+    if let Some((_, step)) = report.dead_ships.iter().find(|(id, _)| *id == s.leader_id()) {
+        eprintln!(
+            "coordinator: the leader (ship {}) died at step {step}; {}",
+            s.leader_id(),
+            if end == End::SafeStop {
+                "every follower reached a safe stop".to_string()
+            } else {
+                format!("the run ended by {end:?}")
+            }
+        );
+    }
     let b = &report.base;
     eprintln!(
         "{}: {:?} after {} steps, {:.1} s simulated in {:.1} s; reached goal: {}; obstacle collisions: {}; ship collisions: {}; final formation error {:.3} m; {} state messages sent, {} received, {} decode errors, {} foreign -> {}",
@@ -289,24 +325,68 @@ struct Session<'a> {
     counts: Counts,
     finished: Vec<Option<ShipCounters>>,
     alive: Vec<bool>,
+    board: Arc<Mutex<StatusBoard>>,
+    /// events.jsonl, once the run has started.
+    events: Option<Output>,
+    event_lines: u64,
+    dead: Vec<(u32, u64)>,
+    /// The step being assembled (for event stamps).
+    next_step: u64,
 }
 
 impl Session<'_> {
-    /// An agent process that has exited before the run ended is an error.
-    fn check_children(&mut self) -> Result<()> {
+    fn event(&mut self, r: Record) -> Result<()> {
+        if let Some(out) = &mut self.events {
+            out.write(&r.to_json())?;
+            out.write("\n")?;
+            self.event_lines += 1;
+        }
+        Ok(())
+    }
+
+    fn coordinator_event(&mut self, ship: Option<u32>, kind: Kind) -> Result<()> {
+        let step = self.next_step;
+        self.event(Record {
+            step,
+            t: step as f64 * self.s.dt,
+            ship,
+            kind,
+        })
+    }
+
+    /// Agent processes that exited before finishing: before the start that is an error;
+    /// during the run the ship is dead (returned) and the run goes on.
+    fn exited_children(&mut self, started: bool) -> Result<Vec<u32>> {
+        let mut gone = Vec::new();
         for a in self.agents.iter_mut() {
             if let Ok(Some(status)) = a.child.try_wait() {
-                if self.finished[a.ship as usize - 1].is_none() {
-                    bail!(
-                        "the agent of ship {} exited with {status} before the run ended; last lines of {}:\n{}",
-                        a.ship,
-                        a.log.display(),
-                        launch::log_tail(&a.log, 15)
-                    );
+                if self.finished[a.ship as usize - 1].is_none() && !self.dead.iter().any(|(d, _)| *d == a.ship) {
+                    if !started {
+                        bail!(
+                            "the agent of ship {} exited with {status} before the run started; last lines of {}:\n{}",
+                            a.ship,
+                            a.log.display(),
+                            launch::log_tail(&a.log, 15)
+                        );
+                    }
+                    gone.push(a.ship);
                 }
             }
         }
-        Ok(())
+        Ok(gone)
+    }
+
+    /// Ship `id` died during the run: record it, stop waiting for it.
+    fn ship_died(&mut self, id: u32, assembler: &mut Assembler) -> Result<()> {
+        if self.dead.iter().any(|(d, _)| *d == id) || self.finished[id as usize - 1].is_some() {
+            return Ok(());
+        }
+        let step = assembler.next_step();
+        self.dead.push((id, step));
+        assembler.release_ship(id);
+        let role = if id == self.s.leader_id() { "the leader" } else { "follower" };
+        eprintln!("coordinator: ship {id} ({role}) died at step {step}; the run goes on without it");
+        self.coordinator_event(Some(id), Kind::Dead)
     }
 
     /// Handle what every phase handles alike; returns the message if it needs more.
@@ -323,12 +403,26 @@ impl Session<'_> {
                 self.counts.refused(&key, &error);
                 Ok(None)
             }
-            Heard::Event(id, EventMsg::Failed { message }) => bail!("ship {id} failed: {message}"),
-            Heard::Event(id, EventMsg::Finished(c)) => {
+            Heard::Event(id, _, _, EventMsg::Failed { message }) => bail!("ship {id} failed: {message}"),
+            Heard::Event(id, step, t, EventMsg::Finished(c)) => {
                 if let Some(slot) = self.finished.get_mut(id as usize - 1) {
-                    *slot = Some(c);
+                    *slot = Some(c.clone());
                 }
-                Ok(Some(Heard::Event(id, EventMsg::Finished(c))))
+                Ok(Some(Heard::Event(id, step, t, EventMsg::Finished(c))))
+            }
+            Heard::Event(id, step, t, EventMsg::Ship(event)) => {
+                self.event(Record {
+                    step,
+                    t,
+                    ship: Some(id),
+                    kind: Kind::Ship(event),
+                })?;
+                Ok(None)
+            }
+            Heard::Fault(cmd) => {
+                tracing::info!(?cmd, "fault command");
+                self.coordinator_event(None, Kind::Fault(cmd))?;
+                Ok(None)
             }
             other => Ok(Some(other)),
         }
@@ -353,13 +447,15 @@ impl Session<'_> {
             tokio::select! {
                 heard = rx.recv() => {
                     let Some(heard) = heard else { bail!("zenoh session ended") };
-                    if let Some(Heard::Event(id, EventMsg::Ready)) = self.common(heard)? {
+                    if let Some(Heard::Event(id, _, _, EventMsg::Ready)) = self.common(heard)? {
                         if let Some(r) = ready.get_mut(id as usize - 1) {
                             *r = true;
                         }
                     }
                 }
-                _ = tick.tick() => self.check_children()?,
+                _ = tick.tick() => {
+                    self.exited_children(false)?;
+                }
                 _ = tokio::time::sleep_until(deadline) => {
                     let missing: Vec<String> = (0..n)
                         .filter(|&i| !(ready[i] && self.alive[i]))
@@ -377,13 +473,16 @@ impl Session<'_> {
             ClockArg::Lockstep => Clock::Lockstep,
             ClockArg::Realtime => Clock::Realtime,
         };
+        let t0_unix_ns = unix_ns() + 300_000_000;
+        self.board.lock().unwrap_or_else(|e| e.into_inner()).start = Some((clock, self.args.time_warp, t0_unix_ns));
         self.net
             .control(ControlMsg::Start {
                 clock,
                 time_warp: self.args.time_warp,
-                t0_unix_ns: unix_ns() + 300_000_000,
+                t0_unix_ns,
             })
             .await?;
+        self.events = Some(Output::create(self.args.out.join("events.jsonl"))?);
         tracing::info!("started after {:.2} s", started.elapsed().as_secs_f64());
 
         // Phase 3: record.
@@ -398,33 +497,65 @@ impl Session<'_> {
         let progress = std::io::stderr().is_terminal();
         let mut last_step = None;
         let run_started = Instant::now();
+        // A ship not heard for this long (wall time) is silent: not waited for.
+        let silence = match clock {
+            Clock::Lockstep => Duration::from_secs_f64((4.0 * self.s.comms.lockstep_timeout).max(1.0)),
+            Clock::Realtime => Duration::from_secs_f64((self.s.comms.max_age / self.args.time_warp).max(0.2)),
+        };
+        let mut last_heard = vec![Instant::now(); n];
+        let mut silent = vec![false; n];
         let end = 'record: loop {
             tokio::select! {
                 heard = rx.recv() => {
                     let Some(heard) = heard else { bail!("zenoh session ended") };
                     match self.common(heard)? {
-                        Some(Heard::State(st)) => match assembler.push(st) {
-                            Pushed::Held => self.counts.received += 1,
-                            Pushed::UnknownShip => self.counts.foreign += 1,
-                            Pushed::Late | Pushed::Duplicate => self.counts.late_or_duplicate += 1,
-                        },
-                        Some(Heard::Alive(id, false)) => {
-                            self.check_children()?;
-                            if self.finished[id as usize - 1].is_none() {
-                                bail!("ship {id} lost its liveliness during the run (process died or link cut)");
+                        Some(Heard::State(st)) => {
+                            let i = st.ship as usize - 1;
+                            if i < n {
+                                last_heard[i] = Instant::now();
+                                if silent[i] || self.dead.iter().any(|(d, _)| *d == st.ship) {
+                                    silent[i] = false;
+                                    self.dead.retain(|(d, _)| *d != st.ship);
+                                    assembler.require_ship(st.ship, st.step);
+                                    eprintln!("coordinator: ship {} is heard again at step {}", st.ship, st.step);
+                                    self.coordinator_event(Some(st.ship), Kind::Rejoined)?;
+                                }
+                            }
+                            match assembler.push(st) {
+                                Pushed::Held => self.counts.received += 1,
+                                Pushed::UnknownShip => self.counts.foreign += 1,
+                                Pushed::Late | Pushed::Duplicate => {
+                                    self.counts.received += 1;
+                                    self.counts.late_or_duplicate += 1;
+                                }
                             }
                         }
-                        Some(Heard::Event(_, EventMsg::Finished(_))) if self.finished.iter().all(Option::is_some) => {
+                        Some(Heard::Alive(id, false)) => self.ship_died(id, &mut assembler)?,
+                        Some(Heard::Event(_, _, _, EventMsg::Finished(_))) if self.finished.iter().all(Option::is_some) => {
                             break 'record End::StoppedExternally;
                         }
                         _ => {}
                     }
                 }
                 _ = tick.tick() => {
-                    self.check_children()?;
+                    for id in self.exited_children(true)? {
+                        self.ship_died(id, &mut assembler)?;
+                    }
+                    for i in 0..n {
+                        let id = i as u32 + 1;
+                        if !silent[i] && assembler.requires(id) && last_heard[i].elapsed() > silence {
+                            silent[i] = true;
+                            assembler.release_ship(id);
+                            eprintln!("coordinator: ship {id} silent for {:.1} s; not waiting for it", silence.as_secs_f64());
+                            self.coordinator_event(Some(id), Kind::Silent)?;
+                        }
+                    }
                     if last_flush.elapsed() > Duration::from_secs(1) {
                         csv.write(&buf)?;
                         csv.flush()?;
+                        if let Some(e) = &mut self.events {
+                            e.flush()?;
+                        }
                         buf.clear();
                         last_flush = Instant::now();
                     }
@@ -448,9 +579,17 @@ impl Session<'_> {
                 }
                 let k = states[0].step;
                 last_step = Some(k);
+                self.next_step = k + 1;
+                {
+                    let mut b = self.board.lock().unwrap_or_else(|e| e.into_inner());
+                    b.last_step = k;
+                    for st in &states {
+                        b.last[st.ship as usize - 1] = Some(*st);
+                    }
+                }
                 if monitor.finished() || k >= self.s.max_steps {
                     break 'record if monitor.finished() {
-                        End::Settled
+                        if monitor.all_stopped() { End::SafeStop } else { End::Settled }
                     } else {
                         End::MaxSteps
                     };
@@ -459,11 +598,7 @@ impl Session<'_> {
             let next = assembler.next_step();
             if next >= last_frontier + FRONTIER_EVERY {
                 last_frontier = next;
-                self.net
-                    .control(ControlMsg::Frontier {
-                        step: next.saturating_sub(1),
-                    })
-                    .await?;
+                self.net.control(ControlMsg::Frontier { step: next.saturating_sub(1) }).await?;
             }
         };
         let run_phase = run_started.elapsed().as_secs_f64();
@@ -472,6 +607,9 @@ impl Session<'_> {
         }
         csv.write(&buf)?;
         csv.flush()?;
+        if let Some(e) = &mut self.events {
+            e.flush()?;
+        }
         // Phase 4: stop and collect the ships' counters.
         self.net
             .control(ControlMsg::Stop {
@@ -506,7 +644,25 @@ impl Session<'_> {
             }
         }
         self.net.control(ControlMsg::Release).await?;
-        let mut report = self.report(monitor.summary(0.0), end);
+        if let Some(e) = &mut self.events {
+            e.flush()?;
+        }
+        let mut base = monitor.summary(0.0);
+        let network: Vec<ShipNetwork> = self
+            .finished
+            .iter()
+            .enumerate()
+            .filter_map(|(i, c)| {
+                c.as_ref().map(|c| ShipNetwork {
+                    ship: i as u32 + 1,
+                    sent: c.sent,
+                    links: c.links.clone(),
+                    degraded_s: c.degraded_s,
+                })
+            })
+            .collect();
+        base.add_network(&network);
+        let mut report = self.report(base, end);
         report.run_phase_s = run_phase;
         report.fleet_steps_per_s = last_step.map_or(0.0, |k| (k + 1) as f64 / run_phase.max(1e-9));
         Ok((end, report))
@@ -516,7 +672,7 @@ impl Session<'_> {
         let agents: Vec<AgentReport> = (1..=self.s.ships() as u32)
             .map(|ship| AgentReport {
                 ship,
-                counters: self.finished[ship as usize - 1],
+                counters: self.finished[ship as usize - 1].clone(),
                 exit: if self.args.no_launch {
                     "not launched".into()
                 } else {
@@ -540,6 +696,8 @@ impl Session<'_> {
             messages_received: self.counts.received,
             decode_errors: self.counts.decode_errors + sum(|c| c.decode_errors),
             foreign_messages: self.counts.foreign + sum(|c| c.foreign),
+            dead_ships: self.dead.clone(),
+            events: self.event_lines,
             agents,
         }
     }

@@ -1,5 +1,7 @@
 //! Reassembly of fleet steps from per-ship state messages that arrive interleaved: a step
-//! is released, in step order, once every ship's state for it is held.
+//! is released, in step order, once the state of every ship required for it is held. A
+//! ship that died or fell silent stops being required from a given step on, and is
+//! required again from the step it is next heard at, so the others' telemetry has no gap.
 
 use std::collections::BTreeMap;
 
@@ -22,6 +24,8 @@ pub struct Assembler {
     n: usize,
     next: u64,
     pending: BTreeMap<u64, (usize, Vec<Option<ShipState>>)>,
+    /// Per ship: required for steps in `[from, until)`.
+    required: Vec<(u64, Option<u64>)>,
 }
 
 impl Assembler {
@@ -30,7 +34,34 @@ impl Assembler {
             n,
             next: 0,
             pending: BTreeMap::new(),
+            required: vec![(0, None); n],
         }
+    }
+
+    fn is_required(&self, idx: usize, step: u64) -> bool {
+        let (from, until) = self.required[idx];
+        step >= from && until.is_none_or(|u| step < u)
+    }
+
+    /// Ship `ship` is no longer required from the next unreleased step on (dead, silent).
+    pub fn release_ship(&mut self, ship: u32) {
+        if let Some(r) = self.required.get_mut(ship as usize - 1) {
+            if r.1.is_none() {
+                r.1 = Some(self.next);
+            }
+        }
+    }
+
+    /// Ship `ship` is required again from `step` on (heard again).
+    pub fn require_ship(&mut self, ship: u32, step: u64) {
+        if let Some(r) = self.required.get_mut(ship as usize - 1) {
+            *r = (step.max(self.next), None);
+        }
+    }
+
+    /// Whether the ship is required for the next unreleased step.
+    pub fn requires(&self, ship: u32) -> bool {
+        ship >= 1 && (ship as usize) <= self.n && self.is_required(ship as usize - 1, self.next)
     }
 
     /// The next step to be released.
@@ -64,16 +95,16 @@ impl Assembler {
         Pushed::Held
     }
 
-    /// The next step, ship 1 first, once all its states are held.
+    /// The next step's states, ship 1 first, once every required ship's state is held
+    /// (a step that no ship is required for and none sent is never released).
     pub fn pop_complete(&mut self) -> Option<Vec<ShipState>> {
-        let complete = self
-            .pending
-            .get(&self.next)
-            .is_some_and(|(c, _)| *c == self.n);
-        if !complete {
+        let k = self.next;
+        let (count, slots) = self.pending.get(&k)?;
+        let all = (0..self.n).all(|i| slots[i].is_some() || !self.is_required(i, k));
+        if !all || *count == 0 {
             return None;
         }
-        let (_, slots) = self.pending.remove(&self.next)?;
+        let (_, slots) = self.pending.remove(&k)?;
         self.next += 1;
         Some(slots.into_iter().flatten().collect())
     }
@@ -108,5 +139,33 @@ mod tests {
         assert_eq!(a.push(st(3, 5)), Pushed::UnknownShip);
         assert_eq!(a.push(st(1, 4)), Pushed::Held);
         assert_eq!(a.push(st(1, 4)), Pushed::Duplicate);
+    }
+
+    #[test]
+    fn a_released_ship_stops_holding_steps_back_and_rejoins_later() {
+        let mut a = Assembler::new(2);
+        a.push(st(1, 0));
+        a.push(st(2, 0));
+        assert_eq!(a.pop_complete().unwrap().len(), 2);
+        // Ship 2 dies before its step 1.
+        a.push(st(1, 1));
+        assert!(a.pop_complete().is_none());
+        a.release_ship(2);
+        assert!(!a.requires(2));
+        assert_eq!(a.pop_complete().unwrap().iter().map(|s| s.ship).collect::<Vec<_>>(), vec![1]);
+        a.push(st(1, 2));
+        assert_eq!(a.pop_complete().unwrap().len(), 1);
+        // Ship 2 is back from step 4: step 3 goes without it, step 4 waits for it.
+        a.require_ship(2, 4);
+        a.push(st(1, 3));
+        a.push(st(1, 4));
+        assert_eq!(a.pop_complete().unwrap().len(), 1);
+        assert!(a.pop_complete().is_none());
+        a.push(st(2, 4));
+        assert_eq!(a.pop_complete().unwrap().len(), 2);
+        // Nobody required and nothing sent: nothing is released.
+        a.release_ship(1);
+        a.release_ship(2);
+        assert!(a.pop_complete().is_none());
     }
 }

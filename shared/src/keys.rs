@@ -7,6 +7,7 @@
 //! | `<prefix>/<run>/map` | the coordinator's map queryable ([`crate::wire::MapMsg`]) |
 //! | `<prefix>/<run>/control` | start, stop, flow control ([`crate::wire::ControlMsg`]) |
 //! | `<prefix>/<run>/events` | ready, arrival, final counters ([`crate::wire::EventMsg`]) |
+//! | `<prefix>/<run>/status/<id>` | the coordinator's status queryable for rejoining ships ([`crate::wire::StatusMsg`]) |
 
 use crate::graph::ShipId;
 
@@ -75,6 +76,17 @@ impl Keys {
     pub fn events(&self) -> String {
         format!("{}/events", self.base)
     }
+    pub fn status(&self, ship: ShipId) -> String {
+        format!("{}/status/{ship}", self.base)
+    }
+    /// Every ship's status key (the coordinator's queryable).
+    pub fn all_status(&self) -> String {
+        format!("{}/status/*", self.base)
+    }
+    /// The ship id of a status key of this run.
+    pub fn status_ship(&self, key: &str) -> Option<ShipId> {
+        key.strip_prefix(&self.base)?.strip_prefix("/status/")?.parse().ok()
+    }
 
     /// The ship id in a `.../ship/<id>/<leaf>` key of this run.
     pub fn ship_of(&self, key: &str, leaf: &str) -> Option<ShipId> {
@@ -97,6 +109,9 @@ mod tests {
         assert_eq!(k.map(), "shoal/r1/map");
         assert_eq!(k.control(), "shoal/r1/control");
         assert_eq!(k.events(), "shoal/r1/events");
+        assert_eq!(k.status(4), "shoal/r1/status/4");
+        assert_eq!(k.status_ship("shoal/r1/status/4"), Some(4));
+        assert_eq!(k.status_ship("shoal/r2/status/4"), None);
         assert_eq!(k.ship_of("shoal/r1/ship/12/state", "state"), Some(12));
         assert_eq!(k.ship_of("shoal/r1/ship/12/alive", "state"), None);
         assert_eq!(k.ship_of("shoal/r2/ship/12/state", "state"), None);

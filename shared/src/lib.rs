@@ -8,6 +8,8 @@
 pub mod assemble;
 pub mod consensus;
 pub mod edt;
+pub mod events;
+pub mod faults;
 pub mod field;
 pub mod formation;
 pub mod graph;

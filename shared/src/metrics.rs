@@ -10,7 +10,7 @@ use crate::field::Fields;
 use crate::graph::ShipId;
 use crate::map::{GridMap, Vec2};
 use crate::scenario::Scenario;
-use crate::ship::ShipState;
+use crate::ship::{LinkStats, Mode, ShipState};
 
 /// Per-ship figures of a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -22,6 +22,30 @@ pub struct ShipSummary {
     pub obstacle_collisions: u64,
     /// Against the normal shape at the end (0 for the leader).
     pub final_formation_error_m: f64,
+    /// Simulated seconds spent degraded, holding or stopped.
+    pub degraded_s: f64,
+}
+
+/// Counters of one directed link: every message `sent` is, at the receiver, either
+/// received (then delivered or `dropped_injected`), `missing` (detected as never arrived),
+/// or still in flight when the run ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinkSummary {
+    pub from: ShipId,
+    pub to: ShipId,
+    pub sent: u64,
+    pub received: u64,
+    pub dropped_injected: u64,
+    pub missing: u64,
+}
+
+/// One ship's network figures, as the simulator or an agent reports them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShipNetwork {
+    pub ship: ShipId,
+    pub sent: u64,
+    pub links: Vec<LinkStats>,
+    pub degraded_s: f64,
 }
 
 /// The run summary (`summary.json`).
@@ -45,7 +69,35 @@ pub struct Summary {
     pub ship_collisions: u64,
     /// Max over followers at the end, against the normal shape.
     pub final_formation_error_m: f64,
+    /// Whether the run ended with every follower in a safe stop (no path to the leader).
+    pub all_stopped: bool,
     pub ships: Vec<ShipSummary>,
+    /// Per directed link, in (to, from) order.
+    pub links: Vec<LinkSummary>,
+}
+
+impl Summary {
+    /// Fill in the network figures: per-link counters and time degraded.
+    pub fn add_network(&mut self, ships: &[ShipNetwork]) {
+        let sent = |id: ShipId| ships.iter().find(|s| s.ship == id).map_or(0, |s| s.sent);
+        self.links.clear();
+        for s in ships {
+            if let Some(sum) = self.ships.iter_mut().find(|x| x.ship == s.ship) {
+                sum.degraded_s = s.degraded_s;
+            }
+            for l in &s.links {
+                self.links.push(LinkSummary {
+                    from: l.from,
+                    to: s.ship,
+                    sent: sent(l.from),
+                    received: l.received,
+                    dropped_injected: l.dropped,
+                    missing: l.missing,
+                });
+            }
+        }
+        self.links.sort_by_key(|l| (l.to, l.from));
+    }
 }
 
 /// Accumulates metrics step by step.
@@ -58,6 +110,7 @@ pub struct Monitor {
     settle_tolerance: f64,
     min_separation: f64,
     normal: Vec<Vec2>,
+    leader: ShipId,
     last: Vec<Option<ShipState>>,
     ships: Vec<ShipSummary>,
     step: Option<u64>,
@@ -65,6 +118,7 @@ pub struct Monitor {
     min_sep: f64,
     ship_collisions: u64,
     settled: bool,
+    all_stopped: bool,
 }
 
 impl Monitor {
@@ -87,6 +141,7 @@ impl Monitor {
             settle_tolerance: s.formation.settle_tolerance,
             min_separation: s.min_separation,
             normal,
+            leader: s.leader_id(),
             last: vec![None; n],
             ships: (1..=n as ShipId)
                 .map(|id| ShipSummary {
@@ -100,6 +155,7 @@ impl Monitor {
                     path_length_m: 0.0,
                     obstacle_collisions: 0,
                     final_formation_error_m: 0.0,
+                    degraded_s: 0.0,
                 })
                 .collect(),
             step: None,
@@ -107,21 +163,19 @@ impl Monitor {
             min_sep: f64::INFINITY,
             ship_collisions: 0,
             settled: false,
+            all_stopped: false,
         }
     }
 
-    /// Record one step: `states[i]` is ship i+1's state of that step (leader last).
+    /// Record one step: the states of that step of the ships present (in any order; a
+    /// dead or silent ship is simply absent).
     pub fn record(&mut self, map: &GridMap, fields: &Fields, states: &[ShipState]) {
-        let n = states.len();
-        let leader = states[n - 1];
-        for (i, s) in states.iter().enumerate() {
-            let sum = &mut self.ships[i];
+        let leader = states.iter().find(|s| s.ship == self.leader).copied();
+        for s in states {
+            let i = s.ship as usize - 1;
+            let Some(sum) = self.ships.get_mut(i) else { continue };
             let on_water = map.is_water(s.pos);
-            let clearance = if on_water {
-                fields.clearance(s.pos)
-            } else {
-                0.0
-            };
+            let clearance = if on_water { fields.clearance(s.pos) } else { 0.0 };
             sum.min_clearance_m = sum.min_clearance_m.min(clearance);
             if !on_water {
                 sum.obstacle_collisions += 1;
@@ -131,38 +185,57 @@ impl Monitor {
             }
             self.last[i] = Some(*s);
         }
-        for i in 0..n {
-            for j in i + 1..n {
-                let d = (states[i].pos - states[j].pos).norm();
+        for (i, a) in states.iter().enumerate() {
+            for b in &states[i + 1..] {
+                let d = (a.pos - b.pos).norm();
                 self.min_sep = self.min_sep.min(d);
                 if d < self.min_separation {
                     self.ship_collisions += 1;
                 }
             }
         }
-        if self.arrival.is_none() && (leader.pos - self.goal).norm() <= self.goal_tolerance {
-            self.arrival = Some(leader.t);
+        if let Some(l) = leader {
+            if self.arrival.is_none() && (l.pos - self.goal).norm() <= self.goal_tolerance {
+                self.arrival = Some(l.t);
+            }
         }
         let tol = self.settle_tolerance;
-        self.settled = self.arrival.is_some()
-            && states[..n - 1]
-                .iter()
-                .all(|s| (s.pos - leader.pos - s.dev).norm() <= tol && s.vel.norm() <= tol);
-        self.step = Some(leader.step);
+        let followers = || states.iter().filter(|s| s.ship != self.leader);
+        self.settled = match leader {
+            Some(l) => {
+                self.arrival.is_some()
+                    && followers().all(|s| (s.pos - l.pos - s.dev).norm() <= tol && s.vel.norm() <= tol)
+            }
+            None => false,
+        };
+        self.all_stopped = followers().count() > 0 && followers().all(|s| s.mode == Mode::Stopped);
+        if let Some(k) = states.first().map(|s| s.step) {
+            self.step = Some(k);
+        }
     }
 
     /// Whether the run is over by the end rule: the leader has arrived and every follower
     /// is within `settle_tolerance` of its place (current deviation) and nearly at rest.
+    ///
+    /// A run also ends when every follower present is in a safe stop (it lost its path to
+    /// the leader for longer than `hold_time`).
     pub fn finished(&self) -> bool {
-        self.settled
+        self.settled || self.all_stopped
+    }
+
+    /// Whether the end rule fired because every follower stopped.
+    pub fn all_stopped(&self) -> bool {
+        self.all_stopped
     }
 
     /// The summary so far; `wall_time_s` is filled in by the caller.
     pub fn summary(&self, wall_time_s: f64) -> Summary {
-        let n = self.last.len();
-        let leader = self.last[n - 1];
+        let leader = self.last[self.leader as usize - 1];
         let mut ships = self.ships.clone();
-        for (i, sum) in ships.iter_mut().enumerate().take(n - 1) {
+        for (i, sum) in ships.iter_mut().enumerate() {
+            if sum.ship == self.leader {
+                continue;
+            }
             if let (Some(s), Some(l)) = (self.last[i], leader) {
                 sum.final_formation_error_m = (s.pos - l.pos - self.normal[i]).norm();
             }
@@ -176,18 +249,18 @@ impl Monitor {
             reached_goal: self.arrival.is_some(),
             arrival_time_s: self.arrival,
             settled: self.settled,
-            min_clearance_m: ships
-                .iter()
-                .map(|s| s.min_clearance_m)
-                .fold(f64::INFINITY, f64::min),
+            min_clearance_m: ships.iter().map(|s| s.min_clearance_m).fold(f64::INFINITY, f64::min),
             obstacle_collisions: ships.iter().map(|s| s.obstacle_collisions).sum(),
             min_separation_m: self.min_sep,
             ship_collisions: self.ship_collisions,
-            final_formation_error_m: ships[..n - 1]
+            final_formation_error_m: ships
                 .iter()
+                .filter(|s| s.ship != self.leader)
                 .map(|s| s.final_formation_error_m)
                 .fold(0.0, f64::max),
+            all_stopped: self.all_stopped,
             ships,
+            links: Vec::new(),
         }
     }
 }

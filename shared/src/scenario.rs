@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::faults::{FaultPlan, GilbertElliott, LinkFaults, Outage, Scope};
 use crate::field::PotentialParams;
 use crate::formation::AdaptParams;
 use crate::graph::{Graph, ShipId};
@@ -139,6 +140,52 @@ struct RawSafety {
 #[serde(deny_unknown_fields)]
 struct RawComms {
     max_age: Option<f64>,
+    hold_time: Option<f64>,
+    lockstep_timeout: Option<f64>,
+    drop: Option<f64>,
+    burst: Option<RawBurst>,
+    latency: Option<f64>,
+    jitter: Option<f64>,
+    range: Option<f64>,
+    #[serde(default)]
+    links: Vec<RawLink>,
+    #[serde(default)]
+    outages: Vec<RawOutage>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBurst {
+    p_enter: f64,
+    p_leave: f64,
+    #[serde(default)]
+    loss_good: f64,
+    #[serde(default = "one")]
+    loss_bad: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLink {
+    from: u32,
+    to: u32,
+    drop: Option<f64>,
+    burst: Option<RawBurst>,
+    latency: Option<f64>,
+    jitter: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawOutage {
+    ship: Option<u32>,
+    link: Option<[u32; 2]>,
+    from: f64,
+    to: f64,
 }
 
 // ---------------------------------------------------------------- validated types
@@ -193,10 +240,18 @@ pub struct FollowerSpec {
 }
 
 /// Communication settings (`[comms]`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Comms {
-    /// A neighbour state older than this (s) is not used in realtime runs.
+    /// A neighbour state older than this (simulated s) leaves the law (default 0.5).
     pub max_age: f64,
+    /// A follower without a live path to the leader holds on the planned reference this
+    /// long (simulated s), then stops (default 10).
+    pub hold_time: f64,
+    /// Lockstep over a network: wall seconds a ship waits for a neighbour's message
+    /// before counting it missing and stepping without it (default 1).
+    pub lockstep_timeout: f64,
+    /// Injected faults, seeded from the scenario's `seed`.
+    pub faults: FaultPlan,
 }
 
 /// A validated scenario.
@@ -217,6 +272,119 @@ pub struct Scenario {
     pub comms: Comms,
     /// Line of each key that later checks report: leader.start, leader.goal.
     lines: BTreeMap<&'static str, usize>,
+}
+
+fn probability(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(invalid(key, None, format!("must be a probability in [0, 1], got {v}")))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<f64, ScenarioError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(key, None, format!("must be a finite number >= 0, got {v}")))
+    }
+}
+
+fn burst(key: &str, b: RawBurst) -> Result<GilbertElliott, ScenarioError> {
+    Ok(GilbertElliott {
+        p_enter: probability(&format!("{key}.p_enter"), b.p_enter)?,
+        p_leave: probability(&format!("{key}.p_leave"), b.p_leave)?,
+        loss_good: probability(&format!("{key}.loss_good"), b.loss_good)?,
+        loss_bad: probability(&format!("{key}.loss_bad"), b.loss_bad)?,
+    })
+}
+
+fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioError> {
+    let n = graph.ships() as u32;
+    let ship = |key: &str, id: u32| {
+        if (1..=n).contains(&id) {
+            Ok(id)
+        } else {
+            Err(invalid(key, None, format!("ship {id} does not exist (ships are 1..={n})")))
+        }
+    };
+    let default = LinkFaults {
+        drop: probability("comms.drop", c.drop.unwrap_or(0.0))?,
+        burst: c.burst.map(|b| burst("comms.burst", b)).transpose()?,
+        latency: non_negative("comms.latency", c.latency.unwrap_or(0.0))?,
+        jitter: non_negative("comms.jitter", c.jitter.unwrap_or(0.0))?,
+    };
+    let mut links = Vec::new();
+    for (i, l) in c.links.iter().enumerate() {
+        let key = format!("comms.links[{i}]");
+        let (from, to) = (ship(&key, l.from)?, ship(&key, l.to)?);
+        if !graph.in_links(to).iter().any(|(j, _)| *j == from) {
+            return Err(invalid(key, None, format!("{from} -> {to} is not a link of the adjacency matrix (a[{to}][{from}] = 0)")));
+        }
+        links.push((
+            (from, to),
+            LinkFaults {
+                drop: probability(&format!("{key}.drop"), l.drop.unwrap_or(default.drop))?,
+                burst: match l.burst {
+                    Some(b) => Some(burst(&format!("{key}.burst"), b)?),
+                    None => default.burst,
+                },
+                latency: non_negative(&format!("{key}.latency"), l.latency.unwrap_or(default.latency))?,
+                jitter: non_negative(&format!("{key}.jitter"), l.jitter.unwrap_or(default.jitter))?,
+            },
+        ));
+    }
+    let mut outages = Vec::new();
+    for (i, o) in c.outages.iter().enumerate() {
+        let key = format!("comms.outages[{i}]");
+        let scope = match (o.ship, o.link) {
+            (Some(_), Some(_)) => return Err(invalid(key, None, "give `ship` or `link`, not both")),
+            (Some(s), None) => Scope::Ship(ship(&key, s)?),
+            (None, Some([f, t])) => Scope::Link {
+                from: ship(&key, f)?,
+                to: ship(&key, t)?,
+            },
+            (None, None) => Scope::Fleet,
+        };
+        if !(o.from.is_finite() && o.to.is_finite() && o.from < o.to) {
+            return Err(invalid(key, None, format!("needs from < to (simulated seconds), got {} .. {}", o.from, o.to)));
+        }
+        outages.push(Outage {
+            scope,
+            from: o.from,
+            to: o.to,
+        });
+    }
+    Ok(Comms {
+        max_age: positive("comms.max_age", c.max_age.unwrap_or(0.5))?,
+        hold_time: non_negative("comms.hold_time", c.hold_time.unwrap_or(10.0))?,
+        lockstep_timeout: positive("comms.lockstep_timeout", c.lockstep_timeout.unwrap_or(1.0))?,
+        faults: FaultPlan {
+            seed,
+            default,
+            links,
+            outages,
+            range: c.range.map(|r| positive("comms.range", r)).transpose()?,
+        },
+    })
+}
+
+impl Scenario {
+    /// Override the seed (CLI `--seed`); the fault plan follows it.
+    pub fn set_seed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.comms.faults.seed = seed;
+    }
+
+    /// Override the random loss of every link (CLI `--drop`).
+    pub fn set_drop(&mut self, drop: f64) -> Result<(), ScenarioError> {
+        let d = probability("--drop", drop)?;
+        self.comms.faults.default.drop = d;
+        for (_, l) in &mut self.comms.faults.links {
+            l.drop = d;
+        }
+        Ok(())
+    }
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -492,6 +660,7 @@ impl Scenario {
                 format!("gamma * dt = {} must be below 1 for the discrete law to converge without overshoot", formation.gamma * dt),
             ));
         }
+        let comms = parse_comms(raw.comms, raw.seed, &formation.graph)?;
         Ok(Self {
             name: raw.name,
             dt,
@@ -507,9 +676,7 @@ impl Scenario {
                 "safety.min_separation",
                 raw.safety.min_separation.unwrap_or(2.0),
             )?,
-            comms: Comms {
-                max_age: positive("comms.max_age", raw.comms.max_age.unwrap_or(0.5))?,
-            },
+            comms,
             lines,
         })
     }
@@ -640,6 +807,8 @@ S2 = [-5, 0]
         assert_eq!(s.formation.max_speed, 8.0);
         assert_eq!(s.min_separation, 2.0);
         assert_eq!(s.comms.max_age, 0.5);
+        assert_eq!(s.comms.hold_time, 10.0);
+        assert_eq!(s.comms.faults, FaultPlan::none(3));
         let p = s.follower_params(1);
         assert_eq!(p.normal, Vec2::new(-10.0, 0.0));
         assert_eq!(p.safe, Vec2::new(-5.0, 0.0));
@@ -734,6 +903,35 @@ S2 = [-5, 0]
             .unwrap_err()
             .to_string()
             .contains("colour"));
+    }
+
+    #[test]
+    fn comms_section_builds_the_fault_plan() {
+        let text = format!(
+            "{SMALL}\n[comms]\nmax_age = 0.4\ndrop = 0.1\nburst = {{ p_enter = 0.01, p_leave = 0.3 }}\nrange = 150\nlinks = [{{ from = 2, to = 1, drop = 0.3 }}]\noutages = [{{ ship = 1, from = 4.0, to = 9.0 }}, {{ link = [2, 1], from = 1.0, to = 2.0 }}, {{ from = 20.0, to = 21.0 }}]\n"
+        );
+        let s = Scenario::parse(&text).unwrap();
+        let f = &s.comms.faults;
+        assert_eq!(f.seed, 3);
+        assert_eq!(f.default.drop, 0.1);
+        assert_eq!(f.default.burst.unwrap().loss_bad, 1.0);
+        assert_eq!(f.link(2, 1).drop, 0.3);
+        assert_eq!(f.range, Some(150.0));
+        assert_eq!(f.outages[0].scope, Scope::Ship(1));
+        assert_eq!(f.outages[1].scope, Scope::Link { from: 2, to: 1 });
+        assert_eq!(f.outages[2].scope, Scope::Fleet);
+        for (bad, needle) in [
+            ("drop = 1.5", "comms.drop"),
+            ("links = [{ from = 1, to = 2 }]", "not a link"),
+            ("links = [{ from = 9, to = 1 }]", "ship 9 does not exist"),
+            ("outages = [{ from = 5.0, to = 1.0 }]", "from < to"),
+            ("burst = { p_enter = 2.0, p_leave = 0.1 }", "p_enter"),
+            ("dorp = 0.1", "dorp"),
+        ] {
+            let text = format!("{SMALL}\n[comms]\n{bad}\n");
+            let err = Scenario::parse(&text).unwrap_err().to_string();
+            assert!(err.contains(needle), "{bad}: {err}");
+        }
     }
 
     #[test]

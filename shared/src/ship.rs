@@ -13,16 +13,47 @@
 //!
 //! The leader's state is its reference ξ^r(k) on the timed path with the backward
 //! difference (ξ^r(k) - ξ^r(k-1))/dt as velocity and zero deviation.
+//!
+//! Under faults (see [`crate::faults`]) a neighbour's step-k message is judged when it is
+//! used. A lost message is replaced by the neighbour's last delivered state extrapolated by
+//! its velocity; a neighbour not heard for longer than `max_age` leaves the law (η over the
+//! live links). A follower whose live neighbours no longer reach the leader holds its
+//! place on the planned reference for `hold_time`, then stops. Each change is an event.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
 
+use serde::{Deserialize, Serialize};
+
 use crate::consensus::{saturate, tracking_input, NeighbourState};
+use crate::faults::{BurstChain, FaultCommand, FaultPlan, LiveFaults};
 use crate::field::Fields;
 use crate::formation::{rate_limited, target_deviation, AdaptParams};
 use crate::graph::ShipId;
 use crate::map::Vec2;
 use crate::planner::TimedPath;
+
+/// How well a ship is connected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Every in-link live.
+    Normal,
+    /// Some in-links dead, but the live ones reach the leader.
+    Degraded,
+    /// No live path to the leader: tracking the planned reference for at most `hold_time`.
+    Hold,
+    /// Safe stop after `hold_time` without a path to the leader.
+    Stopped,
+}
+
+impl Mode {
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+    pub fn from_code(c: u8) -> Option<Self> {
+        [Mode::Normal, Mode::Degraded, Mode::Hold, Mode::Stopped].get(c as usize).copied()
+    }
+}
 
 /// What a ship publishes every step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,10 +66,13 @@ pub struct ShipState {
     pub vel: Vec2,
     pub dev: Vec2,
     pub dev_rate: Vec2,
+    pub mode: Mode,
+    /// Whether this ship's live in-links reach the leader (always true for the leader).
+    pub leader_path: bool,
 }
 
 impl ShipState {
-    /// A ship at rest at `pos` with deviation `dev`, step 0.
+    /// A ship at rest at `pos` with deviation `dev`, step 0, connected.
     pub fn at_rest(ship: ShipId, pos: Vec2, dev: Vec2) -> Self {
         Self {
             ship,
@@ -48,6 +82,8 @@ impl ShipState {
             vel: Vec2::zeros(),
             dev,
             dev_rate: Vec2::zeros(),
+            mode: Mode::Normal,
+            leader_path: true,
         }
     }
 
@@ -58,6 +94,20 @@ impl ShipState {
             vel: self.vel,
             dev: self.dev,
             dev_rate: self.dev_rate,
+        }
+    }
+
+    /// This state carried forward to time `t` at its velocity and deviation rate.
+    pub fn extrapolated(&self, t: f64) -> Self {
+        let dt = t - self.t;
+        if dt == 0.0 {
+            return *self;
+        }
+        Self {
+            pos: self.pos + self.vel * dt,
+            dev: self.dev + self.dev_rate * dt,
+            t,
+            ..*self
         }
     }
 }
@@ -101,13 +151,13 @@ pub fn follower_step<'a>(
         None => (Vec2::zeros(), own.dev, Vec2::zeros()),
     };
     ShipState {
-        ship: own.ship,
         step: own.step + 1,
         t: (own.step + 1) as f64 * dt,
         pos: own.pos + vel * dt,
         vel,
         dev,
         dev_rate,
+        ..*own
     }
 }
 
@@ -121,13 +171,31 @@ pub fn leader_state(ship: ShipId, path: &TimedPath, dt: f64, step: u64) -> ShipS
         (pos - path.position((step - 1) as f64 * dt)) / dt
     };
     ShipState {
-        ship,
-        step,
-        t,
-        pos,
         vel,
-        dev: Vec2::zeros(),
-        dev_rate: Vec2::zeros(),
+        t,
+        step,
+        ..ShipState::at_rest(ship, pos, Vec2::zeros())
+    }
+}
+
+/// Communication behaviour of a ship.
+#[derive(Debug, Clone)]
+pub struct Comms {
+    /// A neighbour state older than this (simulated s) leaves the law.
+    pub max_age: f64,
+    /// How long a follower without a path to the leader holds before a safe stop (s).
+    pub hold_time: f64,
+    pub faults: Arc<FaultPlan>,
+}
+
+impl Comms {
+    /// Defaults: max_age 0.5 s, hold_time 10 s, no faults.
+    pub fn reliable() -> Self {
+        Self {
+            max_age: 0.5,
+            hold_time: 10.0,
+            faults: Arc::new(FaultPlan::none(0)),
+        }
     }
 }
 
@@ -140,8 +208,9 @@ pub enum Role {
     Follower {
         fields: Arc<Fields>,
         params: FollowerParams,
-        /// In-neighbours (its adjacency row) with weights a_ij.
-        links: Vec<(ShipId, f64)>,
+        /// The leader's planned reference, tracked while holding.
+        reference: Arc<TimedPath>,
+        leader: ShipId,
     },
 }
 
@@ -158,53 +227,140 @@ pub enum Receipt {
     Duplicate,
 }
 
-/// The sans-IO ship: holds its own state and an inbox per in-neighbour.
+/// Changes in a ship's connectivity, in the order they happen.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ShipEvent {
+    LinkLost { from: ShipId },
+    LinkRestored { from: ShipId },
+    LeaderPathLost,
+    LeaderPathRegained,
+    SafeStop,
+}
+
+/// An event with when and where it happened.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EventAt {
+    pub step: u64,
+    pub t: f64,
+    pub ship: ShipId,
+    pub event: ShipEvent,
+}
+
+/// Per in-link counters at the receiver. Every message of the sender is counted at most
+/// once: delivered, dropped by injection, or missing (never arrived).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LinkStats {
+    pub from: ShipId,
+    /// Messages that arrived.
+    pub received: u64,
+    /// Arrived, then dropped by fault injection.
+    pub dropped: u64,
+    /// Detected as never arrived (a gap in the sequence, or given up on in lockstep).
+    pub missing: u64,
+}
+
+#[derive(Debug, Clone)]
+struct Link {
+    from: ShipId,
+    weight: f64,
+    /// Received states not yet used, in step order.
+    inbox: VecDeque<ShipState>,
+    /// Newest step of this neighbour already judged.
+    used: Option<u64>,
+    /// Last delivered state.
+    last: Option<ShipState>,
+    /// The neighbour's liveliness is gone: do not wait for it.
+    down: bool,
+    /// Went down since `used`: the next gap is not a loss.
+    down_gap: bool,
+    /// Lockstep: the step given up on.
+    given_up: Option<u64>,
+    /// Step of the newest message that arrived at all.
+    heard: Option<u64>,
+    chain: BurstChain,
+    stats: LinkStats,
+    live: bool,
+}
+
+/// The sans-IO ship.
 #[derive(Debug, Clone)]
 pub struct Ship {
     role: Role,
     dt: f64,
     state: ShipState,
-    /// Per in-link (same order as `links`), received states not yet superseded, in step
-    /// order.
-    inbox: Vec<VecDeque<ShipState>>,
-    /// Per in-link, the newest step already used by a control step.
-    used: Vec<Option<u64>>,
+    links: Vec<Link>,
+    comms: Comms,
+    live_faults: LiveFaults,
+    hold_since: Option<f64>,
+    degraded_steps: u64,
+    events: Vec<EventAt>,
 }
 
 impl Ship {
     /// The leader at the start of its path.
-    pub fn leader(id: ShipId, path: Arc<TimedPath>, dt: f64) -> Self {
+    pub fn leader(id: ShipId, path: Arc<TimedPath>, dt: f64, comms: Comms) -> Self {
         let state = leader_state(id, &path, dt, 0);
         Self {
             role: Role::Leader { path },
             dt,
             state,
-            inbox: Vec::new(),
-            used: Vec::new(),
+            links: Vec::new(),
+            comms,
+            live_faults: LiveFaults::default(),
+            hold_since: None,
+            degraded_steps: 0,
+            events: Vec::new(),
         }
     }
 
     /// A follower at rest at `start` in its normal shape.
+    #[allow(clippy::too_many_arguments)]
     pub fn follower(
         id: ShipId,
         fields: Arc<Fields>,
         params: FollowerParams,
-        links: Vec<(ShipId, f64)>,
+        links: &[(ShipId, f64)],
         start: Vec2,
         dt: f64,
+        reference: Arc<TimedPath>,
+        leader: ShipId,
+        comms: Comms,
     ) -> Self {
-        let inbox = vec![VecDeque::new(); links.len()];
-        let used = vec![None; links.len()];
+        let links = links
+            .iter()
+            .map(|&(from, weight)| Link {
+                from,
+                weight,
+                inbox: VecDeque::new(),
+                used: None,
+                last: None,
+                down: false,
+                down_gap: false,
+                given_up: None,
+                heard: None,
+                chain: BurstChain::default(),
+                stats: LinkStats {
+                    from,
+                    ..Default::default()
+                },
+                live: true,
+            })
+            .collect();
         Self {
-            used,
             state: ShipState::at_rest(id, start, params.normal),
             role: Role::Follower {
                 fields,
                 params,
-                links,
+                reference,
+                leader,
             },
             dt,
-            inbox,
+            links,
+            comms,
+            live_faults: LiveFaults::default(),
+            hold_since: None,
+            degraded_steps: 0,
+            events: Vec::new(),
         }
     }
 
@@ -223,113 +379,262 @@ impl Ship {
     pub fn dt(&self) -> f64 {
         self.dt
     }
+    pub fn comms(&self) -> &Comms {
+        &self.comms
+    }
 
-    /// In-neighbours with weights (empty for the leader).
-    pub fn links(&self) -> &[(ShipId, f64)] {
-        match &self.role {
-            Role::Leader { .. } => &[],
-            Role::Follower { links, .. } => links,
+    /// In-neighbour ids, in adjacency order (empty for the leader).
+    pub fn in_neighbours(&self) -> impl Iterator<Item = ShipId> + '_ {
+        self.links.iter().map(|l| l.from)
+    }
+
+    /// Per in-link counters.
+    pub fn link_stats(&self) -> Vec<LinkStats> {
+        self.links.iter().map(|l| l.stats).collect()
+    }
+
+    /// Simulated seconds spent in any mode other than normal.
+    pub fn degraded_time(&self) -> f64 {
+        self.degraded_steps as f64 * self.dt
+    }
+
+    /// Events since the last call.
+    pub fn take_events(&mut self) -> Vec<EventAt> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Apply a live fault command (injection happens here, at the receiver).
+    pub fn apply_fault(&mut self, cmd: FaultCommand) {
+        self.live_faults.apply(cmd);
+    }
+
+    /// Continue from a known state (a restarted ship rejoining a realtime run).
+    pub fn resume(&mut self, state: ShipState) {
+        self.state = ShipState { ship: self.id(), ..state };
+        for l in &mut self.links {
+            l.inbox.clear();
+            l.used = None;
+            l.given_up = None;
         }
     }
 
     /// Hand the ship a state received from the network or bus.
     pub fn receive(&mut self, s: ShipState) -> Receipt {
-        let Some(idx) = self.links().iter().position(|(j, _)| *j == s.ship) else {
+        let Some(l) = self.links.iter_mut().find(|l| l.from == s.ship) else {
             return Receipt::NotNeighbour;
         };
-        if self.used[idx].is_some_and(|u| s.step <= u) {
+        if l.used.is_some_and(|u| s.step <= u) {
             return Receipt::Stale;
         }
-        let q = &mut self.inbox[idx];
-        match q.iter().position(|held| held.step >= s.step) {
-            Some(i) if q[i].step == s.step => Receipt::Duplicate,
-            Some(i) => {
-                q.insert(i, s);
-                Receipt::Accepted
-            }
-            None => {
-                q.push_back(s);
-                Receipt::Accepted
+        match l.inbox.iter().position(|held| held.step >= s.step) {
+            Some(i) if l.inbox[i].step == s.step => return Receipt::Duplicate,
+            Some(i) => l.inbox.insert(i, s),
+            None => l.inbox.push_back(s),
+        }
+        l.stats.received += 1;
+        l.heard = l.heard.max(Some(s.step));
+        l.down = false;
+        Receipt::Accepted
+    }
+
+    /// A neighbour's liveliness changed: a dead neighbour is not waited for.
+    pub fn set_neighbour_alive(&mut self, from: ShipId, alive: bool) {
+        if let Some(l) = self.links.iter_mut().find(|l| l.from == from) {
+            if !alive {
+                l.down = true;
+                l.down_gap = true;
             }
         }
     }
 
-    /// Whether every in-neighbour's state for the current step is held (lockstep).
-    pub fn ready(&self) -> bool {
-        let k = self.state.step;
-        self.inbox
-            .iter()
-            .all(|q| q.front().is_some_and(|s| s.step == k))
+    fn max_age_steps(&self) -> u64 {
+        (self.comms.max_age / self.dt).floor() as u64
     }
 
-    /// Lockstep: compute step k+1 if every in-neighbour's step-k state is held.
+    /// Whether lockstep still waits for this link's message of step k.
+    fn awaits(&self, l: &Link, k: u64) -> bool {
+        if l.down || l.given_up == Some(k) {
+            return false;
+        }
+        // A neighbour silent for longer than max_age is not waited for until it speaks.
+        match l.heard {
+            Some(h) => h + self.max_age_steps() >= k,
+            None => true,
+        }
+    }
+
+    /// Lockstep: whether every awaited in-neighbour's state for the current step is held.
+    pub fn ready(&self) -> bool {
+        let k = self.state.step;
+        self.links
+            .iter()
+            .all(|l| l.inbox.front().is_some_and(|s| s.step == k) || !self.awaits(l, k))
+    }
+
+    /// Lockstep: stop waiting for the in-neighbours whose current-step state has not come
+    /// (the caller's timeout); the next [`Ship::step`] counts them missing.
+    pub fn give_up_waiting(&mut self) {
+        let k = self.state.step;
+        for l in &mut self.links {
+            if !l.inbox.front().is_some_and(|s| s.step == k) {
+                l.given_up = Some(k);
+            }
+        }
+    }
+
+    /// Lockstep: compute step k+1 if every awaited in-neighbour's step-k state is held.
     pub fn step(&mut self) -> Option<ShipState> {
         if !self.ready() {
             return None;
         }
-        let next = match &self.role {
-            Role::Leader { path } => leader_state(self.id(), path, self.dt, self.state.step + 1),
-            Role::Follower {
-                fields,
-                params,
-                links,
-            } => follower_step(
-                fields,
-                params,
-                self.dt,
-                &self.state,
-                links.iter().zip(&self.inbox).map(|((_, w), q)| (*w, &q[0])),
-            ),
-        };
-        for (q, used) in self.inbox.iter_mut().zip(&mut self.used) {
-            *used = q.pop_front().map(|s| s.step);
+        let k = self.state.step;
+        let (me, own_pos) = (self.id(), self.state.pos);
+        let (faults, live) = (&self.comms.faults, &self.live_faults);
+        for l in &mut self.links {
+            while l.inbox.front().is_some_and(|s| s.step < k) {
+                l.inbox.pop_front();
+            }
+            if l.inbox.front().is_some_and(|s| s.step == k) {
+                let s = l.inbox.pop_front().unwrap_or(self.state);
+                l.used = Some(k);
+                match faults.judge(live, &mut l.chain, l.from, me, k, s.t, s.pos, own_pos) {
+                    None => l.last = Some(s),
+                    Some(_) => l.stats.dropped += 1,
+                }
+            } else if !l.down {
+                l.stats.missing += 1;
+                l.used = Some(k);
+            }
         }
-        self.state = next;
+        let next = self.advance();
         Some(next)
     }
 
-    /// Realtime: compute step k+1 from the latest state held of each in-neighbour whose
-    /// time is at most `max_age` seconds behind this ship's; η is taken over those live
-    /// links only. Older states are dropped. Returns the new state and the number of live
-    /// links used.
-    pub fn step_latest(&mut self, max_age: f64) -> (ShipState, usize) {
+    /// Realtime: compute step k+1 from the latest delivered state of each in-neighbour
+    /// (those whose delay has passed, judged as they become usable), extrapolated to now;
+    /// states older than `max_age` leave the law. Returns the new state.
+    pub fn step_latest(&mut self) -> ShipState {
         let now = self.state.t;
-        for (q, used) in self.inbox.iter_mut().zip(&mut self.used) {
-            while q.len() > 1 {
-                q.pop_front();
-            }
-            if q.front().is_some_and(|s| now - s.t > max_age) {
-                q.clear();
-            }
-            if let Some(s) = q.front() {
-                *used = Some(s.step);
+        let (me, own_pos) = (self.id(), self.state.pos);
+        let (faults, live) = (&self.comms.faults, &self.live_faults);
+        for l in &mut self.links {
+            while let Some(s) = l.inbox.front().copied() {
+                if s.t + faults.delay(l.from, me, s.step) > now + 1e-9 {
+                    break; // still in flight
+                }
+                l.inbox.pop_front();
+                if let Some(u) = l.used {
+                    if s.step > u + 1 && !l.down_gap {
+                        l.stats.missing += s.step - u - 1;
+                    }
+                }
+                l.down_gap = false;
+                l.used = Some(s.step);
+                match faults.judge(live, &mut l.chain, l.from, me, s.step, s.t, s.pos, own_pos) {
+                    None => l.last = Some(s),
+                    Some(_) => l.stats.dropped += 1,
+                }
             }
         }
-        let live = self.inbox.iter().filter(|q| !q.is_empty()).count();
-        let next = match &self.role {
-            Role::Leader { path } => leader_state(self.id(), path, self.dt, self.state.step + 1),
-            Role::Follower {
-                fields,
-                params,
-                links,
-            } => follower_step(
-                fields,
-                params,
-                self.dt,
-                &self.state,
-                links
-                    .iter()
-                    .zip(&self.inbox)
-                    .filter_map(|((_, w), q)| q.front().map(|s| (*w, s))),
-            ),
+        self.advance()
+    }
+
+    /// Build the neighbour view at the current step, update the mode, and step.
+    fn advance(&mut self) -> ShipState {
+        let (k, t, me) = (self.state.step, self.state.t, self.id());
+        let max_age = self.comms.max_age;
+        let Role::Follower {
+            fields,
+            params,
+            reference,
+            leader,
+        } = &self.role
+        else {
+            let Role::Leader { path } = &self.role else { unreachable!() };
+            self.state = leader_state(me, path, self.dt, k + 1);
+            return self.state;
         };
+        let mut views: Vec<(f64, ShipState)> = Vec::with_capacity(self.links.len());
+        let mut leader_path = false;
+        let mut all_live = true;
+        for l in &mut self.links {
+            let view = l.last.filter(|s| t - s.t <= max_age + 1e-9).map(|s| s.extrapolated(t));
+            let live = view.is_some();
+            if live != l.live {
+                l.live = live;
+                let event = if live {
+                    ShipEvent::LinkRestored { from: l.from }
+                } else {
+                    ShipEvent::LinkLost { from: l.from }
+                };
+                self.events.push(EventAt { step: k, t, ship: me, event });
+            }
+            all_live &= live;
+            if let Some(v) = view {
+                leader_path |= v.leader_path || v.ship == *leader;
+                views.push((l.weight, v));
+            }
+        }
+        let mode = if leader_path {
+            if self.hold_since.take().is_some() {
+                self.events.push(EventAt {
+                    step: k,
+                    t,
+                    ship: me,
+                    event: ShipEvent::LeaderPathRegained,
+                });
+            }
+            if all_live {
+                Mode::Normal
+            } else {
+                Mode::Degraded
+            }
+        } else {
+            let since = *self.hold_since.get_or_insert_with(|| {
+                self.events.push(EventAt {
+                    step: k,
+                    t,
+                    ship: me,
+                    event: ShipEvent::LeaderPathLost,
+                });
+                t
+            });
+            if t - since < self.comms.hold_time - 1e-9 {
+                Mode::Hold
+            } else {
+                if self.state.mode != Mode::Stopped {
+                    self.events.push(EventAt {
+                        step: k,
+                        t,
+                        ship: me,
+                        event: ShipEvent::SafeStop,
+                    });
+                }
+                Mode::Stopped
+            }
+        };
+        let reference_now;
+        let neighbours: Vec<(f64, &ShipState)> = match mode {
+            Mode::Normal | Mode::Degraded => views.iter().map(|(w, s)| (*w, s)).collect(),
+            Mode::Hold => {
+                reference_now = leader_state(*leader, reference, self.dt, k);
+                vec![(1.0, &reference_now)]
+            }
+            Mode::Stopped => Vec::new(),
+        };
+        let mut next = follower_step(fields, params, self.dt, &self.state, neighbours);
+        next.mode = mode;
+        next.leader_path = leader_path;
+        if mode != Mode::Normal {
+            self.degraded_steps += 1;
+        }
         self.state = next;
-        (next, live)
+        next
     }
 
     /// Largest number of states held for any one neighbour (for flow-control checks).
     pub fn backlog(&self) -> usize {
-        self.inbox.iter().map(VecDeque::len).max().unwrap_or(0)
+        self.links.iter().map(|l| l.inbox.len()).max().unwrap_or(0)
     }
 }
 
@@ -354,72 +659,40 @@ mod tests {
         }
     }
 
+    fn straight() -> Arc<TimedPath> {
+        Arc::new(TimedPath::from_polyline(vec![Vec2::new(50.0, 50.0), Vec2::new(90.0, 50.0)], 1.0))
+    }
+
+    /// Follower 1 hearing ships 2 and 3 (3 is the leader).
+    fn follower(links: &[(ShipId, f64)], comms: Comms) -> Ship {
+        Ship::follower(1, open_fields(), params(Vec2::new(-1.0, 0.0)), links, Vec2::zeros(), 0.1, straight(), 3, comms)
+    }
+
+    fn at(ship: ShipId, step: u64, x: f64) -> ShipState {
+        ShipState {
+            step,
+            t: step as f64 * 0.1,
+            ..ShipState::at_rest(ship, Vec2::new(x, 0.0), Vec2::zeros())
+        }
+    }
+
     #[test]
     fn follower_waits_for_every_in_neighbour_of_the_current_step() {
-        let mut f = Ship::follower(
-            1,
-            open_fields(),
-            params(Vec2::new(-1.0, 0.0)),
-            vec![(2, 1.0), (3, 1.0)],
-            Vec2::new(0.0, 0.0),
-            0.1,
-        );
+        let mut f = follower(&[(2, 1.0), (3, 1.0)], Comms::reliable());
         assert!(f.step().is_none());
-        let s2 = ShipState::at_rest(2, Vec2::new(5.0, 0.0), Vec2::zeros());
-        let s3 = ShipState::at_rest(3, Vec2::new(5.0, 0.0), Vec2::zeros());
+        let (s2, s3) = (at(2, 0, 5.0), at(3, 0, 5.0));
         assert_eq!(f.receive(s2), Receipt::Accepted);
         assert_eq!(f.receive(s2), Receipt::Duplicate);
         assert!(f.step().is_none());
-        assert_eq!(
-            f.receive(ShipState::at_rest(4, Vec2::zeros(), Vec2::zeros())),
-            Receipt::NotNeighbour
-        );
+        assert_eq!(f.receive(at(4, 0, 0.0)), Receipt::NotNeighbour);
         // A future step is held but does not make the current step ready.
-        let mut s3_next = s3;
-        s3_next.step = 1;
-        assert_eq!(f.receive(s3_next), Receipt::Accepted);
+        assert_eq!(f.receive(at(3, 1, 5.0)), Receipt::Accepted);
         assert!(!f.ready());
         assert_eq!(f.receive(s3), Receipt::Accepted);
         let next = f.step().expect("ready");
         assert_eq!(next.step, 1);
-        assert!(
-            next.pos.x > 0.0,
-            "moves towards its place behind the others"
-        );
+        assert!(next.pos.x > 0.0, "moves towards its place behind the others");
         assert_eq!(f.receive(s2), Receipt::Stale);
-    }
-
-    #[test]
-    fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
-        let fields = open_fields();
-        let mut f = Ship::follower(
-            1,
-            fields,
-            params(Vec2::zeros()),
-            vec![(2, 1.0), (3, 1.0)],
-            Vec2::zeros(),
-            0.1,
-        );
-        // Ship 2 sits at x = 10, ship 3 at x = -10: with both, the pulls cancel.
-        let s2 = ShipState::at_rest(2, Vec2::new(10.0, 0.0), Vec2::zeros());
-        let s3 = ShipState::at_rest(3, Vec2::new(-10.0, 0.0), Vec2::zeros());
-        f.receive(s2);
-        f.receive(s3);
-        let (next, live) = f.step_latest(0.5);
-        assert_eq!(live, 2);
-        assert!(next.vel.norm() < 1e-12);
-        // Ten steps later (t = 1.0 s) only ship 2 has sent again: ship 3's state is 1 s old.
-        for _ in 0..9 {
-            f.step_latest(10.0);
-        }
-        let mut fresh2 = s2;
-        fresh2.step = 10;
-        fresh2.t = 1.0;
-        f.receive(fresh2);
-        let (next, live) = f.step_latest(0.5);
-        assert_eq!(live, 1);
-        // η = 1 over the live link: u = γ (ξ_2 - ξ_1) = +10 saturated to 8.
-        assert_eq!(next.vel, Vec2::new(8.0, 0.0));
     }
 
     #[test]
@@ -448,5 +721,123 @@ mod tests {
         assert!((s.pos - Vec2::new(6.0, 0.0)).norm() < 1e-12);
         assert!((s.vel - Vec2::new(3.0, 0.0)).norm() < 1e-12);
         assert_eq!(s.t, 2.0);
+    }
+
+    #[test]
+    fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
+        let mut f = follower(&[(2, 1.0), (3, 1.0)], Comms::reliable());
+        // Ship 2 sits at x = 11, ship 3 at x = -9: with the follower's deviation of -1
+        // the two pulls cancel.
+        f.receive(at(2, 0, 11.0));
+        f.receive(at(3, 0, -9.0));
+        let next = f.step_latest();
+        assert!(next.vel.norm() < 1e-12);
+        // Ship 2 keeps talking, ship 3 falls silent: at t = 0.6 s its state is too old.
+        for k in 1..6 {
+            f.receive(at(2, k, 11.0));
+            assert_eq!(f.step_latest().mode, Mode::Normal, "step {k}: 3 is still fresh enough");
+        }
+        f.receive(at(2, 6, 11.0));
+        let before = *f.state();
+        let next = f.step_latest();
+        let Role::Follower { fields, params, .. } = f.role().clone() else { unreachable!() };
+        let only_2 = follower_step(&fields, &params, 0.1, &before, [(1.0, &at(2, 6, 11.0))]);
+        assert_eq!(next.pos, only_2.pos, "η over the live link only");
+        assert_eq!(next.mode, Mode::Degraded, "ship 2 still reaches the leader");
+        let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
+        assert_eq!(ev, vec![ShipEvent::LinkLost { from: 3 }]);
+    }
+
+    #[test]
+    fn lost_message_is_replaced_by_the_extrapolated_last_state() {
+        let mut plan = FaultPlan::none(0);
+        plan.outages.push(crate::faults::Outage {
+            scope: crate::faults::Scope::Link { from: 3, to: 1 },
+            from: 0.05,
+            to: 0.25,
+        });
+        let comms = Comms {
+            faults: Arc::new(plan),
+            ..Comms::reliable()
+        };
+        let mut f = follower(&[(3, 1.0)], comms);
+        let moving = |k: u64| ShipState {
+            vel: Vec2::new(2.0, 0.0),
+            ..at(3, k, 10.0 + 0.2 * k as f64)
+        };
+        f.receive(moving(0));
+        let s1 = f.step().unwrap();
+        // Steps 1 and 2 of the leader are cut by the outage: the follower still steps, on the
+        // leader's step-0 state carried forward, exactly as if it had been delivered.
+        let mut reference = follower(&[(3, 1.0)], Comms::reliable());
+        reference.receive(moving(0));
+        reference.step();
+        for k in 1..3 {
+            f.receive(moving(k));
+            reference.receive(moving(k));
+            let a = f.step().unwrap();
+            let b = reference.step().unwrap();
+            assert!((a.pos - b.pos).norm() < 1e-9, "step {k}: {a:?} vs {b:?}");
+        }
+        assert!(s1.step == 1);
+        assert_eq!(f.link_stats()[0].dropped, 2);
+        assert_eq!(f.link_stats()[0].received, 3);
+        assert!(f.take_events().is_empty(), "0.2 s of loss is within max_age");
+    }
+
+    #[test]
+    fn silent_neighbour_leaves_the_law_then_hold_then_safe_stop_then_recovery() {
+        let comms = Comms {
+            max_age: 0.3,
+            hold_time: 1.0,
+            faults: Arc::new(FaultPlan::none(0)),
+        };
+        let mut f = follower(&[(3, 1.0)], comms);
+        f.receive(at(3, 0, 50.0));
+        f.step().unwrap();
+        // The leader goes silent: lockstep gives up on each step, then stops waiting.
+        let mut modes = Vec::new();
+        for _ in 0..30 {
+            if !f.ready() {
+                f.give_up_waiting();
+            }
+            modes.push(f.step().unwrap().mode);
+        }
+        assert_eq!(f.link_stats()[0].missing, 30);
+        let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
+        assert_eq!(
+            ev,
+            vec![ShipEvent::LinkLost { from: 3 }, ShipEvent::LeaderPathLost, ShipEvent::SafeStop]
+        );
+        assert!(modes.contains(&Mode::Hold));
+        assert_eq!(*modes.last().unwrap(), Mode::Stopped);
+        assert_eq!(f.state().vel, Vec2::zeros());
+        // The leader speaks again: the link and the path come back.
+        let k = f.state().step;
+        f.receive(at(3, k, 60.0));
+        let s = f.step().unwrap();
+        assert_eq!(s.mode, Mode::Normal);
+        let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
+        assert_eq!(ev, vec![ShipEvent::LinkRestored { from: 3 }, ShipEvent::LeaderPathRegained]);
+        assert!(f.degraded_time() > 2.0);
+    }
+
+    #[test]
+    fn dead_neighbour_is_not_waited_for_and_not_counted_missing() {
+        let mut f = follower(&[(2, 1.0), (3, 1.0)], Comms::reliable());
+        f.receive(at(2, 0, 0.0));
+        assert!(!f.ready());
+        f.set_neighbour_alive(3, false);
+        assert!(f.ready());
+        f.step().unwrap();
+        assert_eq!(f.link_stats()[1].missing, 0);
+    }
+
+    #[test]
+    fn mode_codes_round_trip() {
+        for m in [Mode::Normal, Mode::Degraded, Mode::Hold, Mode::Stopped] {
+            assert_eq!(Mode::from_code(m.code()), Some(m));
+        }
+        assert_eq!(Mode::from_code(9), None);
     }
 }

@@ -8,14 +8,16 @@ use std::fmt::Write;
 use crate::ship::ShipState;
 
 /// The CSV header line (without newline).
-pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy";
+/// `mode` is 0 normal, 1 degraded, 2 hold, 3 stopped; `leader_path` 1 when the ship's
+/// live links reach the leader.
+pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_path";
 
 /// Append one row (with newline) for a state.
 pub fn push_row(out: &mut String, s: &ShipState) {
     // Writing into a String cannot fail.
     let _ = writeln!(
         out,
-        "{},{:?},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?}",
+        "{},{:?},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{}",
         s.step,
         s.t,
         s.ship,
@@ -26,7 +28,9 @@ pub fn push_row(out: &mut String, s: &ShipState) {
         s.dev.x,
         s.dev.y,
         s.dev_rate.x,
-        s.dev_rate.y
+        s.dev_rate.y,
+        s.mode.code(),
+        s.leader_path as u8
     );
 }
 
@@ -45,6 +49,8 @@ mod tests {
             vel: Vec2::new(-2.5, 0.0),
             dev: Vec2::new(-50.0, 100.0),
             dev_rate: Vec2::zeros(),
+            mode: crate::ship::Mode::Hold,
+            leader_path: false,
         };
         let mut out = String::new();
         push_row(&mut out, &s);
@@ -53,5 +59,6 @@ mod tests {
         assert_eq!(fields[1].parse::<f64>().unwrap(), s.t);
         assert_eq!(fields[3].parse::<f64>().unwrap(), 1.0 / 3.0);
         assert_eq!(fields[4].parse::<f64>().unwrap(), 1e-7);
+        assert_eq!(&fields[11..], &["2", "0"]);
     }
 }

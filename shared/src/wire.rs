@@ -9,9 +9,10 @@
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
+use crate::faults::FaultCommand;
 use crate::graph::ShipId;
 use crate::map::{GridMap, MapError, Vec2};
-use crate::ship::ShipState;
+use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 
 /// Protocol version carried by every envelope.
 pub const VERSION: u16 = 1;
@@ -43,6 +44,9 @@ pub struct StateMsg {
     pub vel: [f64; 2],
     pub dev: [f64; 2],
     pub dev_rate: [f64; 2],
+    /// 0 normal, 1 degraded, 2 hold, 3 stopped.
+    pub mode: u8,
+    pub leader_path: bool,
 }
 
 /// The map (reply to a query on `.../map`): land mask row-major in image order, one byte
@@ -81,6 +85,20 @@ pub enum ControlMsg {
     /// The coordinator has every ship's final counters: agents may close their sessions
     /// (closing right after the last put can lose it).
     Release,
+    /// A live fault command, applied by every receiver it concerns.
+    Fault(FaultCommand),
+}
+
+/// Reply of the status queryable (`.../status/<id>`): what a restarted ship needs to
+/// rejoin a realtime run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StatusMsg {
+    pub clock: Clock,
+    pub time_warp: f64,
+    pub t0_unix_ns: u64,
+    /// The asking ship's last recorded state, if any.
+    pub last: Option<StateMsg>,
+    pub last_step: u64,
 }
 
 /// Events from ships (`.../events`).
@@ -94,10 +112,12 @@ pub enum EventMsg {
     Finished(ShipCounters),
     /// The ship gave up with an error.
     Failed { message: String },
+    /// A change in the ship's connectivity (envelope step and time say when).
+    Ship(ShipEvent),
 }
 
 /// A ship's message counters, reported when it finishes.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ShipCounters {
     /// State messages published.
     pub sent: u64,
@@ -109,6 +129,10 @@ pub struct ShipCounters {
     pub foreign: u64,
     /// Peak resident set size in KiB (0 where unknown).
     pub peak_rss_kib: u64,
+    /// Simulated seconds spent degraded, holding or stopped.
+    pub degraded_s: f64,
+    /// Per in-link counters.
+    pub links: Vec<LinkStats>,
 }
 
 /// Why a message was refused.
@@ -201,36 +225,43 @@ fn arr(v: Vec2) -> [f64; 2] {
     [v.x, v.y]
 }
 
-/// Encode a ship state.
-pub fn encode_state(run: &str, s: &ShipState) -> Vec<u8> {
-    encode(
-        run,
-        s.ship,
-        s.step,
-        s.t,
-        StateMsg {
+impl StateMsg {
+    pub fn from_state(s: &ShipState) -> Self {
+        Self {
             pos: arr(s.pos),
             vel: arr(s.vel),
             dev: arr(s.dev),
             dev_rate: arr(s.dev_rate),
-        },
-    )
+            mode: s.mode.code(),
+            leader_path: s.leader_path,
+        }
+    }
+
+    pub fn to_state(&self, ship: ShipId, step: u64, t: f64) -> Result<ShipState, WireError> {
+        let v = |a: [f64; 2]| Vec2::new(a[0], a[1]);
+        Ok(ShipState {
+            ship,
+            step,
+            t,
+            pos: v(self.pos),
+            vel: v(self.vel),
+            dev: v(self.dev),
+            dev_rate: v(self.dev_rate),
+            mode: Mode::from_code(self.mode).ok_or_else(|| WireError::Malformed(format!("mode {}", self.mode)))?,
+            leader_path: self.leader_path,
+        })
+    }
+}
+
+/// Encode a ship state.
+pub fn encode_state(run: &str, s: &ShipState) -> Vec<u8> {
+    encode(run, s.ship, s.step, s.t, StateMsg::from_state(s))
 }
 
 /// Decode a ship state received on ship `ship`'s state key.
 pub fn decode_state(bytes: &[u8], run: &str, ship: ShipId) -> Result<ShipState, WireError> {
     let env: Envelope<StateMsg> = decode(bytes, run, Some(ship))?;
-    let b = env.body;
-    let v = |a: [f64; 2]| Vec2::new(a[0], a[1]);
-    Ok(ShipState {
-        ship: env.sender,
-        step: env.step,
-        t: env.time,
-        pos: v(b.pos),
-        vel: v(b.vel),
-        dev: v(b.dev),
-        dev_rate: v(b.dev_rate),
-    })
+    env.body.to_state(env.sender, env.step, env.time)
 }
 
 impl MapMsg {
@@ -266,6 +297,8 @@ mod tests {
             vel: Vec2::new(0.1, 0.2),
             dev: Vec2::new(-25.0, 50.0),
             dev_rate: Vec2::new(0.0, -2.5),
+            mode: Mode::Hold,
+            leader_path: false,
         }
     }
 
@@ -285,7 +318,9 @@ mod tests {
         assert_eq!(&bytes[16..24], &42u64.to_le_bytes());
         assert_eq!(&bytes[24..32], &2.1f64.to_le_bytes());
         assert_eq!(&bytes[32..40], &1.5f64.to_le_bytes());
-        assert_eq!(bytes.len(), 32 + 8 * 8);
+        assert_eq!(bytes[96], 2, "mode hold");
+        assert_eq!(bytes[97], 0, "no leader path");
+        assert_eq!(bytes.len(), 32 + 8 * 8 + 2);
         let ctl = encode("ab", COORDINATOR, 0, 0.0, ControlMsg::Stop { at_step: 7 });
         // After the 32-byte header with a 2-byte run id: u32 variant index 1, then u64.
         assert_eq!(&ctl[32..36], &1u32.to_le_bytes());

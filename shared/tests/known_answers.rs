@@ -41,13 +41,10 @@ fn run(
             (reference(k) - reference(k - 1)) / H
         };
         ShipState {
-            ship: 5,
             step: k,
             t: k as f64 * H,
-            pos: Vec2::new(reference(k), 0.0),
             vel: Vec2::new(vel, 0.0),
-            dev: Vec2::zeros(),
-            dev_rate: Vec2::zeros(),
+            ..ShipState::at_rest(5, Vec2::new(reference(k), 0.0), Vec2::zeros())
         }
     };
     let mut states: Vec<ShipState> = (1..=4)
