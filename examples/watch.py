@@ -51,12 +51,12 @@ MODES = ["normal", "degraded", "hold", "stopped"]
 def decode_state(b: bytes):
     run, sender, step, t, off = decode_envelope(b)
     if len(b) != off + 8 * 8 + 2:
-        raise ValueError("a state body is 8 f64, a mode byte and a leader-path byte")
-    x, y, vx, vy, dx, dy, ddx, ddy, mode, leader_path = struct.unpack_from("<8dBB", b, off)
-    if mode >= len(MODES) or leader_path > 1:
-        raise ValueError(f"bad mode {mode} or flag {leader_path}")
+        raise ValueError("a state body is 8 f64, a mode byte and a leader-hops byte")
+    x, y, vx, vy, dx, dy, ddx, ddy, mode, hops = struct.unpack_from("<8dBB", b, off)
+    if mode >= len(MODES):
+        raise ValueError(f"bad mode {mode}")
     return dict(run=run, ship=sender, step=step, t=t, x=x, y=y, vx=vx, vy=vy, dx=dx, dy=dy,
-                mode=MODES[mode], leader_path=bool(leader_path))
+                mode=MODES[mode], leader_hops=None if hops == 255 else hops)
 
 
 def encode_stop(run: str, at_step: int) -> bytes:

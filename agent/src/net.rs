@@ -8,7 +8,9 @@ use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
 use shared::ship::ShipState;
-use shared::wire::{self, ControlMsg, Envelope, EventMsg, MapMsg, StatusMsg, WireError, COORDINATOR};
+use shared::wire::{
+    self, ControlMsg, Envelope, EventMsg, MapMsg, StatusMsg, WireError, COORDINATOR,
+};
 use tokio::sync::mpsc;
 use zenoh::qos::CongestionControl;
 use zenoh::Config;
@@ -228,8 +230,9 @@ impl Net {
                 match reply.result() {
                     Ok(sample) => {
                         let bytes = sample.payload().to_bytes();
-                        let env: Envelope<StatusMsg> = wire::decode(&bytes, &self.run, Some(COORDINATOR))
-                            .context("the coordinator's status reply")?;
+                        let env: Envelope<StatusMsg> =
+                            wire::decode(&bytes, &self.run, Some(COORDINATOR))
+                                .context("the coordinator's status reply")?;
                         return Ok(env.body);
                     }
                     Err(e) => bail!(

@@ -232,14 +232,21 @@ impl Agent<'_> {
         self.net.publish_state(&s).await?;
         self.counters.sent += 1;
         for e in self.ship.take_events() {
-            self.net.publish_event(e.step, e.t, EventMsg::Ship(e.event)).await?;
+            self.net
+                .publish_event(e.step, e.t, EventMsg::Ship(e.event))
+                .await?;
         }
-        let (goal, tol) = (self.scenario.leader.goal, self.scenario.leader.goal_tolerance);
+        let (goal, tol) = (
+            self.scenario.leader.goal,
+            self.scenario.leader.goal_tolerance,
+        );
         if self.ship.is_leader() && (s.pos - goal).norm() <= tol {
             // Once, on the first arriving step.
             let prev = s.pos - s.vel * self.scenario.dt;
             if s.step == 0 || (prev - goal).norm() > tol {
-                self.net.publish_event(s.step, s.t, EventMsg::Arrived).await?;
+                self.net
+                    .publish_event(s.step, s.t, EventMsg::Arrived)
+                    .await?;
             }
         }
         Ok(())
@@ -432,7 +439,9 @@ impl Agent<'_> {
             _ = shutdown.as_mut() => return Ok(Outcome::Interrupted),
         };
         if status.clock != Clock::Realtime {
-            bail!("--rejoin needs a realtime run (this run is lockstep: a lost ship cannot catch up)");
+            bail!(
+                "--rejoin needs a realtime run (this run is lockstep: a lost ship cannot catch up)"
+            );
         }
         let now_ns = SystemTime::now()
             .duration_since(UNIX_EPOCH)
@@ -452,7 +461,9 @@ impl Agent<'_> {
         state.dev_rate = shared::Vec2::zeros();
         self.ship.resume(ShipState { ..state });
         tracing::info!(ship = id, step, "rejoining the run");
-        let outcome = self.realtime(rx, shutdown, status.time_warp, status.t0_unix_ns).await?;
+        let outcome = self
+            .realtime(rx, shutdown, status.time_warp, status.t0_unix_ns)
+            .await?;
         self.finish().await?;
         if outcome == Outcome::Completed {
             self.await_release(rx).await;

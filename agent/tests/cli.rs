@@ -12,7 +12,11 @@ fn agent(args: &[&str]) -> Output {
 }
 
 fn scenario() -> String {
-    concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/thesis-4-case1.toml").to_string()
+    concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/thesis-4-case1.toml"
+    )
+    .to_string()
 }
 
 #[test]
@@ -42,7 +46,14 @@ fn run_id_that_breaks_key_expressions_is_rejected() {
 
 #[test]
 fn unreadable_zenoh_config_is_named() {
-    let o = agent(&["--scenario", &scenario(), "--ship", "1", "--zenoh-config", "/nonexistent/z.json5"]);
+    let o = agent(&[
+        "--scenario",
+        &scenario(),
+        "--ship",
+        "1",
+        "--zenoh-config",
+        "/nonexistent/z.json5",
+    ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("/nonexistent/z.json5"), "{err}");

@@ -186,7 +186,11 @@ pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultComm
         let (a, b) = w
             .split_once("->")
             .ok_or_else(|| anyhow!("{w:?} is not a link like 5->3"))?;
-        let ship = |x: &str| x.trim().parse::<u32>().map_err(|_| anyhow!("{x:?} in {w:?} is not a ship id"));
+        let ship = |x: &str| {
+            x.trim()
+                .parse::<u32>()
+                .map_err(|_| anyhow!("{x:?} in {w:?} is not a ship id"))
+        };
         Ok((ship(a)?, ship(b)?))
     };
     let verb = words.first().map(String::as_str).unwrap_or_default();
@@ -220,9 +224,16 @@ pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultComm
         "restore-all" => FaultCommand::RestoreAll,
         other => bail!("unknown fault command {other:?} (cut A->B, restore A->B, kill-link-of S, drop P, restore-all)"),
     };
-    let expected = if matches!(cmd, FaultCommand::RestoreAll) { 1 } else { 2 };
+    let expected = if matches!(cmd, FaultCommand::RestoreAll) {
+        1
+    } else {
+        2
+    };
     if words.len() != expected {
-        bail!("fault command {:?}: unexpected words after it", words.join(" "));
+        bail!(
+            "fault command {:?}: unexpected words after it",
+            words.join(" ")
+        );
     }
     Ok(cmd)
 }
@@ -239,12 +250,31 @@ mod tests {
     #[test]
     fn fault_commands_parse_as_documented() {
         assert_eq!(p("cut 5->3").unwrap(), FaultCommand::Cut { from: 5, to: 3 });
-        assert_eq!(p("restore 5->3").unwrap(), FaultCommand::Restore { from: 5, to: 3 });
-        assert_eq!(p("kill-link-of 2").unwrap(), FaultCommand::Isolate { ship: 2 });
-        assert_eq!(p("drop 0.2").unwrap(), FaultCommand::Drop { probability: 0.2 });
-        assert_eq!(p("drop off").unwrap(), FaultCommand::Drop { probability: -1.0 });
+        assert_eq!(
+            p("restore 5->3").unwrap(),
+            FaultCommand::Restore { from: 5, to: 3 }
+        );
+        assert_eq!(
+            p("kill-link-of 2").unwrap(),
+            FaultCommand::Isolate { ship: 2 }
+        );
+        assert_eq!(
+            p("drop 0.2").unwrap(),
+            FaultCommand::Drop { probability: 0.2 }
+        );
+        assert_eq!(
+            p("drop off").unwrap(),
+            FaultCommand::Drop { probability: -1.0 }
+        );
         assert_eq!(p("restore-all").unwrap(), FaultCommand::RestoreAll);
-        for bad in ["cut 5-3", "cut x->3", "drop 2", "explode 3", "cut 5->3 now", "kill-link-of"] {
+        for bad in [
+            "cut 5-3",
+            "cut x->3",
+            "drop 2",
+            "explode 3",
+            "cut 5->3 now",
+            "kill-link-of",
+        ] {
             assert!(p(bad).is_err(), "{bad}");
         }
     }

@@ -11,7 +11,9 @@ use shared::ship::ShipState;
 use std::sync::{Arc, Mutex};
 
 use shared::faults::FaultCommand;
-use shared::wire::{self, Clock, ControlMsg, EventMsg, MapMsg, StateMsg, StatusMsg, WireError, COORDINATOR};
+use shared::wire::{
+    self, Clock, ControlMsg, EventMsg, MapMsg, StateMsg, StatusMsg, WireError, COORDINATOR,
+};
 use tokio::sync::mpsc;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::SampleKind;
@@ -191,7 +193,12 @@ impl Net {
                             clock,
                             time_warp,
                             t0_unix_ns,
-                            last: b.last.get(id as usize - 1).copied().flatten().map(|s| StateMsg::from_state(&s)),
+                            last: b
+                                .last
+                                .get(id as usize - 1)
+                                .copied()
+                                .flatten()
+                                .map(|s| StateMsg::from_state(&s)),
                             last_step: b.last_step,
                         }),
                         (None, _) => Err(format!("{key} is not a ship's status key")),
@@ -199,7 +206,11 @@ impl Net {
                     }
                 };
                 let sent = match reply {
-                    Ok(msg) => query.reply(key.clone(), wire::encode(&r, COORDINATOR, 0, 0.0, msg)).await,
+                    Ok(msg) => {
+                        query
+                            .reply(key.clone(), wire::encode(&r, COORDINATOR, 0, 0.0, msg))
+                            .await
+                    }
                     Err(e) => query.reply_err(e.into_bytes()).await,
                 };
                 if let Err(e) = sent {
@@ -269,12 +280,20 @@ pub async fn router(
 }
 
 /// Send one live fault command to run `run` through the router at `connect`.
-pub async fn send_fault(connect: &[String], keys: &Keys, run: &str, cmd: FaultCommand) -> Result<()> {
+pub async fn send_fault(
+    connect: &[String],
+    keys: &Keys,
+    run: &str,
+    cmd: FaultCommand,
+) -> Result<()> {
     let session = zenoh::open(config(&[], connect, 3000)?)
         .await
         .map_err(|e| anyhow!("cannot reach the fleet at {}: {e}", connect.join(", ")))?;
     let put = session
-        .put(keys.control(), wire::encode(run, COORDINATOR, 0, 0.0, ControlMsg::Fault(cmd)))
+        .put(
+            keys.control(),
+            wire::encode(run, COORDINATOR, 0, 0.0, ControlMsg::Fault(cmd)),
+        )
         .congestion_control(CongestionControl::Block)
         .await
         .map_err(|e| anyhow!("cannot send the fault command: {e}"));

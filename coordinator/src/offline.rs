@@ -16,7 +16,11 @@ use crate::files::{self, Output};
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Simulate { scenario, out, faults } => simulate_cmd(&scenario, &out, &faults),
+        Command::Simulate {
+            scenario,
+            out,
+            faults,
+        } => simulate_cmd(&scenario, &out, &faults),
         Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
         Command::Check { scenario } => check_cmd(&scenario),
         Command::Run(_) | Command::Router { .. } | Command::Fault { .. } => {
@@ -100,7 +104,13 @@ pub fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World)
 }
 
 fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
-    let (s, world) = prepare(path, &FaultArgs { seed: None, drop: None })?;
+    let (s, world) = prepare(
+        path,
+        &FaultArgs {
+            seed: None,
+            drop: None,
+        },
+    )?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
     for (name, pts) in [

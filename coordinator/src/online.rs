@@ -283,7 +283,11 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     }
     report.base.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(args.out.join("summary.json"), &report)?;
-    if let Some((_, step)) = report.dead_ships.iter().find(|(id, _)| *id == s.leader_id()) {
+    if let Some((_, step)) = report
+        .dead_ships
+        .iter()
+        .find(|(id, _)| *id == s.leader_id())
+    {
         eprintln!(
             "coordinator: the leader (ship {}) died at step {step}; {}",
             s.leader_id(),
@@ -360,7 +364,9 @@ impl Session<'_> {
         let mut gone = Vec::new();
         for a in self.agents.iter_mut() {
             if let Ok(Some(status)) = a.child.try_wait() {
-                if self.finished[a.ship as usize - 1].is_none() && !self.dead.iter().any(|(d, _)| *d == a.ship) {
+                if self.finished[a.ship as usize - 1].is_none()
+                    && !self.dead.iter().any(|(d, _)| *d == a.ship)
+                {
                     if !started {
                         bail!(
                             "the agent of ship {} exited with {status} before the run started; last lines of {}:\n{}",
@@ -384,8 +390,14 @@ impl Session<'_> {
         let step = assembler.next_step();
         self.dead.push((id, step));
         assembler.release_ship(id);
-        let role = if id == self.s.leader_id() { "the leader" } else { "follower" };
-        eprintln!("coordinator: ship {id} ({role}) died at step {step}; the run goes on without it");
+        let role = if id == self.s.leader_id() {
+            "the leader"
+        } else {
+            "follower"
+        };
+        eprintln!(
+            "coordinator: ship {id} ({role}) died at step {step}; the run goes on without it"
+        );
         self.coordinator_event(Some(id), Kind::Dead)
     }
 
@@ -403,7 +415,9 @@ impl Session<'_> {
                 self.counts.refused(&key, &error);
                 Ok(None)
             }
-            Heard::Event(id, _, _, EventMsg::Failed { message }) => bail!("ship {id} failed: {message}"),
+            Heard::Event(id, _, _, EventMsg::Failed { message }) => {
+                bail!("ship {id} failed: {message}")
+            }
             Heard::Event(id, step, t, EventMsg::Finished(c)) => {
                 if let Some(slot) = self.finished.get_mut(id as usize - 1) {
                     *slot = Some(c.clone());
@@ -474,7 +488,8 @@ impl Session<'_> {
             ClockArg::Realtime => Clock::Realtime,
         };
         let t0_unix_ns = unix_ns() + 300_000_000;
-        self.board.lock().unwrap_or_else(|e| e.into_inner()).start = Some((clock, self.args.time_warp, t0_unix_ns));
+        self.board.lock().unwrap_or_else(|e| e.into_inner()).start =
+            Some((clock, self.args.time_warp, t0_unix_ns));
         self.net
             .control(ControlMsg::Start {
                 clock,
@@ -499,10 +514,16 @@ impl Session<'_> {
         let run_started = Instant::now();
         // A ship not heard for this long (wall time) is silent: not waited for.
         let silence = match clock {
-            Clock::Lockstep => Duration::from_secs_f64((4.0 * self.s.comms.lockstep_timeout).max(1.0)),
-            Clock::Realtime => Duration::from_secs_f64((self.s.comms.max_age / self.args.time_warp).max(0.2)),
+            Clock::Lockstep => {
+                Duration::from_secs_f64((4.0 * self.s.comms.lockstep_timeout).max(1.0))
+            }
+            Clock::Realtime => {
+                Duration::from_secs_f64((self.s.comms.max_age / self.args.time_warp).max(0.2))
+            }
         };
-        let mut last_heard = vec![Instant::now(); n];
+        // Ships are heard from the start instant on (realtime ticks begin 300 ms after
+        // the start command).
+        let mut last_heard = vec![Instant::now() + Duration::from_millis(300); n];
         let mut silent = vec![false; n];
         let end = 'record: loop {
             tokio::select! {
@@ -543,7 +564,8 @@ impl Session<'_> {
                     }
                     for i in 0..n {
                         let id = i as u32 + 1;
-                        if !silent[i] && assembler.requires(id) && last_heard[i].elapsed() > silence {
+                        let quiet = Instant::now().saturating_duration_since(last_heard[i]);
+                        if !silent[i] && assembler.requires(id) && quiet > silence {
                             silent[i] = true;
                             assembler.release_ship(id);
                             eprintln!("coordinator: ship {id} silent for {:.1} s; not waiting for it", silence.as_secs_f64());
@@ -589,7 +611,11 @@ impl Session<'_> {
                 }
                 if monitor.finished() || k >= self.s.max_steps {
                     break 'record if monitor.finished() {
-                        if monitor.all_stopped() { End::SafeStop } else { End::Settled }
+                        if monitor.all_stopped() {
+                            End::SafeStop
+                        } else {
+                            End::Settled
+                        }
                     } else {
                         End::MaxSteps
                     };
@@ -598,7 +624,11 @@ impl Session<'_> {
             let next = assembler.next_step();
             if next >= last_frontier + FRONTIER_EVERY {
                 last_frontier = next;
-                self.net.control(ControlMsg::Frontier { step: next.saturating_sub(1) }).await?;
+                self.net
+                    .control(ControlMsg::Frontier {
+                        step: next.saturating_sub(1),
+                    })
+                    .await?;
             }
         };
         let run_phase = run_started.elapsed().as_secs_f64();

@@ -77,7 +77,7 @@ fn main() {
     let mut steps = 0u64;
     let runs = 5;
     let sim_t = time(runs, || {
-        let sum = simulate(&s, &world, |_| {});
+        let sum = simulate(&s, &world, |_, _| {});
         steps = sum.steps + 1;
     });
     let ship_steps = steps * s.ships() as u64;

@@ -152,7 +152,14 @@ mod tests {
         assert!(a.pop_complete().is_none());
         a.release_ship(2);
         assert!(!a.requires(2));
-        assert_eq!(a.pop_complete().unwrap().iter().map(|s| s.ship).collect::<Vec<_>>(), vec![1]);
+        assert_eq!(
+            a.pop_complete()
+                .unwrap()
+                .iter()
+                .map(|s| s.ship)
+                .collect::<Vec<_>>(),
+            vec![1]
+        );
         a.push(st(1, 2));
         assert_eq!(a.pop_complete().unwrap().len(), 1);
         // Ship 2 is back from step 4: step 3 goes without it, step 4 waits for it.

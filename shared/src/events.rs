@@ -48,8 +48,12 @@ impl Record {
     pub fn to_json(&self) -> String {
         let mut v = json!({ "step": self.step, "t": self.t, "ship": self.ship });
         let extra: Value = match &self.kind {
-            Kind::Ship(ShipEvent::LinkLost { from }) => json!({ "event": "link_lost", "from": from }),
-            Kind::Ship(ShipEvent::LinkRestored { from }) => json!({ "event": "link_restored", "from": from }),
+            Kind::Ship(ShipEvent::LinkLost { from }) => {
+                json!({ "event": "link_lost", "from": from })
+            }
+            Kind::Ship(ShipEvent::LinkRestored { from }) => {
+                json!({ "event": "link_restored", "from": from })
+            }
             Kind::Ship(ShipEvent::LeaderPathLost) => json!({ "event": "leader_path_lost" }),
             Kind::Ship(ShipEvent::LeaderPathRegained) => json!({ "event": "leader_path_regained" }),
             Kind::Ship(ShipEvent::SafeStop) => json!({ "event": "safe_stop" }),
@@ -88,13 +92,20 @@ mod tests {
             event: ShipEvent::LinkLost { from: 5 },
         });
         let v: Value = serde_json::from_str(&r.to_json()).unwrap();
-        assert_eq!(v, json!({ "step": 12, "t": 0.6, "ship": 3, "event": "link_lost", "from": 5 }));
+        assert_eq!(
+            v,
+            json!({ "step": 12, "t": 0.6, "ship": 3, "event": "link_lost", "from": 5 })
+        );
         let f = Record {
             step: 0,
             t: 0.0,
             ship: None,
             kind: Kind::Fault(FaultCommand::Cut { from: 5, to: 3 }),
         };
-        assert!(f.to_json().contains(r#""command":{"cut":[5,3]}"#), "{}", f.to_json());
+        assert!(
+            f.to_json().contains(r#""command":{"cut":[5,3]}"#),
+            "{}",
+            f.to_json()
+        );
     }
 }

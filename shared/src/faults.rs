@@ -123,7 +123,11 @@ impl FaultPlan {
         if live.cuts(from, to) {
             return Some(Cause::Cut);
         }
-        if self.outages.iter().any(|o| o.scope.covers(from, to) && t >= o.from && t < o.to) {
+        if self
+            .outages
+            .iter()
+            .any(|o| o.scope.covers(from, to) && t >= o.from && t < o.to)
+        {
             return Some(Cause::Outage);
         }
         if self.range.is_some_and(|r| (sender - receiver).norm() > r) {
@@ -199,7 +203,9 @@ impl LiveFaults {
     }
 
     pub fn cuts(&self, from: ShipId, to: ShipId) -> bool {
-        self.cut.contains(&(from, to)) || self.isolated.contains(&from) || self.isolated.contains(&to)
+        self.cut.contains(&(from, to))
+            || self.isolated.contains(&from)
+            || self.isolated.contains(&to)
     }
 }
 
@@ -212,14 +218,25 @@ pub struct BurstChain {
 }
 
 impl BurstChain {
-    fn state_at(&mut self, seed: u64, from: ShipId, to: ShipId, step: u64, ge: &GilbertElliott) -> bool {
+    fn state_at(
+        &mut self,
+        seed: u64,
+        from: ShipId,
+        to: ShipId,
+        step: u64,
+        ge: &GilbertElliott,
+    ) -> bool {
         if step < self.step {
             *self = Self::default();
         }
         while self.step < step {
             self.step += 1;
             let u = uniform(seed, from, to, self.step, Stream::BurstState);
-            self.bad = if self.bad { u >= ge.p_leave } else { u < ge.p_enter };
+            self.bad = if self.bad {
+                u >= ge.p_leave
+            } else {
+                u < ge.p_enter
+            };
         }
         self.bad
     }
@@ -255,7 +272,19 @@ mod tests {
         let mut chain = BurstChain::default();
         let live = LiveFaults::default();
         (0..steps)
-            .map(|k| plan.judge(&live, &mut chain, from, to, k, k as f64 * 0.1, Vec2::zeros(), Vec2::zeros()).is_some())
+            .map(|k| {
+                plan.judge(
+                    &live,
+                    &mut chain,
+                    from,
+                    to,
+                    k,
+                    k as f64 * 0.1,
+                    Vec2::zeros(),
+                    Vec2::zeros(),
+                )
+                .is_some()
+            })
             .collect()
     }
 
@@ -295,8 +324,26 @@ mod tests {
         // Asking for an earlier step recomputes the chain instead of going wrong.
         let mut chain = BurstChain::default();
         let live = LiveFaults::default();
-        let late = plan.judge(&live, &mut chain, 3, 1, 900, 0.0, Vec2::zeros(), Vec2::zeros());
-        let early = plan.judge(&live, &mut chain, 3, 1, 10, 0.0, Vec2::zeros(), Vec2::zeros());
+        let late = plan.judge(
+            &live,
+            &mut chain,
+            3,
+            1,
+            900,
+            0.0,
+            Vec2::zeros(),
+            Vec2::zeros(),
+        );
+        let early = plan.judge(
+            &live,
+            &mut chain,
+            3,
+            1,
+            10,
+            0.0,
+            Vec2::zeros(),
+            Vec2::zeros(),
+        );
         assert_eq!(late.is_some(), l[900]);
         assert_eq!(early.is_some(), l[10]);
     }
@@ -314,21 +361,48 @@ mod tests {
         let mut c = BurstChain::default();
         let near = (Vec2::zeros(), Vec2::new(50.0, 0.0));
         let far = (Vec2::zeros(), Vec2::new(150.0, 0.0));
-        assert_eq!(plan.judge(&live, &mut c, 1, 2, 40, 4.0, near.0, near.1), Some(Cause::Outage));
-        assert_eq!(plan.judge(&live, &mut c, 2, 3, 54, 5.4, near.0, near.1), Some(Cause::Outage));
-        assert_eq!(plan.judge(&live, &mut c, 1, 3, 45, 4.5, near.0, near.1), None);
-        assert_eq!(plan.judge(&live, &mut c, 1, 2, 55, 5.5, near.0, near.1), None);
-        assert_eq!(plan.judge(&live, &mut c, 1, 3, 1, 0.1, far.0, far.1), Some(Cause::Range));
+        assert_eq!(
+            plan.judge(&live, &mut c, 1, 2, 40, 4.0, near.0, near.1),
+            Some(Cause::Outage)
+        );
+        assert_eq!(
+            plan.judge(&live, &mut c, 2, 3, 54, 5.4, near.0, near.1),
+            Some(Cause::Outage)
+        );
+        assert_eq!(
+            plan.judge(&live, &mut c, 1, 3, 45, 4.5, near.0, near.1),
+            None
+        );
+        assert_eq!(
+            plan.judge(&live, &mut c, 1, 2, 55, 5.5, near.0, near.1),
+            None
+        );
+        assert_eq!(
+            plan.judge(&live, &mut c, 1, 3, 1, 0.1, far.0, far.1),
+            Some(Cause::Range)
+        );
         let mut live = LiveFaults::default();
         live.apply(FaultCommand::Cut { from: 5, to: 3 });
-        assert_eq!(plan.judge(&live, &mut c, 5, 3, 1, 0.1, near.0, near.1), Some(Cause::Cut));
-        assert_eq!(plan.judge(&live, &mut c, 3, 5, 1, 0.1, near.0, near.1), None);
+        assert_eq!(
+            plan.judge(&live, &mut c, 5, 3, 1, 0.1, near.0, near.1),
+            Some(Cause::Cut)
+        );
+        assert_eq!(
+            plan.judge(&live, &mut c, 3, 5, 1, 0.1, near.0, near.1),
+            None
+        );
         live.apply(FaultCommand::Restore { from: 5, to: 3 });
-        assert_eq!(plan.judge(&live, &mut c, 5, 3, 1, 0.1, near.0, near.1), None);
+        assert_eq!(
+            plan.judge(&live, &mut c, 5, 3, 1, 0.1, near.0, near.1),
+            None
+        );
         live.apply(FaultCommand::Isolate { ship: 4 });
         assert!(live.cuts(4, 1) && live.cuts(1, 4) && !live.cuts(1, 2));
         live.apply(FaultCommand::Drop { probability: 1.0 });
-        assert_eq!(plan.judge(&live, &mut c, 1, 2, 1, 0.1, near.0, near.1), Some(Cause::Random));
+        assert_eq!(
+            plan.judge(&live, &mut c, 1, 2, 1, 0.1, near.0, near.1),
+            Some(Cause::Random)
+        );
         live.apply(FaultCommand::RestoreAll);
         assert_eq!(live, LiveFaults::default());
     }

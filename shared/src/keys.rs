@@ -85,7 +85,10 @@ impl Keys {
     }
     /// The ship id of a status key of this run.
     pub fn status_ship(&self, key: &str) -> Option<ShipId> {
-        key.strip_prefix(&self.base)?.strip_prefix("/status/")?.parse().ok()
+        key.strip_prefix(&self.base)?
+            .strip_prefix("/status/")?
+            .parse()
+            .ok()
     }
 
     /// The ship id in a `.../ship/<id>/<leaf>` key of this run.

@@ -173,9 +173,15 @@ impl Monitor {
         let leader = states.iter().find(|s| s.ship == self.leader).copied();
         for s in states {
             let i = s.ship as usize - 1;
-            let Some(sum) = self.ships.get_mut(i) else { continue };
+            let Some(sum) = self.ships.get_mut(i) else {
+                continue;
+            };
             let on_water = map.is_water(s.pos);
-            let clearance = if on_water { fields.clearance(s.pos) } else { 0.0 };
+            let clearance = if on_water {
+                fields.clearance(s.pos)
+            } else {
+                0.0
+            };
             sum.min_clearance_m = sum.min_clearance_m.min(clearance);
             if !on_water {
                 sum.obstacle_collisions += 1;
@@ -204,7 +210,8 @@ impl Monitor {
         self.settled = match leader {
             Some(l) => {
                 self.arrival.is_some()
-                    && followers().all(|s| (s.pos - l.pos - s.dev).norm() <= tol && s.vel.norm() <= tol)
+                    && followers()
+                        .all(|s| (s.pos - l.pos - s.dev).norm() <= tol && s.vel.norm() <= tol)
             }
             None => false,
         };
@@ -249,7 +256,10 @@ impl Monitor {
             reached_goal: self.arrival.is_some(),
             arrival_time_s: self.arrival,
             settled: self.settled,
-            min_clearance_m: ships.iter().map(|s| s.min_clearance_m).fold(f64::INFINITY, f64::min),
+            min_clearance_m: ships
+                .iter()
+                .map(|s| s.min_clearance_m)
+                .fold(f64::INFINITY, f64::min),
             obstacle_collisions: ships.iter().map(|s| s.obstacle_collisions).sum(),
             min_separation_m: self.min_sep,
             ship_collisions: self.ship_collisions,

@@ -278,7 +278,11 @@ fn probability(key: &str, v: f64) -> Result<f64, ScenarioError> {
     if (0.0..=1.0).contains(&v) {
         Ok(v)
     } else {
-        Err(invalid(key, None, format!("must be a probability in [0, 1], got {v}")))
+        Err(invalid(
+            key,
+            None,
+            format!("must be a probability in [0, 1], got {v}"),
+        ))
     }
 }
 
@@ -286,7 +290,11 @@ fn non_negative(key: &str, v: f64) -> Result<f64, ScenarioError> {
     if v.is_finite() && v >= 0.0 {
         Ok(v)
     } else {
-        Err(invalid(key, None, format!("must be a finite number >= 0, got {v}")))
+        Err(invalid(
+            key,
+            None,
+            format!("must be a finite number >= 0, got {v}"),
+        ))
     }
 }
 
@@ -305,7 +313,11 @@ fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioE
         if (1..=n).contains(&id) {
             Ok(id)
         } else {
-            Err(invalid(key, None, format!("ship {id} does not exist (ships are 1..={n})")))
+            Err(invalid(
+                key,
+                None,
+                format!("ship {id} does not exist (ships are 1..={n})"),
+            ))
         }
     };
     let default = LinkFaults {
@@ -319,7 +331,13 @@ fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioE
         let key = format!("comms.links[{i}]");
         let (from, to) = (ship(&key, l.from)?, ship(&key, l.to)?);
         if !graph.in_links(to).iter().any(|(j, _)| *j == from) {
-            return Err(invalid(key, None, format!("{from} -> {to} is not a link of the adjacency matrix (a[{to}][{from}] = 0)")));
+            return Err(invalid(
+                key,
+                None,
+                format!(
+                    "{from} -> {to} is not a link of the adjacency matrix (a[{to}][{from}] = 0)"
+                ),
+            ));
         }
         links.push((
             (from, to),
@@ -329,7 +347,10 @@ fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioE
                     Some(b) => Some(burst(&format!("{key}.burst"), b)?),
                     None => default.burst,
                 },
-                latency: non_negative(&format!("{key}.latency"), l.latency.unwrap_or(default.latency))?,
+                latency: non_negative(
+                    &format!("{key}.latency"),
+                    l.latency.unwrap_or(default.latency),
+                )?,
                 jitter: non_negative(&format!("{key}.jitter"), l.jitter.unwrap_or(default.jitter))?,
             },
         ));
@@ -338,7 +359,9 @@ fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioE
     for (i, o) in c.outages.iter().enumerate() {
         let key = format!("comms.outages[{i}]");
         let scope = match (o.ship, o.link) {
-            (Some(_), Some(_)) => return Err(invalid(key, None, "give `ship` or `link`, not both")),
+            (Some(_), Some(_)) => {
+                return Err(invalid(key, None, "give `ship` or `link`, not both"))
+            }
             (Some(s), None) => Scope::Ship(ship(&key, s)?),
             (None, Some([f, t])) => Scope::Link {
                 from: ship(&key, f)?,
@@ -347,7 +370,14 @@ fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioE
             (None, None) => Scope::Fleet,
         };
         if !(o.from.is_finite() && o.to.is_finite() && o.from < o.to) {
-            return Err(invalid(key, None, format!("needs from < to (simulated seconds), got {} .. {}", o.from, o.to)));
+            return Err(invalid(
+                key,
+                None,
+                format!(
+                    "needs from < to (simulated seconds), got {} .. {}",
+                    o.from, o.to
+                ),
+            ));
         }
         outages.push(Outage {
             scope,

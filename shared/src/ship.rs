@@ -51,7 +51,9 @@ impl Mode {
         self as u8
     }
     pub fn from_code(c: u8) -> Option<Self> {
-        [Mode::Normal, Mode::Degraded, Mode::Hold, Mode::Stopped].get(c as usize).copied()
+        [Mode::Normal, Mode::Degraded, Mode::Hold, Mode::Stopped]
+            .get(c as usize)
+            .copied()
     }
 }
 
@@ -67,8 +69,20 @@ pub struct ShipState {
     pub dev: Vec2,
     pub dev_rate: Vec2,
     pub mode: Mode,
-    /// Whether this ship's live in-links reach the leader (always true for the leader).
-    pub leader_path: bool,
+    /// Hops from the leader over live links as this ship knows them: 0 for the leader,
+    /// 1 + the smallest of its live in-neighbours' hops otherwise, [`NO_PATH`] when that
+    /// exceeds the fleet size (which also ends the counting-up of stale beliefs in a cycle).
+    pub leader_hops: u8,
+}
+
+/// `leader_hops` of a ship without a live path to the leader.
+pub const NO_PATH: u8 = u8::MAX;
+
+impl ShipState {
+    /// Whether the ship has a live path to the leader.
+    pub fn leader_path(&self) -> bool {
+        self.leader_hops != NO_PATH
+    }
 }
 
 impl ShipState {
@@ -83,7 +97,7 @@ impl ShipState {
             dev,
             dev_rate: Vec2::zeros(),
             mode: Mode::Normal,
-            leader_path: true,
+            leader_hops: 0,
         }
     }
 
@@ -210,6 +224,7 @@ pub enum Role {
         params: FollowerParams,
         /// The leader's planned reference, tracked while holding.
         reference: Arc<TimedPath>,
+        /// The leader's id, n + 1, which is also the fleet size.
         leader: ShipId,
     },
 }
@@ -313,7 +328,8 @@ impl Ship {
         }
     }
 
-    /// A follower at rest at `start` in its normal shape.
+    /// A follower at rest at `start` in its normal shape. It starts believing it reaches
+    /// the leader (the graph has a spanning tree rooted there).
     #[allow(clippy::too_many_arguments)]
     pub fn follower(
         id: ShipId,
@@ -347,7 +363,10 @@ impl Ship {
             })
             .collect();
         Self {
-            state: ShipState::at_rest(id, start, params.normal),
+            state: ShipState {
+                leader_hops: 1,
+                ..ShipState::at_rest(id, start, params.normal)
+            },
             role: Role::Follower {
                 fields,
                 params,
@@ -410,7 +429,10 @@ impl Ship {
 
     /// Continue from a known state (a restarted ship rejoining a realtime run).
     pub fn resume(&mut self, state: ShipState) {
-        self.state = ShipState { ship: self.id(), ..state };
+        self.state = ShipState {
+            ship: self.id(),
+            ..state
+        };
         for l in &mut self.links {
             l.inbox.clear();
             l.used = None;
@@ -476,7 +498,7 @@ impl Ship {
     pub fn give_up_waiting(&mut self) {
         let k = self.state.step;
         for l in &mut self.links {
-            if !l.inbox.front().is_some_and(|s| s.step == k) {
+            if l.inbox.front().is_none_or(|s| s.step != k) {
                 l.given_up = Some(k);
             }
         }
@@ -550,16 +572,28 @@ impl Ship {
             leader,
         } = &self.role
         else {
-            let Role::Leader { path } = &self.role else { unreachable!() };
+            let Role::Leader { path } = &self.role else {
+                unreachable!()
+            };
             self.state = leader_state(me, path, self.dt, k + 1);
             return self.state;
         };
         let mut views: Vec<(f64, ShipState)> = Vec::with_capacity(self.links.len());
-        let mut leader_path = false;
+        let mut nearest = NO_PATH;
         let mut all_live = true;
+        // Until max_age has passed, a neighbour not heard from yet is not lost: its first
+        // message may simply still be on its way (realtime start).
+        let own_hops = self.state.leader_hops;
         for l in &mut self.links {
-            let view = l.last.filter(|s| t - s.t <= max_age + 1e-9).map(|s| s.extrapolated(t));
-            let live = view.is_some();
+            let view = l
+                .last
+                .filter(|s| t - s.t <= max_age + 1e-9)
+                .map(|s| s.extrapolated(t));
+            let awaiting_first = l.last.is_none() && t <= max_age + 1e-9;
+            if awaiting_first {
+                nearest = nearest.min(own_hops.saturating_sub(1));
+            }
+            let live = view.is_some() || awaiting_first;
             if live != l.live {
                 l.live = live;
                 let event = if live {
@@ -567,14 +601,25 @@ impl Ship {
                 } else {
                     ShipEvent::LinkLost { from: l.from }
                 };
-                self.events.push(EventAt { step: k, t, ship: me, event });
+                self.events.push(EventAt {
+                    step: k,
+                    t,
+                    ship: me,
+                    event,
+                });
             }
             all_live &= live;
             if let Some(v) = view {
-                leader_path |= v.leader_path || v.ship == *leader;
+                nearest = nearest.min(v.leader_hops);
                 views.push((l.weight, v));
             }
         }
+        // A path longer than the fleet has ships is a stale belief going round a cycle.
+        let leader_hops = match nearest.checked_add(1) {
+            Some(h) if (h as usize) < *leader as usize => h,
+            _ => NO_PATH,
+        };
+        let leader_path = leader_hops != NO_PATH;
         let mode = if leader_path {
             if self.hold_since.take().is_some() {
                 self.events.push(EventAt {
@@ -624,7 +669,7 @@ impl Ship {
         };
         let mut next = follower_step(fields, params, self.dt, &self.state, neighbours);
         next.mode = mode;
-        next.leader_path = leader_path;
+        next.leader_hops = leader_hops;
         if mode != Mode::Normal {
             self.degraded_steps += 1;
         }
@@ -660,12 +705,25 @@ mod tests {
     }
 
     fn straight() -> Arc<TimedPath> {
-        Arc::new(TimedPath::from_polyline(vec![Vec2::new(50.0, 50.0), Vec2::new(90.0, 50.0)], 1.0))
+        Arc::new(TimedPath::from_polyline(
+            vec![Vec2::new(50.0, 50.0), Vec2::new(90.0, 50.0)],
+            1.0,
+        ))
     }
 
     /// Follower 1 hearing ships 2 and 3 (3 is the leader).
     fn follower(links: &[(ShipId, f64)], comms: Comms) -> Ship {
-        Ship::follower(1, open_fields(), params(Vec2::new(-1.0, 0.0)), links, Vec2::zeros(), 0.1, straight(), 3, comms)
+        Ship::follower(
+            1,
+            open_fields(),
+            params(Vec2::new(-1.0, 0.0)),
+            links,
+            Vec2::zeros(),
+            0.1,
+            straight(),
+            3,
+            comms,
+        )
     }
 
     fn at(ship: ShipId, step: u64, x: f64) -> ShipState {
@@ -691,7 +749,10 @@ mod tests {
         assert_eq!(f.receive(s3), Receipt::Accepted);
         let next = f.step().expect("ready");
         assert_eq!(next.step, 1);
-        assert!(next.pos.x > 0.0, "moves towards its place behind the others");
+        assert!(
+            next.pos.x > 0.0,
+            "moves towards its place behind the others"
+        );
         assert_eq!(f.receive(s2), Receipt::Stale);
     }
 
@@ -735,12 +796,18 @@ mod tests {
         // Ship 2 keeps talking, ship 3 falls silent: at t = 0.6 s its state is too old.
         for k in 1..6 {
             f.receive(at(2, k, 11.0));
-            assert_eq!(f.step_latest().mode, Mode::Normal, "step {k}: 3 is still fresh enough");
+            assert_eq!(
+                f.step_latest().mode,
+                Mode::Normal,
+                "step {k}: 3 is still fresh enough"
+            );
         }
         f.receive(at(2, 6, 11.0));
         let before = *f.state();
         let next = f.step_latest();
-        let Role::Follower { fields, params, .. } = f.role().clone() else { unreachable!() };
+        let Role::Follower { fields, params, .. } = f.role().clone() else {
+            unreachable!()
+        };
         let only_2 = follower_step(&fields, &params, 0.1, &before, [(1.0, &at(2, 6, 11.0))]);
         assert_eq!(next.pos, only_2.pos, "η over the live link only");
         assert_eq!(next.mode, Mode::Degraded, "ship 2 still reaches the leader");
@@ -782,7 +849,10 @@ mod tests {
         assert!(s1.step == 1);
         assert_eq!(f.link_stats()[0].dropped, 2);
         assert_eq!(f.link_stats()[0].received, 3);
-        assert!(f.take_events().is_empty(), "0.2 s of loss is within max_age");
+        assert!(
+            f.take_events().is_empty(),
+            "0.2 s of loss is within max_age"
+        );
     }
 
     #[test]
@@ -807,7 +877,11 @@ mod tests {
         let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
         assert_eq!(
             ev,
-            vec![ShipEvent::LinkLost { from: 3 }, ShipEvent::LeaderPathLost, ShipEvent::SafeStop]
+            vec![
+                ShipEvent::LinkLost { from: 3 },
+                ShipEvent::LeaderPathLost,
+                ShipEvent::SafeStop
+            ]
         );
         assert!(modes.contains(&Mode::Hold));
         assert_eq!(*modes.last().unwrap(), Mode::Stopped);
@@ -818,7 +892,13 @@ mod tests {
         let s = f.step().unwrap();
         assert_eq!(s.mode, Mode::Normal);
         let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
-        assert_eq!(ev, vec![ShipEvent::LinkRestored { from: 3 }, ShipEvent::LeaderPathRegained]);
+        assert_eq!(
+            ev,
+            vec![
+                ShipEvent::LinkRestored { from: 3 },
+                ShipEvent::LeaderPathRegained
+            ]
+        );
         assert!(f.degraded_time() > 2.0);
     }
 

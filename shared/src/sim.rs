@@ -34,7 +34,14 @@ impl World {
     pub fn prepare(s: &Scenario, map: GridMap) -> Result<Self, SimError> {
         s.check_map(&map)?;
         let fields = Fields::new(&map, s.potential);
-        let path = plan(&map, &fields, s.leader.start, s.leader.goal, s.leader.speed, &s.planner)?;
+        let path = plan(
+            &map,
+            &fields,
+            s.leader.start,
+            s.leader.goal,
+            s.leader.speed,
+            &s.planner,
+        )?;
         Ok(Self {
             map: Arc::new(map),
             fields: Arc::new(fields),
@@ -54,7 +61,13 @@ pub fn ship_comms(s: &Scenario) -> Comms {
 
 /// Build ship `id` of a scenario: the leader on the timed path; a follower on its fields,
 /// with the same path as the reference it holds on when cut off from the leader.
-pub fn build_ship(s: &Scenario, id: ShipId, fields: Arc<Fields>, path: Arc<TimedPath>, comms: Comms) -> Ship {
+pub fn build_ship(
+    s: &Scenario,
+    id: ShipId,
+    fields: Arc<Fields>,
+    path: Arc<TimedPath>,
+    comms: Comms,
+) -> Ship {
     if id == s.leader_id() {
         Ship::leader(id, path, s.dt, comms)
     } else {
@@ -75,7 +88,11 @@ pub fn build_ship(s: &Scenario, id: ShipId, fields: Arc<Fields>, path: Arc<Timed
 /// Run the scenario to its end (arrived and settled, every follower stopped, or
 /// `max_steps`), calling `on_step` with every step's states (ship 1 first, leader last),
 /// step 0 included, and the events of the step that produced them.
-pub fn simulate(s: &Scenario, world: &World, mut on_step: impl FnMut(&[ShipState], &[EventAt])) -> Summary {
+pub fn simulate(
+    s: &Scenario,
+    world: &World,
+    mut on_step: impl FnMut(&[ShipState], &[EventAt]),
+) -> Summary {
     let timed = Arc::new(world.path.timed.clone());
     let comms = ship_comms(s);
     let mut ships: Vec<Ship> = (1..=s.ships() as ShipId)

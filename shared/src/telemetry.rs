@@ -8,9 +8,9 @@ use std::fmt::Write;
 use crate::ship::ShipState;
 
 /// The CSV header line (without newline).
-/// `mode` is 0 normal, 1 degraded, 2 hold, 3 stopped; `leader_path` 1 when the ship's
-/// live links reach the leader.
-pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_path";
+/// `mode` is 0 normal, 1 degraded, 2 hold, 3 stopped; `leader_hops` the ship's hops from
+/// the leader over live links (0 for the leader, 255 without a path).
+pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops";
 
 /// Append one row (with newline) for a state.
 pub fn push_row(out: &mut String, s: &ShipState) {
@@ -30,7 +30,7 @@ pub fn push_row(out: &mut String, s: &ShipState) {
         s.dev_rate.x,
         s.dev_rate.y,
         s.mode.code(),
-        s.leader_path as u8
+        s.leader_hops
     );
 }
 
@@ -50,7 +50,7 @@ mod tests {
             dev: Vec2::new(-50.0, 100.0),
             dev_rate: Vec2::zeros(),
             mode: crate::ship::Mode::Hold,
-            leader_path: false,
+            leader_hops: crate::ship::NO_PATH,
         };
         let mut out = String::new();
         push_row(&mut out, &s);
@@ -59,6 +59,6 @@ mod tests {
         assert_eq!(fields[1].parse::<f64>().unwrap(), s.t);
         assert_eq!(fields[3].parse::<f64>().unwrap(), 1.0 / 3.0);
         assert_eq!(fields[4].parse::<f64>().unwrap(), 1e-7);
-        assert_eq!(&fields[11..], &["2", "0"]);
+        assert_eq!(&fields[11..], &["2", "255"]);
     }
 }

@@ -46,7 +46,8 @@ pub struct StateMsg {
     pub dev_rate: [f64; 2],
     /// 0 normal, 1 degraded, 2 hold, 3 stopped.
     pub mode: u8,
-    pub leader_path: bool,
+    /// Hops from the leader over live links; 255 = no path.
+    pub leader_hops: u8,
 }
 
 /// The map (reply to a query on `.../map`): land mask row-major in image order, one byte
@@ -233,7 +234,7 @@ impl StateMsg {
             dev: arr(s.dev),
             dev_rate: arr(s.dev_rate),
             mode: s.mode.code(),
-            leader_path: s.leader_path,
+            leader_hops: s.leader_hops,
         }
     }
 
@@ -247,8 +248,9 @@ impl StateMsg {
             vel: v(self.vel),
             dev: v(self.dev),
             dev_rate: v(self.dev_rate),
-            mode: Mode::from_code(self.mode).ok_or_else(|| WireError::Malformed(format!("mode {}", self.mode)))?,
-            leader_path: self.leader_path,
+            mode: Mode::from_code(self.mode)
+                .ok_or_else(|| WireError::Malformed(format!("mode {}", self.mode)))?,
+            leader_hops: self.leader_hops,
         })
     }
 }
@@ -298,7 +300,7 @@ mod tests {
             dev: Vec2::new(-25.0, 50.0),
             dev_rate: Vec2::new(0.0, -2.5),
             mode: Mode::Hold,
-            leader_path: false,
+            leader_hops: crate::ship::NO_PATH,
         }
     }
 
@@ -319,7 +321,7 @@ mod tests {
         assert_eq!(&bytes[24..32], &2.1f64.to_le_bytes());
         assert_eq!(&bytes[32..40], &1.5f64.to_le_bytes());
         assert_eq!(bytes[96], 2, "mode hold");
-        assert_eq!(bytes[97], 0, "no leader path");
+        assert_eq!(bytes[97], 255, "no leader path");
         assert_eq!(bytes.len(), 32 + 8 * 8 + 2);
         let ctl = encode("ab", COORDINATOR, 0, 0.0, ControlMsg::Stop { at_step: 7 });
         // After the 32-byte header with a 2-byte run id: u32 variant index 1, then u64.

@@ -34,7 +34,7 @@ fn in_process_steps_per_s(path: &std::path::Path) -> (u64, f64) {
     let mut steps = 0;
     for _ in 0..5 {
         let t = Instant::now();
-        let sum = simulate(&s, &world, |_| {});
+        let sum = simulate(&s, &world, |_, _| {});
         best = best.min(t.elapsed().as_secs_f64());
         steps = sum.steps + 1;
     }

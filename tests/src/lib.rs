@@ -176,3 +176,122 @@ pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
+
+/// Lines a child writes to stderr, with the instant each arrived.
+pub struct LineWatcher {
+    rx: std::sync::mpsc::Receiver<(std::time::Instant, String)>,
+    pub seen: Vec<(std::time::Instant, String)>,
+}
+
+impl LineWatcher {
+    /// Take over the child's stderr (it must have been spawned with a piped stderr).
+    pub fn stderr(child: &mut std::process::Child) -> Self {
+        use std::io::BufRead;
+        let err = child.stderr.take().expect("piped stderr");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                if tx.send((std::time::Instant::now(), line)).is_err() {
+                    break;
+                }
+            }
+        });
+        Self {
+            rx,
+            seen: Vec::new(),
+        }
+    }
+
+    /// Wait until a line containing `needle` arrives; its arrival instant.
+    pub fn wait_for(
+        &mut self,
+        needle: &str,
+        timeout: std::time::Duration,
+    ) -> Option<std::time::Instant> {
+        if let Some((t, _)) = self.seen.iter().find(|(_, l)| l.contains(needle)) {
+            return Some(*t);
+        }
+        let deadline = std::time::Instant::now() + timeout;
+        while let Some(left) = deadline.checked_duration_since(std::time::Instant::now()) {
+            match self.rx.recv_timeout(left) {
+                Ok((t, line)) => {
+                    let hit = line.contains(needle);
+                    self.seen.push((t, line));
+                    if hit {
+                        return Some(t);
+                    }
+                }
+                Err(_) => return None,
+            }
+        }
+        None
+    }
+
+    /// Everything seen so far (and whatever is queued), one line each.
+    pub fn text(&mut self) -> String {
+        while let Ok(x) = self.rx.try_recv() {
+            self.seen.push(x);
+        }
+        self.seen
+            .iter()
+            .map(|(_, l)| l.as_str())
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
+
+/// The pid of the agent of `ship` in run `run`, if one is running.
+pub fn agent_pid(run: &str, ship: u32) -> Option<u32> {
+    processes_mentioning(&format!("--ship {ship} --run {run} "))
+        .first()
+        .and_then(|p| p.split(':').next())
+        .and_then(|p| p.parse().ok())
+}
+
+/// Send a signal with the `kill` command.
+pub fn signal(pid: u32, sig: &str) {
+    Command::new("kill")
+        .args([format!("-{sig}"), pid.to_string()])
+        .status()
+        .expect("kill runs");
+}
+
+/// Rows of `telemetry.csv` as (step, ship, the rest of the fields).
+pub fn telemetry_rows(dir: &Path) -> Vec<(u64, u32, Vec<String>)> {
+    std::fs::read_to_string(dir.join("telemetry.csv"))
+        .expect("telemetry.csv")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<String> = l.split(',').map(String::from).collect();
+            (f[0].parse().expect("step"), f[2].parse().expect("ship"), f)
+        })
+        .collect()
+}
+
+/// Lines of `events.jsonl` parsed.
+pub fn events(dir: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("events.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("events.jsonl line is JSON"))
+        .collect()
+}
+
+/// Write `text` to a scenario file in `dir`; its path.
+pub fn write_scenario(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write scenario");
+    p
+}
+
+/// thesis-4-case1 with an extra `[comms]` section, written into `dir`.
+pub fn case1_with_comms(dir: &Path, comms: &str) -> PathBuf {
+    let text = std::fs::read_to_string(config("thesis-4-case1.toml")).expect("case1");
+    // The map is given by vector obstacles, so the copy needs no image next to it.
+    write_scenario(
+        dir,
+        "case1-comms.toml",
+        &format!("{text}\n[comms]\n{comms}\n"),
+    )
+}
