@@ -797,6 +797,42 @@ mod faults {
             .any(|e| e["ship"] == 1 && e["event"] == "ship_rejoined"));
     }
 
+    /// A frozen process keeps its zenoh connection (and liveliness) until the lease runs
+    /// out: its silence must be noticed from the messages, by the coordinator and by the
+    /// neighbours, and it is taken back when it speaks again.
+    #[test]
+    fn frozen_follower_is_noticed_from_its_silence_and_taken_back_when_it_resumes() {
+        let _serial = serial();
+        let port = free_port();
+        let run = format!("frozen-{port}");
+        let out = tempfile::tempdir().unwrap();
+        let mut child = spawn_run(&fixture("short.toml"), out.path(), port, &["--run", &run, "--clock", "realtime", "--time-warp", "4", "--lease-ms", "10000"]);
+        let mut lines = LineWatcher::stderr(&mut child);
+        lines.wait_for("realtime clock", Duration::from_secs(30)).expect("run started");
+        std::thread::sleep(Duration::from_secs(3));
+        let pid = agent_pid(&run, 1).expect("agent 1");
+        let frozen = Instant::now();
+        signal(pid, "STOP");
+        let noticed = lines.wait_for("ship 1 silent", Duration::from_secs(5)).unwrap_or_else(|| panic!("{}", lines.text()));
+        assert!(noticed.saturating_duration_since(frozen) < Duration::from_secs(1), "noticed after {:?}", noticed - frozen);
+        std::thread::sleep(Duration::from_secs(2));
+        signal(pid, "CONT");
+        lines.wait_for("ship 1 is heard again", Duration::from_secs(5)).unwrap_or_else(|| panic!("{}", lines.text()));
+        let o = wait_with_deadline(child, "realtime run", 120);
+        assert!(o.status.success(), "{}", lines.text());
+        let ev = events(out.path());
+        assert!(ev.iter().any(|e| e["ship"] == 1 && e["event"] == "ship_silent"), "{ev:?}");
+        assert!(ev.iter().any(|e| e["ship"] == 1 && e["event"] == "ship_rejoined"), "{ev:?}");
+        assert!(!ev.iter().any(|e| e["ship"] == 1 && e["event"] == "ship_dead"), "liveliness outlives a 2 s freeze: {ev:?}");
+        // Ship 2 hears ship 1: it noticed the silence itself and kept the leader.
+        assert!(ev.iter().any(|e| e["ship"] == 2 && e["event"] == "link_lost" && e["from"] == 1), "{ev:?}");
+        assert!(ev.iter().any(|e| e["ship"] == 2 && e["event"] == "link_restored" && e["from"] == 1), "{ev:?}");
+        let sum = summary(out.path());
+        assert_eq!(sum["reached_goal"], true);
+        let ship2 = sum["links"].as_array().unwrap().iter().find(|l| l["from"] == 1 && l["to"] == 2).unwrap();
+        assert!(ship2["missing"].as_u64().unwrap() == 0, "a frozen sender sends nothing to lose: {ship2}");
+    }
+
     #[test]
     fn live_fault_commands_reach_the_fleet_and_are_recorded() {
         let _serial = serial();
