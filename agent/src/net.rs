@@ -24,6 +24,8 @@ pub enum Incoming {
     Control(ControlMsg),
     /// An in-neighbour's liveliness token appeared (true) or went away (false).
     Alive(ShipId, bool),
+    /// The coordinator's liveliness token appeared (true) or went away (false).
+    Coordinator(bool),
     /// A message that was refused; counted by the loop.
     Refused(WireError),
 }
@@ -143,6 +145,19 @@ impl Net {
                 .map_err(|e| anyhow!("cannot watch ship {j}'s liveliness: {e}"))?;
             subscribers.push(sub);
         }
+        let t = tx.clone();
+        let coordinator = session
+            .liveliness()
+            .declare_subscriber(keys.coordinator_alive())
+            .history(true)
+            .callback(move |sample| {
+                let _ = t.send(Incoming::Coordinator(
+                    sample.kind() == zenoh::sample::SampleKind::Put,
+                ));
+            })
+            .await
+            .map_err(|e| anyhow!("cannot watch the coordinator's liveliness: {e}"))?;
+        subscribers.push(coordinator);
         let ctl_run = run.clone();
         let ctl = session
             .declare_subscriber(keys.control())

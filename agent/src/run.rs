@@ -150,11 +150,18 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             scenario: &scenario,
             counters: ShipCounters::default(),
             alive: Vec::new(),
+            coordinator_lost: false,
+            coordinator_seen: false,
         };
-        if args.rejoin {
-            return agent.rejoin(&mut rx, &mut shutdown).await;
+        let outcome = if args.rejoin {
+            agent.rejoin(&mut rx, &mut shutdown).await
+        } else {
+            agent.live(&mut rx, &mut shutdown).await
+        };
+        if agent.coordinator_lost {
+            bail!("the coordinator went away (its liveliness token is gone): stopped at step {}", agent.ship.state().step);
         }
-        agent.live(&mut rx, &mut shutdown).await
+        outcome
     }
     .await;
     let (step, t) = (0, 0.0);
@@ -183,6 +190,9 @@ struct Agent<'a> {
     counters: ShipCounters,
     /// In-neighbours whose liveliness token is up.
     alive: Vec<u32>,
+    /// The coordinator was seen, then its token went away: stop.
+    coordinator_lost: bool,
+    coordinator_seen: bool,
 }
 
 impl Agent<'_> {
@@ -191,6 +201,17 @@ impl Agent<'_> {
             Incoming::State(s) => {
                 if self.ship.receive(s) == Receipt::Accepted {
                     self.counters.received += 1;
+                }
+                None
+            }
+            Incoming::Coordinator(up) => {
+                if up {
+                    self.coordinator_seen = true;
+                } else if self.coordinator_seen {
+                    tracing::warn!(ship = self.ship.id(), "the coordinator went away");
+                    self.coordinator_lost = true;
+                    // Act as a stop: the run is over for this ship.
+                    return Some(ControlMsg::Stop { at_step: u64::MAX });
                 }
                 None
             }

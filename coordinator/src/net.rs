@@ -70,6 +70,7 @@ pub struct Net {
     _liveliness: zenoh::pubsub::Subscriber<()>,
     map_task: tokio::task::JoinHandle<()>,
     status_task: tokio::task::JoinHandle<()>,
+    _token: zenoh::liveliness::LivelinessToken,
 }
 
 /// What a rejoining ship asks for: the clock of the run and its last recorded state.
@@ -218,6 +219,12 @@ impl Net {
                 }
             }
         });
+        // Agents watch this token: if the coordinator dies, they stop instead of waiting.
+        let token = session
+            .liveliness()
+            .declare_token(keys.coordinator_alive())
+            .await
+            .map_err(|e| anyhow!("cannot declare the coordinator's liveliness token: {e}"))?;
         Ok((
             Self {
                 session,
@@ -227,6 +234,7 @@ impl Net {
                 _liveliness: liveliness,
                 map_task,
                 status_task,
+                _token: token,
             },
             rx,
         ))
@@ -248,6 +256,7 @@ impl Net {
     pub async fn close(self) {
         self.map_task.abort();
         self.status_task.abort();
+        let _ = tokio::time::timeout(Duration::from_millis(300), self._token.undeclare()).await;
         drop(self._subscribers);
         drop(self._liveliness);
         if tokio::time::timeout(Duration::from_secs(2), self.session.close())

@@ -7,6 +7,7 @@
 //! | `<prefix>/<run>/map` | the coordinator's map queryable ([`crate::wire::MapMsg`]) |
 //! | `<prefix>/<run>/control` | start, stop, flow control ([`crate::wire::ControlMsg`]) |
 //! | `<prefix>/<run>/events` | ready, arrival, final counters ([`crate::wire::EventMsg`]) |
+//! | `<prefix>/<run>/coordinator/alive` | the coordinator's liveliness token |
 //! | `<prefix>/<run>/status/<id>` | the coordinator's status queryable for rejoining ships ([`crate::wire::StatusMsg`]) |
 
 use crate::graph::ShipId;
@@ -75,6 +76,9 @@ impl Keys {
     }
     pub fn events(&self) -> String {
         format!("{}/events", self.base)
+    }
+    pub fn coordinator_alive(&self) -> String {
+        format!("{}/coordinator/alive", self.base)
     }
     pub fn status(&self, ship: ShipId) -> String {
         format!("{}/status/{ship}", self.base)

@@ -385,6 +385,43 @@ mod distributed {
     }
 
     #[test]
+    fn agents_stop_when_the_coordinator_dies() {
+        let _serial = serial();
+        let port = free_port();
+        let run = format!("orphans-{port}");
+        let out = tempfile::tempdir().unwrap();
+        let mut child = spawn_run(
+            &config("thesis-4-case1.toml"),
+            out.path(),
+            port,
+            &["--run", &run, "--clock", "realtime"],
+        );
+        let mut lines = LineWatcher::stderr(&mut child);
+        lines
+            .wait_for("realtime clock", Duration::from_secs(30))
+            .expect("run started");
+        std::thread::sleep(Duration::from_secs(2));
+        assert_eq!(
+            processes_mentioning(&format!("--run {run} --prefix")).len(),
+            5,
+            "five agents running"
+        );
+        signal(child.id(), "KILL");
+        let _ = child.wait();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while !processes_mentioning(&format!("--run {run} --prefix")).is_empty() {
+            assert!(
+                Instant::now() < deadline,
+                "agents outlived their coordinator: {:?}",
+                processes_mentioning(&run)
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let log = std::fs::read_to_string(out.path().join("agent-1.log")).unwrap();
+        assert!(log.contains("the coordinator went away"), "{log}");
+    }
+
+    #[test]
     fn agent_shuts_down_within_a_second_on_sigterm() {
         // Nothing listens on this port: the agent is waiting to connect.
         let port = free_port();
@@ -806,31 +843,83 @@ mod faults {
         let port = free_port();
         let run = format!("frozen-{port}");
         let out = tempfile::tempdir().unwrap();
-        let mut child = spawn_run(&fixture("short.toml"), out.path(), port, &["--run", &run, "--clock", "realtime", "--time-warp", "4", "--lease-ms", "10000"]);
+        let mut child = spawn_run(
+            &fixture("short.toml"),
+            out.path(),
+            port,
+            &[
+                "--run",
+                &run,
+                "--clock",
+                "realtime",
+                "--time-warp",
+                "4",
+                "--lease-ms",
+                "10000",
+            ],
+        );
         let mut lines = LineWatcher::stderr(&mut child);
-        lines.wait_for("realtime clock", Duration::from_secs(30)).expect("run started");
+        lines
+            .wait_for("realtime clock", Duration::from_secs(30))
+            .expect("run started");
         std::thread::sleep(Duration::from_secs(3));
         let pid = agent_pid(&run, 1).expect("agent 1");
         let frozen = Instant::now();
         signal(pid, "STOP");
-        let noticed = lines.wait_for("ship 1 silent", Duration::from_secs(5)).unwrap_or_else(|| panic!("{}", lines.text()));
-        assert!(noticed.saturating_duration_since(frozen) < Duration::from_secs(1), "noticed after {:?}", noticed - frozen);
+        let noticed = lines
+            .wait_for("ship 1 silent", Duration::from_secs(5))
+            .unwrap_or_else(|| panic!("{}", lines.text()));
+        assert!(
+            noticed.saturating_duration_since(frozen) < Duration::from_secs(1),
+            "noticed after {:?}",
+            noticed - frozen
+        );
         std::thread::sleep(Duration::from_secs(2));
         signal(pid, "CONT");
-        lines.wait_for("ship 1 is heard again", Duration::from_secs(5)).unwrap_or_else(|| panic!("{}", lines.text()));
+        lines
+            .wait_for("ship 1 is heard again", Duration::from_secs(5))
+            .unwrap_or_else(|| panic!("{}", lines.text()));
         let o = wait_with_deadline(child, "realtime run", 120);
         assert!(o.status.success(), "{}", lines.text());
         let ev = events(out.path());
-        assert!(ev.iter().any(|e| e["ship"] == 1 && e["event"] == "ship_silent"), "{ev:?}");
-        assert!(ev.iter().any(|e| e["ship"] == 1 && e["event"] == "ship_rejoined"), "{ev:?}");
-        assert!(!ev.iter().any(|e| e["ship"] == 1 && e["event"] == "ship_dead"), "liveliness outlives a 2 s freeze: {ev:?}");
+        assert!(
+            ev.iter()
+                .any(|e| e["ship"] == 1 && e["event"] == "ship_silent"),
+            "{ev:?}"
+        );
+        assert!(
+            ev.iter()
+                .any(|e| e["ship"] == 1 && e["event"] == "ship_rejoined"),
+            "{ev:?}"
+        );
+        assert!(
+            !ev.iter()
+                .any(|e| e["ship"] == 1 && e["event"] == "ship_dead"),
+            "liveliness outlives a 2 s freeze: {ev:?}"
+        );
         // Ship 2 hears ship 1: it noticed the silence itself and kept the leader.
-        assert!(ev.iter().any(|e| e["ship"] == 2 && e["event"] == "link_lost" && e["from"] == 1), "{ev:?}");
-        assert!(ev.iter().any(|e| e["ship"] == 2 && e["event"] == "link_restored" && e["from"] == 1), "{ev:?}");
+        assert!(
+            ev.iter()
+                .any(|e| e["ship"] == 2 && e["event"] == "link_lost" && e["from"] == 1),
+            "{ev:?}"
+        );
+        assert!(
+            ev.iter()
+                .any(|e| e["ship"] == 2 && e["event"] == "link_restored" && e["from"] == 1),
+            "{ev:?}"
+        );
         let sum = summary(out.path());
         assert_eq!(sum["reached_goal"], true);
-        let ship2 = sum["links"].as_array().unwrap().iter().find(|l| l["from"] == 1 && l["to"] == 2).unwrap();
-        assert!(ship2["missing"].as_u64().unwrap() == 0, "a frozen sender sends nothing to lose: {ship2}");
+        let ship2 = sum["links"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| l["from"] == 1 && l["to"] == 2)
+            .unwrap();
+        assert!(
+            ship2["missing"].as_u64().unwrap() == 0,
+            "a frozen sender sends nothing to lose: {ship2}"
+        );
     }
 
     #[test]
