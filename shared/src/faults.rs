@@ -91,6 +91,15 @@ impl FaultPlan {
         }
     }
 
+    /// Whether the plan never drops anything (the common case: judging is then free).
+    pub fn drops_nothing(&self) -> bool {
+        let none = |l: &LinkFaults| l.drop == 0.0 && l.burst.is_none();
+        none(&self.default)
+            && self.links.iter().all(|(_, l)| none(l))
+            && self.outages.is_empty()
+            && self.range.is_none()
+    }
+
     /// The faults of link `from -> to`.
     pub fn link(&self, from: ShipId, to: ShipId) -> &LinkFaults {
         self.links
@@ -120,6 +129,9 @@ impl FaultPlan {
         sender: Vec2,
         receiver: Vec2,
     ) -> Option<Cause> {
+        if live.is_empty() && self.drops_nothing() {
+            return None;
+        }
         if live.cuts(from, to) {
             return Some(Cause::Cut);
         }
@@ -200,6 +212,11 @@ impl LiveFaults {
             }
             FaultCommand::RestoreAll => *self = Self::default(),
         }
+    }
+
+    /// No live command in force.
+    pub fn is_empty(&self) -> bool {
+        self.cut.is_empty() && self.isolated.is_empty() && self.drop.is_none()
     }
 
     pub fn cuts(&self, from: ShipId, to: ShipId) -> bool {

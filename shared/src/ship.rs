@@ -309,6 +309,8 @@ pub struct Ship {
     hold_since: Option<f64>,
     degraded_steps: u64,
     events: Vec<EventAt>,
+    /// Reused every step: the neighbour states the law uses (no allocation per step).
+    scratch: Vec<(f64, ShipState)>,
 }
 
 impl Ship {
@@ -325,6 +327,7 @@ impl Ship {
             hold_since: None,
             degraded_steps: 0,
             events: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
@@ -380,6 +383,7 @@ impl Ship {
             hold_since: None,
             degraded_steps: 0,
             events: Vec::new(),
+            scratch: Vec::new(),
         }
     }
 
@@ -405,6 +409,16 @@ impl Ship {
     /// In-neighbour ids, in adjacency order (empty for the leader).
     pub fn in_neighbours(&self) -> impl Iterator<Item = ShipId> + '_ {
         self.links.iter().map(|l| l.from)
+    }
+
+    /// Number of in-neighbours.
+    pub fn in_degree(&self) -> usize {
+        self.links.len()
+    }
+
+    /// The `k`-th in-neighbour's id (adjacency order).
+    pub fn in_neighbour(&self, k: usize) -> ShipId {
+        self.links[k].from
     }
 
     /// Per in-link counters.
@@ -578,7 +592,8 @@ impl Ship {
             self.state = leader_state(me, path, self.dt, k + 1);
             return self.state;
         };
-        let mut views: Vec<(f64, ShipState)> = Vec::with_capacity(self.links.len());
+        let mut views = std::mem::take(&mut self.scratch);
+        views.clear();
         let mut nearest = NO_PATH;
         let mut all_live = true;
         // Until max_age has passed, a neighbour not heard from yet is not lost: its first
@@ -658,16 +673,17 @@ impl Ship {
                 Mode::Stopped
             }
         };
-        let reference_now;
-        let neighbours: Vec<(f64, &ShipState)> = match mode {
-            Mode::Normal | Mode::Degraded => views.iter().map(|(w, s)| (*w, s)).collect(),
+        match mode {
+            Mode::Normal | Mode::Degraded => {}
             Mode::Hold => {
-                reference_now = leader_state(*leader, reference, self.dt, k);
-                vec![(1.0, &reference_now)]
+                views.clear();
+                views.push((1.0, leader_state(*leader, reference, self.dt, k)));
             }
-            Mode::Stopped => Vec::new(),
-        };
+            Mode::Stopped => views.clear(),
+        }
+        let neighbours = views.iter().map(|(w, s)| (*w, s));
         let mut next = follower_step(fields, params, self.dt, &self.state, neighbours);
+        self.scratch = views;
         next.mode = mode;
         next.leader_hops = leader_hops;
         if mode != Mode::Normal {

@@ -109,8 +109,8 @@ pub fn simulate(
             break;
         }
         for ship in ships.iter_mut() {
-            let ids: Vec<ShipId> = ship.in_neighbours().collect();
-            for j in ids {
+            for k in 0..ship.in_degree() {
+                let j = ship.in_neighbour(k);
                 ship.receive(states[j as usize - 1]);
             }
         }

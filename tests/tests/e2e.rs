@@ -440,10 +440,10 @@ mod distributed {
             if let Some(s) = agent.try_wait().unwrap() {
                 break s;
             }
-            assert!(
-                t.elapsed() < Duration::from_secs(1),
-                "agent still running 1 s after SIGTERM"
-            );
+            if t.elapsed() >= Duration::from_secs(1) {
+                let _ = agent.kill();
+                panic!("agent still running 1 s after SIGTERM");
+            }
             std::thread::sleep(Duration::from_millis(10));
         };
         assert_eq!(status.code(), Some(130));
