@@ -152,6 +152,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             alive: Vec::new(),
             coordinator_lost: false,
             coordinator_seen: false,
+            finished: false,
         };
         let outcome = if args.rejoin {
             agent.rejoin(&mut rx, &mut shutdown).await
@@ -190,9 +191,11 @@ struct Agent<'a> {
     counters: ShipCounters,
     /// In-neighbours whose liveliness token is up.
     alive: Vec<u32>,
-    /// The coordinator was seen, then its token went away: stop.
+    /// The coordinator was seen, then its token went away before this ship finished.
     coordinator_lost: bool,
     coordinator_seen: bool,
+    /// The final counters have been sent: the coordinator may go away now.
+    finished: bool,
 }
 
 impl Agent<'_> {
@@ -207,7 +210,7 @@ impl Agent<'_> {
             Incoming::Coordinator(up) => {
                 if up {
                     self.coordinator_seen = true;
-                } else if self.coordinator_seen {
+                } else if self.coordinator_seen && !self.finished {
                     tracing::warn!(ship = self.ship.id(), "the coordinator went away");
                     self.coordinator_lost = true;
                     // Act as a stop: the run is over for this ship.
@@ -274,6 +277,7 @@ impl Agent<'_> {
     }
 
     async fn finish(&mut self) -> Result<()> {
+        self.finished = true;
         self.counters.peak_rss_kib = peak_rss_kib();
         self.counters.degraded_s = self.ship.degraded_time();
         self.counters.links = self.ship.link_stats();
