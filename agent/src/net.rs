@@ -212,9 +212,8 @@ impl Net {
                 match reply.result() {
                     Ok(sample) => {
                         let bytes = sample.payload().to_bytes();
-                        let env: Envelope<MapMsg> =
-                            wire::decode(&bytes, &self.run, Some(COORDINATOR))
-                                .context("the coordinator's map reply")?;
+                        let env: Envelope<MapMsg> = wire::decode_map(&bytes, &self.run)
+                            .context("the coordinator's map reply")?;
                         return env.body.to_map().context("the coordinator's map");
                     }
                     Err(e) => bail!(

@@ -19,9 +19,7 @@ use tokio::time::{Instant, MissedTickBehavior};
 use crate::cli::Args;
 use crate::net::{self, Incoming, Net};
 
-/// How far (in steps) a ship may run ahead of the coordinator's recorded frontier in
-/// lockstep. Bounds the memory every receiver needs; large enough never to stall.
-pub const WINDOW: u64 = 256;
+use shared::wire::WINDOW;
 
 /// How the agent ended without error.
 #[derive(Debug, PartialEq, Eq)]
@@ -228,14 +226,14 @@ impl Agent<'_> {
                 self.alive.retain(|&a| a != j);
                 if up {
                     self.alive.push(j);
-                }
-                if !up {
+                } else {
                     tracing::warn!(
                         ship = self.ship.id(),
                         neighbour = j,
                         "in-neighbour lost its liveliness"
                     );
                 }
+                self.ship.set_neighbour_alive(j, up);
                 None
             }
             Incoming::Refused(e) => {
@@ -336,12 +334,22 @@ impl Agent<'_> {
         // Data can outrun subscription propagation at start-up: step 0 waits until every
         // in-neighbour's liveliness token (declared after its subscriptions) is seen.
         let links: Vec<u32> = self.ship.in_neighbours().collect();
+        let gate = Instant::now() + Duration::from_secs(10);
         while !links.iter().all(|j| self.alive.contains(j)) {
             tokio::select! {
+                _ = tokio::time::sleep_until(gate) => {
+                    // A neighbour that never showed up is dead for this ship: not waited for.
+                    for &j in links.iter().filter(|j| !self.alive.contains(j)) {
+                        tracing::warn!(ship = self.ship.id(), neighbour = j, "in-neighbour never came alive; starting without it");
+                        self.ship.set_neighbour_alive(j, false);
+                    }
+                    break;
+                }
                 msg = rx.recv() => {
                     let msg = msg.ok_or_else(|| anyhow!("zenoh session ended"))?;
                     if let Some(ControlMsg::Stop { .. }) = self.take(msg) {
                         self.finish().await?;
+                        self.await_release(rx).await;
                         return Ok(Outcome::Completed);
                     }
                 }
@@ -373,18 +381,20 @@ impl Agent<'_> {
         self.publish().await?;
         loop {
             while self.ship.state().step < max
-                && self.ship.state().step < frontier + WINDOW
+                && self.ship.state().step < frontier.saturating_add(WINDOW)
                 && self.ship.step().is_some()
             {
                 self.publish().await?;
             }
             let step = self.ship.state().step;
-            let blocked_on_neighbours = step < max && step < frontier + WINDOW;
+            let blocked_on_neighbours = step < max && step < frontier.saturating_add(WINDOW);
+            // The patience runs only while the ship waits for its neighbours (not for the
+            // coordinator's frontier).
             let deadline = match waiting_since {
-                Some((k, since)) if k == step => since + patience,
+                Some((k, since)) if k == step && blocked_on_neighbours => since + patience,
                 _ => {
                     let now = Instant::now();
-                    waiting_since = Some((step, now));
+                    waiting_since = blocked_on_neighbours.then_some((step, now));
                     now + patience
                 }
             };
@@ -419,7 +429,15 @@ impl Agent<'_> {
         time_warp: f64,
         t0_unix_ns: u64,
     ) -> Result<Outcome> {
-        let period = Duration::from_secs_f64(self.scenario.dt / time_warp);
+        let period = Duration::try_from_secs_f64(self.scenario.dt / time_warp)
+            .ok()
+            .filter(|p| *p >= Duration::from_micros(1))
+            .ok_or_else(|| {
+                anyhow!(
+                    "time warp {time_warp} gives no usable tick period for dt {} s",
+                    self.scenario.dt
+                )
+            })?;
         let now_ns = SystemTime::now()
             .duration_since(UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)

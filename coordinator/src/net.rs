@@ -91,7 +91,10 @@ impl Net {
         run: String,
         map: &GridMap,
         board: Arc<Mutex<StatusBoard>>,
+        ships: u32,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
+        // Ids come from keys and envelopes anyone can write: only 1..=ships are ours.
+        let ours = move |id: ShipId| (1..=ships).contains(&id);
         let session = zenoh::open(config)
             .await
             .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))?;
@@ -106,6 +109,10 @@ impl Net {
                     let key = sample.key_expr().as_str();
                     let bytes = sample.payload().to_bytes();
                     let msg = match k.ship_of(key, "state") {
+                        Some(id) if !ours(id) => Heard::Refused {
+                            key: key.to_string(),
+                            error: WireError::UnknownShip(id),
+                        },
                         Some(id) => match wire::decode_state(&bytes, &r, id) {
                             Ok(s) => Heard::State(s),
                             Err(error) => Heard::Refused {
@@ -127,6 +134,10 @@ impl Net {
                 .callback(move |sample| {
                     let bytes = sample.payload().to_bytes();
                     let msg = match wire::decode::<EventMsg>(&bytes, &r, None) {
+                        Ok(env) if !ours(env.sender) => Heard::Refused {
+                            key: sample.key_expr().as_str().to_string(),
+                            error: WireError::UnknownShip(env.sender),
+                        },
                         Ok(env) => Heard::Event(env.sender, env.step, env.time, env.body),
                         Err(error) => Heard::Refused {
                             key: sample.key_expr().as_str().to_string(),
@@ -159,7 +170,10 @@ impl Net {
             .declare_subscriber(keys.all_alive())
             .history(true)
             .callback(move |sample| {
-                if let Some(id) = k.ship_of(sample.key_expr().as_str(), "alive") {
+                if let Some(id) = k
+                    .ship_of(sample.key_expr().as_str(), "alive")
+                    .filter(|id| ours(*id))
+                {
                     let _ = t.send(Heard::Alive(id, sample.kind() == SampleKind::Put));
                 }
             })

@@ -14,7 +14,7 @@ use shared::keys::Keys;
 use shared::metrics::{Monitor, ShipNetwork, Summary};
 use shared::sim::World;
 use shared::telemetry;
-use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
+use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters, WINDOW};
 use tokio::sync::mpsc::UnboundedReceiver;
 
 use crate::cli::{AgentMode, ClockArg, RunArgs};
@@ -37,6 +37,8 @@ pub enum End {
     /// Every follower left is in a safe stop: it lost its path to the leader (the leader
     /// died or was cut off) for longer than `hold_time`.
     SafeStop,
+    /// No ship is left to record: every one died or fell silent.
+    FleetLost,
     Interrupted,
 }
 
@@ -128,11 +130,16 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let s = loaded.scenario;
     let world = World::prepare(&s, loaded.map)
         .with_context(|| format!("scenario {}", args.scenario.display()))?;
-    if !(args.time_warp.is_finite() && args.time_warp > 0.0) {
+    if !(args.time_warp.is_finite() && args.time_warp > 0.0 && s.dt / args.time_warp >= 1e-6) {
         bail!(
-            "--time-warp must be a positive number, got {}",
+            "--time-warp must be positive and keep a tick period dt / warp of at least 1 us, got {}",
             args.time_warp
         );
+    }
+    if let Some(t) = args.ready_timeout {
+        if !(t.is_finite() && t > 0.0 && t <= 1e6) {
+            bail!("--ready-timeout must be a positive number of seconds, got {t}");
+        }
     }
     let run_id = args.run.clone().unwrap_or_else(|| s.name.clone());
     let keys = Keys::new(&args.prefix, &run_id)
@@ -157,7 +164,15 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         last: vec![None; s.ships()],
         ..Default::default()
     }));
-    let (net, mut rx) = Net::open(config, keys, run_id.clone(), &world.map, board.clone()).await?;
+    let (net, mut rx) = Net::open(
+        config,
+        keys,
+        run_id.clone(),
+        &world.map,
+        board.clone(),
+        s.ships() as u32,
+    )
+    .await?;
     let endpoints = agent_endpoints(&args);
     eprintln!(
         "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
@@ -257,7 +272,10 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         events: None,
         event_lines: 0,
         dead: Vec::new(),
+        deaths: Vec::new(),
         next_step: 0,
+        started: false,
+        pending_events: Vec::new(),
     };
     let result = session.drive(&mut rx, &mut shutdown, started).await;
     // Whatever happened, stop the fleet and reap what we launched.
@@ -333,12 +351,32 @@ struct Session<'a> {
     /// events.jsonl, once the run has started.
     events: Option<Output>,
     event_lines: u64,
+    /// Ships dead now (a rejoined ship leaves this list) ...
     dead: Vec<(u32, u64)>,
+    /// ... and every death of the run, with its step (for the summary).
+    deaths: Vec<(u32, u64)>,
     /// The step being assembled (for event stamps).
     next_step: u64,
+    started: bool,
+    /// Ship events for steps not recorded yet: ships run ahead of the recording, and
+    /// events past the last recorded step are not part of the run.
+    pending_events: Vec<Record>,
 }
 
 impl Session<'_> {
+    /// Write the held ship events up to step `upto` (all of them with `None`... never:
+    /// events past the last recorded step are dropped by the caller).
+    fn flush_events(&mut self, upto: u64) -> Result<()> {
+        let (now, later): (Vec<Record>, Vec<Record>) = std::mem::take(&mut self.pending_events)
+            .into_iter()
+            .partition(|r| r.step <= upto);
+        self.pending_events = later;
+        for r in now {
+            self.event(r)?;
+        }
+        Ok(())
+    }
+
     fn event(&mut self, r: Record) -> Result<()> {
         if let Some(out) = &mut self.events {
             out.write(&r.to_json())?;
@@ -389,6 +427,7 @@ impl Session<'_> {
         }
         let step = assembler.next_step();
         self.dead.push((id, step));
+        self.deaths.push((id, step));
         assembler.release_ship(id);
         let role = if id == self.s.leader_id() {
             "the leader"
@@ -416,7 +455,12 @@ impl Session<'_> {
                 Ok(None)
             }
             Heard::Event(id, _, _, EventMsg::Failed { message }) => {
-                bail!("ship {id} failed: {message}")
+                if !self.started {
+                    bail!("ship {id} failed: {message}");
+                }
+                // During the run a failing ship is a lost ship, not the end of the run.
+                eprintln!("coordinator: ship {id} failed: {message}");
+                Ok(Some(Heard::Alive(id, false)))
             }
             Heard::Event(id, step, t, EventMsg::Finished(c)) => {
                 if let Some(slot) = self.finished.get_mut(id as usize - 1) {
@@ -425,12 +469,12 @@ impl Session<'_> {
                 Ok(Some(Heard::Event(id, step, t, EventMsg::Finished(c))))
             }
             Heard::Event(id, step, t, EventMsg::Ship(event)) => {
-                self.event(Record {
+                self.pending_events.push(Record {
                     step,
                     t,
                     ship: Some(id),
                     kind: Kind::Ship(event),
-                })?;
+                });
                 Ok(None)
             }
             Heard::Fault(cmd) => {
@@ -498,6 +542,7 @@ impl Session<'_> {
             })
             .await?;
         self.events = Some(Output::create(self.args.out.join("events.jsonl"))?);
+        self.started = true;
         tracing::info!("started after {:.2} s", started.elapsed().as_secs_f64());
 
         // Phase 3: record.
@@ -508,7 +553,7 @@ impl Session<'_> {
         let mut last_flush = Instant::now();
         let mut assembler = Assembler::new(n);
         let mut monitor = Monitor::new(self.s);
-        let mut last_frontier = 0;
+        let mut last_frontier = 0u64;
         let progress = std::io::stderr().is_terminal();
         let mut last_step = None;
         let run_started = Instant::now();
@@ -524,6 +569,9 @@ impl Session<'_> {
         // Ships are heard from the start instant on (realtime ticks begin 300 ms after
         // the start command).
         let mut last_heard = vec![Instant::now() + Duration::from_millis(300); n];
+        // The newest step heard from each ship (lockstep: a ship at the frontier's window
+        // edge is waiting for the coordinator, not silent).
+        let mut last_step_heard: Vec<Option<u64>> = vec![None; n];
         let mut silent = vec![false; n];
         let end = 'record: loop {
             tokio::select! {
@@ -534,9 +582,11 @@ impl Session<'_> {
                             let i = st.ship as usize - 1;
                             if i < n {
                                 last_heard[i] = Instant::now();
+                                last_step_heard[i] = last_step_heard[i].max(Some(st.step));
                                 if silent[i] || self.dead.iter().any(|(d, _)| *d == st.ship) {
                                     silent[i] = false;
                                     self.dead.retain(|(d, _)| *d != st.ship);
+                                    last_step_heard[i] = None;
                                     assembler.require_ship(st.ship, st.step);
                                     eprintln!("coordinator: ship {} is heard again at step {}", st.ship, st.step);
                                     self.coordinator_event(Some(st.ship), Kind::Rejoined)?;
@@ -552,7 +602,9 @@ impl Session<'_> {
                             }
                         }
                         Some(Heard::Alive(id, false)) => self.ship_died(id, &mut assembler)?,
-                        Some(Heard::Event(_, _, _, EventMsg::Finished(_))) if self.finished.iter().all(Option::is_some) => {
+                        Some(Heard::Event(_, _, _, EventMsg::Finished(_)))
+                            if (0..n).all(|i| self.finished[i].is_some() || self.dead.iter().any(|(d, _)| *d as usize == i + 1)) =>
+                        {
                             break 'record End::StoppedExternally;
                         }
                         _ => {}
@@ -565,7 +617,9 @@ impl Session<'_> {
                     for i in 0..n {
                         let id = i as u32 + 1;
                         let quiet = Instant::now().saturating_duration_since(last_heard[i]);
-                        if !silent[i] && assembler.requires(id) && quiet > silence {
+                        let window_edge = last_frontier.saturating_sub(1).saturating_add(WINDOW).saturating_sub(1);
+                        let held_back = clock == Clock::Lockstep && last_step_heard[i].is_some_and(|h| h >= window_edge);
+                        if !silent[i] && !held_back && assembler.requires(id) && quiet > silence {
                             silent[i] = true;
                             assembler.release_ship(id);
                             eprintln!("coordinator: ship {id} silent for {:.1} s; not waiting for it", silence.as_secs_f64());
@@ -594,6 +648,10 @@ impl Session<'_> {
                 }
                 _ = shutdown.as_mut() => break 'record End::Interrupted,
             }
+            if assembler.required_count() == 0 {
+                eprintln!("coordinator: no ship left to record");
+                break 'record End::FleetLost;
+            }
             while let Some(states) = assembler.pop_complete() {
                 monitor.record(&self.world.map, &self.world.fields, &states);
                 for st in &states {
@@ -602,6 +660,7 @@ impl Session<'_> {
                 let k = states[0].step;
                 last_step = Some(k);
                 self.next_step = k + 1;
+                self.flush_events(k)?;
                 {
                     let mut b = self.board.lock().unwrap_or_else(|e| e.into_inner());
                     b.last_step = k;
@@ -674,6 +733,9 @@ impl Session<'_> {
             }
         }
         self.net.control(ControlMsg::Release).await?;
+        // Events of steps after the last recorded one are not part of this run.
+        self.flush_events(last_step.unwrap_or(0))?;
+        self.pending_events.clear();
         if let Some(e) = &mut self.events {
             e.flush()?;
         }
@@ -726,7 +788,7 @@ impl Session<'_> {
             messages_received: self.counts.received,
             decode_errors: self.counts.decode_errors + sum(|c| c.decode_errors),
             foreign_messages: self.counts.foreign + sum(|c| c.foreign),
-            dead_ships: self.dead.clone(),
+            dead_ships: self.deaths.clone(),
             events: self.event_lines,
             agents,
         }

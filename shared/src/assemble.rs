@@ -59,6 +59,13 @@ impl Assembler {
         }
     }
 
+    /// How many ships are required for the next unreleased step.
+    pub fn required_count(&self) -> usize {
+        (0..self.n)
+            .filter(|&i| self.is_required(i, self.next))
+            .count()
+    }
+
     /// Whether the ship is required for the next unreleased step.
     pub fn requires(&self, ship: u32) -> bool {
         ship >= 1 && (ship as usize) <= self.n && self.is_required(ship as usize - 1, self.next)

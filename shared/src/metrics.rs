@@ -67,7 +67,7 @@ pub struct Summary {
     pub min_separation_m: f64,
     /// Ship-step pairs closer than `safety.min_separation`.
     pub ship_collisions: u64,
-    /// Max over followers at the end, against the normal shape.
+    /// Max over the followers present at the end, against the normal shape.
     pub final_formation_error_m: f64,
     /// Whether the run ended with every follower in a safe stop (no path to the leader).
     pub all_stopped: bool,
@@ -119,6 +119,8 @@ pub struct Monitor {
     ship_collisions: u64,
     settled: bool,
     all_stopped: bool,
+    /// Ships present in the last recorded step.
+    present: Vec<bool>,
 }
 
 impl Monitor {
@@ -164,6 +166,7 @@ impl Monitor {
             ship_collisions: 0,
             settled: false,
             all_stopped: false,
+            present: vec![false; n],
         }
     }
 
@@ -171,6 +174,7 @@ impl Monitor {
     /// dead or silent ship is simply absent).
     pub fn record(&mut self, map: &GridMap, fields: &Fields, states: &[ShipState]) {
         let leader = states.iter().find(|s| s.ship == self.leader).copied();
+        self.present.iter_mut().for_each(|p| *p = false);
         for s in states {
             let i = s.ship as usize - 1;
             let Some(sum) = self.ships.get_mut(i) else {
@@ -190,6 +194,7 @@ impl Monitor {
                 sum.path_length_m += (s.pos - prev.pos).norm();
             }
             self.last[i] = Some(*s);
+            self.present[i] = true;
         }
         for (i, a) in states.iter().enumerate() {
             for b in &states[i + 1..] {
@@ -210,6 +215,7 @@ impl Monitor {
         self.settled = match leader {
             Some(l) => {
                 self.arrival.is_some()
+                    && followers().count() > 0
                     && followers()
                         .all(|s| (s.pos - l.pos - s.dev).norm() <= tol && s.vel.norm() <= tol)
             }
@@ -240,7 +246,9 @@ impl Monitor {
         let leader = self.last[self.leader as usize - 1];
         let mut ships = self.ships.clone();
         for (i, sum) in ships.iter_mut().enumerate() {
-            if sum.ship == self.leader {
+            // Only ships still present at the end: a dead ship's last state says nothing
+            // about the formation the others ended in.
+            if sum.ship == self.leader || !self.present[i] {
                 continue;
             }
             if let (Some(s), Some(l)) = (self.last[i], leader) {

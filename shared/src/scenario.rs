@@ -385,10 +385,33 @@ fn parse_comms(c: RawComms, seed: u64, graph: &Graph) -> Result<Comms, ScenarioE
             to: o.to,
         });
     }
+    let at_most = |key: &str, v: f64, max: f64| {
+        if v <= max {
+            Ok(v)
+        } else {
+            Err(invalid(
+                key,
+                None,
+                format!("must be at most {max}, got {v}"),
+            ))
+        }
+    };
     Ok(Comms {
-        max_age: positive("comms.max_age", c.max_age.unwrap_or(0.5))?,
-        hold_time: non_negative("comms.hold_time", c.hold_time.unwrap_or(10.0))?,
-        lockstep_timeout: positive("comms.lockstep_timeout", c.lockstep_timeout.unwrap_or(1.0))?,
+        max_age: at_most(
+            "comms.max_age",
+            positive("comms.max_age", c.max_age.unwrap_or(0.5))?,
+            1e6,
+        )?,
+        hold_time: at_most(
+            "comms.hold_time",
+            non_negative("comms.hold_time", c.hold_time.unwrap_or(10.0))?,
+            1e6,
+        )?,
+        lockstep_timeout: at_most(
+            "comms.lockstep_timeout",
+            positive("comms.lockstep_timeout", c.lockstep_timeout.unwrap_or(1.0))?,
+            3600.0,
+        )?,
         faults: FaultPlan {
             seed,
             default,

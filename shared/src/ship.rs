@@ -476,8 +476,8 @@ impl Ship {
     /// A neighbour's liveliness changed: a dead neighbour is not waited for.
     pub fn set_neighbour_alive(&mut self, from: ShipId, alive: bool) {
         if let Some(l) = self.links.iter_mut().find(|l| l.from == from) {
+            l.down = !alive;
             if !alive {
-                l.down = true;
                 l.down_gap = true;
             }
         }
@@ -492,11 +492,9 @@ impl Ship {
         if l.down || l.given_up == Some(k) {
             return false;
         }
-        // A neighbour silent for longer than max_age is not waited for until it speaks.
-        match l.heard {
-            Some(h) => h + self.max_age_steps() >= k,
-            None => true,
-        }
+        // A neighbour silent for longer than max_age is not waited for until it speaks (one
+        // never heard counts as heard at step 0).
+        l.heard.unwrap_or(0).saturating_add(self.max_age_steps()) >= k
     }
 
     /// Lockstep: whether every awaited in-neighbour's state for the current step is held.
@@ -504,7 +502,7 @@ impl Ship {
         let k = self.state.step;
         self.links
             .iter()
-            .all(|l| l.inbox.front().is_some_and(|s| s.step == k) || !self.awaits(l, k))
+            .all(|l| l.inbox.iter().any(|s| s.step == k) || !self.awaits(l, k))
     }
 
     /// Lockstep: stop waiting for the in-neighbours whose current-step state has not come
@@ -512,7 +510,7 @@ impl Ship {
     pub fn give_up_waiting(&mut self) {
         let k = self.state.step;
         for l in &mut self.links {
-            if l.inbox.front().is_none_or(|s| s.step != k) {
+            if !l.inbox.iter().any(|s| s.step == k) {
                 l.given_up = Some(k);
             }
         }
@@ -560,7 +558,7 @@ impl Ship {
                 }
                 l.inbox.pop_front();
                 if let Some(u) = l.used {
-                    if s.step > u + 1 && !l.down_gap {
+                    if s.step > u.saturating_add(1) && !l.down_gap {
                         l.stats.missing += s.step - u - 1;
                     }
                 }

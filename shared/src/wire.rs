@@ -20,6 +20,10 @@ pub const VERSION: u16 = 1;
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;
 
+/// Lockstep flow control: how far (in steps) a ship may run ahead of the coordinator's
+/// last `Frontier`. Bounds every receiver's memory; large enough never to stall.
+pub const WINDOW: u64 = 256;
+
 /// Largest state/control/event message accepted, in bytes.
 const SMALL_LIMIT: usize = 64 * 1024;
 /// Largest map message accepted, in bytes.
@@ -149,6 +153,8 @@ pub enum WireError {
     ForeignRun { got: String, expected: String },
     #[error("sender {got} does not match the key's ship {expected}")]
     SenderMismatch { got: ShipId, expected: ShipId },
+    #[error("ship {0} is not part of this fleet")]
+    UnknownShip(ShipId),
 }
 
 impl WireError {
@@ -156,7 +162,9 @@ impl WireError {
     pub fn is_foreign(&self) -> bool {
         matches!(
             self,
-            WireError::ForeignRun { .. } | WireError::SenderMismatch { .. }
+            WireError::ForeignRun { .. }
+                | WireError::SenderMismatch { .. }
+                | WireError::UnknownShip(_)
         )
     }
 }
@@ -183,8 +191,22 @@ pub fn encode<T: Serialize>(run: &str, sender: ShipId, step: u64, time: f64, bod
 }
 
 /// Decode and check a message: version, no trailing bytes, the expected run, and (when
-/// given) the sender the key names.
+/// given) the sender the key names. Messages over 64 KiB are refused (the map has
+/// [`decode_map`]).
 pub fn decode<T: DeserializeOwned>(
+    bytes: &[u8],
+    run: &str,
+    sender: Option<ShipId>,
+) -> Result<Envelope<T>, WireError> {
+    decode_limited::<T, SMALL_LIMIT>(bytes, run, sender)
+}
+
+/// Decode the coordinator's map reply (up to 256 MiB).
+pub fn decode_map(bytes: &[u8], run: &str) -> Result<Envelope<MapMsg>, WireError> {
+    decode_limited::<MapMsg, MAP_LIMIT>(bytes, run, Some(COORDINATOR))
+}
+
+fn decode_limited<T: DeserializeOwned, const LIMIT: usize>(
     bytes: &[u8],
     run: &str,
     sender: Option<ShipId>,
@@ -196,12 +218,14 @@ pub fn decode<T: DeserializeOwned>(
             return Err(WireError::Version { got: v });
         }
     }
-    let result = if bytes.len() > SMALL_LIMIT {
-        bincode::serde::decode_from_slice::<Envelope<T>, _>(bytes, config::<MAP_LIMIT>())
-    } else {
-        bincode::serde::decode_from_slice::<Envelope<T>, _>(bytes, config::<SMALL_LIMIT>())
-    };
-    let (env, used) = result.map_err(|e| WireError::Malformed(e.to_string()))?;
+    if bytes.len() > LIMIT {
+        return Err(WireError::Malformed(format!(
+            "{} bytes is over the {LIMIT}-byte limit",
+            bytes.len()
+        )));
+    }
+    let (env, used) = bincode::serde::decode_from_slice::<Envelope<T>, _>(bytes, config::<LIMIT>())
+        .map_err(|e| WireError::Malformed(e.to_string()))?;
     if used != bytes.len() {
         return Err(WireError::TrailingBytes(bytes.len() - used));
     }
@@ -239,6 +263,10 @@ impl StateMsg {
     }
 
     pub fn to_state(&self, ship: ShipId, step: u64, t: f64) -> Result<ShipState, WireError> {
+        let all = [self.pos, self.vel, self.dev, self.dev_rate];
+        if !t.is_finite() || all.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(WireError::Malformed("non-finite value in a state".into()));
+        }
         let v = |a: [f64; 2]| Vec2::new(a[0], a[1]);
         Ok(ShipState {
             ship,
@@ -366,6 +394,12 @@ mod tests {
             Err(WireError::Malformed(_))
         ));
         assert!(decode::<ControlMsg>(b"garbage!", "run-1", None).is_err());
+        let mut nan = state();
+        nan.pos.x = f64::NAN;
+        assert!(matches!(
+            decode_state(&encode_state("run-1", &nan), "run-1", 3),
+            Err(WireError::Malformed(_))
+        ));
     }
 
     #[test]
@@ -373,7 +407,7 @@ mod tests {
         let map =
             GridMap::from_cells(2, 3, 0.5, vec![true, false, false, false, true, false]).unwrap();
         let bytes = encode("r", COORDINATOR, 0, 0.0, MapMsg::from_map(&map));
-        let env: Envelope<MapMsg> = decode(&bytes, "r", Some(COORDINATOR)).unwrap();
+        let env = decode_map(&bytes, "r").unwrap();
         assert_eq!(env.body.to_map().unwrap(), map);
     }
 }

@@ -63,6 +63,16 @@ pub fn free_port() -> u16 {
         .expect("a free loopback port")
 }
 
+/// A base port such that `n` consecutive loopback ports from it were free a moment ago,
+/// taken below the ephemeral range (where outgoing connections take their ports).
+pub fn free_port_block(n: u16) -> u16 {
+    let start = 20_000 + (std::process::id() % 500) as u16 * 20;
+    (start..30_000)
+        .step_by(n as usize + 1)
+        .find(|&b| (b..b + n).all(port_is_free))
+        .expect("a block of free loopback ports")
+}
+
 /// Whether a loopback port can be bound again (nothing left listening on it).
 pub fn port_is_free(port: u16) -> bool {
     std::net::TcpListener::bind(("127.0.0.1", port)).is_ok()

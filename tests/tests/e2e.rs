@@ -219,6 +219,16 @@ mod distributed {
                 .unwrap();
             c.insert_json5("scouting/gossip/enabled", "false").unwrap();
             let session = zenoh::open(c).await.expect("connect to the coordinator");
+            // Liveliness tokens for ships the fleet does not have: ignored, not a crash.
+            for id in [0, 9] {
+                let token = session
+                    .liveliness()
+                    .declare_token(format!("shoal/clean/ship/{id}/alive"))
+                    .await
+                    .unwrap();
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                token.undeclare().await.unwrap();
+            }
             let foreign_state = shared::ship::ShipState::at_rest(
                 1,
                 shared::Vec2::new(1e6, 1e6),
@@ -728,9 +738,25 @@ mod faults {
             (per_ship[&2].len() as u64) < steps,
             "ship 2 stopped with its process"
         );
-        assert!(events(out.path())
+        let ev = events(out.path());
+        assert!(ev
             .iter()
             .any(|e| e["ship"] == 2 && e["event"] == "ship_dead"));
+        // Liveliness told ship 3 at once: it did not wait for a dead ship, so nobody else
+        // looked silent, and messages a dead ship never sent are not counted missing.
+        assert!(!ev.iter().any(|e| e["event"] == "ship_silent"), "{ev:?}");
+        for l in sum["links"].as_array().unwrap() {
+            assert_eq!(l["missing"], 0, "{l}");
+        }
+        let killed = sum["dead_ships"][0][1].as_u64().unwrap();
+        let lost = ev
+            .iter()
+            .find(|e| e["ship"] == 3 && e["event"] == "link_lost" && e["from"] == 2)
+            .expect("ship 3 lost its link from ship 2");
+        assert!(
+            lost["step"].as_u64().unwrap() <= killed + 12,
+            "{lost} vs death at {killed}"
+        );
     }
 
     #[test]
