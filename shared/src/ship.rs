@@ -928,6 +928,25 @@ mod tests {
     }
 
     #[test]
+    fn realtime_latency_holds_a_message_back_until_its_delay_has_passed() {
+        let mut plan = FaultPlan::none(0);
+        plan.default.latency = 0.25;
+        let comms = Comms {
+            faults: Arc::new(plan),
+            ..Comms::reliable()
+        };
+        let mut f = follower(&[(3, 1.0)], comms);
+        f.receive(at(3, 0, 30.0));
+        // At t = 0, 0.1, 0.2 the leader's state is still in flight: nothing to track yet.
+        for _ in 0..3 {
+            assert_eq!(f.step_latest().vel, Vec2::zeros());
+        }
+        // At t = 0.3 it has arrived (0 + 0.25 <= 0.3): the follower moves towards it.
+        assert!(f.step_latest().vel.x > 0.0);
+        assert_eq!(f.link_stats()[0].received, 1);
+    }
+
+    #[test]
     fn mode_codes_round_trip() {
         for m in [Mode::Normal, Mode::Degraded, Mode::Hold, Mode::Stopped] {
             assert_eq!(Mode::from_code(m.code()), Some(m));

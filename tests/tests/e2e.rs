@@ -565,6 +565,12 @@ mod faults {
             assert_eq!(sum["ship_collisions"], 0, "drop {drop}");
             let err = sum["final_formation_error_m"].as_f64().unwrap();
             assert!(err < 0.3, "drop {drop}: final formation error {err}");
+            // Every message sent on a link is counted at most once at its receiver.
+            for l in sum["links"].as_array().unwrap() {
+                let n = |k: &str| l[k].as_u64().unwrap();
+                assert!(n("received") + n("missing") <= n("sent"), "{l}");
+                assert!(n("dropped_injected") <= n("received"), "{l}");
+            }
             let (dropped, received) = injected(&sum);
             let p: f64 = drop.parse().unwrap();
             let sd = (p * (1.0 - p) * received as f64).sqrt();
