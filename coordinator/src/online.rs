@@ -159,36 +159,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let scenario_path = std::fs::canonicalize(&args.scenario)
         .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
 
-    let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
-    let board = Arc::new(Mutex::new(StatusBoard {
-        last: vec![None; s.ships()],
-        ..Default::default()
-    }));
-    let (net, mut rx) = Net::open(
-        config,
-        keys,
-        run_id.clone(),
-        &world.map,
-        board.clone(),
-        s.ships() as u32,
-    )
-    .await?;
     let endpoints = agent_endpoints(&args);
-    eprintln!(
-        "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
-        s.ships(),
-        match args.clock {
-            ClockArg::Lockstep => "lockstep",
-            ClockArg::Realtime => "realtime",
-        },
-        if args.connect.is_empty() {
-            "router on"
-        } else {
-            "client of"
-        },
-        endpoints.join(", ")
-    );
-
     let peer_base = match args.agent_mode {
         AgentMode::Client => None,
         AgentMode::Peer => {
@@ -207,6 +178,35 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
             }
         }
     };
+    let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
+    let board = Arc::new(Mutex::new(StatusBoard {
+        last: vec![None; s.ships()],
+        ..Default::default()
+    }));
+    let (net, mut rx) = Net::open(
+        config,
+        keys,
+        run_id.clone(),
+        &world.map,
+        board.clone(),
+        s.ships() as u32,
+    )
+    .await?;
+    eprintln!(
+        "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
+        s.ships(),
+        match args.clock {
+            ClockArg::Lockstep => "lockstep",
+            ClockArg::Realtime => "realtime",
+        },
+        if args.connect.is_empty() {
+            "router on"
+        } else {
+            "client of"
+        },
+        endpoints.join(", ")
+    );
+
     let mut agents = Vec::new();
     if let Some(bin) = &agent_bin {
         for id in 1..=s.ships() as u32 {
@@ -241,12 +241,15 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
                     a.push(format!("tcp/127.0.0.1:{}", base + other as u16 - 1));
                 }
             }
-            agents.push(launch::spawn(
-                bin,
-                &a,
-                id,
-                args.out.join(format!("agent-{id}.log")),
-            )?);
+            match launch::spawn(bin, &a, id, args.out.join(format!("agent-{id}.log"))) {
+                Ok(agent) => agents.push(agent),
+                Err(e) => {
+                    // Leave nothing behind: the agents already started, and the session.
+                    launch::reap(&mut agents, Duration::ZERO).await;
+                    net.close().await;
+                    return Err(e);
+                }
+            }
         }
     } else {
         eprintln!(
