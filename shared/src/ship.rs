@@ -314,14 +314,12 @@ pub struct Ship {
 }
 
 impl Ship {
-    /// The leader at the start of its path.
-    pub fn leader(id: ShipId, path: Arc<TimedPath>, dt: f64, comms: Comms) -> Self {
-        let state = leader_state(id, &path, dt, 0);
+    fn new(role: Role, dt: f64, state: ShipState, links: Vec<Link>, comms: Comms) -> Self {
         Self {
-            role: Role::Leader { path },
+            role,
             dt,
             state,
-            links: Vec::new(),
+            links,
             comms,
             live_faults: LiveFaults::default(),
             hold_since: None,
@@ -329,6 +327,12 @@ impl Ship {
             events: Vec::new(),
             scratch: Vec::new(),
         }
+    }
+
+    /// The leader at the start of its path.
+    pub fn leader(id: ShipId, path: Arc<TimedPath>, dt: f64, comms: Comms) -> Self {
+        let state = leader_state(id, &path, dt, 0);
+        Self::new(Role::Leader { path }, dt, state, Vec::new(), comms)
     }
 
     /// A follower at rest at `start` in its normal shape. It starts believing it reaches
@@ -365,26 +369,17 @@ impl Ship {
                 live: true,
             })
             .collect();
-        Self {
-            state: ShipState {
-                leader_hops: 1,
-                ..ShipState::at_rest(id, start, params.normal)
-            },
-            role: Role::Follower {
-                fields,
-                params,
-                reference,
-                leader,
-            },
-            dt,
-            links,
-            comms,
-            live_faults: LiveFaults::default(),
-            hold_since: None,
-            degraded_steps: 0,
-            events: Vec::new(),
-            scratch: Vec::new(),
-        }
+        let state = ShipState {
+            leader_hops: 1,
+            ..ShipState::at_rest(id, start, params.normal)
+        };
+        let role = Role::Follower {
+            fields,
+            params,
+            reference,
+            leader,
+        };
+        Self::new(role, dt, state, links, comms)
     }
 
     pub fn id(&self) -> ShipId {
