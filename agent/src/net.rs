@@ -197,33 +197,39 @@ impl Net {
         ))
     }
 
+    /// One query to the coordinator: the payload of its first reply, `None` when nobody
+    /// answered yet, an error when it refused (`what` names the request in messages).
+    async fn ask(&self, key: &str, what: &str) -> Result<Option<Vec<u8>>> {
+        let replies = self
+            .session
+            .get(key)
+            .timeout(Duration::from_secs(5))
+            .await
+            .map_err(|e| anyhow!("{what} query failed: {e}"))?;
+        match replies.recv_async().await {
+            Ok(reply) => match reply.result() {
+                Ok(sample) => Ok(Some(sample.payload().to_bytes().into_owned())),
+                Err(e) => bail!(
+                    "the coordinator refused the {what} query: {}",
+                    e.payload().try_to_string().unwrap_or_default()
+                ),
+            },
+            Err(_) => Ok(None),
+        }
+    }
+
     /// Ask the coordinator for the map until it answers.
     pub async fn fetch_map(&self) -> Result<GridMap> {
+        let key = self.keys.map();
         let mut last_log = tokio::time::Instant::now();
         loop {
-            let replies = self
-                .session
-                .get(self.keys.map())
-                .timeout(Duration::from_secs(5))
-                .await
-                .map_err(|e| anyhow!("map query failed: {e}"))?;
-            // The first reply is the map (or the coordinator's refusal).
-            if let Ok(reply) = replies.recv_async().await {
-                match reply.result() {
-                    Ok(sample) => {
-                        let bytes = sample.payload().to_bytes();
-                        let env: Envelope<MapMsg> = wire::decode_map(&bytes, &self.run)
-                            .context("the coordinator's map reply")?;
-                        return env.body.to_map().context("the coordinator's map");
-                    }
-                    Err(e) => bail!(
-                        "the coordinator refused the map query: {}",
-                        e.payload().try_to_string().unwrap_or_default()
-                    ),
-                }
+            if let Some(bytes) = self.ask(&key, "map").await? {
+                let env: Envelope<MapMsg> =
+                    wire::decode_map(&bytes, &self.run).context("the coordinator's map reply")?;
+                return env.body.to_map().context("the coordinator's map");
             }
             if last_log.elapsed() > Duration::from_secs(5) {
-                tracing::info!("waiting for the coordinator's map on {}", self.keys.map());
+                tracing::info!("waiting for the coordinator's map on {key}");
                 last_log = tokio::time::Instant::now();
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
@@ -234,26 +240,10 @@ impl Net {
     pub async fn fetch_status(&self) -> Result<StatusMsg> {
         let key = self.keys.status(self.ship);
         for _ in 0..250 {
-            let replies = self
-                .session
-                .get(&key)
-                .timeout(Duration::from_secs(5))
-                .await
-                .map_err(|e| anyhow!("status query failed: {e}"))?;
-            if let Ok(reply) = replies.recv_async().await {
-                match reply.result() {
-                    Ok(sample) => {
-                        let bytes = sample.payload().to_bytes();
-                        let env: Envelope<StatusMsg> =
-                            wire::decode(&bytes, &self.run, Some(COORDINATOR))
-                                .context("the coordinator's status reply")?;
-                        return Ok(env.body);
-                    }
-                    Err(e) => bail!(
-                        "the coordinator cannot take this ship back: {}",
-                        e.payload().try_to_string().unwrap_or_default()
-                    ),
-                }
+            if let Some(bytes) = self.ask(&key, "status").await? {
+                let env: Envelope<StatusMsg> = wire::decode(&bytes, &self.run, Some(COORDINATOR))
+                    .context("the coordinator's status reply")?;
+                return Ok(env.body);
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }

@@ -84,7 +84,6 @@ struct Counts {
     received: u64,
     decode_errors: u64,
     foreign: u64,
-    late_or_duplicate: u64,
 }
 
 impl Counts {
@@ -598,10 +597,7 @@ impl Session<'_> {
                             match assembler.push(st) {
                                 Pushed::Held => self.counts.received += 1,
                                 Pushed::UnknownShip => self.counts.foreign += 1,
-                                Pushed::Late | Pushed::Duplicate => {
-                                    self.counts.received += 1;
-                                    self.counts.late_or_duplicate += 1;
-                                }
+                                Pushed::Late | Pushed::Duplicate => self.counts.received += 1,
                             }
                         }
                         Some(Heard::Alive(id, false)) => self.ship_died(id, &mut assembler)?,

@@ -76,11 +76,6 @@ impl Assembler {
         self.next
     }
 
-    /// Steps held but not complete.
-    pub fn pending_steps(&self) -> usize {
-        self.pending.len()
-    }
-
     pub fn push(&mut self, s: ShipState) -> Pushed {
         let idx = s.ship as usize;
         if idx == 0 || idx > self.n {

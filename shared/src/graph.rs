@@ -159,26 +159,6 @@ impl Graph {
             .filter(|&i| self.in_links(i).iter().any(|(j, _)| *j == ship))
             .collect()
     }
-    /// Whether each ship can reach the leader over the given live links
-    /// (`live(i, j)` says whether i currently receives j). Index id-1.
-    pub fn reaches_leader(&self, live: impl Fn(ShipId, ShipId) -> bool) -> Vec<bool> {
-        let size = self.ships();
-        let mut reached = vec![false; size];
-        reached[size - 1] = true;
-        let mut queue = VecDeque::from([self.leader()]);
-        while let Some(j) = queue.pop_front() {
-            for i in 1..=size as ShipId {
-                if !reached[i as usize - 1]
-                    && self.in_links(i).iter().any(|(k, _)| *k == j)
-                    && live(i, j)
-                {
-                    reached[i as usize - 1] = true;
-                    queue.push_back(i);
-                }
-            }
-        }
-        reached
-    }
 }
 
 #[cfg(test)]
@@ -282,16 +262,5 @@ mod tests {
             }
         );
         assert!(err.to_string().contains("[2, 3, 4]"));
-    }
-
-    #[test]
-    fn reaches_leader_follows_only_live_links() {
-        let g = Graph::new(&thesis_chapter4()).unwrap();
-        // Cut 3's link from the leader: 3 still hears 2, which hears the leader.
-        let r = g.reaches_leader(|i, j| !(i == 3 && j == 5));
-        assert_eq!(r, vec![true; 5]);
-        // Cut every link into 3: 3 is cut off, 1 and 2 still hear the leader directly.
-        let r = g.reaches_leader(|i, _| i != 3);
-        assert_eq!(r, vec![true, true, false, true, true]);
     }
 }

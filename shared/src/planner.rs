@@ -291,9 +291,6 @@ impl TimedPath {
     pub fn length(&self) -> f64 {
         self.arclen.last().copied().unwrap_or(0.0)
     }
-    pub fn speed(&self) -> f64 {
-        self.speed
-    }
     /// Time to reach the end.
     pub fn duration(&self) -> f64 {
         self.length() / self.speed

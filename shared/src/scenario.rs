@@ -596,9 +596,6 @@ impl Scenario {
                 raw.leader.goal_tolerance.unwrap_or(2.0),
             )?,
         };
-        if planner.tolerance > leader.goal_tolerance {
-            // The smoothed path ends at the goal itself, so this only matters for the descent.
-        }
 
         let f = raw.formation;
         let adj_line = line(&f.adjacency.span());

@@ -79,13 +79,6 @@ pub struct ShipState {
 pub const NO_PATH: u8 = u8::MAX;
 
 impl ShipState {
-    /// Whether the ship has a live path to the leader.
-    pub fn leader_path(&self) -> bool {
-        self.leader_hops != NO_PATH
-    }
-}
-
-impl ShipState {
     /// A ship at rest at `pos` with deviation `dev`, step 0, connected.
     pub fn at_rest(ship: ShipId, pos: Vec2, dev: Vec2) -> Self {
         Self {
@@ -394,12 +387,6 @@ impl Ship {
     pub fn is_leader(&self) -> bool {
         matches!(self.role, Role::Leader { .. })
     }
-    pub fn dt(&self) -> f64 {
-        self.dt
-    }
-    pub fn comms(&self) -> &Comms {
-        &self.comms
-    }
 
     /// In-neighbour ids, in adjacency order (empty for the leader).
     pub fn in_neighbours(&self) -> impl Iterator<Item = ShipId> + '_ {
@@ -684,11 +671,6 @@ impl Ship {
         }
         self.state = next;
         next
-    }
-
-    /// Largest number of states held for any one neighbour (for flow-control checks).
-    pub fn backlog(&self) -> usize {
-        self.links.iter().map(|l| l.inbox.len()).max().unwrap_or(0)
     }
 }
 
