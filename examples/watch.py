@@ -23,7 +23,7 @@ import time
 
 import zenoh
 
-VERSION = 1
+VERSION = 2
 COORDINATOR = 0
 # ControlMsg variant indices (u32): Start, Stop, Frontier, Release.
 STOP = 1

@@ -17,7 +17,7 @@ pub struct Args {
     pub scenario: PathBuf,
     /// This ship's id: followers 1..n, the leader n+1.
     #[arg(long)]
-    pub ship: u32,
+    pub ship: shared::graph::ShipId,
     /// Run id (default: the scenario's name).
     #[arg(long)]
     pub run: Option<String>,

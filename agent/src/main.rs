@@ -12,13 +12,7 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let args = cli::Args::parse();
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,agent=info"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    shoal_io::logging::init("warn,agent=info");
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -30,7 +24,8 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let outcome = runtime.block_on(async { run::run(args, run::shutdown_signal()).await });
+    let outcome =
+        runtime.block_on(async { run::run(args, shoal_io::signal::shutdown_signal()).await });
     // Do not wait for zenoh's background tasks.
     runtime.shutdown_timeout(std::time::Duration::from_millis(200));
     match outcome {

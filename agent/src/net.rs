@@ -8,9 +8,9 @@ use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
 use shared::ship::ShipState;
-use shared::wire::{
-    self, ControlMsg, Envelope, EventMsg, MapMsg, StatusMsg, WireError, COORDINATOR,
-};
+use shared::wire::{self, ControlMsg, Envelope, EventMsg, StatusMsg, WireError, COORDINATOR};
+use shoal_io::session::{self, Answer};
+use shoal_io::{Retry, ZenohOpts};
 use tokio::sync::mpsc;
 use zenoh::qos::CongestionControl;
 use zenoh::Config;
@@ -30,54 +30,24 @@ pub enum Incoming {
     Refused(WireError),
 }
 
-/// Build the zenoh configuration from the file (if any) and the command line.
+/// The zenoh configuration from the command line (and the file it names, if any).
 pub fn config(args: &Args) -> Result<Config> {
     let file = args
         .zenoh_config
         .clone()
         .or_else(|| std::env::var_os("ZENOH_CONFIG").map(Into::into));
-    let mut c = match &file {
-        Some(p) => Config::from_file(p)
-            .map_err(|e| anyhow!("cannot load zenoh config {}: {e}", p.display()))?,
-        None => Config::default(),
-    };
-    let set = |c: &mut Config, key: &str, value: String| {
-        c.insert_json5(key, &value)
-            .map_err(|e| anyhow!("zenoh config {key} = {value}: {e}"))
-    };
     let mode = match args.mode {
-        Mode::Client => "client",
-        Mode::Peer => "peer",
+        Mode::Client => shoal_io::Mode::Client,
+        Mode::Peer => shoal_io::Mode::Peer,
     };
-    set(&mut c, "mode", format!("{mode:?}"))?;
-    let list = |v: &[String]| serde_json::to_string(v).unwrap_or_default();
-    if !args.connect.is_empty() || file.is_none() {
-        let connect = if args.connect.is_empty() {
-            vec!["tcp/127.0.0.1:7447".to_string()]
-        } else {
-            args.connect.clone()
-        };
-        set(&mut c, "connect/endpoints", list(&connect))?;
-    }
-    if !args.listen.is_empty() || file.is_none() {
-        let listen = match (args.listen.is_empty(), args.mode) {
-            (false, _) => args.listen.clone(),
-            (true, Mode::Client) => vec![],
-            (true, Mode::Peer) => vec!["tcp/127.0.0.1:0".to_string()],
-        };
-        set(&mut c, "listen/endpoints", list(&listen))?;
-    }
-    set(&mut c, "scouting/multicast/enabled", "false".into())?;
-    set(&mut c, "scouting/gossip/enabled", "false".into())?;
-    // Wait for a coordinator that is not up yet, retrying every 250 ms to 1 s.
-    set(&mut c, "connect/timeout_ms", "-1".into())?;
-    set(
-        &mut c,
-        "connect/retry",
-        "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }".into(),
-    )?;
-    set(&mut c, "transport/link/tx/lease", args.lease_ms.to_string())?;
-    Ok(c)
+    let opts = ZenohOpts::new(mode)
+        .listen(&args.listen)
+        .connect(&args.connect)
+        .file(file)
+        .lease_ms(args.lease_ms)
+        // Wait for a coordinator that is not up yet.
+        .retry(Retry::Forever);
+    Ok(shoal_io::config(&opts)?)
 }
 
 /// The agent's zenoh side.
@@ -87,13 +57,8 @@ pub struct Net {
     run: String,
     ship: ShipId,
     publisher: zenoh::pubsub::Publisher<'static>,
-    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
-    _token: zenoh::liveliness::LivelinessToken,
-}
-
-/// Decode the ship id of a liveliness key, or 0.
-fn alive_ship(keys: &Keys, key: &str) -> ShipId {
-    keys.ship_of(key, "alive").unwrap_or(0)
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    token: zenoh::liveliness::LivelinessToken,
 }
 
 impl Net {
@@ -107,71 +72,46 @@ impl Net {
         ship: ShipId,
         in_neighbours: Vec<ShipId>,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Incoming>)> {
-        let session = zenoh::open(config)
-            .await
-            .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))?;
+        let session = session::open(config).await?;
         let (tx, rx) = mpsc::unbounded_channel();
         let mut subscribers = Vec::new();
         for &j in &in_neighbours {
-            let tx = tx.clone();
             let run = run.clone();
-            let sub = session
-                .declare_subscriber(keys.state(j))
-                .callback(move |sample| {
+            subscribers.push(
+                session::subscribe(&session, keys.state(j), tx.clone(), move |sample| {
                     let bytes = sample.payload().to_bytes();
-                    let msg = match wire::decode_state(&bytes, &run, j) {
+                    Some(match wire::decode_state(&bytes, &run, j) {
                         Ok(s) => Incoming::State(s),
                         Err(e) => Incoming::Refused(e),
-                    };
-                    let _ = tx.send(msg);
+                    })
                 })
-                .await
-                .map_err(|e| anyhow!("cannot subscribe to ship {j}: {e}"))?;
-            subscribers.push(sub);
-        }
-        for j in &in_neighbours {
-            let (tx, k, j) = (tx.clone(), keys.clone(), *j);
-            let sub = session
-                .liveliness()
-                .declare_subscriber(keys.alive(j))
-                .history(true)
-                .callback(move |sample| {
-                    if alive_ship(&k, sample.key_expr().as_str()) == j {
-                        let up = sample.kind() == zenoh::sample::SampleKind::Put;
-                        let _ = tx.send(Incoming::Alive(j, up));
-                    }
+                .await?,
+            );
+            let k = keys.clone();
+            subscribers.push(
+                session::watch_liveliness(&session, keys.alive(j), tx.clone(), move |key, up| {
+                    (k.ship_of(key, "alive") == Some(j)).then_some(Incoming::Alive(j, up))
                 })
-                .await
-                .map_err(|e| anyhow!("cannot watch ship {j}'s liveliness: {e}"))?;
-            subscribers.push(sub);
+                .await?,
+            );
         }
-        let t = tx.clone();
-        let coordinator = session
-            .liveliness()
-            .declare_subscriber(keys.coordinator_alive())
-            .history(true)
-            .callback(move |sample| {
-                let _ = t.send(Incoming::Coordinator(
-                    sample.kind() == zenoh::sample::SampleKind::Put,
-                ));
+        subscribers.push(
+            session::watch_liveliness(&session, keys.coordinator_alive(), tx.clone(), |_, up| {
+                Some(Incoming::Coordinator(up))
             })
-            .await
-            .map_err(|e| anyhow!("cannot watch the coordinator's liveliness: {e}"))?;
-        subscribers.push(coordinator);
+            .await?,
+        );
         let ctl_run = run.clone();
-        let ctl = session
-            .declare_subscriber(keys.control())
-            .callback(move |sample| {
+        subscribers.push(
+            session::subscribe(&session, keys.control(), tx, move |sample| {
                 let bytes = sample.payload().to_bytes();
-                let msg = match wire::decode::<ControlMsg>(&bytes, &ctl_run, None) {
+                Some(match wire::decode::<ControlMsg>(&bytes, &ctl_run, None) {
                     Ok(env) => Incoming::Control(env.body),
                     Err(e) => Incoming::Refused(e),
-                };
-                let _ = tx.send(msg);
+                })
             })
-            .await
-            .map_err(|e| anyhow!("cannot subscribe to the control key: {e}"))?;
-        subscribers.push(ctl);
+            .await?,
+        );
         let publisher = session
             .declare_publisher(keys.state(ship))
             .congestion_control(CongestionControl::Block)
@@ -183,38 +123,25 @@ impl Net {
             .declare_token(keys.alive(ship))
             .await
             .map_err(|e| anyhow!("cannot declare the liveliness token: {e}"))?;
-        Ok((
-            Self {
-                session,
-                keys,
-                run,
-                ship,
-                publisher,
-                _subscribers: subscribers,
-                _token: token,
-            },
-            rx,
-        ))
+        let net = Self {
+            session,
+            keys,
+            run,
+            ship,
+            publisher,
+            subscribers,
+            token,
+        };
+        Ok((net, rx))
     }
 
     /// One query to the coordinator: the payload of its first reply, `None` when nobody
     /// answered yet, an error when it refused (`what` names the request in messages).
     async fn ask(&self, key: &str, what: &str) -> Result<Option<Vec<u8>>> {
-        let replies = self
-            .session
-            .get(key)
-            .timeout(Duration::from_secs(5))
-            .await
-            .map_err(|e| anyhow!("{what} query failed: {e}"))?;
-        match replies.recv_async().await {
-            Ok(reply) => match reply.result() {
-                Ok(sample) => Ok(Some(sample.payload().to_bytes().into_owned())),
-                Err(e) => bail!(
-                    "the coordinator refused the {what} query: {}",
-                    e.payload().try_to_string().unwrap_or_default()
-                ),
-            },
-            Err(_) => Ok(None),
+        match session::ask(&self.session, key, Duration::from_secs(5)).await? {
+            Answer::Reply(bytes) => Ok(Some(bytes)),
+            Answer::Refused(why) => bail!("the coordinator refused the {what} query: {why}"),
+            Answer::Nobody => Ok(None),
         }
     }
 
@@ -224,7 +151,7 @@ impl Net {
         let mut last_log = tokio::time::Instant::now();
         loop {
             if let Some(bytes) = self.ask(&key, "map").await? {
-                let env: Envelope<MapMsg> =
+                let env =
                     wire::decode_map(&bytes, &self.run).context("the coordinator's map reply")?;
                 return env.body.to_map().context("the coordinator's map");
             }
@@ -275,23 +202,18 @@ impl Net {
         let Net {
             session,
             publisher,
-            _subscribers,
-            _token,
+            subscribers,
+            token,
             ..
         } = self;
         let _ = tokio::time::timeout(Duration::from_millis(300), async {
-            let _ = _token.undeclare().await;
+            let _ = token.undeclare().await;
             let _ = publisher.undeclare().await;
-            for s in _subscribers {
+            for s in subscribers {
                 let _ = s.undeclare().await;
             }
         })
         .await;
-        if tokio::time::timeout(Duration::from_millis(500), session.close())
-            .await
-            .is_err()
-        {
-            tracing::warn!("zenoh session did not close within 500 ms; exiting anyway");
-        }
+        session::close(session, Duration::from_millis(500)).await;
     }
 }

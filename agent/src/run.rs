@@ -2,24 +2,21 @@
 //! ship state machine with the chosen clock, report, leave.
 
 use std::future::Future;
-use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
-use shared::field::Fields;
+use shared::graph::ShipId;
 use shared::keys::Keys;
-use shared::planner::plan;
 use shared::scenario::Scenario;
 use shared::ship::{Receipt, Ship, ShipState};
-use shared::sim::{build_ship, ship_comms};
-use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
+use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters, WINDOW};
+use shared::world::World;
+use shoal_io::clock::unix_ns;
 use tokio::sync::mpsc::UnboundedReceiver;
 use tokio::time::{Instant, MissedTickBehavior};
 
 use crate::cli::Args;
 use crate::net::{self, Incoming, Net};
-
-use shared::wire::WINDOW;
 
 /// How the agent ended without error.
 #[derive(Debug, PartialEq, Eq)]
@@ -28,51 +25,8 @@ pub enum Outcome {
     Interrupted,
 }
 
-/// Resolves on SIGINT or SIGTERM. The handlers are installed when this is called, not
-/// when the future is first polled, so a signal during start-up is never lost.
-pub fn shutdown_signal() -> impl Future<Output = ()> {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{signal, SignalKind};
-        let streams = (
-            signal(SignalKind::interrupt()),
-            signal(SignalKind::terminate()),
-        );
-        async move {
-            match streams {
-                (Ok(mut int), Ok(mut term)) => {
-                    tokio::select! {
-                        _ = int.recv() => {}
-                        _ = term.recv() => {}
-                    }
-                }
-                _ => {
-                    let _ = tokio::signal::ctrl_c().await;
-                }
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        async {
-            let _ = tokio::signal::ctrl_c().await;
-        }
-    }
-}
-
-fn peak_rss_kib() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
-        })
-        .unwrap_or(0)
-}
-
-/// Run one agent until the run ends or `shutdown` resolves.
-pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outcome> {
+/// The scenario as this ship runs it: parsed, with the command line's overrides.
+fn load(args: &Args) -> Result<Scenario> {
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("cannot read scenario file {}", args.scenario.display()))?;
     let mut scenario = Scenario::parse(&text)
@@ -83,7 +37,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
     if let Some(drop) = args.drop {
         scenario.set_drop(drop)?;
     }
-    let n = scenario.ships() as u32;
+    let n = scenario.ships() as ShipId;
     if args.ship == 0 || args.ship > n {
         bail!(
             "--ship {}: the scenario has ships 1..={n} (followers 1..={}, leader {n})",
@@ -91,26 +45,30 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             n - 1
         );
     }
+    Ok(scenario)
+}
+
+/// Resolves after `--wait-s` seconds, or never with 0.
+async fn patience(wait_s: u64) {
+    if wait_s == 0 {
+        std::future::pending::<()>().await
+    } else {
+        tokio::time::sleep(Duration::from_secs(wait_s)).await
+    }
+}
+
+/// Run one agent until the run ends or `shutdown` resolves.
+pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outcome> {
+    let scenario = load(&args)?;
     let run_id = args.run.clone().unwrap_or_else(|| scenario.name.clone());
     let keys = Keys::new(&args.prefix, &run_id).context("--run / --prefix")?;
     let config = net::config(&args)?;
     let id = args.ship;
-    let in_neighbours: Vec<u32> = scenario
-        .formation
-        .graph
-        .in_links(id)
-        .iter()
+    let in_neighbours: Vec<ShipId> = (scenario.formation.graph.in_links(id).iter())
         .map(|(j, _)| *j)
         .collect();
-
     tokio::pin!(shutdown);
-    let wait = async {
-        if args.wait_s == 0 {
-            std::future::pending::<()>().await
-        } else {
-            tokio::time::sleep(Duration::from_secs(args.wait_s)).await
-        }
-    };
+    let wait = patience(args.wait_s);
     tokio::pin!(wait);
 
     // zenoh::open may block its task while it retries the connection, so it runs in a
@@ -128,23 +86,11 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             _ = &mut shutdown => return Ok(Outcome::Interrupted),
             _ = &mut wait => bail!("the coordinator did not serve the map within {} s", args.wait_s),
         };
-        scenario.check_map(&map).context("the scenario does not fit the coordinator's map")?;
-        let fields = Arc::new(Fields::new(&map, scenario.potential));
-        // Every ship plans the leader's path: the leader follows it, followers hold on it
-        // when they lose their path to the leader.
-        let path = plan(
-            &map,
-            &fields,
-            scenario.leader.start,
-            scenario.leader.goal,
-            scenario.leader.speed,
-            &scenario.planner,
-        )
-        .context("planning the leader's path")?;
-        let ship = build_ship(&scenario, id, fields, Arc::new(path.timed), ship_comms(&scenario));
+        let world = World::prepare(&scenario, map)
+            .context("the scenario does not fit the coordinator's map")?;
         let mut agent = Agent {
             net: &net,
-            ship,
+            ship: world.ship(&scenario, id),
             scenario: &scenario,
             counters: ShipCounters::default(),
             alive: Vec::new(),
@@ -163,20 +109,11 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
         outcome
     }
     .await;
-    let (step, t) = (0, 0.0);
-    match &result {
-        Ok(_) => {}
-        Err(e) => {
-            let _ = net
-                .publish_event(
-                    step,
-                    t,
-                    EventMsg::Failed {
-                        message: format!("{e:#}"),
-                    },
-                )
-                .await;
-        }
+    if let Err(e) = &result {
+        let failed = EventMsg::Failed {
+            message: format!("{e:#}"),
+        };
+        let _ = net.publish_event(0, 0.0, failed).await;
     }
     net.close().await;
     result
@@ -188,7 +125,7 @@ struct Agent<'a> {
     scenario: &'a Scenario,
     counters: ShipCounters,
     /// In-neighbours whose liveliness token is up.
-    alive: Vec<u32>,
+    alive: Vec<ShipId>,
     /// The coordinator was seen, then its token went away before this ship finished.
     coordinator_lost: bool,
     coordinator_seen: bool,
@@ -258,25 +195,12 @@ impl Agent<'_> {
                 .publish_event(e.step, e.t, EventMsg::Ship(e.event))
                 .await?;
         }
-        let (goal, tol) = (
-            self.scenario.leader.goal,
-            self.scenario.leader.goal_tolerance,
-        );
-        if self.ship.is_leader() && (s.pos - goal).norm() <= tol {
-            // Once, on the first arriving step.
-            let prev = s.pos - s.vel * self.scenario.dt;
-            if s.step == 0 || (prev - goal).norm() > tol {
-                self.net
-                    .publish_event(s.step, s.t, EventMsg::Arrived)
-                    .await?;
-            }
-        }
         Ok(())
     }
 
     async fn finish(&mut self) -> Result<()> {
         self.finished = true;
-        self.counters.peak_rss_kib = peak_rss_kib();
+        self.counters.peak_rss_kib = shoal_io::process::peak_rss_kib();
         self.counters.degraded_s = self.ship.degraded_time();
         self.counters.links = self.ship.link_stats();
         let s = *self.ship.state();
@@ -333,7 +257,7 @@ impl Agent<'_> {
         };
         // Data can outrun subscription propagation at start-up: step 0 waits until every
         // in-neighbour's liveliness token (declared after its subscriptions) is seen.
-        let links: Vec<u32> = self.ship.in_neighbours().collect();
+        let links: Vec<ShipId> = self.ship.in_neighbours().collect();
         let gate = Instant::now() + Duration::from_secs(10);
         while !links.iter().all(|j| self.alive.contains(j)) {
             tokio::select! {
@@ -438,10 +362,7 @@ impl Agent<'_> {
                     self.scenario.dt
                 )
             })?;
-        let now_ns = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
+        let now_ns = unix_ns();
         // Tick k is at t0 + k * period; a rejoining ship starts at its current step.
         let first = t0_unix_ns as f64 + self.ship.state().step as f64 * period.as_nanos() as f64;
         let start = if first >= now_ns as f64 {
@@ -486,10 +407,7 @@ impl Agent<'_> {
                 "--rejoin needs a realtime run (this run is lockstep: a lost ship cannot catch up)"
             );
         }
-        let now_ns = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
+        let now_ns = unix_ns();
         let dt = self.scenario.dt;
         let elapsed = now_ns.saturating_sub(status.t0_unix_ns) as f64 * 1e-9 * status.time_warp;
         let step = (elapsed / dt).ceil() as u64 + 1;

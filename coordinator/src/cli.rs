@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use shared::graph::ShipId;
 
 /// Coordinated path planning for a fleet of unmanned surface ships (potential-field leader
 /// path, consensus formation tracking with adaptive deviations).
@@ -17,11 +18,14 @@ pub struct Cli {
 pub enum Command {
     /// Run a scenario in one process (every ship's step over an in-memory bus).
     ///
-    /// Writes DIR/telemetry.csv (one row per ship per step: step,t,ship,x,y,vx,vy,dx,dy,
-    /// ddx,ddy; ships 1..n are followers, n+1 the leader), DIR/summary.json (outcome,
-    /// clearances, collisions, separations, formation error, per-ship figures) and
-    /// DIR/path.csv (the leader's timed path). Exits 0 when the run completed, whatever
-    /// its outcome; non-zero on bad input.
+    /// Writes DIR/telemetry.csv (one row per ship per step:
+    /// step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops; ships 1..n are followers, n+1
+    /// the leader; dx,dy the deviation and ddx,ddy its rate; mode 0 normal, 1 degraded,
+    /// 2 hold, 3 stopped; leader_hops 255 without a path), DIR/events.jsonl (link and
+    /// leader-path changes, safe stops), DIR/summary.json (outcome, clearances, collisions,
+    /// separations, formation error, per-ship and per-link figures) and DIR/path.csv (the
+    /// leader's timed path). Exits 0 when the run completed, whatever its outcome;
+    /// non-zero on bad input.
     Simulate {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -49,10 +53,12 @@ pub enum Command {
     /// Opens a zenoh router on --listen (default tcp/127.0.0.1:7447), serves the map,
     /// launches one agent per ship (unless --no-launch), waits until every ship is alive
     /// and has the map, starts the clock, and records every ship's state messages.
-    /// Writes DIR/telemetry.csv and DIR/summary.json with the schema of `simulate` (plus
-    /// messages_sent, messages_received, decode_errors, foreign_messages and per-ship
-    /// network figures), DIR/path.csv, and DIR/agent-<id>.log for launched agents.
-    /// Exits 0 when the run completed.
+    /// Writes DIR/telemetry.csv, DIR/events.jsonl and DIR/summary.json with the schema of
+    /// `simulate` (the summary adds end, messages_sent, messages_received, decode_errors,
+    /// foreign_messages, dead_ships and each agent's counters; the events add ship_dead,
+    /// ship_silent, ship_rejoined and fault_command), DIR/path.csv, and
+    /// DIR/agent-<id>.log for launched agents. Exits 0 when the run completed, 130 when
+    /// interrupted.
     Run(RunArgs),
     /// Run a bare zenoh router (no scenario) until SIGINT/SIGTERM, for fleets whose runs
     /// join it with `run --connect` (several runs, or a router on its own host).
@@ -84,7 +90,8 @@ pub enum Command {
         #[arg(required = true, num_args = 1..)]
         command: Vec<String>,
     },
-    /// Validate a scenario and print what it contains (ships, graph, shapes, map).
+    /// Validate a scenario (its file, its map, its positions against the map, and the
+    /// leader's plan) and print what it contains (ships, graph, shapes, map).
     Check {
         /// Scenario file (TOML).
         scenario: PathBuf,
@@ -102,8 +109,17 @@ pub enum ClockArg {
     Realtime,
 }
 
+impl From<ClockArg> for shared::wire::Clock {
+    fn from(c: ClockArg) -> Self {
+        match c {
+            ClockArg::Lockstep => shared::wire::Clock::Lockstep,
+            ClockArg::Realtime => shared::wire::Clock::Realtime,
+        }
+    }
+}
+
 /// Overrides of the scenario's fault plan.
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, Default, Args)]
 pub struct FaultArgs {
     /// Seed of the fault injection (default: the scenario's `seed`).
     #[arg(long)]
@@ -181,14 +197,14 @@ pub struct RunArgs {
 pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultCommand> {
     use anyhow::{anyhow, bail};
     use shared::faults::FaultCommand;
-    let link = |w: Option<&String>| -> anyhow::Result<(u32, u32)> {
+    let link = |w: Option<&String>| -> anyhow::Result<(ShipId, ShipId)> {
         let w = w.ok_or_else(|| anyhow!("expected a link like 5->3"))?;
         let (a, b) = w
             .split_once("->")
             .ok_or_else(|| anyhow!("{w:?} is not a link like 5->3"))?;
         let ship = |x: &str| {
             x.trim()
-                .parse::<u32>()
+                .parse::<ShipId>()
                 .map_err(|_| anyhow!("{x:?} in {w:?} is not a ship id"))
         };
         Ok((ship(a)?, ship(b)?))
@@ -212,10 +228,10 @@ pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultComm
         "drop" => {
             let w = words.get(1).ok_or_else(|| anyhow!("drop needs a probability or `off`"))?;
             let probability = if w == "off" {
-                -1.0
+                None
             } else {
                 match w.parse::<f64>() {
-                    Ok(p) if (0.0..=1.0).contains(&p) => p,
+                    Ok(p) if (0.0..=1.0).contains(&p) => Some(p),
                     _ => bail!("{w:?} is not a probability in [0, 1]"),
                 }
             };
@@ -260,11 +276,13 @@ mod tests {
         );
         assert_eq!(
             p("drop 0.2").unwrap(),
-            FaultCommand::Drop { probability: 0.2 }
+            FaultCommand::Drop {
+                probability: Some(0.2)
+            }
         );
         assert_eq!(
             p("drop off").unwrap(),
-            FaultCommand::Drop { probability: -1.0 }
+            FaultCommand::Drop { probability: None }
         );
         assert_eq!(p("restore-all").unwrap(), FaultCommand::RestoreAll);
         for bad in [

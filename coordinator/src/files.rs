@@ -16,6 +16,7 @@ pub struct Loaded {
 }
 
 /// Read and validate a scenario file and build its map (reading the image next to it).
+/// The positions are checked against the map once, by `World::prepare`.
 pub fn load(path: &Path) -> Result<Loaded> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
@@ -36,9 +37,6 @@ pub fn load(path: &Path) -> Result<Loaded> {
     };
     let map = scenario
         .build_map(image.as_deref())
-        .with_context(|| format!("invalid scenario {}", path.display()))?;
-    scenario
-        .check_map(&map)
         .with_context(|| format!("invalid scenario {}", path.display()))?;
     Ok(Loaded { scenario, map })
 }

@@ -5,6 +5,7 @@ use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
+use shared::graph::ShipId;
 use tokio::process::{Child, Command};
 
 /// The agent binary: `--agent-bin`, else `agent` next to this executable.
@@ -26,13 +27,13 @@ pub fn agent_binary(explicit: Option<&Path>) -> Result<PathBuf> {
 
 /// A launched agent.
 pub struct Launched {
-    pub ship: u32,
+    pub ship: ShipId,
     pub child: Child,
     pub log: PathBuf,
 }
 
 /// Start one agent with its output in `log`.
-pub fn spawn(bin: &Path, args: &[String], ship: u32, log: PathBuf) -> Result<Launched> {
+pub fn spawn(bin: &Path, args: &[String], ship: ShipId, log: PathBuf) -> Result<Launched> {
     let out =
         std::fs::File::create(&log).with_context(|| format!("cannot create {}", log.display()))?;
     let err = out
@@ -58,7 +59,7 @@ pub fn log_tail(log: &Path, lines: usize) -> String {
 
 /// Wait up to `grace` for every agent to exit, then kill the rest. Returns each ship's
 /// exit status (None if it had to be killed).
-pub async fn reap(agents: &mut [Launched], grace: Duration) -> Vec<(u32, Option<ExitStatus>)> {
+pub async fn reap(agents: &mut [Launched], grace: Duration) -> Vec<(ShipId, Option<ExitStatus>)> {
     let deadline = tokio::time::Instant::now() + grace;
     let mut out = Vec::new();
     for a in agents.iter_mut() {

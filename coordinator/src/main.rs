@@ -1,22 +1,33 @@
-//! `coordinator`: runs a shoal fleet scenario in-process (`simulate`), plans and exports
-//! the leader's path and fields (`plan`), or validates a scenario (`check`).
+//! `coordinator`: everything about a shoal fleet scenario but being a ship. `simulate` runs
+//! it in one process, `plan` exports the leader's path and fields, `check` validates it,
+//! `run` runs it over zenoh with one `agent` process per ship, `router` is a bare zenoh
+//! router for fleets that share one, and `fault` sends a live fault command to a running
+//! fleet.
 
 mod cli;
 mod files;
 mod launch;
 mod net;
 mod offline;
-mod online;
+mod run;
 
 use std::process::ExitCode;
+use std::time::Duration;
 
+use anyhow::{anyhow, Result};
 use clap::Parser;
+use shoal_io::signal::shutdown_signal;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
-    init_tracing();
+    shoal_io::logging::init("warn");
     let result = match cli.command {
-        cli::Command::Run(args) => run_online(args),
+        cli::Command::Run(args) => on_runtime(|| async {
+            Ok(match run::run(args, shutdown_signal()).await? {
+                run::End::Interrupted => ExitCode::from(130),
+                _ => ExitCode::SUCCESS,
+            })
+        }),
         cli::Command::Fault {
             run,
             prefix,
@@ -24,18 +35,17 @@ fn main() -> ExitCode {
             command,
         } => cli::parse_fault(&command).and_then(|cmd| {
             let keys = shared::keys::Keys::new(&prefix, &run)?;
-            let rt = runtime()?;
-            rt.block_on(async { net::send_fault(&connect, &keys, &run, cmd).await })?;
-            rt.shutdown_timeout(std::time::Duration::from_millis(500));
-            eprintln!("coordinator: sent {cmd:?} to run {run:?}");
+            on_runtime(|| async {
+                net::send_fault(&connect, &keys, &run, cmd).await?;
+                eprintln!("coordinator: sent {cmd:?} to run {run:?}");
+                Ok(ExitCode::SUCCESS)
+            })
+        }),
+        cli::Command::Router { listen, lease_ms } => on_runtime(|| async {
+            net::router(&listen, lease_ms, shutdown_signal()).await?;
             Ok(ExitCode::SUCCESS)
         }),
-        cli::Command::Router { listen, lease_ms } => runtime().and_then(|rt| {
-            rt.block_on(async { net::router(&listen, lease_ms, online::shutdown_signal()).await })?;
-            rt.shutdown_timeout(std::time::Duration::from_millis(500));
-            Ok(ExitCode::SUCCESS)
-        }),
-        command => offline::run(cli::Cli { command }).map(|()| ExitCode::SUCCESS),
+        command => offline::run(command).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,
@@ -46,30 +56,17 @@ fn main() -> ExitCode {
     }
 }
 
-fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread()
+/// Run `f` on a multi-threaded runtime, then leave no zenoh task behind.
+fn on_runtime<F, Fut>(f: F) -> Result<ExitCode>
+where
+    F: FnOnce() -> Fut,
+    Fut: std::future::Future<Output = Result<ExitCode>>,
+{
+    let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
-        .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))
-}
-
-fn run_online(args: cli::RunArgs) -> anyhow::Result<ExitCode> {
-    let runtime = runtime()?;
-    let end = runtime.block_on(async { online::run(args, online::shutdown_signal()).await })?;
-    // Leave no zenoh task behind.
-    runtime.shutdown_timeout(std::time::Duration::from_millis(500));
-    Ok(match end {
-        online::End::Interrupted => ExitCode::from(130),
-        _ => ExitCode::SUCCESS,
-    })
-}
-
-fn init_tracing() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+        .map_err(|e| anyhow!("cannot start the async runtime: {e}"))?;
+    let result = runtime.block_on(f());
+    runtime.shutdown_timeout(Duration::from_millis(500));
+    result
 }

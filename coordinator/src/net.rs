@@ -1,64 +1,44 @@
-//! Everything zenoh of the coordinator: the router (or client) session, the map
-//! queryable, the telemetry, event and liveliness subscriptions, and control messages.
+//! Everything zenoh of the coordinator: the router (or client) session, the map and
+//! status queryables, the telemetry, event, control and liveliness subscriptions, and
+//! control messages. What it hears goes to the run as typed messages.
 
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
+use shared::faults::FaultCommand;
 use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
-use shared::ship::ShipState;
-use std::sync::{Arc, Mutex};
-
-use shared::faults::FaultCommand;
-use shared::wire::{
-    self, Clock, ControlMsg, EventMsg, MapMsg, StateMsg, StatusMsg, WireError, COORDINATOR,
-};
-use tokio::sync::mpsc;
+use shared::wire::{self, ControlMsg, EventMsg, MapMsg, StatusMsg, WireError, COORDINATOR};
+use shoal_io::session;
+use shoal_io::{Mode, ZenohOpts};
+use tokio::sync::{mpsc, oneshot};
 use zenoh::qos::CongestionControl;
-use zenoh::sample::SampleKind;
 use zenoh::Config;
+
+use crate::run::book::Input;
 
 /// What the session hears, in arrival order.
 #[derive(Debug)]
 pub enum Heard {
-    State(ShipState),
-    /// An event from a ship, with the step and time of its envelope.
-    Event(ShipId, u64, f64, EventMsg),
-    Alive(ShipId, bool),
-    /// A live fault command someone sent to this run.
-    Fault(FaultCommand),
-    /// A refused message on a key of this run.
-    Refused {
-        key: String,
-        error: WireError,
+    /// Something for the run's book.
+    Book(Input),
+    /// A rejoining ship asks for the run's clock and its last state.
+    Status {
+        ship: ShipId,
+        reply: oneshot::Sender<Result<StatusMsg, String>>,
     },
 }
 
 /// Zenoh configuration of the coordinator: a router listening on `listen`, or a client of
-/// the routers in `connect`. Multicast and gossip scouting off.
+/// the routers in `connect`.
 pub fn config(listen: &[String], connect: &[String], lease_ms: u64) -> Result<Config> {
-    let mut c = Config::default();
-    let list = |v: &[String]| serde_json::to_string(v).unwrap_or_default();
-    let mut set = |key: &str, value: String| {
-        c.insert_json5(key, &value)
-            .map_err(|e| anyhow!("zenoh config {key} = {value}: {e}"))
-    };
-    if connect.is_empty() {
-        set("mode", "\"router\"".into())?;
-        set("listen/endpoints", list(listen))?;
-        set("connect/endpoints", "[]".into())?;
-        set("scouting/delay", "0".into())?;
+    let opts = if connect.is_empty() {
+        ZenohOpts::new(Mode::Router).listen(listen)
     } else {
-        set("mode", "\"client\"".into())?;
-        set("connect/endpoints", list(connect))?;
-        set("listen/endpoints", "[]".into())?;
-        set("connect/timeout_ms", "10000".into())?;
-    }
-    set("scouting/multicast/enabled", "false".into())?;
-    set("scouting/gossip/enabled", "false".into())?;
-    set("transport/link/tx/lease", lease_ms.to_string())?;
-    Ok(c)
+        ZenohOpts::new(Mode::Client).connect(connect)
+    };
+    Ok(shoal_io::config(&opts.lease_ms(lease_ms))?)
 }
 
 /// The coordinator's session and declarations.
@@ -66,192 +46,51 @@ pub struct Net {
     session: zenoh::Session,
     keys: Keys,
     run: String,
-    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
-    _liveliness: zenoh::pubsub::Subscriber<()>,
-    map_task: tokio::task::JoinHandle<()>,
-    status_task: tokio::task::JoinHandle<()>,
-    _token: zenoh::liveliness::LivelinessToken,
+    subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+    token: zenoh::liveliness::LivelinessToken,
 }
 
-/// What a rejoining ship asks for: the clock of the run and its last recorded state.
-#[derive(Debug, Default)]
-pub struct StatusBoard {
-    /// (clock, time warp, t0) once started.
-    pub start: Option<(Clock, f64, u64)>,
-    pub last: Vec<Option<ShipState>>,
-    pub last_step: u64,
+fn refused(key: &str, error: WireError) -> Heard {
+    Heard::Book(Input::Refused {
+        key: key.to_string(),
+        error,
+    })
 }
 
 impl Net {
-    /// Open the session, serve `map`, and subscribe to every ship's state, the events and
-    /// the liveliness tokens of this run.
+    /// Open the session, serve `map`, answer status queries through the run, and
+    /// subscribe to every ship's state, the events, the control key and the liveliness
+    /// tokens of this run.
     pub async fn open(
         config: Config,
         keys: Keys,
         run: String,
         map: &GridMap,
-        board: Arc<Mutex<StatusBoard>>,
-        ships: u32,
+        ships: ShipId,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
-        // Ids come from keys and envelopes anyone can write: only 1..=ships are ours.
-        let ours = move |id: ShipId| (1..=ships).contains(&id);
-        let session = zenoh::open(config)
-            .await
-            .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))?;
+        let session = session::open(config).await?;
         let (tx, rx) = mpsc::unbounded_channel();
-
-        let mut subscribers = Vec::new();
-        let (k, r, t) = (keys.clone(), run.clone(), tx.clone());
-        subscribers.push(
-            session
-                .declare_subscriber(keys.all_states())
-                .callback(move |sample| {
-                    let key = sample.key_expr().as_str();
-                    let bytes = sample.payload().to_bytes();
-                    let msg = match k.ship_of(key, "state") {
-                        Some(id) if !ours(id) => Heard::Refused {
-                            key: key.to_string(),
-                            error: WireError::UnknownShip(id),
-                        },
-                        Some(id) => match wire::decode_state(&bytes, &r, id) {
-                            Ok(s) => Heard::State(s),
-                            Err(error) => Heard::Refused {
-                                key: key.to_string(),
-                                error,
-                            },
-                        },
-                        None => return,
-                    };
-                    let _ = t.send(msg);
-                })
-                .await
-                .map_err(|e| anyhow!("cannot subscribe to ship states: {e}"))?,
-        );
-        let (r, t) = (run.clone(), tx.clone());
-        subscribers.push(
-            session
-                .declare_subscriber(keys.events())
-                .callback(move |sample| {
-                    let bytes = sample.payload().to_bytes();
-                    let msg = match wire::decode::<EventMsg>(&bytes, &r, None) {
-                        Ok(env) if !ours(env.sender) => Heard::Refused {
-                            key: sample.key_expr().as_str().to_string(),
-                            error: WireError::UnknownShip(env.sender),
-                        },
-                        Ok(env) => Heard::Event(env.sender, env.step, env.time, env.body),
-                        Err(error) => Heard::Refused {
-                            key: sample.key_expr().as_str().to_string(),
-                            error,
-                        },
-                    };
-                    let _ = t.send(msg);
-                })
-                .await
-                .map_err(|e| anyhow!("cannot subscribe to events: {e}"))?,
-        );
-        let (r, t) = (run.clone(), tx.clone());
-        subscribers.push(
-            session
-                .declare_subscriber(keys.control())
-                .callback(move |sample| {
-                    let bytes = sample.payload().to_bytes();
-                    if let Ok(env) = wire::decode::<ControlMsg>(&bytes, &r, None) {
-                        if let ControlMsg::Fault(cmd) = env.body {
-                            let _ = t.send(Heard::Fault(cmd));
-                        }
-                    }
-                })
-                .await
-                .map_err(|e| anyhow!("cannot subscribe to the control key: {e}"))?,
-        );
-        let (k, t) = (keys.clone(), tx);
-        let liveliness = session
-            .liveliness()
-            .declare_subscriber(keys.all_alive())
-            .history(true)
-            .callback(move |sample| {
-                if let Some(id) = k
-                    .ship_of(sample.key_expr().as_str(), "alive")
-                    .filter(|id| ours(*id))
-                {
-                    let _ = t.send(Heard::Alive(id, sample.kind() == SampleKind::Put));
-                }
-            })
-            .await
-            .map_err(|e| anyhow!("cannot watch liveliness: {e}"))?;
-
-        let reply = wire::encode(&run, COORDINATOR, 0, 0.0, MapMsg::from_map(map));
-        let queryable = session
-            .declare_queryable(keys.map())
-            .await
-            .map_err(|e| anyhow!("cannot serve the map: {e}"))?;
-        let map_key = keys.map();
-        let map_task = tokio::spawn(async move {
-            while let Ok(query) = queryable.recv_async().await {
-                if let Err(e) = query.reply(map_key.clone(), reply.clone()).await {
-                    tracing::warn!("map reply failed: {e}");
-                }
-            }
-        });
-        let status = session
-            .declare_queryable(keys.all_status())
-            .await
-            .map_err(|e| anyhow!("cannot serve the run status: {e}"))?;
-        let (k, r) = (keys.clone(), run.clone());
-        let status_task = tokio::spawn(async move {
-            while let Ok(query) = status.recv_async().await {
-                let key = query.key_expr().as_str().to_string();
-                let reply = {
-                    let b = board.lock().unwrap_or_else(|e| e.into_inner());
-                    match (k.status_ship(&key), b.start) {
-                        (Some(id), Some((clock, time_warp, t0_unix_ns))) => Ok(StatusMsg {
-                            clock,
-                            time_warp,
-                            t0_unix_ns,
-                            last: b
-                                .last
-                                .get(id as usize - 1)
-                                .copied()
-                                .flatten()
-                                .map(|s| StateMsg::from_state(&s)),
-                            last_step: b.last_step,
-                        }),
-                        (None, _) => Err(format!("{key} is not a ship's status key")),
-                        (_, None) => Err("the run has not started".to_string()),
-                    }
-                };
-                let sent = match reply {
-                    Ok(msg) => {
-                        query
-                            .reply(key.clone(), wire::encode(&r, COORDINATOR, 0, 0.0, msg))
-                            .await
-                    }
-                    Err(e) => query.reply_err(e.into_bytes()).await,
-                };
-                if let Err(e) = sent {
-                    tracing::warn!("status reply failed: {e}");
-                }
-            }
-        });
-        // Agents watch this token: if the coordinator dies, they stop instead of waiting.
+        let subscribers = subscriptions(&session, &keys, &run, ships, &tx).await?;
+        let tasks = vec![
+            serve_map(&session, &keys, &run, map).await?,
+            serve_status(&session, &keys, &run, tx).await?,
+        ];
+        // Agents watch this token.
         let token = session
             .liveliness()
             .declare_token(keys.coordinator_alive())
             .await
             .map_err(|e| anyhow!("cannot declare the coordinator's liveliness token: {e}"))?;
-        Ok((
-            Self {
-                session,
-                keys,
-                run,
-                _subscribers: subscribers,
-                _liveliness: liveliness,
-                map_task,
-                status_task,
-                _token: token,
-            },
-            rx,
-        ))
+        let net = Self {
+            session,
+            keys,
+            run,
+            subscribers,
+            tasks,
+            token,
+        };
+        Ok((net, rx))
     }
 
     /// Publish a control message (never dropped).
@@ -268,18 +107,139 @@ impl Net {
 
     /// Close the session, bounded in time.
     pub async fn close(self) {
-        self.map_task.abort();
-        self.status_task.abort();
-        let _ = tokio::time::timeout(Duration::from_millis(300), self._token.undeclare()).await;
-        drop(self._subscribers);
-        drop(self._liveliness);
-        if tokio::time::timeout(Duration::from_secs(2), self.session.close())
-            .await
-            .is_err()
-        {
-            tracing::warn!("zenoh session did not close within 2 s");
-        }
+        self.tasks.iter().for_each(|t| t.abort());
+        let _ = tokio::time::timeout(Duration::from_millis(300), self.token.undeclare()).await;
+        drop(self.subscribers);
+        session::close(self.session, Duration::from_secs(2)).await;
     }
+}
+
+/// Every ship's state, the events, the control key (for fault commands someone else
+/// sends) and the ships' liveliness: decoded and queued as the run's inputs.
+async fn subscriptions(
+    session: &zenoh::Session,
+    keys: &Keys,
+    run: &str,
+    ships: ShipId,
+    tx: &mpsc::UnboundedSender<Heard>,
+) -> Result<Vec<zenoh::pubsub::Subscriber<()>>> {
+    // Ids come from keys and envelopes anyone can write: only 1..=ships are ours.
+    let ours = move |id: ShipId| (1..=ships).contains(&id);
+    let mut subscribers = Vec::new();
+    let (k, r) = (keys.clone(), run.to_string());
+    subscribers.push(
+        session::subscribe(session, keys.all_states(), tx.clone(), move |sample| {
+            let key = sample.key_expr().as_str();
+            let id = k.ship_of(key, "state")?;
+            if !ours(id) {
+                return Some(refused(key, WireError::UnknownShip(id)));
+            }
+            let bytes = sample.payload().to_bytes();
+            Some(match wire::decode_state(&bytes, &r, id) {
+                Ok(s) => Heard::Book(Input::State(s)),
+                Err(error) => refused(key, error),
+            })
+        })
+        .await?,
+    );
+    let r = run.to_string();
+    subscribers.push(
+        session::subscribe(session, keys.events(), tx.clone(), move |sample| {
+            let key = sample.key_expr().as_str();
+            let bytes = sample.payload().to_bytes();
+            Some(match wire::decode::<EventMsg>(&bytes, &r, None) {
+                Ok(env) if !ours(env.sender) => refused(key, WireError::UnknownShip(env.sender)),
+                Ok(env) => Heard::Book(Input::Event {
+                    ship: env.sender,
+                    step: env.step,
+                    t: env.time,
+                    msg: env.body,
+                }),
+                Err(error) => refused(key, error),
+            })
+        })
+        .await?,
+    );
+    let r = run.to_string();
+    subscribers.push(
+        session::subscribe(session, keys.control(), tx.clone(), move |sample| {
+            let bytes = sample.payload().to_bytes();
+            match wire::decode::<ControlMsg>(&bytes, &r, None).ok()?.body {
+                ControlMsg::Fault(cmd) => Some(Heard::Book(Input::Fault(cmd))),
+                _ => None,
+            }
+        })
+        .await?,
+    );
+    let k = keys.clone();
+    subscribers.push(
+        session::watch_liveliness(session, keys.all_alive(), tx.clone(), move |key, up| {
+            let ship = k.ship_of(key, "alive").filter(|id| ours(*id))?;
+            Some(Heard::Book(Input::Alive { ship, up }))
+        })
+        .await?,
+    );
+    Ok(subscribers)
+}
+
+/// Answer every map query with the map.
+async fn serve_map(
+    session: &zenoh::Session,
+    keys: &Keys,
+    run: &str,
+    map: &GridMap,
+) -> Result<tokio::task::JoinHandle<()>> {
+    let reply = wire::encode(run, COORDINATOR, 0, 0.0, MapMsg::from_map(map));
+    let queryable = session
+        .declare_queryable(keys.map())
+        .await
+        .map_err(|e| anyhow!("cannot serve the map: {e}"))?;
+    let key = keys.map();
+    Ok(tokio::spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            if let Err(e) = query.reply(key.clone(), reply.clone()).await {
+                tracing::warn!("map reply failed: {e}");
+            }
+        }
+    }))
+}
+
+/// Answer status queries with what the run says.
+async fn serve_status(
+    session: &zenoh::Session,
+    keys: &Keys,
+    run: &str,
+    tx: mpsc::UnboundedSender<Heard>,
+) -> Result<tokio::task::JoinHandle<()>> {
+    let status = session
+        .declare_queryable(keys.all_status())
+        .await
+        .map_err(|e| anyhow!("cannot serve the run status: {e}"))?;
+    let (keys, run) = (keys.clone(), run.to_string());
+    Ok(tokio::spawn(async move {
+        while let Ok(query) = status.recv_async().await {
+            let key = query.key_expr().as_str().to_string();
+            let answer = match keys.status_ship(&key) {
+                None => Err(format!("{key} is not a ship's status key")),
+                Some(ship) => {
+                    let (reply, rx) = oneshot::channel();
+                    let _ = tx.send(Heard::Status { ship, reply });
+                    rx.await.unwrap_or_else(|_| Err("the run is over".into()))
+                }
+            };
+            let sent = match answer {
+                Ok(msg) => {
+                    query
+                        .reply(key, wire::encode(&run, COORDINATOR, 0, 0.0, msg))
+                        .await
+                }
+                Err(e) => query.reply_err(e.into_bytes()).await,
+            };
+            if let Err(e) = sent {
+                tracing::warn!("status reply failed: {e}");
+            }
+        }
+    }))
 }
 
 /// Serve as a plain router until `shutdown` resolves.
@@ -288,17 +248,10 @@ pub async fn router(
     lease_ms: u64,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<()> {
-    let session = zenoh::open(config(listen, &[], lease_ms)?)
-        .await
-        .map_err(|e| anyhow!("cannot open the zenoh router: {e}"))?;
+    let session = session::open(config(listen, &[], lease_ms)?).await?;
     eprintln!("coordinator: zenoh router on {}", listen.join(", "));
     shutdown.await;
-    if tokio::time::timeout(Duration::from_secs(2), session.close())
-        .await
-        .is_err()
-    {
-        tracing::warn!("zenoh router did not close within 2 s");
-    }
+    session::close(session, Duration::from_secs(2)).await;
     Ok(())
 }
 
@@ -309,7 +262,7 @@ pub async fn send_fault(
     run: &str,
     cmd: FaultCommand,
 ) -> Result<()> {
-    let session = zenoh::open(config(&[], connect, 3000)?)
+    let session = session::open(config(&[], connect, 3000)?)
         .await
         .map_err(|e| anyhow!("cannot reach the fleet at {}: {e}", connect.join(", ")))?;
     let put = session
@@ -322,6 +275,6 @@ pub async fn send_fault(
         .map_err(|e| anyhow!("cannot send the fault command: {e}"));
     // Let the put leave before the session closes (closing can drop what is queued).
     tokio::time::sleep(Duration::from_millis(200)).await;
-    let _ = tokio::time::timeout(Duration::from_secs(2), session.close()).await;
+    session::close(session, Duration::from_secs(2)).await;
     put
 }

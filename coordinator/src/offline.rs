@@ -5,17 +5,18 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use shared::scenario::MapSpec;
-use shared::sim::{simulate, World};
-use shared::telemetry;
-
 use shared::events::Record;
+use shared::graph::ShipId;
+use shared::scenario::{MapSpec, Scenario};
+use shared::sim::simulate;
+use shared::telemetry;
+use shared::world::World;
 
-use crate::cli::{Cli, Command, FaultArgs};
+use crate::cli::{Command, FaultArgs};
 use crate::files::{self, Output};
 
-pub fn run(cli: Cli) -> Result<()> {
-    match cli.command {
+pub fn run(command: Command) -> Result<()> {
+    match command {
         Command::Simulate {
             scenario,
             out,
@@ -24,16 +25,17 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
         Command::Check { scenario } => check_cmd(&scenario),
         Command::Run(_) | Command::Router { .. } | Command::Fault { .. } => {
-            unreachable!("dispatched by main")
+            unreachable!("main dispatches the network commands")
         }
     }
 }
 
-fn prepare(path: &Path, faults: &FaultArgs) -> Result<(shared::scenario::Scenario, World)> {
+/// Load, validate and set up a scenario: the one place its positions meet the map.
+fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
     let mut loaded = files::load(path)?;
     faults.apply(&mut loaded.scenario)?;
     let world = World::prepare(&loaded.scenario, loaded.map)
-        .with_context(|| format!("scenario {}", path.display()))?;
+        .with_context(|| format!("invalid scenario {}", path.display()))?;
     Ok((loaded.scenario, world))
 }
 
@@ -87,7 +89,7 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs) -> Result<()> {
     Ok(())
 }
 
-pub fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World) -> Result<()> {
+pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
     let timed = &world.path.timed;
     let mut text = String::from("t,x,y,vx,vy\n");
     let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
@@ -104,13 +106,7 @@ pub fn write_path_csv(out: &Path, s: &shared::scenario::Scenario, world: &World)
 }
 
 fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
-    let (s, world) = prepare(
-        path,
-        &FaultArgs {
-            seed: None,
-            drop: None,
-        },
-    )?;
+    let (s, world) = prepare(path, &FaultArgs::default())?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
     for (name, pts) in [
@@ -143,9 +139,8 @@ fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
 }
 
 fn check_cmd(path: &Path) -> Result<()> {
-    let loaded = files::load(path)?;
-    let s = &loaded.scenario;
-    let map = &loaded.map;
+    let (s, world) = prepare(path, &FaultArgs::default())?;
+    let (s, map) = (&s, &world.map);
     let (w, h) = map.size();
     println!(
         "scenario {:?}: dt {} s, max_steps {}, seed {}",
@@ -187,7 +182,7 @@ fn check_cmd(path: &Path) -> Result<()> {
         g.followers()
     );
     for (i, fol) in s.followers.iter().enumerate() {
-        let id = i as u32 + 1;
+        let id = i as ShipId + 1;
         let links: Vec<String> = g
             .in_links(id)
             .iter()

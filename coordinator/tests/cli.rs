@@ -170,6 +170,9 @@ fn missing_scenario_file_is_named() {
 fn help_says_what_each_command_writes() {
     for (cmd, needle) in [
         ("simulate", "telemetry.csv"),
+        ("simulate", "events.jsonl"),
+        ("simulate", shared::telemetry::HEADER),
+        ("run", "events.jsonl"),
         ("plan", "distance.npy"),
         ("check", "Validate"),
     ] {

@@ -8,7 +8,8 @@ use shared::edt::distance_transform;
 use shared::field::Fields;
 use shared::planner::plan;
 use shared::scenario::Scenario;
-use shared::sim::{simulate, World};
+use shared::sim::simulate;
+use shared::world::World;
 
 fn median(mut v: Vec<Duration>) -> Duration {
     v.sort();
@@ -58,15 +59,7 @@ fn main() {
 
     let fields = Fields::new(&map, s.potential);
     let plan_t = time(10, || {
-        plan(
-            &map,
-            &fields,
-            s.leader.start,
-            s.leader.goal,
-            s.leader.speed,
-            &s.planner,
-        )
-        .expect("plan")
+        plan(&map, &fields, &s.leader, &s.planner).expect("plan")
     });
     println!(
         "planning (descent + PCHIP + re-timing): {:.3} ms (median of 10)",

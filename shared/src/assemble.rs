@@ -5,6 +5,7 @@
 
 use std::collections::BTreeMap;
 
+use crate::graph::ShipId;
 use crate::ship::ShipState;
 
 /// What happened to a state handed to [`Assembler::push`].
@@ -44,7 +45,7 @@ impl Assembler {
     }
 
     /// Ship `ship` is no longer required from the next unreleased step on (dead, silent).
-    pub fn release_ship(&mut self, ship: u32) {
+    pub fn release_ship(&mut self, ship: ShipId) {
         if let Some(r) = self.required.get_mut(ship as usize - 1) {
             if r.1.is_none() {
                 r.1 = Some(self.next);
@@ -53,7 +54,7 @@ impl Assembler {
     }
 
     /// Ship `ship` is required again from `step` on (heard again).
-    pub fn require_ship(&mut self, ship: u32, step: u64) {
+    pub fn require_ship(&mut self, ship: ShipId, step: u64) {
         if let Some(r) = self.required.get_mut(ship as usize - 1) {
             *r = (step.max(self.next), None);
         }
@@ -67,7 +68,7 @@ impl Assembler {
     }
 
     /// Whether the ship is required for the next unreleased step.
-    pub fn requires(&self, ship: u32) -> bool {
+    pub fn requires(&self, ship: ShipId) -> bool {
         ship >= 1 && (ship as usize) <= self.n && self.is_required(ship as usize - 1, self.next)
     }
 
@@ -117,7 +118,7 @@ mod tests {
     use super::*;
     use crate::map::Vec2;
 
-    fn st(ship: u32, step: u64) -> ShipState {
+    fn st(ship: ShipId, step: u64) -> ShipState {
         ShipState {
             step,
             ..ShipState::at_rest(ship, Vec2::zeros(), Vec2::zeros())

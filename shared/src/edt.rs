@@ -172,24 +172,31 @@ impl Scratch {
     /// 10^5 cells on a side.
     fn envelope(&mut self, out: &mut [f64], finish: &impl Fn(f64) -> f64) {
         let n = out.len();
-        let (Some(f), Some(slots), Some(marks)) = (
-            self.input.get(..n),
-            self.slots.get_mut(..n),
-            self.marks.get_mut(..=n),
-        ) else {
+        if n == 0 || self.input.len() < n || self.marks.len() <= n {
             // Unreachable: the scratch is sized for the row length.
             return;
-        };
-        // Candidate parabolas, compacted without branches. Parabola q can
-        // only be the lowest somewhere if it dips below both neighbours
-        // q - 1 and q + 1 somewhere; since it differs from each of them by a
-        // linear function, that is exactly 2 f[q] < 2 + f[q-1] + f[q+1]
-        // (integers, so exact). Every parabola that is the strict minimum
-        // somewhere passes, so the envelope is unchanged; on cluttered maps
-        // this drops many parabolas before the branchy stack work below.
-        // Infinite samples never pass (`inf < x` is false), an infinite
-        // neighbour never rejects, and the end samples have one neighbour
-        // only, which cannot dominate them.
+        }
+        let m = self.candidates(n);
+        if m == 0 {
+            out.fill(f64::INFINITY);
+            return;
+        }
+        let k = self.lower_envelope(m);
+        self.read_off(k, out, finish);
+    }
+
+    /// Candidate parabolas of `input[..n]` into `cand_*`, compacted without branches;
+    /// returns how many. Parabola q can only be the lowest somewhere if it dips below
+    /// both neighbours q - 1 and q + 1 somewhere; since it differs from each of them by a
+    /// linear function, that is exactly 2 f[q] < 2 + f[q-1] + f[q+1] (integers, so
+    /// exact). Every parabola that is the strict minimum somewhere passes, so the
+    /// envelope is unchanged; on cluttered maps this drops many parabolas before the
+    /// branchy stack work. Infinite samples never pass (`inf < x` is false), an infinite
+    /// neighbour never rejects, and the end samples have one neighbour only, which cannot
+    /// dominate them.
+    #[inline(always)]
+    fn candidates(&mut self, n: usize) -> usize {
+        let f = &self.input[..n];
         let cand_pos = &mut self.cand_pos[..n];
         let cand_val = &mut self.cand_val[..n];
         let mut m = 0usize;
@@ -210,15 +217,16 @@ impl Scratch {
             cand_val[m] = f[n - 1];
             m += usize::from(f[n - 1] < f64::INFINITY);
         }
-        if m == 0 {
-            out.fill(f64::INFINITY);
-            return;
-        }
+        m
+    }
 
-        // Build the lower envelope of the candidates. The top of the stack
-        // is kept in `top` (registers) as well as in `slots[k]`: reading a
-        // just-written slot straight back from memory would stall on
-        // store-to-load forwarding, and the top is read on every step.
+    /// The lower envelope of the `m` candidates into `slots[..=k]`; returns k. The top of
+    /// the stack is kept in `top` (registers) as well as in `slots[k]`: reading a
+    /// just-written slot straight back from memory would stall on store-to-load
+    /// forwarding, and the top is read on every step.
+    #[inline(always)]
+    fn lower_envelope(&mut self, m: usize) -> usize {
+        let (cand_pos, cand_val, slots) = (&self.cand_pos, &self.cand_val, &mut self.slots);
         let here = cand_pos[0];
         let mut top = Slot {
             pos: here,
@@ -234,9 +242,9 @@ impl Scratch {
             loop {
                 let num = lift - top.lift;
                 let den = 2.0 * (qf - top.pos);
-                // Pop the top while the new parabola undercuts it at or
-                // before its start: num / den <= top.num / top.den. The
-                // slot-0 bound is minus infinity, so this stops there.
+                // Pop the top while the new parabola undercuts it at or before its
+                // start: num / den <= top.num / top.den. The slot-0 bound is minus
+                // infinity, so this stops there.
                 if num * top.den <= top.num * den {
                     k -= 1;
                     top = slots[k];
@@ -254,17 +262,22 @@ impl Scratch {
                 }
             }
         }
+        k
+    }
 
-        // Read the envelope off. Slot j is the lowest for the samples q with
-        // bound[j] < q <= bound[j + 1], so it starts at floor(bound[j]) + 1,
-        // and since the bounds increase strictly the slot in charge of q is
-        // the largest j whose start is <= q. Mark each slot at its start
-        // (later slots overwrite earlier ones with the same start, which is
-        // right: those earlier ones own no sample) and take a running
-        // maximum: no data-dependent branch, and no serial dependency but
-        // the maximum itself. The float-to-int cast truncates (= floor for
-        // the non-negative bounds that need it) and saturates, and the `min`
-        // sends starts past the row to the spare last mark.
+    /// Read the envelope `slots[..=k]` off into `out`. Slot j is the lowest for the
+    /// samples q with bound[j] < q <= bound[j + 1], so it starts at floor(bound[j]) + 1,
+    /// and since the bounds increase strictly the slot in charge of q is the largest j
+    /// whose start is <= q. Mark each slot at its start (later slots overwrite earlier
+    /// ones with the same start, which is right: those earlier ones own no sample) and
+    /// take a running maximum: no data-dependent branch, and no serial dependency but the
+    /// maximum itself. The float-to-int cast truncates (= floor for the non-negative
+    /// bounds that need it) and saturates, and the `min` sends starts past the row to the
+    /// spare last mark.
+    #[inline(always)]
+    fn read_off(&mut self, k: usize, out: &mut [f64], finish: &impl Fn(f64) -> f64) {
+        let n = out.len();
+        let (slots, marks) = (&self.slots, &mut self.marks[..=n]);
         marks.fill(0);
         for (j, slot) in (1..).zip(slots.get(1..=k).unwrap_or_default()) {
             let bound = slot.num / slot.den;

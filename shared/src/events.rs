@@ -1,44 +1,66 @@
-//! Run events (`events.jsonl`): one JSON object per line with `step`, `t`, `ship` and
-//! `event`, written by the simulator and the coordinator alike.
+//! Run events (`events.jsonl`): one JSON object per line with `event`, its fields, `ship`,
+//! `step` and `t`, written by the simulator and the coordinator alike.
 
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
 
 use crate::faults::FaultCommand;
 use crate::graph::ShipId;
 use crate::ship::{EventAt, ShipEvent};
 
-/// Something that happened during a run.
-#[derive(Debug, Clone, PartialEq)]
+/// Something that happened during a run; `event` in the JSON line.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
 pub enum Kind {
-    /// Reported by a ship about itself.
-    Ship(ShipEvent),
+    /// Reported by a ship: it stopped using an in-link (silent longer than max_age).
+    LinkLost { from: ShipId },
+    /// Reported by a ship: an in-link it had lost is back.
+    LinkRestored { from: ShipId },
+    /// Reported by a ship: its live links no longer reach the leader (it holds).
+    LeaderPathLost,
+    /// Reported by a ship: its live links reach the leader again.
+    LeaderPathRegained,
+    /// Reported by a ship: it held for `hold_time` without a path and stopped.
+    SafeStop,
     /// The coordinator saw the ship's liveliness token go away.
-    Dead,
-    /// The coordinator has heard nothing from the ship for longer than max_age.
-    Silent,
+    ShipDead,
+    /// The coordinator has heard nothing from the ship for longer than its silence limit.
+    ShipSilent,
     /// A ship that was dead or silent is heard again.
-    Rejoined,
+    ShipRejoined,
     /// A live fault command was sent to the fleet.
-    Fault(FaultCommand),
+    FaultCommand { command: FaultCommand },
 }
 
-/// One line of `events.jsonl`.
-#[derive(Debug, Clone, PartialEq)]
+impl From<ShipEvent> for Kind {
+    fn from(e: ShipEvent) -> Self {
+        match e {
+            ShipEvent::LinkLost { from } => Kind::LinkLost { from },
+            ShipEvent::LinkRestored { from } => Kind::LinkRestored { from },
+            ShipEvent::LeaderPathLost => Kind::LeaderPathLost,
+            ShipEvent::LeaderPathRegained => Kind::LeaderPathRegained,
+            ShipEvent::SafeStop => Kind::SafeStop,
+        }
+    }
+}
+
+/// One line of `events.jsonl`. The fields are declared in the order they are written.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Record {
-    pub step: u64,
-    pub t: f64,
+    #[serde(flatten)]
+    pub kind: Kind,
     /// The ship concerned (none for fleet-wide commands).
     pub ship: Option<ShipId>,
-    pub kind: Kind,
+    pub step: u64,
+    pub t: f64,
 }
 
 impl From<EventAt> for Record {
     fn from(e: EventAt) -> Self {
         Self {
+            kind: e.event.into(),
+            ship: Some(e.ship),
             step: e.step,
             t: e.t,
-            ship: Some(e.ship),
-            kind: Kind::Ship(e.event),
         }
     }
 }
@@ -46,66 +68,43 @@ impl From<EventAt> for Record {
 impl Record {
     /// The JSON line (without newline).
     pub fn to_json(&self) -> String {
-        let mut v = json!({ "step": self.step, "t": self.t, "ship": self.ship });
-        let extra: Value = match &self.kind {
-            Kind::Ship(ShipEvent::LinkLost { from }) => {
-                json!({ "event": "link_lost", "from": from })
-            }
-            Kind::Ship(ShipEvent::LinkRestored { from }) => {
-                json!({ "event": "link_restored", "from": from })
-            }
-            Kind::Ship(ShipEvent::LeaderPathLost) => json!({ "event": "leader_path_lost" }),
-            Kind::Ship(ShipEvent::LeaderPathRegained) => json!({ "event": "leader_path_regained" }),
-            Kind::Ship(ShipEvent::SafeStop) => json!({ "event": "safe_stop" }),
-            Kind::Dead => json!({ "event": "ship_dead" }),
-            Kind::Silent => json!({ "event": "ship_silent" }),
-            Kind::Rejoined => json!({ "event": "ship_rejoined" }),
-            Kind::Fault(cmd) => json!({ "event": "fault_command", "command": fault_json(cmd) }),
-        };
-        if let (Some(obj), Value::Object(more)) = (v.as_object_mut(), extra) {
-            obj.extend(more);
-        }
-        v.to_string()
-    }
-}
-
-fn fault_json(cmd: &FaultCommand) -> Value {
-    match *cmd {
-        FaultCommand::Cut { from, to } => json!({ "cut": [from, to] }),
-        FaultCommand::Restore { from, to } => json!({ "restore": [from, to] }),
-        FaultCommand::Isolate { ship } => json!({ "isolate": ship }),
-        FaultCommand::Drop { probability } => json!({ "drop": probability }),
-        FaultCommand::RestoreAll => json!("restore_all"),
+        // A struct of numbers and enums always serialises.
+        serde_json::to_string(self).unwrap_or_default()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use serde_json::{json, Value};
 
     #[test]
-    fn records_are_one_json_object_with_step_time_ship_and_event() {
+    fn records_are_one_json_object_with_event_fields_ship_step_and_time() {
         let r = Record::from(EventAt {
             step: 12,
             t: 0.6,
             ship: 3,
             event: ShipEvent::LinkLost { from: 5 },
         });
-        let v: Value = serde_json::from_str(&r.to_json()).unwrap();
         assert_eq!(
-            v,
-            json!({ "step": 12, "t": 0.6, "ship": 3, "event": "link_lost", "from": 5 })
+            r.to_json(),
+            r#"{"event":"link_lost","from":5,"ship":3,"step":12,"t":0.6}"#
         );
         let f = Record {
+            kind: Kind::FaultCommand {
+                command: FaultCommand::Cut { from: 5, to: 3 },
+            },
+            ship: None,
             step: 0,
             t: 0.0,
-            ship: None,
-            kind: Kind::Fault(FaultCommand::Cut { from: 5, to: 3 }),
         };
-        assert!(
-            f.to_json().contains(r#""command":{"cut":[5,3]}"#),
-            "{}",
-            f.to_json()
+        let v: Value = serde_json::from_str(&f.to_json()).unwrap();
+        assert_eq!(
+            v,
+            json!({ "event": "fault_command", "command": { "cut": { "from": 5, "to": 3 } },
+                    "ship": null, "step": 0, "t": 0.0 })
         );
+        let back: Record = serde_json::from_str(&f.to_json()).unwrap();
+        assert_eq!(back, f);
     }
 }

@@ -174,6 +174,7 @@ pub enum Cause {
 
 /// Live fault commands, sent over the control key to a running fleet.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum FaultCommand {
     /// Cut the directed link from -> to.
     Cut { from: ShipId, to: ShipId },
@@ -181,8 +182,8 @@ pub enum FaultCommand {
     Restore { from: ShipId, to: ShipId },
     /// Cut every link into and out of a ship.
     Isolate { ship: ShipId },
-    /// Override the random loss of every link (a negative value clears the override).
-    Drop { probability: f64 },
+    /// Override the random loss of every link (`None` clears the override).
+    Drop { probability: Option<f64> },
     /// Clear every live command.
     RestoreAll,
 }
@@ -208,7 +209,7 @@ impl LiveFaults {
                 self.isolated.insert(ship);
             }
             FaultCommand::Drop { probability } => {
-                self.drop = (probability >= 0.0).then_some(probability.min(1.0));
+                self.drop = probability.map(|p| p.clamp(0.0, 1.0));
             }
             FaultCommand::RestoreAll => *self = Self::default(),
         }
@@ -415,7 +416,9 @@ mod tests {
         );
         live.apply(FaultCommand::Isolate { ship: 4 });
         assert!(live.cuts(4, 1) && live.cuts(1, 4) && !live.cuts(1, 2));
-        live.apply(FaultCommand::Drop { probability: 1.0 });
+        live.apply(FaultCommand::Drop {
+            probability: Some(1.0),
+        });
         assert_eq!(
             plan.judge(&live, &mut c, 1, 2, 1, 0.1, near.0, near.1),
             Some(Cause::Random)

@@ -13,7 +13,11 @@ use crate::edt;
 use crate::map::{Grid, GridMap, Vec2};
 
 /// Potential-field parameters; `Default` gives the thesis values (appendix E-2).
-#[derive(Debug, Clone, Copy, PartialEq)]
+///
+/// Deserialised straight from its scenario section (`#[serde(default)]`: a missing key
+/// takes the value of `Default`); `scenario` validates it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PotentialParams {
     /// Attractive gain k_att (E-2: `nu1 = 0.20 * 0.008`).
     pub k_att: f64,

@@ -41,41 +41,70 @@ pub struct Graph {
     in_links: Vec<Vec<(ShipId, f64)>>,
 }
 
+/// The matrix is square (at least 2 x 2), its entries finite and non-negative, its
+/// diagonal zero.
+fn check_entries(matrix: &[Vec<f64>]) -> Result<(), GraphError> {
+    let size = matrix.len();
+    if size < 2 {
+        return Err(GraphError::TooSmall(size));
+    }
+    for (r, row) in matrix.iter().enumerate() {
+        if row.len() != size {
+            return Err(GraphError::NotSquare {
+                row: r + 1,
+                len: row.len(),
+                expected: size,
+            });
+        }
+    }
+    for (r, row) in matrix.iter().enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(GraphError::Negative {
+                    row: r + 1,
+                    col: c + 1,
+                    value: v,
+                });
+            }
+        }
+    }
+    for (r, row) in matrix.iter().enumerate() {
+        if row[r] != 0.0 {
+            return Err(GraphError::SelfLoop {
+                row: r + 1,
+                value: row[r],
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Ships no path from the leader (the last row) reaches, by breadth-first search along
+/// j -> i edges (a_ij > 0).
+fn unreachable_from_leader(matrix: &[Vec<f64>]) -> Vec<ShipId> {
+    let size = matrix.len();
+    let mut reached = vec![false; size];
+    reached[size - 1] = true;
+    let mut queue = VecDeque::from([size - 1]);
+    while let Some(j) = queue.pop_front() {
+        for i in 0..size {
+            if !reached[i] && matrix[i][j] > 0.0 {
+                reached[i] = true;
+                queue.push_back(i);
+            }
+        }
+    }
+    (0..size)
+        .filter(|&i| !reached[i])
+        .map(|i| i as ShipId + 1)
+        .collect()
+}
+
 impl Graph {
     /// Validate a matrix given as rows (followers first, leader last).
     pub fn new(matrix: &[Vec<f64>]) -> Result<Self, GraphError> {
+        check_entries(matrix)?;
         let size = matrix.len();
-        if size < 2 {
-            return Err(GraphError::TooSmall(size));
-        }
-        for (r, row) in matrix.iter().enumerate() {
-            if row.len() != size {
-                return Err(GraphError::NotSquare {
-                    row: r + 1,
-                    len: row.len(),
-                    expected: size,
-                });
-            }
-        }
-        for (r, row) in matrix.iter().enumerate() {
-            for (c, &v) in row.iter().enumerate() {
-                if !(v.is_finite() && v >= 0.0) {
-                    return Err(GraphError::Negative {
-                        row: r + 1,
-                        col: c + 1,
-                        value: v,
-                    });
-                }
-            }
-        }
-        for (r, row) in matrix.iter().enumerate() {
-            if row[r] != 0.0 {
-                return Err(GraphError::SelfLoop {
-                    row: r + 1,
-                    value: row[r],
-                });
-            }
-        }
         let leader = size;
         if let Some((c, &v)) = matrix[leader - 1]
             .iter()
@@ -95,22 +124,7 @@ impl Graph {
         if !lonely.is_empty() {
             return Err(GraphError::NoInNeighbour { ships: lonely });
         }
-        // Breadth-first search from the leader along j -> i edges (a_ij > 0).
-        let mut reached = vec![false; size];
-        reached[leader - 1] = true;
-        let mut queue = VecDeque::from([leader - 1]);
-        while let Some(j) = queue.pop_front() {
-            for i in 0..size {
-                if !reached[i] && matrix[i][j] > 0.0 {
-                    reached[i] = true;
-                    queue.push_back(i);
-                }
-            }
-        }
-        let unreachable: Vec<ShipId> = (0..size)
-            .filter(|&i| !reached[i])
-            .map(|i| i as ShipId + 1)
-            .collect();
+        let unreachable = unreachable_from_leader(matrix);
         if !unreachable.is_empty() {
             return Err(GraphError::Unreachable {
                 ships: unreachable,

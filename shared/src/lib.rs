@@ -1,6 +1,6 @@
 //! Pure core of the shoal fleet: maps, distance transform, potential fields, the leader's
 //! planner, the communication graph, formation shapes, the consensus law, the ship's
-//! control step, scenario files, metrics and the in-process simulator.
+//! control step, scenario files, the set-up of a run, metrics and the in-process simulator.
 //!
 //! Architecture invariant: nothing here does I/O, spawns tasks, reads clocks or depends on
 //! an async runtime or zenoh. Time and randomness come in as arguments.
@@ -23,5 +23,6 @@ pub mod ship;
 pub mod sim;
 pub mod telemetry;
 pub mod wire;
+pub mod world;
 
 pub use map::Vec2;

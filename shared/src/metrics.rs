@@ -12,11 +12,32 @@ use crate::map::{GridMap, Vec2};
 use crate::scenario::Scenario;
 use crate::ship::{LinkStats, Mode, ShipState};
 
+/// What a ship is in the fleet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    Leader,
+    Follower,
+}
+
+/// Why the end rule ended a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EndRule {
+    /// The leader arrived and every follower settled in its place.
+    Settled,
+    /// Every follower present is in a safe stop (it lost its path to the leader for
+    /// longer than `hold_time`).
+    SafeStop,
+    /// `max_steps` was reached.
+    MaxSteps,
+}
+
 /// Per-ship figures of a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ShipSummary {
     pub ship: ShipId,
-    pub role: &'static str,
+    pub role: Role,
     pub min_clearance_m: f64,
     pub path_length_m: f64,
     pub obstacle_collisions: u64,
@@ -105,6 +126,7 @@ impl Summary {
 pub struct Monitor {
     name: String,
     dt: f64,
+    max_steps: u64,
     goal: Vec2,
     goal_tolerance: f64,
     settle_tolerance: f64,
@@ -138,6 +160,7 @@ impl Monitor {
         Self {
             name: s.name.clone(),
             dt: s.dt,
+            max_steps: s.max_steps,
             goal: s.leader.goal,
             goal_tolerance: s.leader.goal_tolerance,
             settle_tolerance: s.formation.settle_tolerance,
@@ -149,9 +172,9 @@ impl Monitor {
                 .map(|id| ShipSummary {
                     ship: id,
                     role: if id == s.leader_id() {
-                        "leader"
+                        Role::Leader
                     } else {
-                        "follower"
+                        Role::Follower
                     },
                     min_clearance_m: f64::INFINITY,
                     path_length_m: 0.0,
@@ -227,18 +250,25 @@ impl Monitor {
         }
     }
 
-    /// Whether the run is over by the end rule: the leader has arrived and every follower
-    /// is within `settle_tolerance` of its place (current deviation) and nearly at rest.
-    ///
-    /// A run also ends when every follower present is in a safe stop (it lost its path to
-    /// the leader for longer than `hold_time`).
-    pub fn finished(&self) -> bool {
-        self.settled || self.all_stopped
+    /// Whether the end rule has ended the run, and why: every follower present is in a
+    /// safe stop; or the leader has arrived and every follower is within
+    /// `settle_tolerance` of its place (current deviation) and nearly at rest; or the last
+    /// recorded step is `max_steps`.
+    pub fn end(&self) -> Option<EndRule> {
+        if self.all_stopped {
+            Some(EndRule::SafeStop)
+        } else if self.settled {
+            Some(EndRule::Settled)
+        } else if self.step.is_some_and(|k| k >= self.max_steps) {
+            Some(EndRule::MaxSteps)
+        } else {
+            None
+        }
     }
 
-    /// Whether the end rule fired because every follower stopped.
-    pub fn all_stopped(&self) -> bool {
-        self.all_stopped
+    /// Whether the end rule has ended the run.
+    pub fn finished(&self) -> bool {
+        self.end().is_some()
     }
 
     /// The summary so far; `wall_time_s` is filled in by the caller.

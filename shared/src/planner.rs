@@ -10,12 +10,19 @@
 //! - the leader moves along the curve at a constant cruise speed instead of one raw
 //!   descent point per time step.
 
+use std::sync::Arc;
+
 use crate::field::Fields;
 use crate::map::{GridMap, Vec2};
 use crate::pchip::Pchip;
+use crate::scenario::LeaderSpec;
 
 /// Planner parameters (scenario section `[planner]`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+///
+/// Deserialised straight from its scenario section (`#[serde(default)]`: a missing key
+/// takes the value of `Default`); `scenario` validates it.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PlannerParams {
     /// Length of one descent step in metres.
     pub step: f64,
@@ -42,18 +49,6 @@ impl Default for PlannerParams {
 /// Why no path could be planned.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    #[error("{which} ({x:.2}, {y:.2}) is outside the {w} m x {h} m map")]
-    OutsideMap {
-        which: &'static str,
-        x: f64,
-        y: f64,
-        w: f64,
-        h: f64,
-    },
-    #[error("{which} ({x:.2}, {y:.2}) is on land")]
-    OnLand { which: &'static str, x: f64, y: f64 },
-    #[error("planner parameter {name} = {value} must be positive and finite")]
-    BadParam { name: &'static str, value: f64 },
     #[error("gradient descent is trapped near ({x:.2}, {y:.2}), {dist:.1} m from the goal, after {iterations} steps: {reason}")]
     Trapped {
         x: f64,
@@ -73,32 +68,22 @@ pub enum PlanError {
 pub struct PlannedPath {
     pub raw: Vec<Vec2>,
     pub waypoints: Vec<Vec2>,
-    pub timed: TimedPath,
+    /// Shared by every ship of an in-process fleet.
+    pub timed: Arc<TimedPath>,
 }
 
-/// Plan from `start` to `goal`.
+/// Plan the leader's path from its start to its goal.
+///
+/// The inputs are trusted: the scenario validated the parameters, and `World::prepare`
+/// checked that start and goal are on water inside the map.
 pub fn plan(
     map: &GridMap,
     fields: &Fields,
-    start: Vec2,
-    goal: Vec2,
-    speed: f64,
+    leader: &LeaderSpec,
     params: &PlannerParams,
 ) -> Result<PlannedPath, PlanError> {
-    for (name, value) in [
-        ("step", params.step),
-        ("tolerance", params.tolerance),
-        ("waypoint_spacing", params.waypoint_spacing),
-        ("trap_window", params.trap_window),
-        ("leader.speed", speed),
-    ] {
-        if !(value.is_finite() && value > 0.0) {
-            return Err(PlanError::BadParam { name, value });
-        }
-    }
-    check_point(map, "start", start)?;
-    check_point(map, "goal", goal)?;
-    let raw = descend(map, fields, start, goal, params)?;
+    let (goal, speed) = (leader.goal, leader.speed);
+    let raw = descend(map, fields, leader.start, goal, params)?;
     let mut spacing = params.waypoint_spacing;
     loop {
         let waypoints = pick_waypoints(&raw, goal, spacing);
@@ -108,7 +93,7 @@ pub fn plan(
                 return Ok(PlannedPath {
                     raw,
                     waypoints,
-                    timed,
+                    timed: Arc::new(timed),
                 })
             }
             Some(p) if spacing <= 2.0 * params.step => {
@@ -120,25 +105,6 @@ pub fn plan(
             }
             Some(_) => spacing /= 2.0,
         }
-    }
-}
-
-fn check_point(map: &GridMap, which: &'static str, p: Vec2) -> Result<(), PlanError> {
-    let (w, h) = map.size();
-    match map.is_land(p) {
-        None => Err(PlanError::OutsideMap {
-            which,
-            x: p.x,
-            y: p.y,
-            w,
-            h,
-        }),
-        Some(true) => Err(PlanError::OnLand {
-            which,
-            x: p.x,
-            y: p.y,
-        }),
-        Some(false) => Ok(()),
     }
 }
 
@@ -324,6 +290,15 @@ mod tests {
     use crate::field::PotentialParams;
     use crate::map::Obstacle;
 
+    fn leg(start: Vec2, goal: Vec2, speed: f64) -> LeaderSpec {
+        LeaderSpec {
+            start,
+            goal,
+            speed,
+            goal_tolerance: 2.0,
+        }
+    }
+
     fn open_water() -> (GridMap, Fields) {
         let map = GridMap::from_obstacles(200.0, 100.0, 1.0, &[]).unwrap();
         let f = Fields::new(&map, PotentialParams::default());
@@ -334,7 +309,7 @@ mod tests {
     fn open_water_path_is_a_straight_line_to_the_goal() {
         let (map, f) = open_water();
         let (start, goal) = (Vec2::new(10.0, 20.0), Vec2::new(190.0, 80.0));
-        let p = plan(&map, &f, start, goal, 2.0, &PlannerParams::default()).unwrap();
+        let p = plan(&map, &f, &leg(start, goal, 2.0), &PlannerParams::default()).unwrap();
         let dir = (goal - start).normalize();
         for q in p.raw.iter().chain(&p.timed.samples) {
             let off = (q - start).perp(&dir).abs();
@@ -384,9 +359,7 @@ mod tests {
         let err = plan(
             &map,
             &f,
-            Vec2::new(50.0, 100.0),
-            Vec2::new(250.0, 100.0),
-            2.0,
+            &leg(Vec2::new(50.0, 100.0), Vec2::new(250.0, 100.0), 2.0),
             &PlannerParams::default(),
         )
         .unwrap_err();
@@ -400,46 +373,6 @@ mod tests {
             }
             other => panic!("expected a trap, got {other}"),
         }
-    }
-
-    #[test]
-    fn start_or_goal_on_land_or_outside_is_rejected() {
-        let map = GridMap::from_obstacles(
-            100.0,
-            100.0,
-            1.0,
-            &[Obstacle::Circle {
-                center: Vec2::new(50.0, 50.0),
-                radius: 10.0,
-            }],
-        )
-        .unwrap();
-        let f = Fields::new(&map, PotentialParams::default());
-        let pp = PlannerParams::default();
-        let on_land = plan(
-            &map,
-            &f,
-            Vec2::new(50.0, 50.0),
-            Vec2::new(90.0, 90.0),
-            1.0,
-            &pp,
-        );
-        assert!(matches!(
-            on_land,
-            Err(PlanError::OnLand { which: "start", .. })
-        ));
-        let outside = plan(
-            &map,
-            &f,
-            Vec2::new(5.0, 5.0),
-            Vec2::new(190.0, 90.0),
-            1.0,
-            &pp,
-        );
-        assert!(matches!(
-            outside,
-            Err(PlanError::OutsideMap { which: "goal", .. })
-        ));
     }
 
     #[test]
@@ -458,9 +391,7 @@ mod tests {
         let p = plan(
             &map,
             &f,
-            Vec2::new(20.0, 100.0),
-            Vec2::new(380.0, 100.0),
-            3.0,
+            &leg(Vec2::new(20.0, 100.0), Vec2::new(380.0, 100.0), 3.0),
             &PlannerParams::default(),
         )
         .unwrap();

@@ -2,88 +2,11 @@
 //! one step at a time, all ships updating from step-k values (Jacobi). Faults are injected
 //! by the ships themselves, exactly as in a networked run.
 
-use std::sync::Arc;
-
-use crate::field::Fields;
 use crate::graph::ShipId;
-use crate::map::GridMap;
 use crate::metrics::{Monitor, ShipNetwork, Summary};
-use crate::planner::{plan, PlanError, PlannedPath, TimedPath};
-use crate::scenario::{Scenario, ScenarioError};
-use crate::ship::{Comms, EventAt, Ship, ShipState};
-
-/// Why a scenario cannot be run.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SimError {
-    #[error(transparent)]
-    Scenario(#[from] ScenarioError),
-    #[error("planning the leader's path: {0}")]
-    Plan(#[from] PlanError),
-}
-
-/// Everything computed once per run from the map: fields and the leader's path.
-#[derive(Debug, Clone)]
-pub struct World {
-    pub map: Arc<GridMap>,
-    pub fields: Arc<Fields>,
-    pub path: Arc<PlannedPath>,
-}
-
-impl World {
-    /// Check positions against the map, build the fields, plan the leader's path.
-    pub fn prepare(s: &Scenario, map: GridMap) -> Result<Self, SimError> {
-        s.check_map(&map)?;
-        let fields = Fields::new(&map, s.potential);
-        let path = plan(
-            &map,
-            &fields,
-            s.leader.start,
-            s.leader.goal,
-            s.leader.speed,
-            &s.planner,
-        )?;
-        Ok(Self {
-            map: Arc::new(map),
-            fields: Arc::new(fields),
-            path: Arc::new(path),
-        })
-    }
-}
-
-/// A ship's communication behaviour from the scenario's `[comms]`.
-pub fn ship_comms(s: &Scenario) -> Comms {
-    Comms {
-        max_age: s.comms.max_age,
-        hold_time: s.comms.hold_time,
-        faults: Arc::new(s.comms.faults.clone()),
-    }
-}
-
-/// Build ship `id` of a scenario: the leader on the timed path; a follower on its fields,
-/// with the same path as the reference it holds on when cut off from the leader.
-pub fn build_ship(
-    s: &Scenario,
-    id: ShipId,
-    fields: Arc<Fields>,
-    path: Arc<TimedPath>,
-    comms: Comms,
-) -> Ship {
-    if id == s.leader_id() {
-        Ship::leader(id, path, s.dt, comms)
-    } else {
-        Ship::follower(
-            id,
-            fields,
-            s.follower_params(id),
-            s.formation.graph.in_links(id),
-            s.followers[id as usize - 1].start,
-            s.dt,
-            path,
-            s.leader_id(),
-            comms,
-        )
-    }
-}
+use crate::scenario::Scenario;
+use crate::ship::{EventAt, Ship, ShipState};
+use crate::world::World;
 
 /// Run the scenario to its end (arrived and settled, every follower stopped, or
 /// `max_steps`), calling `on_step` with every step's states (ship 1 first, leader last),
@@ -93,10 +16,8 @@ pub fn simulate(
     world: &World,
     mut on_step: impl FnMut(&[ShipState], &[EventAt]),
 ) -> Summary {
-    let timed = Arc::new(world.path.timed.clone());
-    let comms = ship_comms(s);
     let mut ships: Vec<Ship> = (1..=s.ships() as ShipId)
-        .map(|id| build_ship(s, id, world.fields.clone(), timed.clone(), comms.clone()))
+        .map(|id| world.ship(s, id))
         .collect();
     let mut states: Vec<ShipState> = ships.iter().map(|sh| *sh.state()).collect();
     let mut events = Vec::new();
@@ -105,7 +26,7 @@ pub fn simulate(
         monitor.record(&world.map, &world.fields, &states);
         on_step(&states, &events);
         events.clear();
-        if monitor.finished() || states[0].step >= s.max_steps {
+        if monitor.finished() {
             break;
         }
         for ship in ships.iter_mut() {

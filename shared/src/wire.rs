@@ -14,8 +14,9 @@ use crate::graph::ShipId;
 use crate::map::{GridMap, MapError, Vec2};
 use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 
-/// Protocol version carried by every envelope.
-pub const VERSION: u16 = 1;
+/// Protocol version carried by every envelope (2: `FaultCommand::Drop` carries an
+/// `Option`, `EventMsg::Arrived` is gone).
+pub const VERSION: u16 = 2;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;
@@ -66,6 +67,7 @@ pub struct MapMsg {
 
 /// Which clock a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Clock {
     /// Step k+1 once every in-neighbour's step k is held; deterministic.
     Lockstep,
@@ -111,8 +113,6 @@ pub struct StatusMsg {
 pub enum EventMsg {
     /// The ship has the map, its fields (and path) and is subscribed: it can start.
     Ready,
-    /// The leader is within goal tolerance.
-    Arrived,
     /// The ship has stopped; its counters.
     Finished(ShipCounters),
     /// The ship gave up with an error.

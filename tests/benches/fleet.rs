@@ -11,7 +11,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use shared::scenario::Scenario;
-use shared::sim::{simulate, World};
+use shared::sim::simulate;
+use shared::world::World;
 
 fn release_bin(name: &str) -> PathBuf {
     let p = shoal_tests::workspace_root()
@@ -51,27 +52,18 @@ fn zenoh_floor() -> Duration {
     rt.block_on(async {
         let port = shoal_tests::free_port();
         let ep = format!("tcp/127.0.0.1:{port}");
-        let base = |mode: &str| {
-            let mut c = zenoh::Config::default();
-            c.insert_json5("mode", &format!("\"{mode}\"")).unwrap();
-            c.insert_json5("scouting/multicast/enabled", "false")
-                .unwrap();
-            c.insert_json5("scouting/gossip/enabled", "false").unwrap();
-            c
+        let open = |mode, ep: &str| {
+            let opts = shoal_io::ZenohOpts::new(mode);
+            let opts = match mode {
+                shoal_io::Mode::Router => opts.listen(&[ep.to_string()]),
+                _ => opts.connect(&[ep.to_string()]),
+            };
+            zenoh::open(shoal_io::config(&opts).unwrap())
         };
-        let mut rc = base("router");
-        rc.insert_json5("listen/endpoints", &format!("[\"{ep}\"]"))
-            .unwrap();
-        rc.insert_json5("scouting/delay", "0").unwrap();
-        let router = zenoh::open(rc).await.unwrap();
-        let client = || {
-            let mut c = base("client");
-            c.insert_json5("connect/endpoints", &format!("[\"{ep}\"]"))
-                .unwrap();
-            c
-        };
-        let a = zenoh::open(client()).await.unwrap();
-        let b = zenoh::open(client()).await.unwrap();
+        let router = open(shoal_io::Mode::Router, &ep).await.unwrap();
+        let client = || open(shoal_io::Mode::Client, &ep);
+        let a = client().await.unwrap();
+        let b = client().await.unwrap();
         let sub = b.declare_subscriber("floor/x").await.unwrap();
         let publ = a
             .declare_publisher("floor/x")

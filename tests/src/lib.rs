@@ -305,3 +305,9 @@ pub fn case1_with_comms(dir: &Path, comms: &str) -> PathBuf {
         &format!("{text}\n[comms]\n{comms}\n"),
     )
 }
+
+/// Whether `events.jsonl` lines have `name` for `ship` (and, when given, `from`).
+pub fn has_event(ev: &[serde_json::Value], ship: u32, name: &str, from: Option<u32>) -> bool {
+    ev.iter()
+        .any(|e| e["ship"] == ship && e["event"] == name && from.is_none_or(|f| e["from"] == f))
+}

@@ -1,0 +1,262 @@
+//! The coordinator's bookkeeping of one run as a sans-IO state machine: the ready gate,
+//! the start, per-ship liveliness, silence and death, rejoining, the reassembly of fleet
+//! steps and the end rule, lockstep flow control, and the collection of every ship's
+//! final counters. Feed it what was heard with the time ([`Book::handle`],
+//! [`Book::tick`]); poll it for what to do ([`Book::poll`]). It does no I/O: the driver in
+//! `run/mod.rs` owns zenoh, files and the terminal.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use shared::assemble::{Assembler, Pushed};
+use shared::events::{Kind, Record};
+use shared::faults::FaultCommand;
+use shared::graph::ShipId;
+use shared::metrics::Monitor;
+use shared::scenario::Scenario;
+use shared::ship::ShipState;
+use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters, WireError};
+use shared::world::World;
+
+use super::report::{Counts, Death, End};
+
+/// The coordinator publishes its recorded frontier every this many steps.
+pub const FRONTIER_EVERY: u64 = 32;
+
+/// Realtime ticks begin this long after the start command, so that it reaches every ship.
+pub const START_DELAY: Duration = Duration::from_millis(300);
+
+/// How long the stop phase waits for the ships' final counters, and how long once only
+/// dead ships are missing (their last event may still be on its way).
+const COLLECT: Duration = Duration::from_secs(3);
+const COLLECT_GRACE: Duration = Duration::from_millis(300);
+
+/// The time, as the book needs it: monotonic for its timers, Unix for the start instant.
+#[derive(Debug, Clone, Copy)]
+pub struct Now {
+    pub at: Instant,
+    pub unix_ns: u64,
+}
+
+/// How the run is clocked.
+#[derive(Debug, Clone, Copy)]
+pub struct Settings {
+    pub clock: Clock,
+    pub time_warp: f64,
+    /// How long the ready gate waits for every ship.
+    pub ready_timeout: Duration,
+}
+
+/// The run's clock as `Start` announced it (what a rejoining ship asks for).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartInfo {
+    pub clock: Clock,
+    pub time_warp: f64,
+    pub t0_unix_ns: u64,
+}
+
+/// What was heard.
+#[derive(Debug)]
+pub enum Input {
+    State(ShipState),
+    /// An event from a ship, with the step and time of its envelope.
+    Event {
+        ship: ShipId,
+        step: u64,
+        t: f64,
+        msg: EventMsg,
+    },
+    /// A ship's liveliness token appeared or went away.
+    Alive {
+        ship: ShipId,
+        up: bool,
+    },
+    /// Someone sent this run a live fault command.
+    Fault(FaultCommand),
+    /// A refused message on a key of this run.
+    Refused {
+        key: String,
+        error: WireError,
+    },
+    /// The process of a launched agent exited.
+    Exited {
+        ship: ShipId,
+        status: String,
+    },
+    /// The user asked the coordinator to stop (Ctrl-C).
+    Interrupt,
+}
+
+/// What the driver should do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    /// Publish on the control key.
+    Publish(ControlMsg),
+    /// The run has started: open `events.jsonl`.
+    Started,
+    /// A complete fleet step, ship 1 first: write it to the telemetry.
+    Record(Vec<ShipState>),
+    /// A line of `events.jsonl`.
+    Event(Record),
+    /// Tell the user (stderr).
+    Say(String),
+    /// Worth a warning in the log.
+    Warn(String),
+}
+
+#[derive(Debug)]
+enum Phase {
+    Ready {
+        deadline: Instant,
+    },
+    Recording,
+    Stopping {
+        end: End,
+        deadline: Instant,
+        graced: bool,
+    },
+    Done(Result<End, String>),
+}
+
+#[derive(Debug, Clone)]
+struct ShipBook {
+    ready: bool,
+    alive: bool,
+    /// Its final counters, once it sent them.
+    finished: Option<ShipCounters>,
+    /// Dead now (a rejoined ship is alive again).
+    dead: bool,
+    silent: bool,
+    last_heard: Instant,
+    /// The newest step heard since it was last taken back.
+    last_step_heard: Option<u64>,
+    /// Its last recorded state.
+    last: Option<ShipState>,
+}
+
+/// The bookkeeping of one run.
+pub struct Book {
+    s: Arc<Scenario>,
+    world: Arc<World>,
+    settings: Settings,
+    phase: Phase,
+    ships: Vec<ShipBook>,
+    assembler: Assembler,
+    monitor: Monitor,
+    counts: Counts,
+    deaths: Vec<Death>,
+    /// Ship events for steps not recorded yet (ships run ahead of the recording).
+    pending_events: Vec<Record>,
+    event_lines: u64,
+    last_step: Option<u64>,
+    last_frontier: u64,
+    start: Option<StartInfo>,
+    started_at: Option<Instant>,
+    recorded_at: Option<Instant>,
+    actions: VecDeque<Action>,
+}
+
+impl Book {
+    pub fn new(s: Arc<Scenario>, world: Arc<World>, settings: Settings, now: Now) -> Self {
+        let n = s.ships();
+        let ship = ShipBook {
+            ready: false,
+            alive: false,
+            finished: None,
+            dead: false,
+            silent: false,
+            last_heard: now.at,
+            last_step_heard: None,
+            last: None,
+        };
+        Self {
+            monitor: Monitor::new(&s),
+            assembler: Assembler::new(n),
+            ships: vec![ship; n],
+            phase: Phase::Ready {
+                deadline: now.at + settings.ready_timeout,
+            },
+            s,
+            world,
+            settings,
+            counts: Counts::default(),
+            deaths: Vec::new(),
+            pending_events: Vec::new(),
+            event_lines: 0,
+            last_step: None,
+            last_frontier: 0,
+            start: None,
+            started_at: None,
+            recorded_at: None,
+            actions: VecDeque::new(),
+        }
+    }
+
+    /// The next thing to do, if any.
+    pub fn poll(&mut self) -> Option<Action> {
+        self.actions.pop_front()
+    }
+
+    /// How the run ended, once it has (an error is a run that could not start).
+    pub fn outcome(&self) -> Option<&Result<End, String>> {
+        match &self.phase {
+            Phase::Done(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    pub fn started(&self) -> bool {
+        self.start.is_some()
+    }
+
+    /// The next step to be recorded, and how many ships are alive (for progress lines).
+    pub fn progress(&self) -> (u64, usize) {
+        let alive = self.ships.iter().filter(|b| b.alive).count();
+        (self.assembler.next_step(), alive)
+    }
+
+    fn ship(&mut self, id: ShipId) -> Option<&mut ShipBook> {
+        self.ships.get_mut((id as usize).checked_sub(1)?)
+    }
+
+    fn say(&mut self, line: String) {
+        self.actions.push_back(Action::Say(line));
+    }
+
+    fn fail(&mut self, why: String) {
+        self.phase = Phase::Done(Err(why));
+    }
+
+    /// Write an event line (only once the run has started).
+    fn event(&mut self, r: Record) {
+        if self.started() {
+            self.event_lines += 1;
+            self.actions.push_back(Action::Event(r));
+        }
+    }
+
+    /// An event of the coordinator's, stamped with the step being assembled.
+    fn coordinator_event(&mut self, ship: Option<ShipId>, kind: Kind) {
+        let step = self.assembler.next_step();
+        self.event(Record {
+            kind,
+            ship,
+            step,
+            t: step as f64 * self.s.dt,
+        });
+    }
+
+    /// Write the held ship events up to step `upto`.
+    fn flush_events(&mut self, upto: u64) {
+        let (now, later) = std::mem::take(&mut self.pending_events)
+            .into_iter()
+            .partition(|r| r.step <= upto);
+        self.pending_events = later;
+        now.into_iter().for_each(|r: Record| self.event(r));
+    }
+}
+
+mod handle;
+#[cfg(test)]
+mod tests;

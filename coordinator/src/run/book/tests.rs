@@ -1,0 +1,365 @@
+//! The run's bookkeeping without zenoh: every sequence is fed by hand, with the time.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use shared::events::Kind;
+use shared::graph::ShipId;
+use shared::scenario::Scenario;
+use shared::ship::ShipState;
+use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
+use shared::world::World;
+
+use super::super::report::End;
+use super::{Action, Book, Input, Now, Settings};
+
+/// Two followers and the leader (ship 3), 0.1 s steps.
+const FLEET: &str = r#"
+name = "book"
+dt = 0.1
+max_steps = 3000
+[map]
+size = [300, 150]
+[leader]
+start = [30, 80]
+goal = [280, 80]
+speed = 4.0
+[formation]
+adjacency = [[0, 0, 1], [1, 0, 1], [0, 0, 0]]
+normal = "S1"
+safe = "S2"
+[[follower]]
+start = [10, 100]
+S1 = [-20, 20]
+S2 = [-20, 0]
+[[follower]]
+start = [10, 60]
+S1 = [-20, -20]
+S2 = [-40, 0]
+"#;
+
+struct Run {
+    book: Book,
+    t0: Instant,
+    /// Every step of the fleet as the simulator computes it.
+    steps: Vec<Vec<ShipState>>,
+}
+
+impl Run {
+    fn new(clock: Clock) -> Self {
+        let s = Scenario::parse(FLEET).unwrap();
+        let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+        let mut steps = Vec::new();
+        shared::sim::simulate(&s, &world, |states, _| steps.push(states.to_vec()));
+        let settings = Settings {
+            clock,
+            time_warp: 10.0,
+            ready_timeout: Duration::from_secs(30),
+        };
+        let t0 = Instant::now();
+        let book = Book::new(Arc::new(s), Arc::new(world), settings, at(t0, 0));
+        Self { book, t0, steps }
+    }
+
+    fn at(&self, ms: u64) -> Now {
+        at(self.t0, ms)
+    }
+
+    fn feed(&mut self, input: Input, ms: u64) -> Vec<Action> {
+        let now = self.at(ms);
+        self.book.handle(input, now);
+        self.drain()
+    }
+
+    fn tick(&mut self, ms: u64) -> Vec<Action> {
+        let now = self.at(ms);
+        self.book.tick(now);
+        self.drain()
+    }
+
+    fn drain(&mut self) -> Vec<Action> {
+        std::iter::from_fn(|| self.book.poll()).collect()
+    }
+
+    /// Every ship alive and ready: the run starts.
+    fn start(&mut self) -> Vec<Action> {
+        let mut out = Vec::new();
+        for ship in 1..=3 {
+            out.extend(self.feed(Input::Alive { ship, up: true }, 10));
+            let ready = Input::Event {
+                ship,
+                step: 0,
+                t: 0.0,
+                msg: EventMsg::Ready,
+            };
+            out.extend(self.feed(ready, 20));
+        }
+        out
+    }
+
+    /// The states of step `k` of the given ships.
+    fn step(&mut self, k: usize, ships: &[ShipId], ms: u64) -> Vec<Action> {
+        let states: Vec<ShipState> = (self.steps[k].iter())
+            .filter(|s| ships.contains(&s.ship))
+            .copied()
+            .collect();
+        let mut out = Vec::new();
+        for st in states {
+            out.extend(self.feed(Input::State(st), ms));
+        }
+        out
+    }
+}
+
+fn at(t0: Instant, ms: u64) -> Now {
+    Now {
+        at: t0 + Duration::from_millis(ms),
+        unix_ns: 1_000_000_000 + ms * 1_000_000,
+    }
+}
+
+fn recorded(actions: &[Action]) -> Vec<u64> {
+    (actions.iter())
+        .filter_map(|a| match a {
+            Action::Record(states) => Some(states[0].step),
+            _ => None,
+        })
+        .collect()
+}
+
+fn events(actions: &[Action]) -> Vec<(Option<ShipId>, Kind)> {
+    (actions.iter())
+        .filter_map(|a| match a {
+            Action::Event(r) => Some((r.ship, r.kind)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn finished(ship: ShipId) -> Input {
+    Input::Event {
+        ship,
+        step: 0,
+        t: 0.0,
+        msg: EventMsg::Finished(ShipCounters::default()),
+    }
+}
+
+#[test]
+fn the_run_starts_once_every_ship_is_alive_and_has_the_map() {
+    let mut run = Run::new(Clock::Realtime);
+    let a = run.feed(Input::Alive { ship: 1, up: true }, 5);
+    assert!(a.is_empty() && !run.book.started());
+    assert!(run.book.status(1).is_err(), "no status before the start");
+    let a = run.start();
+    let start = a.iter().find_map(|a| match a {
+        Action::Publish(ControlMsg::Start {
+            clock, t0_unix_ns, ..
+        }) => Some((*clock, *t0_unix_ns)),
+        _ => None,
+    });
+    // Step 0 is 300 ms after the start command, in Unix time.
+    assert_eq!(
+        start,
+        Some((Clock::Realtime, 1_000_000_000 + 20_000_000 + 300_000_000))
+    );
+    assert!(a.contains(&Action::Started));
+    assert!(run.book.status(1).is_ok());
+}
+
+#[test]
+fn ships_not_ready_in_time_are_named() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.feed(Input::Alive { ship: 1, up: true }, 5);
+    run.tick(31_000);
+    let err = run.book.outcome().unwrap().clone().unwrap_err();
+    assert!(
+        err.contains("1 (alive, no map yet)") && err.contains("2 (not alive)"),
+        "{err}"
+    );
+}
+
+#[test]
+fn an_agent_that_exits_or_fails_before_the_start_fails_the_run() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.feed(
+        Input::Exited {
+            ship: 2,
+            status: "exit status: 1".into(),
+        },
+        5,
+    );
+    assert!(run.book.outcome().unwrap().is_err());
+    let mut run = Run::new(Clock::Lockstep);
+    let failed = Input::Event {
+        ship: 1,
+        step: 0,
+        t: 0.0,
+        msg: EventMsg::Failed {
+            message: "no map".into(),
+        },
+    };
+    run.feed(failed, 5);
+    let err = run.book.outcome().unwrap().clone().unwrap_err();
+    assert!(err.contains("ship 1 failed: no map"), "{err}");
+}
+
+#[test]
+fn complete_steps_are_recorded_in_order_and_the_frontier_follows() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    // Step 1 of everyone before step 0 of ship 2: nothing is recorded until step 0 is whole.
+    let mut a = run.step(0, &[1, 3], 50);
+    a.extend(run.step(1, &[1, 2, 3], 50));
+    assert!(recorded(&a).is_empty());
+    a.extend(run.step(0, &[2], 60));
+    assert_eq!(recorded(&a), vec![0, 1]);
+    let mut all = Vec::new();
+    for k in 2..40 {
+        all.extend(run.step(k, &[1, 2, 3], 100));
+    }
+    let frontiers: Vec<u64> = (all.iter())
+        .filter_map(|a| match a {
+            Action::Publish(ControlMsg::Frontier { step }) => Some(*step),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(frontiers, vec![31], "every 32 recorded steps");
+}
+
+#[test]
+fn a_dead_ship_stops_holding_the_others_back_and_is_taken_back_when_heard() {
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 400);
+    let a = run.feed(Input::Alive { ship: 2, up: false }, 410);
+    assert!(a
+        .iter()
+        .any(|a| matches!(a, Action::Say(l) if l.contains("ship 2 (follower) died at step 1"))));
+    assert_eq!(events(&a), vec![(Some(2), Kind::ShipDead)]);
+    let a = run.step(1, &[1, 3], 420);
+    assert_eq!(recorded(&a), vec![1], "step 1 goes without ship 2");
+    // Ship 2 speaks again at step 3: step 2 goes without it, step 3 waits for it.
+    let mut a = run.step(3, &[2], 430);
+    assert_eq!(events(&a), vec![(Some(2), Kind::ShipRejoined)]);
+    a.extend(run.step(2, &[1, 3], 440));
+    a.extend(run.step(3, &[1, 3], 450));
+    assert_eq!(recorded(&a), vec![2, 3]);
+    let report = run.book.report(End::Interrupted, true);
+    assert_eq!(report.dead_ships.len(), 1);
+    assert_eq!(
+        (report.dead_ships[0].ship, report.dead_ships[0].step),
+        (2, 1)
+    );
+}
+
+#[test]
+fn a_silent_ship_is_noticed_after_its_limit_and_the_fleet_lost_ends_the_run() {
+    // Realtime at warp 10: max_age 0.5 s simulated is 50 ms of wall time, so the 0.2 s
+    // floor applies; ships are heard from 300 ms after the start on.
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 320);
+    assert!(
+        events(&run.tick(500)).is_empty(),
+        "180 ms of quiet is within the limit"
+    );
+    let a = run.tick(600);
+    let silent: Vec<_> = events(&a)
+        .into_iter()
+        .filter(|(_, k)| *k == Kind::ShipSilent)
+        .collect();
+    assert_eq!(silent.len(), 3, "{a:?}");
+    assert!(a
+        .iter()
+        .any(|a| matches!(a, Action::Publish(ControlMsg::Stop { at_step: 0 }))));
+    for ship in 1..=3 {
+        run.feed(finished(ship), 650);
+    }
+    assert_eq!(run.book.outcome(), Some(&Ok(End::FleetLost)));
+}
+
+#[test]
+fn a_lockstep_ship_held_back_by_the_frontier_is_not_silent() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    // Ship 1 runs to the window's edge (frontier 0: step 255) while ship 2 is stuck at 0.
+    run.step(0, &[1, 2, 3], 100);
+    for k in 1..=255 {
+        run.step(k, &[1, 3], 100);
+    }
+    let a = run.tick(5_000);
+    let silent: Vec<_> = events(&a)
+        .into_iter()
+        .filter(|(_, k)| *k == Kind::ShipSilent)
+        .collect();
+    assert_eq!(
+        silent,
+        vec![(Some(2), Kind::ShipSilent)],
+        "only the one not at the edge"
+    );
+}
+
+#[test]
+fn the_end_rule_stops_the_fleet_and_the_counters_are_collected_before_release() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    let last = run.steps.len() - 1;
+    let mut a = Vec::new();
+    for k in 0..=last {
+        a.extend(run.step(k, &[1, 2, 3], 1000));
+    }
+    assert!(a.contains(&Action::Publish(ControlMsg::Stop {
+        at_step: last as u64
+    })));
+    assert!(run.book.outcome().is_none(), "waiting for the counters");
+    run.feed(finished(1), 1100);
+    run.feed(finished(2), 1100);
+    let a = run.feed(finished(3), 1100);
+    assert!(a.contains(&Action::Publish(ControlMsg::Release)));
+    assert_eq!(run.book.outcome(), Some(&Ok(End::Settled)));
+    let report = run.book.report(End::Settled, true);
+    assert_eq!(report.base.steps, last as u64);
+    assert!(report.base.reached_goal);
+}
+
+#[test]
+fn counters_of_a_dead_ship_get_a_short_grace_only() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    run.step(0, &[1, 2, 3], 100);
+    run.feed(Input::Interrupt, 200);
+    run.feed(finished(1), 210);
+    run.feed(finished(3), 210);
+    run.feed(Input::Alive { ship: 2, up: false }, 220);
+    assert!(run.tick(400).is_empty() && run.book.outcome().is_none());
+    let a = run.tick(530);
+    assert!(a.contains(&Action::Publish(ControlMsg::Release)));
+    assert_eq!(run.book.outcome(), Some(&Ok(End::Interrupted)));
+}
+
+#[test]
+fn ship_events_wait_for_their_step_and_those_past_the_end_are_dropped() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    let lost = |step| Input::Event {
+        ship: 1,
+        step,
+        t: step as f64 * 0.1,
+        msg: EventMsg::Ship(shared::ship::ShipEvent::LinkLost { from: 3 }),
+    };
+    assert!(events(&run.feed(lost(1), 50)).is_empty());
+    run.feed(lost(5), 50);
+    let mut a = run.step(0, &[1, 2, 3], 60);
+    a.extend(run.step(1, &[1, 2, 3], 60));
+    assert_eq!(events(&a), vec![(Some(1), Kind::LinkLost { from: 3 })]);
+    run.feed(Input::Interrupt, 70);
+    for ship in 1..=3 {
+        run.feed(finished(ship), 80);
+    }
+    assert_eq!(
+        run.book.report(End::Interrupted, true).events,
+        1,
+        "step 5 was never recorded"
+    );
+}

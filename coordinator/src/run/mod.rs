@@ -1,0 +1,307 @@
+//! `coordinator run`: one run over zenoh. Validate ([`setup`]), serve the map, launch or
+//! await the agents, then drive the run's [`book`] (a sans-IO state machine) with what the
+//! session hears and the passing of time, carrying out what it asks: control messages,
+//! telemetry and event lines, messages to the user. Stop the fleet, reap, report.
+
+pub mod book;
+mod report;
+mod setup;
+
+use std::future::Future;
+use std::io::IsTerminal;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Result};
+use shared::graph::ShipId;
+use shared::telemetry;
+use shared::wire::ControlMsg;
+use shoal_io::clock::unix_ns;
+use tokio::sync::mpsc::UnboundedReceiver;
+
+pub use report::End;
+
+use crate::cli::RunArgs;
+use crate::files::{self, Output};
+use crate::launch::{self, Launched};
+use crate::net::{self, Heard, Net};
+use book::{Action, Book, Input, Now};
+use report::RunSummary;
+use setup::Setup;
+
+fn now() -> Now {
+    Now {
+        at: Instant::now(),
+        unix_ns: unix_ns(),
+    }
+}
+
+pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<End> {
+    let started = Instant::now();
+    // Everything that can be wrong with the input is checked before any process starts.
+    let setup = Setup::from_args(&args)?;
+    files::out_dir(&args.out)?;
+    crate::offline::write_path_csv(&args.out, &setup.s, &setup.world)?;
+    let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
+    let (s, run_id) = (&setup.s, &setup.run_id);
+    let (net, mut rx) = Net::open(
+        config,
+        setup.keys.clone(),
+        run_id.clone(),
+        &setup.world.map,
+        s.ships() as ShipId,
+    )
+    .await?;
+    eprintln!(
+        "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
+        s.ships(),
+        match setup.settings.clock {
+            shared::wire::Clock::Lockstep => "lockstep",
+            shared::wire::Clock::Realtime => "realtime",
+        },
+        if args.connect.is_empty() {
+            "router on"
+        } else {
+            "client of"
+        },
+        setup.endpoints.join(", ")
+    );
+    let mut agents = match launch_agents(&setup, &args).await {
+        Ok(agents) => agents,
+        Err(e) => {
+            net.close().await;
+            return Err(e);
+        }
+    };
+    tokio::pin!(shutdown);
+    let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
+    let result = drive(
+        &mut book,
+        &net,
+        &mut rx,
+        &mut agents,
+        &args.out,
+        &mut shutdown,
+    )
+    .await;
+    // Whatever happened, stop the fleet and reap what we launched.
+    let _ = net.control(ControlMsg::Stop { at_step: u64::MAX }).await;
+    let exits = launch::reap(&mut agents, Duration::from_secs(3)).await;
+    for (ship, status) in &exits {
+        match status {
+            None => eprintln!(
+                "coordinator: agent of ship {ship} did not exit within 3 s and was killed"
+            ),
+            Some(st) if !st.success() && result.is_ok() => {
+                eprintln!("coordinator: agent of ship {ship} exited with {st}")
+            }
+            _ => {}
+        }
+    }
+    net.close().await;
+    let end = result?;
+    let mut report = book.report(end, setup.launch.is_some());
+    report.run = run_id.clone();
+    for a in &mut report.agents {
+        if let Some((_, st)) = exits.iter().find(|(ship, _)| *ship == a.ship) {
+            a.exit = st.map(|s| s.to_string()).unwrap_or_else(|| "killed".into());
+        }
+    }
+    report.base.wall_time_s = started.elapsed().as_secs_f64();
+    files::write_json(args.out.join("summary.json"), &report)?;
+    tell_the_end(&setup, &report, &args.out);
+    Ok(end)
+}
+
+/// Launch one agent per ship (unless `--no-launch`); on a failed launch, reap those
+/// already started.
+async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
+    let mut agents = Vec::new();
+    let Some(plan) = &setup.launch else {
+        eprintln!(
+            "coordinator: waiting for {} ships started by hand, e.g.\n  agent --scenario {} --ship 1 --run {} --connect {}",
+            setup.s.ships(),
+            args.scenario.display(),
+            setup.run_id,
+            setup.endpoints.first().map(String::as_str).unwrap_or(shoal_io::zconfig::DEFAULT_ENDPOINT)
+        );
+        return Ok(agents);
+    };
+    for id in 1..=setup.s.ships() as ShipId {
+        let log = args.out.join(format!("agent-{id}.log"));
+        match launch::spawn(&plan.bin, &setup.agent_args(args, id), id, log) {
+            Ok(agent) => agents.push(agent),
+            Err(e) => {
+                launch::reap(&mut agents, Duration::ZERO).await;
+                return Err(e);
+            }
+        }
+    }
+    Ok(agents)
+}
+
+/// Where the run's records go as the book produces them; the files are created when the
+/// run starts.
+struct Records {
+    out: std::path::PathBuf,
+    files: Option<(Output, Output)>,
+    buf: String,
+    last_flush: Instant,
+}
+
+impl Records {
+    fn new(out: &Path) -> Self {
+        Self {
+            out: out.to_path_buf(),
+            files: None,
+            buf: String::with_capacity(1 << 16),
+            last_flush: Instant::now(),
+        }
+    }
+
+    fn open(&mut self) -> Result<()> {
+        let mut csv = Output::create(self.out.join("telemetry.csv"))?;
+        csv.write(telemetry::HEADER)?;
+        csv.write("\n")?;
+        self.files = Some((csv, Output::create(self.out.join("events.jsonl"))?));
+        Ok(())
+    }
+
+    fn event(&mut self, line: &str) -> Result<()> {
+        if let Some((_, events)) = &mut self.files {
+            events.write(line)?;
+            events.write("\n")?;
+        }
+        Ok(())
+    }
+
+    /// Write what is buffered (every second while running, and at the end).
+    fn flush(&mut self) -> Result<()> {
+        if let Some((csv, events)) = &mut self.files {
+            csv.write(&self.buf)?;
+            csv.flush()?;
+            events.flush()?;
+        }
+        self.buf.clear();
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+}
+
+/// Carry out what the book asks for.
+async fn act(book: &mut Book, net: &Net, rec: &mut Records) -> Result<()> {
+    while let Some(action) = book.poll() {
+        match action {
+            Action::Publish(msg) => net.control(msg).await?,
+            Action::Started => rec.open()?,
+            Action::Record(states) => states
+                .iter()
+                .for_each(|st| telemetry::push_row(&mut rec.buf, st)),
+            Action::Event(r) => rec.event(&r.to_json())?,
+            Action::Say(line) => eprintln!("{line}"),
+            Action::Warn(line) => tracing::warn!("{line}"),
+        }
+    }
+    Ok(())
+}
+
+/// Feed the book until the run is over.
+async fn drive(
+    book: &mut Book,
+    net: &Net,
+    rx: &mut UnboundedReceiver<Heard>,
+    agents: &mut [Launched],
+    out: &Path,
+    shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+) -> Result<End> {
+    let mut rec = Records::new(out);
+    let mut tick = tokio::time::interval(Duration::from_millis(100));
+    let progress = std::io::stderr().is_terminal();
+    let run_started = Instant::now();
+    let mut interrupted = false;
+    while book.outcome().is_none() {
+        let deadline = book.deadline().map(tokio::time::Instant::from_std);
+        tokio::select! {
+            heard = rx.recv() => match heard.ok_or_else(|| anyhow!("zenoh session ended"))? {
+                Heard::Book(input) => book.handle(input, now()),
+                Heard::Status { ship, reply } => {
+                    let _ = reply.send(book.status(ship));
+                }
+            },
+            _ = tick.tick() => {
+                exited(book, agents)?;
+                book.tick(now());
+                if rec.last_flush.elapsed() > Duration::from_secs(1) {
+                    rec.flush()?;
+                }
+                if progress && book.started() {
+                    let (step, alive) = book.progress();
+                    eprint!("\r  step {step:>7}  ships alive {alive}  ({:.0} steps/s)   ", step as f64 / run_started.elapsed().as_secs_f64().max(1e-9));
+                }
+            }
+            _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => book.tick(now()),
+            _ = shutdown.as_mut(), if !interrupted => {
+                interrupted = true;
+                book.handle(Input::Interrupt, now());
+            }
+        }
+        act(book, net, &mut rec).await?;
+    }
+    if progress {
+        eprintln!();
+    }
+    rec.flush()?;
+    match book.outcome() {
+        Some(Ok(end)) => Ok(*end),
+        Some(Err(why)) => Err(anyhow!("{why}")),
+        None => unreachable!("the loop ends with an outcome"),
+    }
+}
+
+/// Agent processes that exited: before the start that is an error naming the agent's log;
+/// during the run the ship is dead and the run goes on.
+fn exited(book: &mut Book, agents: &mut [Launched]) -> Result<()> {
+    for a in agents.iter_mut() {
+        if let Ok(Some(status)) = a.child.try_wait() {
+            if !book.started() {
+                return Err(anyhow!(
+                    "the agent of ship {} exited with {status} before the run started; last lines of {}:\n{}",
+                    a.ship,
+                    a.log.display(),
+                    launch::log_tail(&a.log, 15)
+                ));
+            }
+            book.handle(
+                Input::Exited {
+                    ship: a.ship,
+                    status: status.to_string(),
+                },
+                now(),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The last lines: what happened to the leader, and the outcome.
+fn tell_the_end(setup: &Setup, report: &RunSummary, out: &Path) {
+    let (s, end) = (&setup.s, report.end);
+    if let Some(d) = report.dead_ships.iter().find(|d| d.ship == s.leader_id()) {
+        let how = if end == End::SafeStop {
+            "every follower reached a safe stop".to_string()
+        } else {
+            format!("the run ended by {end:?}")
+        };
+        eprintln!(
+            "coordinator: the leader (ship {}) died at step {}; {how}",
+            d.ship, d.step
+        );
+    }
+    let b = &report.base;
+    eprintln!(
+        "{}: {:?} after {} steps, {:.1} s simulated in {:.1} s; reached goal: {}; obstacle collisions: {}; ship collisions: {}; final formation error {:.3} m; {} state messages sent, {} received, {} decode errors, {} foreign -> {}",
+        s.name, end, b.steps, b.sim_time_s, b.wall_time_s, b.reached_goal, b.obstacle_collisions,
+        b.ship_collisions, b.final_formation_error_m, report.messages_sent,
+        report.messages_received, report.decode_errors, report.foreign_messages, out.display()
+    );
+}

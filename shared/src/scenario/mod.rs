@@ -1,0 +1,169 @@
+//! Scenario files: the TOML schema as serde types that mirror the file
+//! (`deny_unknown_fields`, [`raw`]), and one validation step per section into the types the
+//! code uses. What is validated here is trusted afterwards; the positions against the map
+//! are checked once, by [`Scenario::check_map`] (through `World::prepare`).
+//!
+//! No file is read here: callers pass the text, and the map image bytes (see
+//! [`MapSpec::build`]); paths in the file are returned as written.
+
+mod comms;
+mod formation;
+mod leader;
+mod map;
+mod raw;
+mod values;
+
+pub use comms::CommsSpec;
+pub use formation::{FollowerSpec, FormationSpec};
+pub use leader::LeaderSpec;
+pub use map::MapSpec;
+pub use values::ScenarioError;
+
+use crate::field::PotentialParams;
+use crate::graph::ShipId;
+use crate::map::{GridMap, Vec2};
+use crate::planner::PlannerParams;
+use crate::ship::FollowerParams;
+
+use leader::LeaderLines;
+use raw::RawScenario;
+use values::{invalid, positive, probability, Result, Text};
+
+/// A validated scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    pub name: String,
+    pub dt: f64,
+    pub max_steps: u64,
+    pub seed: u64,
+    pub map: MapSpec,
+    pub potential: PotentialParams,
+    pub planner: PlannerParams,
+    pub leader: LeaderSpec,
+    pub formation: FormationSpec,
+    pub followers: Vec<FollowerSpec>,
+    /// Ships closer than this (m) count as a ship collision.
+    pub min_separation: f64,
+    pub comms: CommsSpec,
+    leader_lines: LeaderLines,
+}
+
+impl Scenario {
+    /// Parse and validate a scenario from its TOML text.
+    pub fn parse(text: &str) -> Result<Self> {
+        let raw: RawScenario =
+            toml::from_str(text).map_err(|e| ScenarioError::Parse(e.to_string()))?;
+        let text = Text(text);
+        if raw.name.trim().is_empty() {
+            return Err(invalid("name", None, "must not be empty"));
+        }
+        let dt = positive("dt", raw.dt)?;
+        if raw.max_steps == 0 {
+            return Err(invalid("max_steps", None, "must be at least 1"));
+        }
+        let map_line = text.line_of(&raw.map);
+        let map = MapSpec::validate(raw.map.into_inner(), map_line)?;
+        let (leader, leader_lines) =
+            LeaderSpec::validate(raw.leader.get_ref(), text.line_of(&raw.leader), text)?;
+        let formation_line = text.line_of(&raw.formation);
+        let (formation, followers) = FormationSpec::validate(
+            raw.formation.into_inner(),
+            raw.follower,
+            formation_line,
+            dt,
+            text,
+        )?;
+        let comms = CommsSpec::validate(raw.comms, raw.seed, &formation.graph)?;
+        Ok(Self {
+            name: raw.name,
+            dt,
+            max_steps: raw.max_steps,
+            seed: raw.seed,
+            map,
+            potential: leader::potential(raw.potential)?,
+            planner: leader::planner(raw.planner)?,
+            leader,
+            formation,
+            followers,
+            min_separation: positive("safety.min_separation", raw.safety.min_separation)?,
+            comms,
+            leader_lines,
+        })
+    }
+
+    /// Override the seed (CLI `--seed`); the fault plan follows it.
+    pub fn set_seed(&mut self, seed: u64) {
+        self.seed = seed;
+        self.comms.faults.seed = seed;
+    }
+
+    /// Override the random loss of every link (CLI `--drop`).
+    pub fn set_drop(&mut self, drop: f64) -> Result<()> {
+        let d = probability("--drop", drop)?;
+        self.comms.faults.default.drop = d;
+        for (_, l) in &mut self.comms.faults.links {
+            l.drop = d;
+        }
+        Ok(())
+    }
+
+    /// Number of ships, followers and leader.
+    pub fn ships(&self) -> usize {
+        self.followers.len() + 1
+    }
+
+    /// The leader's id, n + 1.
+    pub fn leader_id(&self) -> ShipId {
+        self.formation.graph.leader()
+    }
+
+    /// Control parameters of follower `id` (1-based).
+    pub fn follower_params(&self, id: ShipId) -> FollowerParams {
+        let f = &self.followers[id as usize - 1];
+        FollowerParams {
+            normal: f.shapes[&self.formation.normal],
+            safe: f.shapes[&self.formation.safe],
+            adapt: self.formation.adapt,
+            gamma: self.formation.gamma,
+            max_speed: self.formation.max_speed,
+        }
+    }
+
+    /// Build the map: from the image bytes for an image map (the caller reads the file),
+    /// by rasterising obstacles otherwise.
+    pub fn build_map(&self, image: Option<&[u8]>) -> Result<GridMap> {
+        self.map.build(image)
+    }
+
+    /// Check the positions of the scenario against its map: every start and the goal on
+    /// water inside the map.
+    pub fn check_map(&self, map: &GridMap) -> Result<()> {
+        let (w, h) = map.size();
+        let check = |key: String, line: Option<usize>, p: Vec2| match map.is_land(p) {
+            None => Err(invalid(
+                key,
+                line,
+                format!("({}, {}) is outside the {w} m x {h} m map", p.x, p.y),
+            )),
+            Some(true) => Err(invalid(key, line, format!("({}, {}) is on land", p.x, p.y))),
+            Some(false) => Ok(()),
+        };
+        check(
+            "leader.start".into(),
+            self.leader_lines.start,
+            self.leader.start,
+        )?;
+        check(
+            "leader.goal".into(),
+            self.leader_lines.goal,
+            self.leader.goal,
+        )?;
+        for (i, f) in self.followers.iter().enumerate() {
+            check(format!("follower[{}].start", i + 1), f.line, f.start)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,222 @@
+//! Scenario parsing and validation: defaults, and errors that name the key and line.
+
+use super::*;
+use crate::faults::{FaultPlan, Scope};
+use crate::formation::AdaptParams;
+
+pub(crate) const SMALL: &str = r#"
+name = "small"
+dt = 0.1
+max_steps = 100
+seed = 3
+
+[map]
+size = [200, 100]
+resolution = 1.0
+obstacles = [
+  { type = "rect", min = [90, 0], max = [110, 20] },
+  { type = "circle", center = [150, 80], radius = 5 },
+]
+
+[leader]
+start = [20, 50]
+goal = [180, 50]
+speed = 2.0
+
+[formation]
+adjacency = [[0, 1], [0, 0]]
+normal = "S1"
+safe = "S2"
+
+[[follower]]
+start = [10, 50]
+S1 = [-10, 0]
+S2 = [-5, 0]
+"#;
+
+#[test]
+fn small_scenario_parses_with_thesis_defaults() {
+    let s = Scenario::parse(SMALL).unwrap();
+    assert_eq!(s.name, "small");
+    assert_eq!(s.ships(), 2);
+    assert_eq!(s.leader_id(), 2);
+    assert_eq!(s.formation.adapt, AdaptParams::default());
+    assert_eq!(s.potential, PotentialParams::default());
+    assert_eq!(s.formation.gamma, 1.0);
+    assert_eq!(s.formation.max_speed, 8.0);
+    assert_eq!(s.min_separation, 2.0);
+    assert_eq!(s.comms.max_age, 0.5);
+    assert_eq!(s.comms.hold_time, 10.0);
+    assert_eq!(s.comms.faults, FaultPlan::none(3));
+    let p = s.follower_params(1);
+    assert_eq!(p.normal, Vec2::new(-10.0, 0.0));
+    assert_eq!(p.safe, Vec2::new(-5.0, 0.0));
+    let map = s.build_map(None).unwrap();
+    assert_eq!((map.rows(), map.cols()), (100, 200));
+    s.check_map(&map).unwrap();
+}
+
+#[test]
+fn unknown_key_is_named_with_its_line() {
+    let text = SMALL.replace("speed = 2.0", "speed = 2.0\nsped = 3.0");
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(err.contains("sped") && err.contains("line 19"), "{err}");
+}
+
+#[test]
+fn wrong_deviation_count_is_an_error() {
+    let text = SMALL.replace("S2 = [-5, 0]", "S2 = [-5, 0, 1]");
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("follower[1].S2 (line 28)") && err.contains("3 numbers"),
+        "{err}"
+    );
+    let text = SMALL.replace("S2 = [-5, 0]\n", "");
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("formation.safe") && err.contains("S2"),
+        "{err}"
+    );
+    let text = SMALL.replace(
+        "adjacency = [[0, 1], [0, 0]]",
+        "adjacency = [[0, 0, 1], [0, 0, 1], [0, 0, 0]]",
+    );
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("2 followers") && err.contains("1 [[follower]]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn follower_with_a_different_set_of_shapes_is_named() {
+    let text = format!("{SMALL}\n[[follower]]\nstart = [10, 60]\nS1 = [-10, 10]\nS3 = [0, 0]\n")
+        .replace(
+            "adjacency = [[0, 1], [0, 0]]",
+            "adjacency = [[0, 0, 1], [0, 0, 1], [0, 0, 0]]",
+        );
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.starts_with("follower[2]") && err.contains("S3"),
+        "{err}"
+    );
+}
+
+#[test]
+fn start_on_land_is_named() {
+    let text = SMALL.replace("start = [10, 50]", "start = [100, 10]");
+    let s = Scenario::parse(&text).unwrap();
+    let err = s
+        .check_map(&s.build_map(None).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("follower[1].start") && err.contains("on land") && err.contains("line 26"),
+        "{err}"
+    );
+}
+
+#[test]
+fn graph_errors_carry_the_adjacency_line() {
+    let text = SMALL.replace(
+        "adjacency = [[0, 1], [0, 0]]",
+        "adjacency = [[0, 0], [1, 0]]",
+    );
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("formation.adjacency (line 21)") && err.contains("leader"),
+        "{err}"
+    );
+}
+
+#[test]
+fn unknown_obstacle_type_and_field_are_errors() {
+    let text = SMALL.replace("type = \"circle\"", "type = \"blob\"");
+    assert!(Scenario::parse(&text)
+        .unwrap_err()
+        .to_string()
+        .contains("blob"));
+    let text = SMALL.replace("radius = 5", "radius = 5, colour = 1");
+    assert!(Scenario::parse(&text)
+        .unwrap_err()
+        .to_string()
+        .contains("colour"));
+}
+
+#[test]
+fn comms_section_builds_the_fault_plan() {
+    let text = format!(
+        "{SMALL}\n[comms]\nmax_age = 0.4\ndrop = 0.1\nburst = {{ p_enter = 0.01, p_leave = 0.3 }}\nrange = 150\nlinks = [{{ from = 2, to = 1, drop = 0.3 }}]\noutages = [{{ ship = 1, from = 4.0, to = 9.0 }}, {{ link = [2, 1], from = 1.0, to = 2.0 }}, {{ from = 20.0, to = 21.0 }}]\n"
+    );
+    let s = Scenario::parse(&text).unwrap();
+    let f = &s.comms.faults;
+    assert_eq!(f.seed, 3);
+    assert_eq!(f.default.drop, 0.1);
+    assert_eq!(f.default.burst.unwrap().loss_bad, 1.0);
+    assert_eq!(f.link(2, 1).drop, 0.3);
+    assert_eq!(f.range, Some(150.0));
+    assert_eq!(f.outages[0].scope, Scope::Ship(1));
+    assert_eq!(f.outages[1].scope, Scope::Link { from: 2, to: 1 });
+    assert_eq!(f.outages[2].scope, Scope::Fleet);
+    for (bad, needle) in [
+        ("drop = 1.5", "comms.drop"),
+        ("links = [{ from = 1, to = 2 }]", "not a link"),
+        ("links = [{ from = 9, to = 1 }]", "ship 9 does not exist"),
+        ("outages = [{ from = 5.0, to = 1.0 }]", "from < to"),
+        ("burst = { p_enter = 2.0, p_leave = 0.1 }", "p_enter"),
+        ("dorp = 0.1", "dorp"),
+    ] {
+        let text = format!("{SMALL}\n[comms]\n{bad}\n");
+        let err = Scenario::parse(&text).unwrap_err().to_string();
+        assert!(err.contains(needle), "{bad}: {err}");
+    }
+}
+
+#[test]
+fn map_needs_exactly_one_source() {
+    let text = SMALL.replace("size = [200, 100]", "size = [200, 100]\nimage = \"x.png\"");
+    assert!(Scenario::parse(&text)
+        .unwrap_err()
+        .to_string()
+        .contains("not both"));
+}
+
+#[test]
+fn missing_required_key_of_a_section_is_named_with_the_section_line() {
+    let text = SMALL.replace("speed = 2.0\n", "");
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("leader.speed (line 15)") && err.contains("missing"),
+        "{err}"
+    );
+    let text = SMALL.replace("normal = \"S1\"\n", "");
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("formation.normal") && err.contains("missing"),
+        "{err}"
+    );
+    let text = SMALL.replace(
+        "[[follower]]",
+        "[comms]\nburst = { p_leave = 0.1 }\n\n[[follower]]",
+    );
+    let err = Scenario::parse(&text).unwrap_err().to_string();
+    assert!(
+        err.contains("comms.burst.p_enter") && err.contains("missing"),
+        "{err}"
+    );
+}
+
+#[test]
+fn defaults_are_those_of_each_sections_default() {
+    let s = Scenario::parse(SMALL).unwrap();
+    assert_eq!(
+        s.comms,
+        CommsSpec {
+            faults: FaultPlan::none(3),
+            ..CommsSpec::default()
+        }
+    );
+    assert_eq!(s.planner, PlannerParams::default());
+    assert_eq!(s.leader.goal_tolerance, 2.0);
+    assert_eq!(s.formation.settle_tolerance, 0.1);
+}

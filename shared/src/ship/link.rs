@@ -1,0 +1,194 @@
+//! One in-link as its receiver sees it: the states received and not yet used, the last one
+//! delivered, liveliness, and the per-link counters. Every message of the sender is
+//! counted at most once: delivered, dropped by injection, or missing (never arrived).
+
+use std::collections::VecDeque;
+
+use serde::{Deserialize, Serialize};
+
+use crate::faults::{BurstChain, FaultPlan, LiveFaults};
+use crate::graph::ShipId;
+use crate::map::Vec2;
+
+use super::state::ShipState;
+
+/// What happened to a state handed to [`super::Ship::receive`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Receipt {
+    /// Stored for a current or future step.
+    Accepted,
+    /// From a ship that is not an in-neighbour: ignored (a ship never uses it).
+    NotNeighbour,
+    /// Not newer than a state of that neighbour already used: ignored.
+    Stale,
+    /// A second copy of a step already held: ignored.
+    Duplicate,
+}
+
+/// Per in-link counters at the receiver.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LinkStats {
+    pub from: ShipId,
+    /// Messages that arrived.
+    pub received: u64,
+    /// Arrived, then dropped by fault injection.
+    pub dropped: u64,
+    /// Detected as never arrived (a gap in the sequence, or given up on in lockstep).
+    pub missing: u64,
+}
+
+/// What the receiver's fault injection needs to judge a message on this link.
+pub(super) struct Judge<'a> {
+    pub faults: &'a FaultPlan,
+    pub live: &'a LiveFaults,
+    pub to: ShipId,
+    pub receiver: Vec2,
+}
+
+#[derive(Debug, Clone)]
+pub(super) struct Link {
+    pub from: ShipId,
+    pub weight: f64,
+    /// Received states not yet used, in step order.
+    inbox: VecDeque<ShipState>,
+    /// Newest step of this neighbour already judged.
+    used: Option<u64>,
+    /// Last delivered state.
+    pub last: Option<ShipState>,
+    /// The neighbour's liveliness is gone: do not wait for it.
+    pub down: bool,
+    /// Went down since `used`: the next gap is not a loss.
+    down_gap: bool,
+    /// Lockstep: the step given up on.
+    given_up: Option<u64>,
+    /// Step of the newest message that arrived at all.
+    heard: Option<u64>,
+    chain: BurstChain,
+    pub stats: LinkStats,
+    /// Whether the link is in the law (its last delivered state is fresh enough).
+    pub live: bool,
+}
+
+impl Link {
+    pub fn new(from: ShipId, weight: f64) -> Self {
+        Self {
+            from,
+            weight,
+            inbox: VecDeque::new(),
+            used: None,
+            last: None,
+            down: false,
+            down_gap: false,
+            given_up: None,
+            heard: None,
+            chain: BurstChain::default(),
+            stats: LinkStats {
+                from,
+                ..Default::default()
+            },
+            live: true,
+        }
+    }
+
+    /// Store a received state of this neighbour.
+    pub fn receive(&mut self, s: ShipState) -> Receipt {
+        if self.used.is_some_and(|u| s.step <= u) {
+            return Receipt::Stale;
+        }
+        match self.inbox.iter().position(|held| held.step >= s.step) {
+            Some(i) if self.inbox[i].step == s.step => return Receipt::Duplicate,
+            Some(i) => self.inbox.insert(i, s),
+            None => self.inbox.push_back(s),
+        }
+        self.stats.received += 1;
+        self.heard = self.heard.max(Some(s.step));
+        self.down = false;
+        Receipt::Accepted
+    }
+
+    /// The neighbour's liveliness changed.
+    pub fn set_alive(&mut self, alive: bool) {
+        self.down = !alive;
+        if !alive {
+            self.down_gap = true;
+        }
+    }
+
+    /// Forget what was received (a ship resuming from another step).
+    pub fn reset(&mut self) {
+        self.inbox.clear();
+        self.used = None;
+        self.given_up = None;
+    }
+
+    pub fn holds(&self, k: u64) -> bool {
+        self.inbox.iter().any(|s| s.step == k)
+    }
+
+    /// Whether lockstep still waits for this link's message of step k: not when the
+    /// neighbour is dead, was given up on, or has been silent for longer than
+    /// `max_age_steps` (until it speaks; one never heard counts as heard at step 0).
+    pub fn awaits(&self, k: u64, max_age_steps: u64) -> bool {
+        !(self.down || self.given_up == Some(k))
+            && self.heard.unwrap_or(0).saturating_add(max_age_steps) >= k
+    }
+
+    /// Lockstep: stop waiting for step k unless it is already held.
+    pub fn give_up(&mut self, k: u64) {
+        if !self.holds(k) {
+            self.given_up = Some(k);
+        }
+    }
+
+    fn deliver(&mut self, s: ShipState, j: &Judge) {
+        let (faults, live) = (j.faults, j.live);
+        let verdict = faults.judge(
+            live,
+            &mut self.chain,
+            self.from,
+            j.to,
+            s.step,
+            s.t,
+            s.pos,
+            j.receiver,
+        );
+        match verdict {
+            None => self.last = Some(s),
+            Some(_) => self.stats.dropped += 1,
+        }
+    }
+
+    /// Lockstep: judge this neighbour's state of step k (held, or counted missing).
+    pub fn use_step(&mut self, k: u64, j: &Judge) {
+        while self.inbox.front().is_some_and(|s| s.step < k) {
+            self.inbox.pop_front();
+        }
+        if let Some(s) = self.inbox.front().copied().filter(|s| s.step == k) {
+            self.inbox.pop_front();
+            self.used = Some(k);
+            self.deliver(s, j);
+        } else if !self.down {
+            self.stats.missing += 1;
+            self.used = Some(k);
+        }
+    }
+
+    /// Realtime: judge every held state whose delay has passed at time `now`, counting
+    /// gaps in the sequence as missing.
+    pub fn use_arrived(&mut self, now: f64, j: &Judge) {
+        while let Some(s) = self.inbox.front().copied() {
+            if s.t + j.faults.delay(self.from, j.to, s.step) > now + 1e-9 {
+                break; // still in flight
+            }
+            self.inbox.pop_front();
+            if let Some(u) = self.used {
+                if s.step > u.saturating_add(1) && !self.down_gap {
+                    self.stats.missing += s.step - u - 1;
+                }
+            }
+            self.down_gap = false;
+            self.used = Some(s.step);
+            self.deliver(s, j);
+        }
+    }
+}

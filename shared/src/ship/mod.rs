@@ -1,0 +1,432 @@
+//! One ship's control step as a sans-IO state machine: feed it the neighbour states it
+//! received, ask it for the next step. The in-process simulator and the networked agent
+//! both drive this type; only the transport differs.
+//!
+//! Discrete time (Jacobi): the state of step k is `(ξ(k), u(k), δ(k), δ̇(k))` where u(k)
+//! and δ̇(k) are the rates that took the ship from k-1 to k. Follower i computes step k+1
+//! from its own step-k state and its in-neighbours' step-k states only:
+//! 1. R = repulsive force at ξ_i(k);
+//! 2. δ_i(k+1), δ̇_i(k+1) from the adaptive law (eqs. 3.12-3.17);
+//! 3. u_i(k+1) from eq. 3.10 with the feed-forward δ̇_i(k+1) and the step-k deviations, then
+//!    per-axis saturation;
+//! 4. ξ_i(k+1) = ξ_i(k) + u_i(k+1) dt.
+//!
+//! The leader's state is its reference ξ^r(k) on the timed path with the backward
+//! difference (ξ^r(k) - ξ^r(k-1))/dt as velocity and zero deviation.
+//!
+//! Under faults (see [`crate::faults`]) a neighbour's step-k message is judged when it is
+//! used. A lost message is replaced by the neighbour's last delivered state extrapolated by
+//! its velocity; a neighbour not heard for longer than `max_age` leaves the law (η over the
+//! live links). A follower whose live neighbours no longer reach the leader holds its
+//! place on the planned reference for `hold_time`, then stops. Each change is an event.
+
+mod link;
+mod state;
+
+use std::sync::Arc;
+
+pub use link::{LinkStats, Receipt};
+pub use state::{
+    follower_step, leader_state, EventAt, FollowerParams, Mode, ShipEvent, ShipState, NO_PATH,
+};
+
+use crate::faults::{FaultCommand, FaultPlan, LiveFaults};
+use crate::field::Fields;
+use crate::graph::ShipId;
+use crate::map::Vec2;
+use crate::planner::TimedPath;
+use crate::scenario::CommsSpec;
+
+use link::{Judge, Link};
+
+/// How a ship treats its in-links (from the scenario's `[comms]`).
+#[derive(Debug, Clone)]
+pub struct LinkPolicy {
+    /// A neighbour state older than this (simulated s) leaves the law.
+    pub max_age: f64,
+    /// How long a follower without a path to the leader holds before a safe stop (s).
+    pub hold_time: f64,
+    pub faults: Arc<FaultPlan>,
+}
+
+impl From<&CommsSpec> for LinkPolicy {
+    fn from(c: &CommsSpec) -> Self {
+        Self {
+            max_age: c.max_age,
+            hold_time: c.hold_time,
+            faults: Arc::new(c.faults.clone()),
+        }
+    }
+}
+
+impl Default for LinkPolicy {
+    /// The defaults of `[comms]`, without faults.
+    fn default() -> Self {
+        Self::from(&CommsSpec::default())
+    }
+}
+
+/// A ship's role and the data it needs.
+#[derive(Debug, Clone)]
+pub enum Role {
+    Leader {
+        path: Arc<TimedPath>,
+    },
+    Follower {
+        fields: Arc<Fields>,
+        params: FollowerParams,
+        /// The leader's planned reference, tracked while holding.
+        reference: Arc<TimedPath>,
+        /// The leader's id, n + 1, which is also the fleet size.
+        leader: ShipId,
+    },
+}
+
+/// Everything a follower is set up with.
+#[derive(Debug, Clone)]
+pub struct FollowerSetup {
+    pub id: ShipId,
+    /// Where it starts, at rest in its normal shape.
+    pub start: Vec2,
+    pub params: FollowerParams,
+    /// Its in-neighbours with their weights a_ij (its adjacency row).
+    pub links: Vec<(ShipId, f64)>,
+    pub fields: Arc<Fields>,
+    /// The leader's planned path, tracked while holding.
+    pub reference: Arc<TimedPath>,
+    /// The leader's id, n + 1.
+    pub leader: ShipId,
+}
+
+/// The sans-IO ship.
+#[derive(Debug, Clone)]
+pub struct Ship {
+    role: Role,
+    dt: f64,
+    state: ShipState,
+    links: Vec<Link>,
+    policy: LinkPolicy,
+    live_faults: LiveFaults,
+    hold_since: Option<f64>,
+    degraded_steps: u64,
+    events: Vec<EventAt>,
+    /// Reused every step: the neighbour states the law uses (no allocation per step).
+    scratch: Vec<(f64, ShipState)>,
+}
+
+impl Ship {
+    fn new(role: Role, dt: f64, state: ShipState, links: Vec<Link>, policy: LinkPolicy) -> Self {
+        Self {
+            role,
+            dt,
+            state,
+            links,
+            policy,
+            live_faults: LiveFaults::default(),
+            hold_since: None,
+            degraded_steps: 0,
+            events: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    /// The leader at the start of its path.
+    pub fn leader(id: ShipId, path: Arc<TimedPath>, dt: f64, policy: LinkPolicy) -> Self {
+        let state = leader_state(id, &path, dt, 0);
+        Self::new(Role::Leader { path }, dt, state, Vec::new(), policy)
+    }
+
+    /// A follower at rest at its start in its normal shape. It starts believing it reaches
+    /// the leader (the graph has a spanning tree rooted there).
+    pub fn follower(f: FollowerSetup, dt: f64, policy: LinkPolicy) -> Self {
+        let links = f.links.iter().map(|&(j, w)| Link::new(j, w)).collect();
+        let state = ShipState {
+            leader_hops: 1,
+            ..ShipState::at_rest(f.id, f.start, f.params.normal)
+        };
+        let role = Role::Follower {
+            fields: f.fields,
+            params: f.params,
+            reference: f.reference,
+            leader: f.leader,
+        };
+        Self::new(role, dt, state, links, policy)
+    }
+
+    pub fn id(&self) -> ShipId {
+        self.state.ship
+    }
+    pub fn state(&self) -> &ShipState {
+        &self.state
+    }
+    pub fn role(&self) -> &Role {
+        &self.role
+    }
+    pub fn is_leader(&self) -> bool {
+        matches!(self.role, Role::Leader { .. })
+    }
+
+    /// In-neighbour ids, in adjacency order (empty for the leader).
+    pub fn in_neighbours(&self) -> impl Iterator<Item = ShipId> + '_ {
+        self.links.iter().map(|l| l.from)
+    }
+
+    /// Number of in-neighbours.
+    pub fn in_degree(&self) -> usize {
+        self.links.len()
+    }
+
+    /// The `k`-th in-neighbour's id (adjacency order).
+    pub fn in_neighbour(&self, k: usize) -> ShipId {
+        self.links[k].from
+    }
+
+    /// Per in-link counters.
+    pub fn link_stats(&self) -> Vec<LinkStats> {
+        self.links.iter().map(|l| l.stats).collect()
+    }
+
+    /// Simulated seconds spent in any mode other than normal.
+    pub fn degraded_time(&self) -> f64 {
+        self.degraded_steps as f64 * self.dt
+    }
+
+    /// Events since the last call.
+    pub fn take_events(&mut self) -> Vec<EventAt> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// Apply a live fault command (injection happens here, at the receiver).
+    pub fn apply_fault(&mut self, cmd: FaultCommand) {
+        self.live_faults.apply(cmd);
+    }
+
+    /// Continue from a known state (a restarted ship rejoining a realtime run).
+    pub fn resume(&mut self, state: ShipState) {
+        self.state = ShipState {
+            ship: self.id(),
+            ..state
+        };
+        self.links.iter_mut().for_each(Link::reset);
+    }
+
+    /// Hand the ship a state received from the network or bus.
+    pub fn receive(&mut self, s: ShipState) -> Receipt {
+        match self.links.iter_mut().find(|l| l.from == s.ship) {
+            Some(l) => l.receive(s),
+            None => Receipt::NotNeighbour,
+        }
+    }
+
+    /// A neighbour's liveliness changed: a dead neighbour is not waited for.
+    pub fn set_neighbour_alive(&mut self, from: ShipId, alive: bool) {
+        if let Some(l) = self.links.iter_mut().find(|l| l.from == from) {
+            l.set_alive(alive);
+        }
+    }
+
+    fn max_age_steps(&self) -> u64 {
+        (self.policy.max_age / self.dt).floor() as u64
+    }
+
+    /// Lockstep: whether every awaited in-neighbour's state for the current step is held.
+    pub fn ready(&self) -> bool {
+        let (k, max_age) = (self.state.step, self.max_age_steps());
+        self.links
+            .iter()
+            .all(|l| l.holds(k) || !l.awaits(k, max_age))
+    }
+
+    /// Lockstep: stop waiting for the in-neighbours whose current-step state has not come
+    /// (the caller's timeout); the next [`Ship::step`] counts them missing.
+    pub fn give_up_waiting(&mut self) {
+        let k = self.state.step;
+        self.links.iter_mut().for_each(|l| l.give_up(k));
+    }
+
+    /// Lockstep: compute step k+1 if every awaited in-neighbour's step-k state is held.
+    pub fn step(&mut self) -> Option<ShipState> {
+        if !self.ready() {
+            return None;
+        }
+        let k = self.state.step;
+        let judge = Judge {
+            faults: &self.policy.faults,
+            live: &self.live_faults,
+            to: self.state.ship,
+            receiver: self.state.pos,
+        };
+        self.links.iter_mut().for_each(|l| l.use_step(k, &judge));
+        Some(self.advance())
+    }
+
+    /// Realtime: compute step k+1 from the latest delivered state of each in-neighbour
+    /// (those whose delay has passed, judged as they become usable), extrapolated to now;
+    /// states older than `max_age` leave the law. Returns the new state.
+    pub fn step_latest(&mut self) -> ShipState {
+        let judge = Judge {
+            faults: &self.policy.faults,
+            live: &self.live_faults,
+            to: self.state.ship,
+            receiver: self.state.pos,
+        };
+        let now = self.state.t;
+        self.links
+            .iter_mut()
+            .for_each(|l| l.use_arrived(now, &judge));
+        self.advance()
+    }
+
+    /// Build the neighbour view at the current step, update the mode, and step.
+    fn advance(&mut self) -> ShipState {
+        let k = self.state.step;
+        let (fields, params, reference, leader) = match &self.role {
+            Role::Leader { path } => {
+                self.state = leader_state(self.state.ship, path, self.dt, k + 1);
+                return self.state;
+            }
+            Role::Follower {
+                fields,
+                params,
+                reference,
+                leader,
+            } => (fields, params, reference, *leader),
+        };
+        let mut log = EventLog {
+            at: &self.state,
+            events: &mut self.events,
+        };
+        let mut views = std::mem::take(&mut self.scratch);
+        let (leader_hops, all_live) = view_links(
+            &mut self.links,
+            &mut views,
+            &mut log,
+            self.policy.max_age,
+            leader,
+        );
+        let mode = mode(
+            &mut self.hold_since,
+            &mut log,
+            self.policy.hold_time,
+            leader_hops != NO_PATH,
+            all_live,
+        );
+        match mode {
+            Mode::Normal | Mode::Degraded => {}
+            Mode::Hold => {
+                views.clear();
+                views.push((1.0, leader_state(leader, reference, self.dt, k)));
+            }
+            Mode::Stopped => views.clear(),
+        }
+        let neighbours = views.iter().map(|(w, s)| (*w, s));
+        let mut next = follower_step(fields, params, self.dt, &self.state, neighbours);
+        self.scratch = views;
+        next.mode = mode;
+        next.leader_hops = leader_hops;
+        if mode != Mode::Normal {
+            self.degraded_steps += 1;
+        }
+        self.state = next;
+        next
+    }
+}
+
+/// Where a ship's events of the current step go.
+struct EventLog<'a> {
+    at: &'a ShipState,
+    events: &'a mut Vec<EventAt>,
+}
+
+impl EventLog<'_> {
+    fn push(&mut self, event: ShipEvent) {
+        self.events.push(EventAt {
+            step: self.at.step,
+            t: self.at.t,
+            ship: self.at.ship,
+            event,
+        });
+    }
+}
+
+/// The live neighbour states at the current time into `views` (extrapolated), link
+/// events, and the ship's hops to the leader and whether every link is live.
+fn view_links(
+    links: &mut [Link],
+    views: &mut Vec<(f64, ShipState)>,
+    log: &mut EventLog,
+    max_age: f64,
+    leader: ShipId,
+) -> (u8, bool) {
+    views.clear();
+    let (t, own_hops) = (log.at.t, log.at.leader_hops);
+    let mut nearest = NO_PATH;
+    let mut all_live = true;
+    for l in links {
+        let view = l
+            .last
+            .filter(|s| t - s.t <= max_age + 1e-9)
+            .map(|s| s.extrapolated(t));
+        // Until max_age has passed, a neighbour not heard from yet is not lost: its first
+        // message may simply still be on its way (realtime start).
+        let awaiting_first = l.last.is_none() && t <= max_age + 1e-9;
+        if awaiting_first {
+            nearest = nearest.min(own_hops.saturating_sub(1));
+        }
+        let live = view.is_some() || awaiting_first;
+        if live != l.live {
+            l.live = live;
+            log.push(if live {
+                ShipEvent::LinkRestored { from: l.from }
+            } else {
+                ShipEvent::LinkLost { from: l.from }
+            });
+        }
+        all_live &= live;
+        if let Some(v) = view {
+            nearest = nearest.min(v.leader_hops);
+            views.push((l.weight, v));
+        }
+    }
+    // A path longer than the fleet has ships is a stale belief going round a cycle.
+    let hops = match nearest.checked_add(1) {
+        Some(h) if (h as usize) < leader as usize => h,
+        _ => NO_PATH,
+    };
+    (hops, all_live)
+}
+
+/// The mode for this step, with the events of entering it.
+fn mode(
+    hold_since: &mut Option<f64>,
+    log: &mut EventLog,
+    hold_time: f64,
+    leader_path: bool,
+    all_live: bool,
+) -> Mode {
+    let t = log.at.t;
+    if leader_path {
+        if hold_since.take().is_some() {
+            log.push(ShipEvent::LeaderPathRegained);
+        }
+        return if all_live {
+            Mode::Normal
+        } else {
+            Mode::Degraded
+        };
+    }
+    let since = *hold_since.get_or_insert_with(|| {
+        log.push(ShipEvent::LeaderPathLost);
+        t
+    });
+    if t - since < hold_time - 1e-9 {
+        return Mode::Hold;
+    }
+    if log.at.mode != Mode::Stopped {
+        log.push(ShipEvent::SafeStop);
+    }
+    Mode::Stopped
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,257 @@
+//! The ship state machine: waiting, realtime freshness, loss, hold, safe stop, recovery.
+
+use super::*;
+use crate::faults::FaultPlan;
+use crate::field::PotentialParams;
+use crate::formation::AdaptParams;
+use crate::map::GridMap;
+
+fn open_fields() -> Arc<Fields> {
+    let map = GridMap::from_obstacles(100.0, 100.0, 1.0, &[]).unwrap();
+    Arc::new(Fields::new(&map, PotentialParams::default()))
+}
+
+fn params(normal: Vec2) -> FollowerParams {
+    FollowerParams {
+        normal,
+        safe: normal,
+        adapt: AdaptParams::default(),
+        gamma: 1.0,
+        max_speed: 8.0,
+    }
+}
+
+fn straight() -> Arc<TimedPath> {
+    Arc::new(TimedPath::from_polyline(
+        vec![Vec2::new(50.0, 50.0), Vec2::new(90.0, 50.0)],
+        1.0,
+    ))
+}
+
+/// Follower 1 hearing ships 2 and 3 (3 is the leader).
+fn follower(links: &[(ShipId, f64)], policy: LinkPolicy) -> Ship {
+    let setup = FollowerSetup {
+        id: 1,
+        start: Vec2::zeros(),
+        params: params(Vec2::new(-1.0, 0.0)),
+        links: links.to_vec(),
+        fields: open_fields(),
+        reference: straight(),
+        leader: 3,
+    };
+    Ship::follower(setup, 0.1, policy)
+}
+
+fn at(ship: ShipId, step: u64, x: f64) -> ShipState {
+    ShipState {
+        step,
+        t: step as f64 * 0.1,
+        ..ShipState::at_rest(ship, Vec2::new(x, 0.0), Vec2::zeros())
+    }
+}
+
+#[test]
+fn follower_waits_for_every_in_neighbour_of_the_current_step() {
+    let mut f = follower(&[(2, 1.0), (3, 1.0)], LinkPolicy::default());
+    assert!(f.step().is_none());
+    let (s2, s3) = (at(2, 0, 5.0), at(3, 0, 5.0));
+    assert_eq!(f.receive(s2), Receipt::Accepted);
+    assert_eq!(f.receive(s2), Receipt::Duplicate);
+    assert!(f.step().is_none());
+    assert_eq!(f.receive(at(4, 0, 0.0)), Receipt::NotNeighbour);
+    // A future step is held but does not make the current step ready.
+    assert_eq!(f.receive(at(3, 1, 5.0)), Receipt::Accepted);
+    assert!(!f.ready());
+    assert_eq!(f.receive(s3), Receipt::Accepted);
+    let next = f.step().expect("ready");
+    assert_eq!(next.step, 1);
+    assert!(
+        next.pos.x > 0.0,
+        "moves towards its place behind the others"
+    );
+    assert_eq!(f.receive(s2), Receipt::Stale);
+}
+
+#[test]
+fn follower_in_place_behind_a_steady_leader_stays_in_formation() {
+    let fields = open_fields();
+    let p = params(Vec2::new(-10.0, 5.0));
+    let leader = ShipState {
+        vel: Vec2::new(2.0, 0.0),
+        ..ShipState::at_rest(2, Vec2::new(50.0, 50.0), Vec2::zeros())
+    };
+    let own = ShipState {
+        vel: Vec2::new(2.0, 0.0),
+        ..ShipState::at_rest(1, Vec2::new(40.0, 55.0), p.normal)
+    };
+    let next = follower_step(&fields, &p, 0.1, &own, [(1.0, &leader)]);
+    assert!((next.vel - Vec2::new(2.0, 0.0)).norm() < 1e-12);
+    assert!((next.pos - Vec2::new(40.2, 55.0)).norm() < 1e-12);
+    assert_eq!(next.dev, p.normal);
+}
+
+#[test]
+fn leader_velocity_is_the_backward_difference_of_its_path() {
+    let path = TimedPath::from_polyline(vec![Vec2::zeros(), Vec2::new(100.0, 0.0)], 3.0);
+    assert_eq!(leader_state(9, &path, 0.5, 0).vel, Vec2::zeros());
+    let s = leader_state(9, &path, 0.5, 4);
+    assert!((s.pos - Vec2::new(6.0, 0.0)).norm() < 1e-12);
+    assert!((s.vel - Vec2::new(3.0, 0.0)).norm() < 1e-12);
+    assert_eq!(s.t, 2.0);
+}
+
+#[test]
+fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
+    let mut f = follower(&[(2, 1.0), (3, 1.0)], LinkPolicy::default());
+    // Ship 2 sits at x = 11, ship 3 at x = -9: with the follower's deviation of -1
+    // the two pulls cancel.
+    f.receive(at(2, 0, 11.0));
+    f.receive(at(3, 0, -9.0));
+    let next = f.step_latest();
+    assert!(next.vel.norm() < 1e-12);
+    // Ship 2 keeps talking, ship 3 falls silent: at t = 0.6 s its state is too old.
+    for k in 1..6 {
+        f.receive(at(2, k, 11.0));
+        assert_eq!(
+            f.step_latest().mode,
+            Mode::Normal,
+            "step {k}: 3 is still fresh enough"
+        );
+    }
+    f.receive(at(2, 6, 11.0));
+    let before = *f.state();
+    let next = f.step_latest();
+    let Role::Follower { fields, params, .. } = f.role().clone() else {
+        unreachable!()
+    };
+    let only_2 = follower_step(&fields, &params, 0.1, &before, [(1.0, &at(2, 6, 11.0))]);
+    assert_eq!(next.pos, only_2.pos, "η over the live link only");
+    assert_eq!(next.mode, Mode::Degraded, "ship 2 still reaches the leader");
+    let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
+    assert_eq!(ev, vec![ShipEvent::LinkLost { from: 3 }]);
+}
+
+#[test]
+fn lost_message_is_replaced_by_the_extrapolated_last_state() {
+    let mut plan = FaultPlan::none(0);
+    plan.outages.push(crate::faults::Outage {
+        scope: crate::faults::Scope::Link { from: 3, to: 1 },
+        from: 0.05,
+        to: 0.25,
+    });
+    let comms = LinkPolicy {
+        faults: Arc::new(plan),
+        ..LinkPolicy::default()
+    };
+    let mut f = follower(&[(3, 1.0)], comms);
+    let moving = |k: u64| ShipState {
+        vel: Vec2::new(2.0, 0.0),
+        ..at(3, k, 10.0 + 0.2 * k as f64)
+    };
+    f.receive(moving(0));
+    let s1 = f.step().unwrap();
+    // Steps 1 and 2 of the leader are cut by the outage: the follower still steps, on the
+    // leader's step-0 state carried forward, exactly as if it had been delivered.
+    let mut reference = follower(&[(3, 1.0)], LinkPolicy::default());
+    reference.receive(moving(0));
+    reference.step();
+    for k in 1..3 {
+        f.receive(moving(k));
+        reference.receive(moving(k));
+        let a = f.step().unwrap();
+        let b = reference.step().unwrap();
+        assert!((a.pos - b.pos).norm() < 1e-9, "step {k}: {a:?} vs {b:?}");
+    }
+    assert!(s1.step == 1);
+    assert_eq!(f.link_stats()[0].dropped, 2);
+    assert_eq!(f.link_stats()[0].received, 3);
+    assert!(
+        f.take_events().is_empty(),
+        "0.2 s of loss is within max_age"
+    );
+}
+
+#[test]
+fn silent_neighbour_leaves_the_law_then_hold_then_safe_stop_then_recovery() {
+    let comms = LinkPolicy {
+        max_age: 0.3,
+        hold_time: 1.0,
+        faults: Arc::new(FaultPlan::none(0)),
+    };
+    let mut f = follower(&[(3, 1.0)], comms);
+    f.receive(at(3, 0, 50.0));
+    f.step().unwrap();
+    // The leader goes silent: lockstep gives up on each step, then stops waiting.
+    let mut modes = Vec::new();
+    for _ in 0..30 {
+        if !f.ready() {
+            f.give_up_waiting();
+        }
+        modes.push(f.step().unwrap().mode);
+    }
+    assert_eq!(f.link_stats()[0].missing, 30);
+    let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
+    assert_eq!(
+        ev,
+        vec![
+            ShipEvent::LinkLost { from: 3 },
+            ShipEvent::LeaderPathLost,
+            ShipEvent::SafeStop
+        ]
+    );
+    assert!(modes.contains(&Mode::Hold));
+    assert_eq!(*modes.last().unwrap(), Mode::Stopped);
+    assert_eq!(f.state().vel, Vec2::zeros());
+    // The leader speaks again: the link and the path come back.
+    let k = f.state().step;
+    f.receive(at(3, k, 60.0));
+    let s = f.step().unwrap();
+    assert_eq!(s.mode, Mode::Normal);
+    let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
+    assert_eq!(
+        ev,
+        vec![
+            ShipEvent::LinkRestored { from: 3 },
+            ShipEvent::LeaderPathRegained
+        ]
+    );
+    assert!(f.degraded_time() > 2.0);
+}
+
+#[test]
+fn dead_neighbour_is_not_waited_for_and_not_counted_missing() {
+    let mut f = follower(&[(2, 1.0), (3, 1.0)], LinkPolicy::default());
+    f.receive(at(2, 0, 0.0));
+    assert!(!f.ready());
+    f.set_neighbour_alive(3, false);
+    assert!(f.ready());
+    f.step().unwrap();
+    assert_eq!(f.link_stats()[1].missing, 0);
+}
+
+#[test]
+fn realtime_latency_holds_a_message_back_until_its_delay_has_passed() {
+    let mut plan = FaultPlan::none(0);
+    plan.default.latency = 0.25;
+    let comms = LinkPolicy {
+        faults: Arc::new(plan),
+        ..LinkPolicy::default()
+    };
+    let mut f = follower(&[(3, 1.0)], comms);
+    f.receive(at(3, 0, 30.0));
+    // At t = 0, 0.1, 0.2 the leader's state is still in flight: nothing to track yet.
+    for _ in 0..3 {
+        assert_eq!(f.step_latest().vel, Vec2::zeros());
+    }
+    // At t = 0.3 it has arrived (0 + 0.25 <= 0.3): the follower moves towards it.
+    assert!(f.step_latest().vel.x > 0.0);
+    assert_eq!(f.link_stats()[0].received, 1);
+}
+
+#[test]
+fn mode_codes_round_trip() {
+    for m in [Mode::Normal, Mode::Degraded, Mode::Hold, Mode::Stopped] {
+        assert_eq!(Mode::from_code(m.code()), Some(m));
+    }
+    assert_eq!(Mode::from_code(9), None);
+}

@@ -1,0 +1,72 @@
+//! What a run is set up with: the map checked against the scenario, its fields, the
+//! leader's planned path, and each ship built from them. The simulator and the agent
+//! both set up through here.
+
+use std::sync::Arc;
+
+use crate::field::Fields;
+use crate::graph::ShipId;
+use crate::map::GridMap;
+use crate::planner::{plan, PlanError, PlannedPath};
+use crate::scenario::{Scenario, ScenarioError};
+use crate::ship::{FollowerSetup, LinkPolicy, Ship};
+
+/// Why a scenario cannot be run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetupError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The planner's message is part of this one (not a separate cause).
+    #[error("planning the leader's path: {0}")]
+    Plan(PlanError),
+}
+
+impl From<PlanError> for SetupError {
+    fn from(e: PlanError) -> Self {
+        Self::Plan(e)
+    }
+}
+
+/// Everything computed once per run from the map: fields and the leader's path.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub map: Arc<GridMap>,
+    pub fields: Arc<Fields>,
+    pub path: Arc<PlannedPath>,
+}
+
+impl World {
+    /// Check the scenario's positions against the map (the one place this is done), build
+    /// the fields, plan the leader's path. Every ship plans the same path: the leader
+    /// follows it, followers hold on it when they lose their path to the leader.
+    pub fn prepare(s: &Scenario, map: GridMap) -> Result<Self, SetupError> {
+        s.check_map(&map)?;
+        let fields = Fields::new(&map, s.potential);
+        let path = plan(&map, &fields, &s.leader, &s.planner)?;
+        Ok(Self {
+            map: Arc::new(map),
+            fields: Arc::new(fields),
+            path: Arc::new(path),
+        })
+    }
+
+    /// Ship `id` of the scenario: the leader on the timed path; a follower on its fields,
+    /// with the same path as the reference it holds on when cut off from the leader.
+    pub fn ship(&self, s: &Scenario, id: ShipId) -> Ship {
+        let path = self.path.timed.clone();
+        let policy = LinkPolicy::from(&s.comms);
+        if id == s.leader_id() {
+            return Ship::leader(id, path, s.dt, policy);
+        }
+        let setup = FollowerSetup {
+            id,
+            start: s.followers[id as usize - 1].start,
+            params: s.follower_params(id),
+            links: s.formation.graph.in_links(id).to_vec(),
+            fields: self.fields.clone(),
+            reference: path,
+            leader: s.leader_id(),
+        };
+        Ship::follower(setup, s.dt, policy)
+    }
+}

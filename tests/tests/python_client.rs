@@ -1,0 +1,57 @@
+//! The Python client of the wire format (`examples/watch.py`) against a real run.
+
+use std::process::Command;
+
+use shoal_tests::*;
+
+/// examples/watch.py (eclipse-zenoh 1.10) decodes live states of a real run and its
+/// stop command ends the run.
+#[test]
+fn watch_py_prints_live_states_and_stops_the_fleet() {
+    let probe = Command::new("python3")
+        .args(["-c", "import zenoh"])
+        .output();
+    assert!(
+        probe.is_ok_and(|o| o.status.success()),
+        "python3 with eclipse-zenoh is needed: pip install eclipse-zenoh==1.10.2 (.ci/run installs it)"
+    );
+    let _serial = serial();
+    let port = free_port();
+    let out = tempfile::tempdir().unwrap();
+    let run = spawn_run(
+        &config("thesis-3.4-case1.toml"),
+        out.path(),
+        port,
+        &["--run", "watched"],
+    );
+    let watch = Command::new("python3")
+        .arg(workspace_root().join("examples/watch.py"))
+        .args([
+            "--run",
+            "watched",
+            "--connect",
+            &format!("tcp/127.0.0.1:{port}"),
+        ])
+        .args(["--count", "40", "--stop", "--timeout", "60"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let w = wait_with_deadline(watch, "watch.py", 90);
+    let printed = String::from_utf8_lossy(&w.stdout);
+    assert!(
+        w.status.success(),
+        "watch.py: {}",
+        String::from_utf8_lossy(&w.stderr)
+    );
+    let lines: Vec<&str> = printed.lines().filter(|l| l.starts_with("ship")).collect();
+    assert!(lines.len() >= 40, "{printed}");
+    assert!(
+        lines.iter().any(|l| l.contains("ship   3")),
+        "the leader's states: {printed}"
+    );
+    let o = wait_with_deadline(run, "coordinator run", 60);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sum = summary(out.path());
+    assert_eq!(sum["end"], "stopped_externally", "{sum}");
+}

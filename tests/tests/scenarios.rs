@@ -1,0 +1,47 @@
+//! The shipped scenarios reach their thesis outcomes, run by the real coordinator.
+
+use shoal_tests::{coordinator, shipped_scenarios, summary};
+
+/// Each adaptive scenario reaches the goal with no obstacle or ship collision and ends
+/// back in its normal shape within 1 m; each fixed-deviation scenario (section 3.2.2)
+/// shows its collision with land.
+#[test]
+fn every_shipped_scenario_runs_to_its_thesis_outcome() {
+    let scenarios = shipped_scenarios();
+    assert!(
+        scenarios.len() >= 6,
+        "expected the thesis scenarios, found {scenarios:?}"
+    );
+    for path in scenarios {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let s = shared::scenario::Scenario::parse(&text).unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let o = coordinator(&[
+            "simulate",
+            path.to_str().unwrap(),
+            "--out",
+            out.path().to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "{}: {}",
+            path.display(),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let sum = summary(out.path());
+        let name = path.display();
+        if s.formation.adapt.adaptive {
+            assert_eq!(sum["reached_goal"], true, "{name}");
+            assert_eq!(sum["settled"], true, "{name}");
+            assert_eq!(sum["obstacle_collisions"], 0, "{name}");
+            assert_eq!(sum["ship_collisions"], 0, "{name}");
+            let err = sum["final_formation_error_m"].as_f64().unwrap();
+            assert!(err <= 1.0, "{name}: final formation error {err} m");
+        } else {
+            assert!(
+                sum["obstacle_collisions"].as_u64().unwrap() > 0,
+                "{name}: the fixed case must collide"
+            );
+        }
+    }
+}
