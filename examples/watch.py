@@ -16,6 +16,7 @@ step u64, time f64, body).
 
 import argparse
 import json
+import os
 import struct
 import sys
 import threading
@@ -92,6 +93,8 @@ def main() -> int:
 
     def on_state(sample):
         nonlocal seen, last_step, bad
+        if done.is_set():
+            return  # counted enough: keep the callback cheap while stopping
         try:
             s = decode_state(sample.payload.to_bytes())
         except ValueError as e:
@@ -108,7 +111,6 @@ def main() -> int:
                 f"ship {s['ship']:>3} step {s['step']:>7} t {s['t']:9.2f}  "
                 f"pos ({s['x']:9.2f}, {s['y']:9.2f})  vel ({s['vx']:6.2f}, {s['vy']:6.2f})  "
                 f"dev ({s['dx']:7.2f}, {s['dy']:7.2f})  {s['mode']}",
-                flush=True,
             )
             if args.count and seen >= args.count:
                 done.set()
@@ -133,11 +135,20 @@ def main() -> int:
         )
         print(f"sent stop to run {args.run}", file=sys.stderr, flush=True)
         time.sleep(0.2)
-    sub.undeclare()
-    session.close()
-    print(f"{seen} states, {bad} refused", file=sys.stderr)
+    sys.stdout.flush()
+    try:
+        sub.undeclare()
+        session.close()
+    except zenoh.ZError as e:
+        # A subscriber slower than the fleet is disconnected by the router (a slow
+        # destination must not hold the fleet back); closing then only times out.
+        print(f"closing the session: {e}", file=sys.stderr)
+    print(f"{seen} states, {bad} refused", file=sys.stderr, flush=True)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    # Do not wait for zenoh's background threads at interpreter exit.
+    os._exit(code)

@@ -5,8 +5,9 @@ use std::path::PathBuf;
 use clap::{Parser, ValueEnum};
 
 /// One ship of a shoal fleet: connects to the coordinator over zenoh, fetches the map,
-/// hears only its in-neighbours (its row of the adjacency matrix) and publishes its state
-/// every step until the coordinator stops the run or `max_steps` is reached.
+/// hears only its in-neighbours (its row of the adjacency matrix), publishes its state
+/// every step and keeps its own record, until the coordinator stops the run (or, in
+/// realtime, until the run's end without it).
 ///
 /// Exits 0 after a clean run, 130 when interrupted (SIGINT/SIGTERM), 1 on error.
 #[derive(Debug, Parser)]
@@ -40,7 +41,7 @@ pub struct Args {
     pub zenoh_config: Option<PathBuf>,
     /// Zenoh transport lease in milliseconds: a frozen or cut-off ship is declared dead by
     /// zenoh after this long.
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = shoal_io::zconfig::LEASE_MS)]
     pub lease_ms: u64,
     /// Give up if the coordinator has not answered (map, start) within this many seconds
     /// (0 = wait for ever).
@@ -56,6 +57,20 @@ pub struct Args {
     /// this ship's last recorded state from the coordinator instead of waiting for start.
     #[arg(long)]
     pub rejoin: bool,
+    /// Where this ship keeps its own record (telemetry rows, events, counters, scenario
+    /// and map). Default: records/<run>/ship-<id> under the current directory.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// In a peer mesh: announce readiness only once this many other ships are connected
+    /// directly (the coordinator's commands give the fleet size minus one), so that no
+    /// state is published before every direct link and its subscriptions are up.
+    #[arg(long, default_value_t = 0)]
+    pub peers: usize,
+    /// Lockstep: seconds to go on without the coordinator (whose flow control paces the
+    /// run) before giving up. A realtime ship sails on without it and ends its run
+    /// `comms.linger` after the leader's planned arrival.
+    #[arg(long, default_value_t = shared::wire::LOCKSTEP_ORPHAN_S)]
+    pub orphan_timeout_s: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

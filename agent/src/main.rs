@@ -1,10 +1,14 @@
 //! `agent`: one ship of a shoal fleet as its own process. It fetches the map from the
-//! coordinator over zenoh, hears only its in-neighbours, runs the shared ship step and
-//! publishes its state every step.
+//! coordinator over zenoh, hears only its in-neighbours, runs the shared ship step,
+//! publishes its state every step and keeps its own record.
 
 mod cli;
+mod core;
+mod logbook;
 mod net;
 mod run;
+
+use core::Outcome;
 
 use std::process::ExitCode;
 
@@ -29,10 +33,14 @@ fn main() -> ExitCode {
     // Do not wait for zenoh's background tasks.
     runtime.shutdown_timeout(std::time::Duration::from_millis(200));
     match outcome {
-        Ok(run::Outcome::Completed) => ExitCode::SUCCESS,
-        Ok(run::Outcome::Interrupted) => {
+        Ok(Outcome::Completed | Outcome::CompletedAlone) => ExitCode::SUCCESS,
+        Ok(Outcome::Interrupted) => {
             eprintln!("agent: interrupted, shut down cleanly");
             ExitCode::from(130)
+        }
+        Ok(Outcome::Failed(why)) => {
+            eprintln!("error: {why}");
+            ExitCode::FAILURE
         }
         Err(e) => {
             eprintln!("error: {e:#}");

@@ -1,5 +1,6 @@
 //! Everything zenoh of the agent: the session, its subscriptions (in-neighbours' states
-//! and the control key only), the liveliness token, the map query, and publishing.
+//! and the control key only), the liveliness token, the map and status queries, the
+//! queryable of its own record, and publishing with the quality of service of the clock.
 
 use std::time::Duration;
 
@@ -8,16 +9,30 @@ use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
 use shared::ship::ShipState;
-use shared::wire::{self, ControlMsg, Envelope, EventMsg, StatusMsg, WireError, COORDINATOR};
+use shared::wire::{
+    self, Clock, ControlMsg, Envelope, EventMsg, RecordMsg, RecordQuery, StatusMsg, WireError,
+    COORDINATOR,
+};
 use shoal_io::session::{self, Answer};
 use shoal_io::{Retry, ZenohOpts};
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, oneshot};
 use zenoh::qos::CongestionControl;
 use zenoh::Config;
 
 use crate::cli::{Args, Mode};
 
-/// A message for the control loop.
+/// What the session hears: messages for the core, and queries of the ship's record.
+#[derive(Debug)]
+pub enum Heard {
+    Core(Incoming),
+    /// The coordinator asks for part of this ship's record.
+    Record {
+        query: RecordQuery,
+        reply: oneshot::Sender<RecordMsg>,
+    },
+}
+
+/// A message for the ship's core.
 #[derive(Debug)]
 pub enum Incoming {
     State(ShipState),
@@ -59,6 +74,32 @@ pub struct Net {
     publisher: zenoh::pubsub::Publisher<'static>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     token: zenoh::liveliness::LivelinessToken,
+    record_task: tokio::task::JoinHandle<()>,
+}
+
+/// The state publisher with the quality of service of the clock (README, "Real
+/// networks", has the measurements):
+/// - realtime: a state is worth nothing once the next one exists, so it is dropped rather
+///   than wait for a destination that cannot take it, and sent at once (express);
+/// - lockstep: every state is needed, so it waits for room (a destination stuck longer
+///   than the session's `block_ms` is closed by zenoh), and it is batched under
+///   back-pressure: express states each take a batch of their own, which filled the
+///   queues in a lockstep burst until zenoh closed healthy transports.
+async fn state_publisher(
+    session: &zenoh::Session,
+    key: String,
+    clock: Clock,
+) -> Result<zenoh::pubsub::Publisher<'static>> {
+    let (cc, express) = match clock {
+        Clock::Lockstep => (CongestionControl::Block, false),
+        Clock::Realtime => (CongestionControl::Drop, true),
+    };
+    session
+        .declare_publisher(key)
+        .congestion_control(cc)
+        .express(express)
+        .await
+        .map_err(|e| anyhow!("cannot declare the state publisher: {e}"))
 }
 
 impl Net {
@@ -71,7 +112,7 @@ impl Net {
         run: String,
         ship: ShipId,
         in_neighbours: Vec<ShipId>,
-    ) -> Result<(Self, mpsc::UnboundedReceiver<Incoming>)> {
+    ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
         let session = session::open(config).await?;
         let (tx, rx) = mpsc::unbounded_channel();
         let mut subscribers = Vec::new();
@@ -80,44 +121,43 @@ impl Net {
             subscribers.push(
                 session::subscribe(&session, keys.state(j), tx.clone(), move |sample| {
                     let bytes = sample.payload().to_bytes();
-                    Some(match wire::decode_state(&bytes, &run, j) {
+                    Some(Heard::Core(match wire::decode_state(&bytes, &run, j) {
                         Ok(s) => Incoming::State(s),
                         Err(e) => Incoming::Refused(e),
-                    })
+                    }))
                 })
                 .await?,
             );
             let k = keys.clone();
             subscribers.push(
                 session::watch_liveliness(&session, keys.alive(j), tx.clone(), move |key, up| {
-                    (k.ship_of(key, "alive") == Some(j)).then_some(Incoming::Alive(j, up))
+                    (k.ship_of(key, "alive") == Some(j))
+                        .then_some(Heard::Core(Incoming::Alive(j, up)))
                 })
                 .await?,
             );
         }
         subscribers.push(
             session::watch_liveliness(&session, keys.coordinator_alive(), tx.clone(), |_, up| {
-                Some(Incoming::Coordinator(up))
+                Some(Heard::Core(Incoming::Coordinator(up)))
             })
             .await?,
         );
         let ctl_run = run.clone();
         subscribers.push(
-            session::subscribe(&session, keys.control(), tx, move |sample| {
+            session::subscribe(&session, keys.control(), tx.clone(), move |sample| {
                 let bytes = sample.payload().to_bytes();
-                Some(match wire::decode::<ControlMsg>(&bytes, &ctl_run, None) {
-                    Ok(env) => Incoming::Control(env.body),
-                    Err(e) => Incoming::Refused(e),
-                })
+                Some(Heard::Core(
+                    match wire::decode::<ControlMsg>(&bytes, &ctl_run, None) {
+                        Ok(env) => Incoming::Control(env.body),
+                        Err(e) => Incoming::Refused(e),
+                    },
+                ))
             })
             .await?,
         );
-        let publisher = session
-            .declare_publisher(keys.state(ship))
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await
-            .map_err(|e| anyhow!("cannot declare the state publisher: {e}"))?;
+        let publisher = state_publisher(&session, keys.state(ship), Clock::Lockstep).await?;
+        let record_task = serve_record(&session, &keys, &run, ship, tx).await?;
         let token = session
             .liveliness()
             .declare_token(keys.alive(ship))
@@ -131,6 +171,7 @@ impl Net {
             publisher,
             subscribers,
             token,
+            record_task,
         };
         Ok((net, rx))
     }
@@ -177,7 +218,20 @@ impl Net {
         bail!("no coordinator answered the status query on {key}")
     }
 
-    /// Publish this ship's state (never dropped: congestion control Block).
+    /// How many peers this session is connected to directly.
+    pub async fn direct_peers(&self) -> usize {
+        self.session.info().peers_zid().await.count()
+    }
+
+    /// From now on publish states with the quality of service of `clock`.
+    pub async fn set_clock(&mut self, clock: Clock) -> Result<()> {
+        let publisher = state_publisher(&self.session, self.keys.state(self.ship), clock).await?;
+        let old = std::mem::replace(&mut self.publisher, publisher);
+        let _ = old.undeclare().await;
+        Ok(())
+    }
+
+    /// Publish this ship's state.
     pub async fn publish_state(&self, s: &ShipState) -> Result<()> {
         self.publisher
             .put(wire::encode_state(&self.run, s))
@@ -185,14 +239,15 @@ impl Net {
             .map_err(|e| anyhow!("cannot publish state: {e}"))
     }
 
-    /// Publish an event on the run's events key.
+    /// Publish an event on the run's events key. Never blocking: the ship's own record
+    /// keeps every event, and the coordinator takes them over at the end.
     pub async fn publish_event(&self, step: u64, time: f64, event: EventMsg) -> Result<()> {
         self.session
             .put(
                 self.keys.events(),
                 wire::encode(&self.run, self.ship, step, time, event),
             )
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(CongestionControl::Drop)
             .await
             .map_err(|e| anyhow!("cannot publish event: {e}"))
     }
@@ -204,8 +259,10 @@ impl Net {
             publisher,
             subscribers,
             token,
+            record_task,
             ..
         } = self;
+        record_task.abort();
         let _ = tokio::time::timeout(Duration::from_millis(300), async {
             let _ = token.undeclare().await;
             let _ = publisher.undeclare().await;
@@ -216,4 +273,48 @@ impl Net {
         .await;
         session::close(session, Duration::from_millis(500)).await;
     }
+}
+
+/// Answer queries of this ship's record (the payload is a [`RecordQuery`]) with what the
+/// core says.
+async fn serve_record(
+    session: &zenoh::Session,
+    keys: &Keys,
+    run: &str,
+    ship: ShipId,
+    tx: mpsc::UnboundedSender<Heard>,
+) -> Result<tokio::task::JoinHandle<()>> {
+    let queryable = session
+        .declare_queryable(keys.record(ship))
+        .await
+        .map_err(|e| anyhow!("cannot serve this ship's record: {e}"))?;
+    let (key, run) = (keys.record(ship), run.to_string());
+    Ok(tokio::spawn(async move {
+        while let Ok(query) = queryable.recv_async().await {
+            let asked = query
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let sent = match wire::decode::<RecordQuery>(&asked, &run, Some(COORDINATOR)) {
+                Ok(env) => {
+                    let (reply, answer) = oneshot::channel();
+                    let _ = tx.send(Heard::Record {
+                        query: env.body,
+                        reply,
+                    });
+                    match answer.await {
+                        Ok(msg) => {
+                            let bytes = wire::encode(&run, ship, 0, 0.0, msg);
+                            query.reply(key.clone(), bytes).await
+                        }
+                        Err(_) => query.reply_err("the ship is shutting down").await,
+                    }
+                }
+                Err(e) => query.reply_err(format!("bad record query: {e}")).await,
+            };
+            if let Err(e) = sent {
+                tracing::debug!("record reply failed: {e}");
+            }
+        }
+    }))
 }

@@ -67,8 +67,13 @@ pub enum Command {
         #[arg(long, default_value = "tcp/127.0.0.1:7447")]
         listen: Vec<String>,
         /// Zenoh transport lease in milliseconds.
-        #[arg(long, default_value_t = 3000)]
+        #[arg(long, default_value_t = shoal_io::zconfig::LEASE_MS)]
         lease_ms: u64,
+        /// How long a blocking message waits for a destination that cannot take it before
+        /// that destination's transport is closed, in milliseconds (README, "Real
+        /// networks").
+        #[arg(long, default_value_t = shoal_io::zconfig::BLOCK_MS)]
+        block_ms: u64,
     },
     /// Send a live fault command to a running fleet over its control key.
     ///
@@ -89,6 +94,24 @@ pub enum Command {
         /// The command, e.g. `cut 5->3`.
         #[arg(required = true, num_args = 1..)]
         command: Vec<String>,
+    },
+    /// Rebuild a run from the ships' own records: DIR/telemetry.csv (every ship, every
+    /// step, cut where the end rule ends the run), DIR/events.jsonl and DIR/summary.json.
+    ///
+    /// RECORDS are the ships' record directories (`agent --record`; a launched fleet keeps
+    /// them in <run out>/ships/ship-<id>), one per ship, of one run. The scenario is the
+    /// one the ships ran (kept in each record) unless --scenario says otherwise. For a run
+    /// whose coordinator was lost, as for one whose telemetry is to be checked.
+    Merge {
+        /// The ships' record directories.
+        #[arg(required = true, num_args = 1..)]
+        records: Vec<PathBuf>,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        /// The scenario file, instead of the copy in the records.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
     },
     /// Validate a scenario (its file, its map, its positions against the map, and the
     /// leader's plan) and print what it contains (ships, graph, shapes, map).
@@ -179,16 +202,26 @@ pub struct RunArgs {
     #[arg(long)]
     pub ready_timeout: Option<f64>,
     /// Zenoh transport lease in milliseconds (for the coordinator and launched agents).
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = shoal_io::zconfig::LEASE_MS)]
     pub lease_ms: u64,
-    /// How launched agents join: `client` (a star around the router, the default) or
-    /// `peer` (each agent listens on 127.0.0.1:<peer-base-port + id - 1> and connects to
-    /// the router and every other agent, so neighbour states skip the router).
-    #[arg(long, value_enum, default_value_t = AgentMode::Client)]
+    /// How the agents join: `peer` (the default: a mesh in which every agent listens and
+    /// connects to every other agent and to the router, so ship-to-ship states never pass
+    /// through the coordinator, and the fleet sails on without it) or `client` (a star
+    /// around the router: every state goes through the coordinator's host).
+    #[arg(long, value_enum, default_value_t = AgentMode::Peer)]
     pub agent_mode: AgentMode,
-    /// First listen port of peer-mode agents (default: the router's port + 1).
+    /// Peer mode, launched agents: the first of their consecutive listen ports on
+    /// 127.0.0.1 (default: free ports the system hands out).
     #[arg(long)]
     pub peer_base_port: Option<u16>,
+    /// Ships on other hosts (with --no-launch): `ID=ADDRESS`, repeatable, e.g.
+    /// `--host 1=10.0.0.11`. The coordinator prints each ship's exact agent command for a
+    /// peer mesh in which ship ID listens on tcp/ADDRESS:<--peer-port>.
+    #[arg(long = "host", value_name = "ID=ADDRESS")]
+    pub hosts: Vec<String>,
+    /// Peer mode across hosts: the port every ship listens on (see --host).
+    #[arg(long, default_value_t = 7448)]
+    pub peer_port: u16,
     #[command(flatten)]
     pub faults: FaultArgs,
 }

@@ -7,6 +7,7 @@
 mod cli;
 mod files;
 mod launch;
+mod merge;
 mod net;
 mod offline;
 mod run;
@@ -41,8 +42,12 @@ fn main() -> ExitCode {
                 Ok(ExitCode::SUCCESS)
             })
         }),
-        cli::Command::Router { listen, lease_ms } => on_runtime(|| async {
-            net::router(&listen, lease_ms, shutdown_signal()).await?;
+        cli::Command::Router {
+            listen,
+            lease_ms,
+            block_ms,
+        } => on_runtime(|| async {
+            net::router(&listen, lease_ms, block_ms, shutdown_signal()).await?;
             Ok(ExitCode::SUCCESS)
         }),
         command => offline::run(command).map(|()| ExitCode::SUCCESS),

@@ -9,7 +9,9 @@ use shared::faults::FaultCommand;
 use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
-use shared::wire::{self, ControlMsg, EventMsg, MapMsg, StatusMsg, WireError, COORDINATOR};
+use shared::wire::{
+    self, ControlMsg, EventMsg, MapMsg, RecordMsg, RecordQuery, StatusMsg, WireError, COORDINATOR,
+};
 use shoal_io::session;
 use shoal_io::{Mode, ZenohOpts};
 use tokio::sync::{mpsc, oneshot};
@@ -46,6 +48,7 @@ pub struct Net {
     session: zenoh::Session,
     keys: Keys,
     run: String,
+    tx: mpsc::UnboundedSender<Heard>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
     token: zenoh::liveliness::LivelinessToken,
@@ -72,6 +75,7 @@ impl Net {
         let session = session::open(config).await?;
         let (tx, rx) = mpsc::unbounded_channel();
         let subscribers = subscriptions(&session, &keys, &run, ships, &tx).await?;
+        let me = tx.clone();
         let tasks = vec![
             serve_map(&session, &keys, &run, map).await?,
             serve_status(&session, &keys, &run, tx).await?,
@@ -86,6 +90,7 @@ impl Net {
             session,
             keys,
             run,
+            tx: me,
             subscribers,
             tasks,
             token,
@@ -93,16 +98,52 @@ impl Net {
         Ok((net, rx))
     }
 
-    /// Publish a control message (never dropped).
+    /// Publish a control message. It never blocks on a destination that cannot take it:
+    /// the run repeats every control message until it has had its effect.
     pub async fn control(&self, msg: ControlMsg) -> Result<()> {
         self.session
             .put(
                 self.keys.control(),
                 wire::encode(&self.run, COORDINATOR, 0, 0.0, msg),
             )
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(CongestionControl::Drop)
             .await
             .map_err(|e| anyhow!("cannot publish control message: {e}"))
+    }
+
+    /// Query ship `ship`'s record in a task of its own (every chunk of a `Steps` range,
+    /// each tried three times); the answers come back as the run's inputs.
+    pub fn fetch(&self, ship: ShipId, query: RecordQuery) {
+        let (session, tx) = (self.session.clone(), self.tx.clone());
+        let (key, run) = (self.keys.record(ship), self.run.clone());
+        tokio::spawn(async move {
+            let mut query = query;
+            loop {
+                let Some((msg, bytes)) = ask_record(&session, &key, &run, ship, query).await else {
+                    let _ = tx.send(Heard::Book(Input::RecordFailed { ship, query }));
+                    return;
+                };
+                let next = match (query, msg.states.last()) {
+                    (RecordQuery::Steps { to, .. }, Some(last)) if msg.more => {
+                        Some(RecordQuery::Steps {
+                            from: last.step + 1,
+                            to,
+                        })
+                    }
+                    _ => None,
+                };
+                let _ = tx.send(Heard::Book(Input::Record {
+                    ship,
+                    query,
+                    msg,
+                    bytes,
+                }));
+                match next {
+                    Some(q) => query = q,
+                    None => return,
+                }
+            }
+        });
     }
 
     /// Close the session, bounded in time.
@@ -166,6 +207,7 @@ async fn subscriptions(
             let bytes = sample.payload().to_bytes();
             match wire::decode::<ControlMsg>(&bytes, &r, None).ok()?.body {
                 ControlMsg::Fault(cmd) => Some(Heard::Book(Input::Fault(cmd))),
+                ControlMsg::Stop { .. } => Some(Heard::Book(Input::Stop)),
                 _ => None,
             }
         })
@@ -180,6 +222,36 @@ async fn subscriptions(
         .await?,
     );
     Ok(subscribers)
+}
+
+/// One query of a ship's record, tried three times: the reply and its size.
+async fn ask_record(
+    session: &zenoh::Session,
+    key: &str,
+    run: &str,
+    ship: ShipId,
+    query: RecordQuery,
+) -> Option<(RecordMsg, usize)> {
+    let payload = wire::encode(run, COORDINATOR, 0, 0.0, query);
+    for _ in 0..3 {
+        let replies = session
+            .get(key)
+            .payload(payload.clone())
+            .timeout(Duration::from_secs(2))
+            .await
+            .ok()?;
+        if let Ok(reply) = replies.recv_async().await {
+            let bytes = reply.result().ok()?.payload().to_bytes();
+            return match wire::decode_record(&bytes, run, ship) {
+                Ok(env) => Some((env.body, bytes.len())),
+                Err(e) => {
+                    tracing::warn!("ship {ship}'s record reply refused: {e}");
+                    None
+                }
+            };
+        }
+    }
+    None
 }
 
 /// Answer every map query with the map.
@@ -246,9 +318,14 @@ async fn serve_status(
 pub async fn router(
     listen: &[String],
     lease_ms: u64,
+    block_ms: u64,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<()> {
-    let session = session::open(config(listen, &[], lease_ms)?).await?;
+    let opts = ZenohOpts::new(Mode::Router)
+        .listen(listen)
+        .lease_ms(lease_ms)
+        .block_ms(block_ms);
+    let session = session::open(shoal_io::config(&opts)?).await?;
     eprintln!("coordinator: zenoh router on {}", listen.join(", "));
     shutdown.await;
     session::close(session, Duration::from_secs(2)).await;
@@ -262,7 +339,7 @@ pub async fn send_fault(
     run: &str,
     cmd: FaultCommand,
 ) -> Result<()> {
-    let session = session::open(config(&[], connect, 3000)?)
+    let session = session::open(config(&[], connect, shoal_io::zconfig::LEASE_MS)?)
         .await
         .map_err(|e| anyhow!("cannot reach the fleet at {}: {e}", connect.join(", ")))?;
     let put = session

@@ -1,4 +1,5 @@
-//! The commands that need no network: `simulate`, `plan`, `check`.
+//! The commands that need no network: `simulate`, `plan`, `check` (and `merge`, in
+//! `merge.rs`).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -24,6 +25,11 @@ pub fn run(command: Command) -> Result<()> {
         } => simulate_cmd(&scenario, &out, &faults),
         Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
         Command::Check { scenario } => check_cmd(&scenario),
+        Command::Merge {
+            records,
+            out,
+            scenario,
+        } => crate::merge::merge_cmd(&records, &out, scenario.as_deref()),
         Command::Run(_) | Command::Router { .. } | Command::Fault { .. } => {
             unreachable!("main dispatches the network commands")
         }

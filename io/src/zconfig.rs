@@ -11,6 +11,34 @@ use zenoh::Config;
 /// The router endpoint everything defaults to.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
+/// Transport lease (zenoh's default): a peer silent this long is declared gone and its
+/// transport closed. The fleet does not wait for it: a ship notices a silent neighbour from
+/// its messages (`comms.max_age`), the coordinator a silent ship likewise, and a killed
+/// process closes its sockets at once. A cut shorter than the lease leaves the transports
+/// up; a longer one closes them, and at that moment zenoh recomputes its routes: measured
+/// in network namespaces, a ship whose neighbours were cut off for longer than a 3 s lease
+/// missed its other neighbours' states for 0.4 s then (README, "Real networks").
+pub const LEASE_MS: u64 = 10_000;
+
+/// How long a blocking message waits for room in the queue of a destination that cannot
+/// take it before zenoh closes that destination's transport (zenoh's default: 5 s).
+///
+/// Zenoh pushes declarations while holding its routing tables, so while one waits for a
+/// stuck destination (a pulled cable, a frozen process) nothing else is routed, not even
+/// the states that never block. Measured in network namespaces (README "Real networks"):
+/// with the default, one cut ship of a star around the coordinator's router stalled
+/// everybody's states for seconds and the fleet fell into safe stops; with 1 s on the
+/// agents of a peer mesh, the leader lost its followers for 0.3 s when two of them were
+/// partitioned off; at 50 ms a cut ship's neighbours still lost their links for a step at
+/// realtime x10 (where `max_age` is 50 ms of wall time); at 10 ms nothing but the cut
+/// ships' own links degraded, and lockstep runs (whose states block, batched) still equal
+/// the simulator. A healthy destination never gets there: the queue is full only once the
+/// TCP buffers are.
+pub const BLOCK_MS: u64 = 10;
+
+const WAIT_BEFORE_CLOSE: &str =
+    "transport/link/tx/queue/congestion_control/block/wait_before_close";
+
 /// Zenoh session mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -53,20 +81,29 @@ pub struct ZenohOpts {
     pub file: Option<PathBuf>,
     /// Transport lease: a peer silent this long is declared gone.
     pub lease_ms: u64,
+    /// How long a blocking message waits for a destination that cannot take it before
+    /// zenoh closes that destination's transport (see [`BLOCK_MS`]).
+    pub block_ms: u64,
     pub retry: Retry,
 }
 
 impl ZenohOpts {
-    /// A session of `mode` with the defaults above and a 3 s lease.
+    /// A session of `mode` with the defaults above.
     pub fn new(mode: Mode) -> Self {
         Self {
             mode,
             listen: Vec::new(),
             connect: Vec::new(),
             file: None,
-            lease_ms: 3000,
+            lease_ms: LEASE_MS,
+            block_ms: BLOCK_MS,
             retry: Retry::For(Duration::from_secs(10)),
         }
+    }
+
+    pub fn block_ms(mut self, ms: u64) -> Self {
+        self.block_ms = ms;
+        self
     }
 
     pub fn listen(mut self, endpoints: &[String]) -> Self {
@@ -157,7 +194,8 @@ pub fn config(o: &ZenohOpts) -> Result<Config, ConfigError> {
     }
     set(&mut c, "scouting/multicast/enabled", "false".into())?;
     set(&mut c, "scouting/gossip/enabled", "false".into())?;
-    if o.mode == Mode::Router {
+    if o.mode != Mode::Client {
+        // Endpoints are explicit: nothing to wait for at start.
         set(&mut c, "scouting/delay", "0".into())?;
     }
     match o.retry {
@@ -179,6 +217,10 @@ pub fn config(o: &ZenohOpts) -> Result<Config, ConfigError> {
         }
     }
     set(&mut c, "transport/link/tx/lease", o.lease_ms.to_string())?;
+    // Keep a value the file chose; replace zenoh's default.
+    if c.get_json(WAIT_BEFORE_CLOSE).is_ok_and(|v| v == "5000000") {
+        set(&mut c, WAIT_BEFORE_CLOSE, (o.block_ms * 1000).to_string())?;
+    }
     Ok(c)
 }
 
@@ -206,6 +248,7 @@ mod tests {
         assert!(get(&client, "connect/endpoints").contains(DEFAULT_ENDPOINT));
         let router = config(&ZenohOpts::new(Mode::Router)).unwrap();
         assert!(get(&router, "listen/endpoints").contains(DEFAULT_ENDPOINT));
+        assert_eq!(get(&router, WAIT_BEFORE_CLOSE), "10000");
     }
 
     #[test]

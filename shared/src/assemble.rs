@@ -72,6 +72,13 @@ impl Assembler {
         ship >= 1 && (ship as usize) <= self.n && self.is_required(ship as usize - 1, self.next)
     }
 
+    /// Whether ship `ship`'s state of `step` is held.
+    pub fn holds(&self, ship: ShipId, step: u64) -> bool {
+        let i = (ship as usize).wrapping_sub(1);
+        (self.pending.get(&step))
+            .is_some_and(|(_, slots)| slots.get(i).is_some_and(Option::is_some))
+    }
+
     /// The next step to be released.
     pub fn next_step(&self) -> u64 {
         self.next
@@ -96,6 +103,30 @@ impl Assembler {
         slots[idx - 1] = Some(s);
         *count += 1;
         Pushed::Held
+    }
+
+    /// When no ship is required for the next step but some ship is for a later one (every
+    /// ship was lost, then some came back), move on to the first such step. Returns the
+    /// states held for the steps passed over, which the caller keeps apart.
+    pub fn skip_unrequired(&mut self) -> Vec<ShipState> {
+        if self.required_count() > 0 {
+            return Vec::new();
+        }
+        let Some(from) = (self.required.iter())
+            .filter(|(_, until)| until.is_none())
+            .map(|(from, _)| *from)
+            .min()
+            .filter(|&f| f > self.next)
+        else {
+            return Vec::new();
+        };
+        let later = self.pending.split_off(&from);
+        let passed = std::mem::replace(&mut self.pending, later);
+        self.next = from;
+        passed
+            .into_values()
+            .flat_map(|(_, slots)| slots.into_iter().flatten())
+            .collect()
     }
 
     /// The next step's states, ship 1 first, once every required ship's state is held
@@ -177,5 +208,17 @@ mod tests {
         a.release_ship(1);
         a.release_ship(2);
         assert!(a.pop_complete().is_none());
+        assert!(
+            a.skip_unrequired().is_empty(),
+            "nobody is required later either"
+        );
+        // Ship 2 comes back at step 9: steps 5..=8 are passed over, with what was held.
+        a.push(st(1, 6));
+        a.require_ship(2, 9);
+        let passed = a.skip_unrequired();
+        assert_eq!((passed.len(), passed[0].step), (1, 6));
+        assert_eq!(a.next_step(), 9);
+        a.push(st(2, 9));
+        assert_eq!(a.pop_complete().unwrap()[0].ship, 2);
     }
 }

@@ -4,6 +4,7 @@
 //! | --- | --- |
 //! | `<prefix>/<run>/ship/<id>/state` | a ship's state every step ([`crate::wire::StateMsg`]) |
 //! | `<prefix>/<run>/ship/<id>/alive` | a ship's liveliness token |
+//! | `<prefix>/<run>/ship/<id>/record` | a ship's queryable: its own record ([`crate::wire::RecordMsg`]) |
 //! | `<prefix>/<run>/map` | the coordinator's map queryable ([`crate::wire::MapMsg`]) |
 //! | `<prefix>/<run>/control` | start, stop, flow control ([`crate::wire::ControlMsg`]) |
 //! | `<prefix>/<run>/events` | ready, arrival, final counters ([`crate::wire::EventMsg`]) |
@@ -62,6 +63,10 @@ impl Keys {
     pub fn all_states(&self) -> String {
         format!("{}/ship/*/state", self.base)
     }
+    /// A ship's own record (its queryable, for the coordinator's handover).
+    pub fn record(&self, ship: ShipId) -> String {
+        format!("{}/ship/{ship}/record", self.base)
+    }
     pub fn alive(&self, ship: ShipId) -> String {
         format!("{}/ship/{ship}/alive", self.base)
     }
@@ -113,6 +118,7 @@ mod tests {
         assert_eq!(k.state(3), "shoal/r1/ship/3/state");
         assert_eq!(k.all_states(), "shoal/r1/ship/*/state");
         assert_eq!(k.alive(5), "shoal/r1/ship/5/alive");
+        assert_eq!(k.record(5), "shoal/r1/ship/5/record");
         assert_eq!(k.map(), "shoal/r1/map");
         assert_eq!(k.control(), "shoal/r1/control");
         assert_eq!(k.events(), "shoal/r1/events");

@@ -18,6 +18,7 @@ pub mod map;
 pub mod metrics;
 pub mod pchip;
 pub mod planner;
+pub mod record;
 pub mod scenario;
 pub mod ship;
 pub mod sim;

@@ -174,6 +174,19 @@ impl GridMap {
         Self::from_luma(rows, cols, resolution, luma.as_raw())
     }
 
+    /// The map as a greyscale PNG (water white, land black), which
+    /// [`GridMap::from_image_bytes`] reads back as the same map.
+    pub fn to_png(&self) -> Vec<u8> {
+        let luma: Vec<u8> = self.land.iter().map(|&l| if l { 0 } else { 255 }).collect();
+        let mut out = std::io::Cursor::new(Vec::new());
+        let img = image::GrayImage::from_raw(self.cols as u32, self.rows as u32, luma);
+        // Encoding a well-formed greyscale buffer into memory cannot fail.
+        if let Some(img) = img {
+            let _ = img.write_to(&mut out, image::ImageFormat::Png);
+        }
+        out.into_inner()
+    }
+
     /// Rasterise vector obstacles on a map of `width` x `height` metres: a cell is land
     /// when its centre lies inside any obstacle.
     pub fn from_obstacles(
@@ -348,6 +361,22 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn png_round_trips_the_map() {
+        let map = GridMap::from_obstacles(
+            40.0,
+            20.0,
+            0.5,
+            &[Obstacle::Circle {
+                center: Vec2::new(10.0, 10.0),
+                radius: 4.0,
+            }],
+        )
+        .unwrap();
+        let back = GridMap::from_image_bytes(&map.to_png(), 0.5).unwrap();
+        assert_eq!(back, map);
+    }
 
     #[test]
     fn cell_centres_follow_the_documented_convention() {

@@ -5,7 +5,8 @@
 
 use std::fmt::Write;
 
-use crate::ship::ShipState;
+use crate::map::Vec2;
+use crate::ship::{Mode, ShipState};
 
 /// The CSV header line (without newline).
 /// `mode` is 0 normal, 1 degraded, 2 hold, 3 stopped; `leader_hops` the ship's hops from
@@ -34,10 +35,41 @@ pub fn push_row(out: &mut String, s: &ShipState) {
     );
 }
 
+/// Read a row back (without its newline): the exact state [`push_row`] wrote.
+pub fn parse_row(line: &str) -> Result<ShipState, String> {
+    let f: Vec<&str> = line.split(',').collect();
+    if f.len() != 13 {
+        return Err(format!("expected 13 fields, got {}", f.len()));
+    }
+    let num = |i: usize| {
+        f[i].parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("field {} ({:?}) is not a finite number", i + 1, f[i]))
+    };
+    let int = |i: usize| {
+        (f[i].parse::<u64>()).map_err(|_| format!("field {} ({:?}) is not an integer", i + 1, f[i]))
+    };
+    let small = |i: usize| {
+        int(i).and_then(|v| u8::try_from(v).map_err(|_| format!("field {} is out of range", i + 1)))
+    };
+    let mode = Mode::from_code(small(11)?).ok_or_else(|| format!("bad mode {:?}", f[11]))?;
+    Ok(ShipState {
+        step: int(0)?,
+        t: num(1)?,
+        ship: u32::try_from(int(2)?).map_err(|_| "ship id out of range".to_string())?,
+        pos: Vec2::new(num(3)?, num(4)?),
+        vel: Vec2::new(num(5)?, num(6)?),
+        dev: Vec2::new(num(7)?, num(8)?),
+        dev_rate: Vec2::new(num(9)?, num(10)?),
+        mode,
+        leader_hops: small(12)?,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::Vec2;
 
     #[test]
     fn rows_round_trip_exactly() {
@@ -60,5 +92,8 @@ mod tests {
         assert_eq!(fields[3].parse::<f64>().unwrap(), 1.0 / 3.0);
         assert_eq!(fields[4].parse::<f64>().unwrap(), 1e-7);
         assert_eq!(&fields[11..], &["2", "255"]);
+        assert_eq!(parse_row(out.trim_end()), Ok(s));
+        assert!(parse_row("1,2,3").is_err());
+        assert!(parse_row(&out.trim_end().replace(",2,255", ",7,255")).is_err());
     }
 }

@@ -15,7 +15,8 @@ use crate::map::{GridMap, MapError, Vec2};
 use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 
 /// Protocol version carried by every envelope (2: `FaultCommand::Drop` carries an
-/// `Option`, `EventMsg::Arrived` is gone).
+/// `Option`; `EventMsg::Arrived` and `Finished` are gone, the final counters come with the
+/// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]).
 pub const VERSION: u16 = 2;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
@@ -25,10 +26,19 @@ pub const COORDINATOR: ShipId = 0;
 /// last `Frontier`. Bounds every receiver's memory; large enough never to stall.
 pub const WINDOW: u64 = 256;
 
+/// Lockstep: how long (wall seconds) ships go on without the coordinator, whose flow
+/// control paces the run, before giving up; the coordinator waits as long for them.
+pub const LOCKSTEP_ORPHAN_S: f64 = 30.0;
+
 /// Largest state/control/event message accepted, in bytes.
 const SMALL_LIMIT: usize = 64 * 1024;
 /// Largest map message accepted, in bytes.
 const MAP_LIMIT: usize = 256 * 1024 * 1024;
+/// Largest record reply accepted, in bytes.
+const RECORD_LIMIT: usize = 16 * 1024 * 1024;
+
+/// States per record reply at most (about 170 kB).
+pub const RECORD_CHUNK: usize = 2000;
 
 /// The envelope around every message.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,14 +65,16 @@ pub struct StateMsg {
     pub leader_hops: u8,
 }
 
-/// The map (reply to a query on `.../map`): land mask row-major in image order, one byte
-/// per cell (1 = land).
+/// The map (reply to a query on `.../map`): the land mask row-major in image order as
+/// run lengths, water first (a map starting with land starts with a run of 0). The
+/// thesis maps are about 10 kB instead of 540 kB raw: a large reply ties up the
+/// coordinator's queue to a ship while it is sent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MapMsg {
     pub rows: u32,
     pub cols: u32,
     pub resolution: f64,
-    pub land: Vec<u8>,
+    pub runs: Vec<u32>,
 }
 
 /// Which clock a run uses.
@@ -113,12 +125,47 @@ pub struct StatusMsg {
 pub enum EventMsg {
     /// The ship has the map, its fields (and path) and is subscribed: it can start.
     Ready,
-    /// The ship has stopped; its counters.
-    Finished(ShipCounters),
     /// The ship gave up with an error.
     Failed { message: String },
     /// A change in the ship's connectivity (envelope step and time say when).
     Ship(ShipEvent),
+}
+
+/// A query to a ship's record (`.../ship/<id>/record`), as the query's payload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RecordQuery {
+    /// The states of steps `from..=to` and the events of those steps, at most
+    /// [`RECORD_CHUNK`] states per reply (`more` says to ask again from after the last).
+    Steps { from: u64, to: u64 },
+    /// The run is over after `at_step`: the ship's counters and every event up to it.
+    Final { at_step: u64 },
+}
+
+/// One recorded state: step and time, then the state as on the state key.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RecordedState {
+    pub step: u64,
+    pub t: f64,
+    pub state: StateMsg,
+}
+
+/// One recorded event of the ship.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RecordedEvent {
+    pub step: u64,
+    pub t: f64,
+    pub event: ShipEvent,
+}
+
+/// A ship's answer to a [`RecordQuery`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordMsg {
+    pub states: Vec<RecordedState>,
+    pub events: Vec<RecordedEvent>,
+    /// With `Final`: the ship's counters.
+    pub counters: Option<ShipCounters>,
+    /// More states of the range asked for remain.
+    pub more: bool,
 }
 
 /// A ship's message counters, reported when it finishes.
@@ -199,6 +246,25 @@ pub fn decode<T: DeserializeOwned>(
     sender: Option<ShipId>,
 ) -> Result<Envelope<T>, WireError> {
     decode_limited::<T, SMALL_LIMIT>(bytes, run, sender)
+}
+
+/// Decode a ship's record reply (up to 16 MiB) from ship `ship`.
+pub fn decode_record(
+    bytes: &[u8],
+    run: &str,
+    ship: ShipId,
+) -> Result<Envelope<RecordMsg>, WireError> {
+    let env = decode_limited::<RecordMsg, RECORD_LIMIT>(bytes, run, Some(ship))?;
+    let finite = |v: &[f64; 2]| v.iter().all(|x| x.is_finite());
+    for r in &env.body.states {
+        let s = &r.state;
+        if !(r.t.is_finite() && [s.pos, s.vel, s.dev, s.dev_rate].iter().all(finite)) {
+            return Err(WireError::Malformed(
+                "non-finite value in a recorded state".into(),
+            ));
+        }
+    }
+    Ok(env)
 }
 
 /// Decode the coordinator's map reply (up to 256 MiB).
@@ -296,21 +362,48 @@ pub fn decode_state(bytes: &[u8], run: &str, ship: ShipId) -> Result<ShipState, 
 
 impl MapMsg {
     pub fn from_map(map: &GridMap) -> Self {
+        let mut runs = Vec::new();
+        let (mut current, mut len) = (false, 0u32);
+        for &land in map.land() {
+            if land != current {
+                runs.push(len);
+                (current, len) = (land, 0);
+            }
+            len += 1;
+        }
+        runs.push(len);
         Self {
             rows: map.rows() as u32,
             cols: map.cols() as u32,
             resolution: map.resolution(),
-            land: map.land().iter().map(|&l| l as u8).collect(),
+            runs,
         }
     }
 
     pub fn to_map(&self) -> Result<GridMap, MapError> {
-        GridMap::from_cells(
-            self.rows as usize,
-            self.cols as usize,
-            self.resolution,
-            self.land.iter().map(|&b| b != 0).collect(),
-        )
+        let (rows, cols) = (self.rows as usize, self.cols as usize);
+        let cells = rows
+            .checked_mul(cols)
+            .filter(|&c| c <= crate::map::MAX_CELLS);
+        let Some(cells) = cells else {
+            return Err(MapError::TooLarge {
+                rows,
+                cols,
+                max: crate::map::MAX_CELLS,
+            });
+        };
+        let total: u64 = self.runs.iter().map(|&r| r as u64).sum();
+        if total != cells as u64 {
+            return Err(MapError::LengthMismatch {
+                got: total.min(usize::MAX as u64) as usize,
+                expected: cells,
+            });
+        }
+        let mut land = Vec::with_capacity(cells);
+        for (i, &r) in self.runs.iter().enumerate() {
+            land.resize(land.len() + r as usize, i % 2 == 1);
+        }
+        GridMap::from_cells(rows, cols, self.resolution, land)
     }
 }
 
@@ -403,11 +496,64 @@ mod tests {
     }
 
     #[test]
-    fn map_round_trips() {
+    fn record_replies_round_trip_and_refuse_non_finite_states() {
+        let rec = RecordMsg {
+            states: vec![RecordedState {
+                step: 9,
+                t: 0.9,
+                state: StateMsg::from_state(&state()),
+            }],
+            events: vec![RecordedEvent {
+                step: 9,
+                t: 0.9,
+                event: ShipEvent::SafeStop,
+            }],
+            counters: Some(ShipCounters::default()),
+            more: true,
+        };
+        let bytes = encode("r", 3, 0, 0.0, rec.clone());
+        assert_eq!(decode_record(&bytes, "r", 3).unwrap().body, rec);
+        assert!(matches!(
+            decode_record(&bytes, "r", 4),
+            Err(WireError::SenderMismatch { .. })
+        ));
+        let mut bad = rec;
+        bad.states[0].state.vel[1] = f64::INFINITY;
+        let bytes = encode("r", 3, 0, 0.0, bad);
+        assert!(matches!(
+            decode_record(&bytes, "r", 3),
+            Err(WireError::Malformed(_))
+        ));
+        let q = encode("r", COORDINATOR, 0, 0.0, RecordQuery::Final { at_step: 5 });
+        let env: Envelope<RecordQuery> = decode(&q, "r", Some(COORDINATOR)).unwrap();
+        assert_eq!(env.body, RecordQuery::Final { at_step: 5 });
+    }
+
+    #[test]
+    fn map_round_trips_as_runs() {
         let map =
-            GridMap::from_cells(2, 3, 0.5, vec![true, false, false, false, true, false]).unwrap();
-        let bytes = encode("r", COORDINATOR, 0, 0.0, MapMsg::from_map(&map));
+            GridMap::from_cells(2, 3, 0.5, vec![true, false, false, false, true, true]).unwrap();
+        let msg = MapMsg::from_map(&map);
+        assert_eq!(msg.runs, vec![0, 1, 3, 2]);
+        let bytes = encode("r", COORDINATOR, 0, 0.0, msg);
         let env = decode_map(&bytes, "r").unwrap();
         assert_eq!(env.body.to_map().unwrap(), map);
+        let short = MapMsg {
+            runs: vec![1, 2],
+            ..env.body.clone()
+        };
+        assert!(matches!(
+            short.to_map(),
+            Err(MapError::LengthMismatch {
+                got: 3,
+                expected: 6
+            })
+        ));
+        let huge = MapMsg {
+            rows: u32::MAX,
+            cols: u32::MAX,
+            ..env.body
+        };
+        assert!(huge.to_map().is_err(), "refused before allocating");
     }
 }

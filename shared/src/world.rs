@@ -50,6 +50,14 @@ impl World {
         })
     }
 
+    /// Realtime: the step at which a ship whose coordinator is gone ends its run,
+    /// `comms.linger` after the leader's planned arrival (at most `max_steps`). Every ship
+    /// and the coordinator compute the same step from the same plan.
+    pub fn orphan_end(&self, s: &Scenario) -> u64 {
+        let end = (self.path.timed.duration() + s.comms.linger) / s.dt;
+        (end.ceil() as u64).min(s.max_steps)
+    }
+
     /// Ship `id` of the scenario: the leader on the timed path; a follower on its fields,
     /// with the same path as the reference it holds on when cut off from the leader.
     pub fn ship(&self, s: &Scenario, id: ShipId) -> Ship {

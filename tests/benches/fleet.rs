@@ -102,7 +102,7 @@ fn main() {
 
     let coordinator = release_bin("coordinator");
     release_bin("agent");
-    for (run, mode) in ["client", "client", "client", "peer", "peer"]
+    for (run, mode) in ["peer", "client", "peer", "client", "peer", "client"]
         .into_iter()
         .enumerate()
     {
@@ -118,6 +118,8 @@ fn main() {
                 &format!("tcp/127.0.0.1:{port}"),
                 "--run",
                 &format!("bench-{run}"),
+                "--agent-mode",
+                mode,
             ])
             .output()
             .unwrap();

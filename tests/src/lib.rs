@@ -1,6 +1,8 @@
 //! Helpers for the end-to-end tests: locating the workspace and the built binaries,
 //! running them, reading their outputs.
 
+pub mod netns;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -48,22 +48,16 @@ fn lockstep_run_of_thesis_4_case1_equals_simulate() {
 }
 
 #[test]
-fn lockstep_run_with_peer_agents_equals_simulate() {
+fn lockstep_run_with_client_agents_equals_simulate() {
     let _serial = serial();
     let scenario = fixture("short.toml");
     let sim = simulate(&scenario);
     let out = tempfile::tempdir().unwrap();
     let port = free_port();
-    let base = free_port();
-    let args = [
-        "--agent-mode",
-        "peer",
-        "--peer-base-port",
-        &base.to_string(),
-    ];
+    let args = ["--agent-mode", "client"];
     let o = wait_with_deadline(
         spawn_run(&scenario, out.path(), port, &args),
-        "peer run",
+        "client run",
         120,
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -336,43 +330,6 @@ fn ctrl_c_on_the_coordinator_stops_the_whole_fleet_cleanly() {
         processes_mentioning(&run_id)
     );
     assert!(port_is_free(port));
-}
-
-#[test]
-fn agents_stop_when_the_coordinator_dies() {
-    let _serial = serial();
-    let port = free_port();
-    let run = format!("orphans-{port}");
-    let out = tempfile::tempdir().unwrap();
-    let mut child = spawn_run(
-        &config("thesis-4-case1.toml"),
-        out.path(),
-        port,
-        &["--run", &run, "--clock", "realtime"],
-    );
-    let mut lines = LineWatcher::stderr(&mut child);
-    lines
-        .wait_for("realtime clock", Duration::from_secs(30))
-        .expect("run started");
-    std::thread::sleep(Duration::from_secs(2));
-    assert_eq!(
-        processes_mentioning(&format!("--run {run} --prefix")).len(),
-        5,
-        "five agents running"
-    );
-    signal(child.id(), "KILL");
-    let _ = child.wait();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while !processes_mentioning(&format!("--run {run} --prefix")).is_empty() {
-        assert!(
-            Instant::now() < deadline,
-            "agents outlived their coordinator: {:?}",
-            processes_mentioning(&run)
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let log = std::fs::read_to_string(out.path().join("agent-1.log")).unwrap();
-    assert!(log.contains("the coordinator went away"), "{log}");
 }
 
 #[test]

@@ -12,8 +12,10 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, Context, Result};
 use shared::graph::ShipId;
+use shared::metrics::Summary;
+use shared::ship::ShipState;
 use shared::telemetry;
 use shared::wire::ControlMsg;
 use shoal_io::clock::unix_ns;
@@ -24,6 +26,7 @@ pub use report::End;
 use crate::cli::RunArgs;
 use crate::files::{self, Output};
 use crate::launch::{self, Launched};
+use crate::merge;
 use crate::net::{self, Heard, Net};
 use book::{Action, Book, Input, Now};
 use report::RunSummary;
@@ -52,20 +55,17 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         s.ships() as ShipId,
     )
     .await?;
-    eprintln!(
-        "coordinator: run {run_id:?}, {} ships, {} clock, zenoh {} {}",
-        s.ships(),
-        match setup.settings.clock {
-            shared::wire::Clock::Lockstep => "lockstep",
-            shared::wire::Clock::Realtime => "realtime",
-        },
-        if args.connect.is_empty() {
-            "router on"
-        } else {
-            "client of"
-        },
-        setup.endpoints.join(", ")
-    );
+    let clock = match setup.settings.clock {
+        shared::wire::Clock::Lockstep => "lockstep",
+        shared::wire::Clock::Realtime => "realtime",
+    };
+    let role = if args.connect.is_empty() {
+        "router on"
+    } else {
+        "client of"
+    };
+    let (n, endpoints) = (s.ships(), setup.endpoints.join(", "));
+    eprintln!("coordinator: run {run_id:?}, {n} ships, {clock} clock, zenoh {role} {endpoints}");
     let mut agents = match launch_agents(&setup, &args).await {
         Ok(agents) => agents,
         Err(e) => {
@@ -86,21 +86,21 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     .await;
     // Whatever happened, stop the fleet and reap what we launched.
     let _ = net.control(ControlMsg::Stop { at_step: u64::MAX }).await;
-    let exits = launch::reap(&mut agents, Duration::from_secs(3)).await;
-    for (ship, status) in &exits {
-        match status {
-            None => eprintln!(
-                "coordinator: agent of ship {ship} did not exit within 3 s and was killed"
-            ),
-            Some(st) if !st.success() && result.is_ok() => {
-                eprintln!("coordinator: agent of ship {ship} exited with {st}")
-            }
-            _ => {}
-        }
-    }
+    let exits = reap(&mut agents, result.is_ok()).await;
     net.close().await;
     let end = result?;
     let mut report = book.report(end, setup.launch.is_some());
+    if book.started() {
+        if let Some(merged) = complete_the_records(&book, &setup, &args.out)? {
+            let network = std::mem::take(&mut report.base.links);
+            let ships = std::mem::take(&mut report.base.ships);
+            report.base = Summary {
+                links: network,
+                ships: merged_ships(merged.ships, &ships),
+                ..merged
+            };
+        }
+    }
     report.run = run_id.clone();
     for a in &mut report.agents {
         if let Some((_, st)) = exits.iter().find(|(ship, _)| *ship == a.ship) {
@@ -113,18 +113,56 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     Ok(end)
 }
 
+/// Reap the launched agents (3 s grace), saying which had to be killed or failed.
+async fn reap(
+    agents: &mut [Launched],
+    ran: bool,
+) -> Vec<(ShipId, Option<std::process::ExitStatus>)> {
+    let exits = launch::reap(agents, Duration::from_secs(3)).await;
+    for (ship, status) in &exits {
+        match status {
+            None => eprintln!(
+                "coordinator: agent of ship {ship} did not exit within 3 s and was killed"
+            ),
+            Some(st) if !st.success() && ran => {
+                eprintln!("coordinator: agent of ship {ship} exited with {st}")
+            }
+            _ => {}
+        }
+    }
+    exits
+}
+
 /// Launch one agent per ship (unless `--no-launch`); on a failed launch, reap those
 /// already started.
 async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
     let mut agents = Vec::new();
     let Some(plan) = &setup.launch else {
         eprintln!(
-            "coordinator: waiting for {} ships started by hand, e.g.\n  agent --scenario {} --ship 1 --run {} --connect {}",
-            setup.s.ships(),
-            args.scenario.display(),
-            setup.run_id,
-            setup.endpoints.first().map(String::as_str).unwrap_or(shoal_io::zconfig::DEFAULT_ENDPOINT)
+            "coordinator: waiting for {} ships started by hand, one per line:",
+            setup.s.ships()
         );
+        for id in 1..=setup.s.ships() as ShipId {
+            let mut line = format!(
+                "  agent --scenario {} --ship {id} --run {}",
+                args.scenario.display(),
+                setup.run_id
+            );
+            if args.prefix != shared::keys::DEFAULT_PREFIX {
+                line.push_str(&format!(" --prefix {}", args.prefix));
+            }
+            if let Some(seed) = args.faults.seed {
+                line.push_str(&format!(" --seed {seed}"));
+            }
+            if let Some(drop) = args.faults.drop {
+                line.push_str(&format!(" --drop {drop}"));
+            }
+            for a in setup.endpoint_args(id) {
+                line.push(' ');
+                line.push_str(&a);
+            }
+            eprintln!("{line}");
+        }
         return Ok(agents);
     };
     for id in 1..=setup.s.ships() as ShipId {
@@ -198,6 +236,7 @@ async fn act(book: &mut Book, net: &Net, rec: &mut Records) -> Result<()> {
                 .iter()
                 .for_each(|st| telemetry::push_row(&mut rec.buf, st)),
             Action::Event(r) => rec.event(&r.to_json())?,
+            Action::Fetch { ship, query } => net.fetch(ship, query),
             Action::Say(line) => eprintln!("{line}"),
             Action::Warn(line) => tracing::warn!("{line}"),
         }
@@ -281,6 +320,43 @@ fn exited(book: &mut Book, agents: &mut [Launched]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The records as the ships computed them: `events.jsonl` rewritten in step order with
+/// each ship's own list, and when rows were taken over from the ships, `telemetry.csv`
+/// merged with them and its metrics recomputed (returned).
+fn complete_the_records(book: &Book, setup: &Setup, out: &Path) -> Result<Option<Summary>> {
+    let mut events = String::new();
+    for r in book.events() {
+        events.push_str(&r.to_json());
+        events.push('\n');
+    }
+    let path = out.join("events.jsonl");
+    std::fs::write(&path, events).with_context(|| format!("cannot write {}", path.display()))?;
+    let backfill: Vec<ShipState> = book.backfill().copied().collect();
+    if backfill.is_empty() {
+        return Ok(None);
+    }
+    let path = out.join("telemetry.csv");
+    let live = merge::read_rows(&path)?;
+    let handed: merge::Rows = Box::new(backfill.into_iter().map(Ok));
+    let rows = merge::merge_sorted(vec![live, handed]);
+    let (summary, _, _) = merge::write_telemetry(path, rows, &setup.s, &setup.world, false)?;
+    Ok(Some(summary))
+}
+
+/// Per-ship figures of the merged telemetry, with the time degraded the ships reported.
+fn merged_ships(
+    merged: Vec<shared::metrics::ShipSummary>,
+    reported: &[shared::metrics::ShipSummary],
+) -> Vec<shared::metrics::ShipSummary> {
+    (merged.into_iter())
+        .map(|m| {
+            let degraded_s =
+                (reported.iter().find(|r| r.ship == m.ship)).map_or(m.degraded_s, |r| r.degraded_s);
+            shared::metrics::ShipSummary { degraded_s, ..m }
+        })
+        .collect()
 }
 
 /// The last lines: what happened to the leader, and the outcome.

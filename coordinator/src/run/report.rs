@@ -76,6 +76,12 @@ pub struct RunSummary {
     pub dead_ships: Vec<Death>,
     /// Lines written to events.jsonl.
     pub events: u64,
+    /// Telemetry rows that came after their step had been written without them (a cut
+    /// link, a frozen ship, a lost state): heard late, or handed over from the ships' own
+    /// records; merged into `telemetry.csv` at the end.
+    pub late_rows: u64,
+    /// Bytes of the ships' record replies (the handover at the end included).
+    pub handover_bytes: u64,
     pub agents: Vec<AgentReport>,
 }
 

@@ -19,8 +19,14 @@ use crate::{files, launch};
 /// How launched agents are started.
 pub struct LaunchPlan {
     pub bin: PathBuf,
-    /// Peer mode: agent i listens on 127.0.0.1:<base + i - 1>.
-    pub peer_base: Option<u16>,
+}
+
+/// Where one agent listens and what it connects to.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AgentEndpoints {
+    /// Peer mode: its own endpoint, which the ships after it connect to.
+    pub listen: Option<String>,
+    pub connect: Vec<String>,
 }
 
 /// A run, validated.
@@ -34,6 +40,8 @@ pub struct Setup {
     pub endpoints: Vec<String>,
     /// None with `--no-launch`.
     pub launch: Option<LaunchPlan>,
+    /// Per ship (index id - 1).
+    pub agents: Vec<AgentEndpoints>,
     pub scenario_path: PathBuf,
 }
 
@@ -44,7 +52,8 @@ impl Setup {
         let s = loaded.scenario;
         let world = World::prepare(&s, loaded.map)
             .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
-        let settings = settings(args, &s)?;
+        let mut settings = settings(args, &s)?;
+        settings.orphan_end = world.orphan_end(&s);
         let run_id = args.run.clone().unwrap_or_else(|| s.name.clone());
         let keys = Keys::new(&args.prefix, &run_id)
             .context("--run / --prefix (the run id defaults to the scenario name)")?;
@@ -59,9 +68,9 @@ impl Setup {
             }
             Some(LaunchPlan {
                 bin: launch::agent_binary(args.agent_bin.as_deref())?,
-                peer_base: peer_base(args, &endpoints, s.ships())?,
             })
         };
+        let agents = agent_endpoints_of(args, &endpoints, s.ships())?;
         let scenario_path = std::fs::canonicalize(&args.scenario)
             .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
         Ok(Self {
@@ -72,6 +81,7 @@ impl Setup {
             settings,
             endpoints,
             launch,
+            agents,
             scenario_path,
         })
     }
@@ -96,17 +106,29 @@ impl Setup {
         if let Some(drop) = args.faults.drop {
             a.extend(["--drop".into(), drop.to_string()]);
         }
-        for e in &self.endpoints {
-            a.extend(["--connect".into(), e.clone()]);
+        // Each ship keeps its own record next to the run's.
+        let record = args.out.join("ships").join(format!("ship-{id}"));
+        a.extend(["--record".into(), record.display().to_string()]);
+        a.extend(self.endpoint_args(id));
+        a
+    }
+
+    /// The endpoint arguments of ship `id`'s agent.
+    pub fn endpoint_args(&self, id: ShipId) -> Vec<String> {
+        let e = &self.agents[id as usize - 1];
+        let mut a = Vec::new();
+        if let Some(listen) = &e.listen {
+            a.extend([
+                "--mode".into(),
+                "peer".into(),
+                "--listen".into(),
+                listen.clone(),
+            ]);
+            // Ready only once the whole mesh is up at this ship.
+            a.extend(["--peers".into(), (self.s.ships() - 1).to_string()]);
         }
-        if let Some(base) = self.launch.as_ref().and_then(|l| l.peer_base) {
-            let port = |ship: ShipId| base + ship as u16 - 1;
-            a.extend(["--mode".into(), "peer".into(), "--listen".into()]);
-            a.push(format!("tcp/127.0.0.1:{}", port(id)));
-            // A clique: each agent dials those with lower ids; links are two-way.
-            for other in 1..id {
-                a.extend(["--connect".into(), format!("tcp/127.0.0.1:{}", port(other))]);
-            }
+        for c in &e.connect {
+            a.extend(["--connect".into(), c.clone()]);
         }
         a
     }
@@ -127,6 +149,8 @@ fn settings(args: &RunArgs, s: &Scenario) -> Result<Settings> {
         clock: Clock::from(args.clock),
         time_warp: warp,
         ready_timeout: Duration::from_secs_f64(ready),
+        orphan_end: s.max_steps,
+        orphan_timeout: Duration::from_secs_f64(shared::wire::LOCKSTEP_ORPHAN_S),
     })
 }
 
@@ -144,18 +168,111 @@ fn agent_endpoints(args: &RunArgs) -> Vec<String> {
         .collect()
 }
 
-fn peer_base(args: &RunArgs, endpoints: &[String], ships: usize) -> Result<Option<u16>> {
+/// Every agent's endpoints. Client mode: the router only. Peer mode: a clique in which
+/// each agent listens on its own endpoint and dials the router and the agents before it
+/// (links are two-way): on 127.0.0.1 for launched agents, on each `--host` address
+/// otherwise.
+fn agent_endpoints_of(
+    args: &RunArgs,
+    router: &[String],
+    ships: usize,
+) -> Result<Vec<AgentEndpoints>> {
     if args.agent_mode == AgentMode::Client {
-        return Ok(None);
+        if !args.hosts.is_empty() {
+            bail!("--host lays out a peer mesh: it goes with --agent-mode peer");
+        }
+        let e = AgentEndpoints {
+            listen: None,
+            connect: router.to_vec(),
+        };
+        return Ok(vec![e; ships]);
     }
-    let router_port = (endpoints.first())
-        .and_then(|e| e.rsplit(':').next())
-        .and_then(|p| p.parse::<u16>().ok());
-    match args
-        .peer_base_port
-        .or(router_port.map(|p| p.saturating_add(1)))
-    {
-        Some(p) if (p as usize) + ships <= u16::MAX as usize => Ok(Some(p)),
-        _ => bail!("--agent-mode peer needs --peer-base-port (or a router port to count from)"),
+    let listen: Vec<String> = if !args.hosts.is_empty() {
+        hosts(&args.hosts, ships)?
+            .into_iter()
+            .map(|addr| format!("tcp/{addr}:{}", args.peer_port))
+            .collect()
+    } else if args.no_launch {
+        // Ships started by hand on this host: consecutive ports after the router's.
+        let router_port = (router.first())
+            .and_then(|e| e.rsplit(':').next())
+            .and_then(|p| p.parse::<u16>().ok());
+        let base = args
+            .peer_base_port
+            .or(router_port.map(|p| p.saturating_add(1)));
+        let Some(base) = base else {
+            bail!("--agent-mode peer with ships started by hand needs --peer-base-port or --host");
+        };
+        local_ports(Some(base), ships)?
+            .into_iter()
+            .map(|p| format!("tcp/127.0.0.1:{p}"))
+            .collect()
+    } else {
+        local_ports(args.peer_base_port, ships)?
+            .into_iter()
+            .map(|p| format!("tcp/127.0.0.1:{p}"))
+            .collect()
+    };
+    Ok((0..ships)
+        .map(|i| AgentEndpoints {
+            listen: Some(listen[i].clone()),
+            connect: router
+                .iter()
+                .cloned()
+                .chain(listen[..i].iter().cloned())
+                .collect(),
+        })
+        .collect())
+}
+
+/// `--host ID=ADDRESS` for every ship, in ship order.
+fn hosts(given: &[String], ships: usize) -> Result<Vec<String>> {
+    let mut out = vec![None; ships];
+    for h in given {
+        let (id, addr) = h.split_once('=').ok_or_else(|| {
+            anyhow::anyhow!("--host {h:?}: expected ID=ADDRESS, e.g. 1=10.0.0.11")
+        })?;
+        let id: usize = id
+            .trim()
+            .parse()
+            .map_err(|_| anyhow::anyhow!("--host {h:?}: {id:?} is not a ship id"))?;
+        let addr = addr.trim();
+        if id == 0 || id > ships {
+            bail!("--host {h:?}: the scenario has ships 1..={ships}");
+        }
+        if addr.is_empty() || addr.contains('/') || addr == "0.0.0.0" {
+            bail!("--host {h:?}: give the address other hosts reach the ship at");
+        }
+        out[id - 1] = Some(addr.to_string());
     }
+    let missing: Vec<String> = (1..=ships)
+        .filter(|i| out[i - 1].is_none())
+        .map(|i| i.to_string())
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "--host is missing ships {}: a peer mesh needs every ship's address",
+            missing.join(", ")
+        );
+    }
+    Ok(out.into_iter().flatten().collect())
+}
+
+/// Listen ports for launched peers: consecutive from `base`, or free ones from the system.
+fn local_ports(base: Option<u16>, ships: usize) -> Result<Vec<u16>> {
+    if let Some(b) = base {
+        if b as usize + ships > u16::MAX as usize {
+            bail!("--peer-base-port {b}: {ships} ports from it do not fit below 65536");
+        }
+        return Ok((0..ships as u16).map(|i| b + i).collect());
+    }
+    // Hold every listener until all are picked, so no two ships get the same port.
+    let held = (0..ships)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<std::io::Result<Vec<_>>>()
+        .context("cannot find free loopback ports for the peer agents")?;
+    held.iter()
+        .map(|l| Ok(l.local_addr()?.port()))
+        .collect::<std::io::Result<Vec<_>>>()
+        .context("cannot find free loopback ports for the peer agents")
 }

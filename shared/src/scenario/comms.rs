@@ -18,6 +18,9 @@ pub struct CommsSpec {
     /// Lockstep over a network: wall seconds a ship waits for a neighbour's message
     /// before counting it missing and stepping without it.
     pub lockstep_timeout: f64,
+    /// Realtime: a ship whose coordinator is gone ends its run this long (simulated s)
+    /// after the leader's planned arrival.
+    pub linger: f64,
     /// Injected faults, seeded from the scenario's `seed`.
     pub faults: FaultPlan,
 }
@@ -29,6 +32,7 @@ impl Default for CommsSpec {
             max_age,
             hold_time,
             lockstep_timeout,
+            linger,
             ..
         } = RawComms::default();
         let faults = FaultPlan::none(0);
@@ -36,6 +40,7 @@ impl Default for CommsSpec {
             max_age,
             hold_time,
             lockstep_timeout,
+            linger,
             faults,
         }
     }
@@ -155,6 +160,7 @@ impl CommsSpec {
                 positive("comms.lockstep_timeout", c.lockstep_timeout)?,
                 3600.0,
             )?,
+            linger: at_most("comms.linger", non_negative("comms.linger", c.linger)?, 1e6)?,
             faults: FaultPlan {
                 seed,
                 default: fleet,

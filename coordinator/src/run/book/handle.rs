@@ -1,19 +1,18 @@
 //! How the book takes what was heard and the passing of time, phase by phase: the ready
 //! gate, the start, recording (silence, death, rejoining, flow control, the end rule), and
-//! the stop (collecting the final counters).
+//! the stop.
 
 use std::time::{Duration, Instant};
 
 use shared::events::{Kind, Record};
 use shared::graph::ShipId;
-use shared::metrics::ShipNetwork;
 use shared::ship::ShipState;
 use shared::wire::{Clock, ControlMsg, EventMsg, StateMsg, StatusMsg, WINDOW};
 
-use super::super::report::{AgentReport, Death, End, RunSummary};
+use super::super::report::{Death, End};
 use super::{
-    Action, Book, Input, Now, Phase, Pushed, StartInfo, COLLECT, COLLECT_GRACE, FRONTIER_EVERY,
-    START_DELAY,
+    Action, Book, Handover, Input, Now, Phase, Pushed, StartInfo, FRONTIER_EVERY, REPEAT,
+    START_DELAY, START_REPEAT_FOR,
 };
 
 impl Book {
@@ -24,8 +23,11 @@ impl Book {
         };
         match (&self.phase, input) {
             (Phase::Done(_), _) => {}
-            (_, Input::Interrupt) if !self.started() => {
+            (Phase::Ready { .. }, Input::Interrupt) => {
                 self.phase = Phase::Done(Ok(End::Interrupted))
+            }
+            (Phase::Ready { .. }, Input::Stop) => {
+                self.phase = Phase::Done(Ok(End::StoppedExternally))
             }
             (
                 Phase::Ready { .. },
@@ -48,44 +50,97 @@ impl Book {
                 // Sent before the ships saw the stop: received, not recorded.
                 self.counts.received += 1;
             }
+            (
+                Phase::Stopping { .. },
+                Input::Alive { ship, up: false } | Input::Exited { ship, .. },
+            ) => self.gone_before_handover(ship),
             (Phase::Stopping { .. }, _) => {}
         }
         self.after(now);
     }
 
-    /// Let time pass: the ready deadline, silence, the stop phase's deadline.
+    /// Let time pass: the ready deadline, silence, repeated control messages, the stop's
+    /// deadline.
     pub fn tick(&mut self, now: Now) {
         match self.phase {
-            Phase::Ready { deadline } if now.at >= deadline => {
-                let missing: Vec<String> = (self.ships.iter().enumerate())
-                    .filter(|(_, b)| !(b.ready && b.alive))
-                    .map(|(i, b)| {
-                        let why = if b.alive {
-                            " (alive, no map yet)"
-                        } else {
-                            " (not alive)"
-                        };
-                        format!("{}{why}", i + 1)
-                    })
-                    .collect();
-                let timeout = self.settings.ready_timeout.as_secs_f64();
-                self.fail(format!(
-                    "ships not ready after {timeout} s: {}",
-                    missing.join(", ")
-                ));
+            Phase::Ready { deadline } if now.at >= deadline => self.not_ready(),
+            Phase::Recording => {
+                self.notice_silence(now.at);
+                self.fetch_holes(now.at);
+                self.repeat_recording(now.at);
             }
-            Phase::Recording => self.notice_silence(now.at),
+            Phase::Stopping { end, deadline } => {
+                if now.at >= deadline {
+                    return self.finish(end);
+                }
+                if self.due(now.at) {
+                    let at_step = self.last_step.unwrap_or(0);
+                    self.actions
+                        .push_back(Action::Publish(ControlMsg::Stop { at_step }));
+                }
+            }
             _ => {}
         }
         self.after(now);
+    }
+
+    fn not_ready(&mut self) {
+        let missing: Vec<String> = (self.ships.iter().enumerate())
+            .filter(|(_, b)| !(b.ready && b.alive))
+            .map(|(i, b)| {
+                let why = if b.alive {
+                    " (alive, no map yet)"
+                } else {
+                    " (not alive)"
+                };
+                format!("{}{why}", i + 1)
+            })
+            .collect();
+        let timeout = self.settings.ready_timeout.as_secs_f64();
+        self.fail(format!(
+            "ships not ready after {timeout} s: {}",
+            missing.join(", ")
+        ));
+    }
+
+    /// Whether a repeated message is due, and if so mark it sent now.
+    pub(super) fn due(&mut self, now: Instant) -> bool {
+        let due = self.repeated_at.is_none_or(|t| now >= t + REPEAT);
+        if due {
+            self.repeated_at = Some(now);
+        }
+        due
+    }
+
+    /// Repeat `Start` for ships not heard yet, and the lockstep frontier.
+    fn repeat_recording(&mut self, now: Instant) {
+        if !self.due(now) {
+            return;
+        }
+        let unheard = self
+            .ships
+            .iter()
+            .any(|b| b.last_step_heard.is_none() && b.have.first().is_none());
+        let early = self.started_at.is_some_and(|t| now < t + START_REPEAT_FOR);
+        if let (true, true, Some(start)) = (unheard, early, self.start) {
+            self.actions.push_back(Action::Publish(ControlMsg::Start {
+                clock: start.clock,
+                time_warp: start.time_warp,
+                t0_unix_ns: start.t0_unix_ns,
+            }));
+        }
+        if self.settings.clock == Clock::Lockstep {
+            let step = self.last_frontier.saturating_sub(1);
+            self.actions
+                .push_back(Action::Publish(ControlMsg::Frontier { step }));
+        }
     }
 
     /// What every phase handles alike; returns the input if it needs more.
     fn common(&mut self, input: Input) -> Option<Input> {
         match input {
             Input::Alive { ship, up } => {
-                let b = self.ship(ship)?;
-                b.alive = up;
+                self.ship(ship)?.alive = up;
                 Some(Input::Alive { ship, up })
             }
             Input::Refused { key, error } => {
@@ -112,20 +167,6 @@ impl Book {
                 ship,
                 step,
                 t,
-                msg: EventMsg::Finished(c),
-            } => {
-                self.ship(ship)?.finished = Some(c.clone());
-                Some(Input::Event {
-                    ship,
-                    step,
-                    t,
-                    msg: EventMsg::Finished(c),
-                })
-            }
-            Input::Event {
-                ship,
-                step,
-                t,
                 msg: EventMsg::Ship(event),
             } => {
                 self.pending_events.push(Record {
@@ -140,6 +181,19 @@ impl Book {
                 self.coordinator_event(None, Kind::FaultCommand { command });
                 None
             }
+            Input::Record {
+                ship,
+                query,
+                msg,
+                bytes,
+            } => {
+                self.took_record(ship, query, msg, bytes);
+                None
+            }
+            Input::RecordFailed { ship, query } => {
+                self.record_failed(ship, query);
+                None
+            }
             other => Some(other),
         }
     }
@@ -149,11 +203,14 @@ impl Book {
         match self.phase {
             Phase::Ready { .. } if self.ships.iter().all(|b| b.ready && b.alive) => self.begin(now),
             Phase::Recording => self.assemble(now.at),
-            Phase::Stopping {
-                end,
-                deadline,
-                graced,
-            } => self.collect(end, deadline, graced, now.at),
+            Phase::Stopping { end, .. } => {
+                let settled = |b: &super::ShipBook| {
+                    b.fetching == 0 && matches!(b.handover, Handover::Done | Handover::Failed)
+                };
+                if self.ships.iter().all(settled) {
+                    self.finish(end);
+                }
+            }
             _ => {}
         }
     }
@@ -167,6 +224,7 @@ impl Book {
         };
         self.start = Some(start);
         self.started_at = Some(now.at);
+        self.repeated_at = Some(now.at);
         // Ships are heard from the start instant on.
         for b in &mut self.ships {
             b.last_heard = now.at + START_DELAY;
@@ -184,21 +242,22 @@ impl Book {
         match input {
             Input::State(st) => self.state(st, now.at),
             Input::Alive { ship, up: false } => self.ship_died(ship),
-            Input::Exited { ship, .. } => self.ship_died(ship),
-            Input::Event {
-                msg: EventMsg::Finished(_),
-                ..
-            } if self.ships.iter().all(|b| b.finished.is_some() || b.dead) => {
-                self.stop(End::StoppedExternally, now.at)
+            Input::Exited { ship, .. } => {
+                if let Some(b) = self.ship(ship) {
+                    b.exited = true;
+                }
+                self.ship_died(ship)
             }
+            // A stop the coordinator did not send (its own are sent when it stops).
+            Input::Stop => self.stop(End::StoppedExternally, now.at),
             Input::Interrupt => self.stop(End::Interrupted, now.at),
             _ => {}
         }
     }
 
     fn state(&mut self, st: ShipState, now: Instant) {
-        let step = st.step;
-        let Some(b) = self.ship(st.ship) else {
+        let (id, step) = (st.ship, st.step);
+        let Some(b) = self.ship(id) else {
             self.counts.foreign += 1;
             return;
         };
@@ -208,16 +267,19 @@ impl Book {
             b.silent = false;
             b.dead = false;
             b.last_step_heard = None;
-            self.assembler.require_ship(st.ship, step);
+            self.assembler.require_ship(id, step);
             self.say(format!(
-                "coordinator: ship {} is heard again at step {step}",
-                st.ship
+                "coordinator: ship {id} is heard again at step {step}"
             ));
-            self.coordinator_event(Some(st.ship), Kind::ShipRejoined);
+            self.coordinator_event(Some(id), Kind::ShipRejoined);
+            // What it computed while the coordinator did not hear it is in its record.
+            self.fetch_gaps(id, step.saturating_sub(1));
         }
+        self.counts.received += 1;
         match self.assembler.push(st) {
             Pushed::UnknownShip => self.counts.foreign += 1,
-            Pushed::Held | Pushed::Late | Pushed::Duplicate => self.counts.received += 1,
+            Pushed::Late => self.late_row(st),
+            Pushed::Held | Pushed::Duplicate => {}
         }
     }
 
@@ -225,7 +287,7 @@ impl Book {
     fn ship_died(&mut self, id: ShipId) {
         let step = self.assembler.next_step();
         let Some(b) = self.ship(id) else { return };
-        if b.dead || b.finished.is_some() {
+        if b.dead {
             return;
         }
         b.dead = true;
@@ -248,7 +310,7 @@ impl Book {
         match self.settings.clock {
             Clock::Lockstep => Duration::from_secs_f64((4.0 * c.lockstep_timeout).max(1.0)),
             Clock::Realtime => {
-                Duration::from_secs_f64((c.max_age / self.settings.time_warp).max(0.2))
+                Duration::from_secs_f64((c.max_age / self.settings.time_warp).max(0.5))
             }
         }
     }
@@ -278,23 +340,36 @@ impl Book {
 
     /// Record every complete step, end the run by the end rule, keep the frontier.
     fn assemble(&mut self, now: Instant) {
+        for st in self.assembler.skip_unrequired() {
+            self.late_row(st);
+        }
         if self.assembler.required_count() == 0 {
-            self.say("coordinator: no ship left to record".into());
-            return self.stop(End::FleetLost, now);
+            if let Some(why) = self.fleet_lost(now) {
+                self.say(format!("coordinator: {why}"));
+                return self.stop(End::FleetLost, now);
+            }
+        } else {
+            self.quiet_since = None;
         }
         while let Some(states) = self.assembler.pop_complete() {
             self.monitor
                 .record(&self.world.map, &self.world.fields, &states);
             let k = states[0].step;
             self.last_step = Some(k);
+            self.stalled_since = None;
             for st in &states {
-                self.ships[st.ship as usize - 1].last = Some(*st);
+                let b = &mut self.ships[st.ship as usize - 1];
+                b.last = Some(*st);
+                b.have.insert(k);
             }
             self.actions.push_back(Action::Record(states));
             self.flush_events(k);
             if let Some(rule) = self.monitor.end() {
                 return self.stop(rule.into(), now);
             }
+        }
+        if self.stalled_since.is_none() {
+            self.stalled_since = Some(now);
         }
         let next = self.assembler.next_step();
         if next >= self.last_frontier + FRONTIER_EVERY {
@@ -305,47 +380,31 @@ impl Book {
         }
     }
 
-    /// The run is over: stop the fleet and collect the ships' counters.
-    fn stop(&mut self, end: End, now: Instant) {
-        self.recorded_at = Some(now);
-        let at_step = self.last_step.unwrap_or(0);
-        self.actions
-            .push_back(Action::Publish(ControlMsg::Stop { at_step }));
-        self.phase = Phase::Stopping {
-            end,
-            deadline: now + COLLECT,
-            graced: false,
+    /// With no ship heard: whether the fleet is lost. It is once every launched process has
+    /// exited; otherwise the ships may be sailing on out of reach (the coordinator's own
+    /// link may be the one cut), so it waits until they would have ended on their own.
+    fn fleet_lost(&mut self, now: Instant) -> Option<String> {
+        if self.ships.iter().all(|b| b.exited) {
+            return Some("no ship left to record: every agent has exited".into());
+        }
+        let since = *self.quiet_since.get_or_insert(now);
+        let grace = match self.settings.clock {
+            Clock::Realtime => {
+                let end = self.settings.orphan_end as f64 * self.s.dt / self.settings.time_warp;
+                let end = self
+                    .started_at
+                    .map(|t| t + START_DELAY + Duration::from_secs_f64(end));
+                end.map_or(Duration::ZERO, |e| e.saturating_duration_since(since))
+                    + Duration::from_secs(5)
+            }
+            Clock::Lockstep => self.settings.orphan_timeout + Duration::from_secs(5),
         };
-    }
-
-    /// Counters come in `Finished` events; a ship's liveliness may drop before its last
-    /// event is delivered, so dead ships get a short grace rather than none.
-    fn collect(&mut self, end: End, deadline: Instant, graced: bool, now: Instant) {
-        let missing = |b: &&super::ShipBook| b.finished.is_none();
-        let all_in = !self.ships.iter().any(|b| missing(&b));
-        let live_missing = self.ships.iter().filter(missing).any(|b| b.alive);
-        if all_in || now >= deadline {
-            self.actions.push_back(Action::Publish(ControlMsg::Release));
-            // Events of steps after the last recorded one are not part of this run.
-            self.flush_events(self.last_step.unwrap_or(0));
-            self.pending_events.clear();
-            self.phase = Phase::Done(Ok(end));
-        } else if !live_missing && !graced {
-            let deadline = deadline.min(now + COLLECT_GRACE);
-            self.phase = Phase::Stopping {
-                end,
-                deadline,
-                graced: true,
-            };
-        }
-    }
-
-    /// When the book next needs a tick at the latest (its current deadline).
-    pub fn deadline(&self) -> Option<Instant> {
-        match self.phase {
-            Phase::Ready { deadline } | Phase::Stopping { deadline, .. } => Some(deadline),
-            _ => None,
-        }
+        (now >= since + grace).then(|| {
+            format!(
+                "no ship heard for {:.0} s, past the time they would end on their own: the fleet is lost",
+                now.saturating_duration_since(since).as_secs_f64()
+            )
+        })
     }
 
     /// The reply to a rejoining ship's status query.
@@ -364,56 +423,11 @@ impl Book {
         })
     }
 
-    /// The run's summary as far as the book knows it (the driver adds wall time and
-    /// agents' exit statuses).
-    pub fn report(&self, end: End, launched: bool) -> RunSummary {
-        let mut base = self.monitor.summary(0.0);
-        let network: Vec<ShipNetwork> = (self.ships.iter().enumerate())
-            .filter_map(|(i, b)| {
-                b.finished.as_ref().map(|c| ShipNetwork {
-                    ship: i as ShipId + 1,
-                    sent: c.sent,
-                    links: c.links.clone(),
-                    degraded_s: c.degraded_s,
-                })
-            })
-            .collect();
-        base.add_network(&network);
-        let agents = (self.ships.iter().enumerate())
-            .map(|(i, b)| AgentReport {
-                ship: i as ShipId + 1,
-                counters: b.finished.clone(),
-                exit: if launched { "running" } else { "not launched" }.into(),
-            })
-            .collect();
-        let sum = |f: fn(&shared::wire::ShipCounters) -> u64| {
-            self.ships
-                .iter()
-                .filter_map(|b| b.finished.as_ref())
-                .map(f)
-                .sum::<u64>()
-        };
-        let run_phase = match (self.started_at, self.recorded_at) {
-            (Some(a), Some(b)) => b.saturating_duration_since(a).as_secs_f64(),
-            _ => 0.0,
-        };
-        RunSummary {
-            base,
-            run: String::new(),
-            clock: self.settings.clock,
-            time_warp: self.settings.time_warp,
-            end,
-            run_phase_s: run_phase,
-            fleet_steps_per_s: self
-                .last_step
-                .map_or(0.0, |k| (k + 1) as f64 / run_phase.max(1e-9)),
-            messages_sent: sum(|c| c.sent),
-            messages_received: self.counts.received,
-            decode_errors: self.counts.decode_errors + sum(|c| c.decode_errors),
-            foreign_messages: self.counts.foreign + sum(|c| c.foreign),
-            dead_ships: self.deaths.clone(),
-            events: self.event_lines,
-            agents,
+    /// When the book next needs a tick at the latest (its current deadline).
+    pub fn deadline(&self) -> Option<Instant> {
+        match self.phase {
+            Phase::Ready { deadline } | Phase::Stopping { deadline, .. } => Some(deadline),
+            _ => None,
         }
     }
 }

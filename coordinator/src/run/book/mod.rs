@@ -1,11 +1,15 @@
 //! The coordinator's bookkeeping of one run as a sans-IO state machine: the ready gate,
 //! the start, per-ship liveliness, silence and death, rejoining, the reassembly of fleet
-//! steps and the end rule, lockstep flow control, and the collection of every ship's
-//! final counters. Feed it what was heard with the time ([`Book::handle`],
-//! [`Book::tick`]); poll it for what to do ([`Book::poll`]). It does no I/O: the driver in
-//! `run/mod.rs` owns zenoh, files and the terminal.
+//! steps and the end rule, lockstep flow control, the handover of what it missed from the
+//! ships' own records, and the end of the run. Feed it what was heard with the time
+//! ([`Book::handle`], [`Book::tick`]); poll it for what to do ([`Book::poll`]). It does no
+//! I/O: the driver in `run/mod.rs` owns zenoh, files and the terminal.
+//!
+//! Everything it sends is idempotent and repeated until it has had its effect: `Start`
+//! until every ship is heard, the lockstep `Frontier` every half second, `Stop` until
+//! every live ship has handed over its record. Nothing needs a blocking put.
 
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -16,21 +20,32 @@ use shared::graph::ShipId;
 use shared::metrics::Monitor;
 use shared::scenario::Scenario;
 use shared::ship::ShipState;
-use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters, WireError};
+use shared::wire::{Clock, ControlMsg, EventMsg, RecordMsg, RecordQuery, ShipCounters, WireError};
 use shared::world::World;
 
 use super::report::{Counts, Death, End};
 
-/// The coordinator publishes its recorded frontier every this many steps.
+mod handle;
+mod handover;
+mod steps;
+#[cfg(test)]
+mod tests;
+
+use steps::StepSet;
+
+/// The coordinator publishes its recorded frontier every this many steps (and again
+/// every [`REPEAT`]).
 pub const FRONTIER_EVERY: u64 = 32;
 
 /// Realtime ticks begin this long after the start command, so that it reaches every ship.
 pub const START_DELAY: Duration = Duration::from_millis(300);
 
-/// How long the stop phase waits for the ships' final counters, and how long once only
-/// dead ships are missing (their last event may still be on its way).
-const COLLECT: Duration = Duration::from_secs(3);
-const COLLECT_GRACE: Duration = Duration::from_millis(300);
+/// How often a control message whose effect is not seen yet is sent again.
+const REPEAT: Duration = Duration::from_millis(500);
+/// `Start` is repeated at most this long, for ships that missed it.
+const START_REPEAT_FOR: Duration = Duration::from_secs(10);
+/// How long the stop waits for the ships' handovers at most.
+const COLLECT: Duration = Duration::from_secs(10);
 
 /// The time, as the book needs it: monotonic for its timers, Unix for the start instant.
 #[derive(Debug, Clone, Copy)]
@@ -46,6 +61,10 @@ pub struct Settings {
     pub time_warp: f64,
     /// How long the ready gate waits for every ship.
     pub ready_timeout: Duration,
+    /// Realtime: the step at which ships whose coordinator is gone end their run.
+    pub orphan_end: u64,
+    /// Lockstep: how long ships go on without the coordinator.
+    pub orphan_timeout: Duration,
 }
 
 /// The run's clock as `Start` announced it (what a rejoining ship asks for).
@@ -74,6 +93,8 @@ pub enum Input {
     },
     /// Someone sent this run a live fault command.
     Fault(FaultCommand),
+    /// A stop on the control key (the coordinator's own, or someone else's).
+    Stop,
     /// A refused message on a key of this run.
     Refused {
         key: String,
@@ -84,6 +105,18 @@ pub enum Input {
         ship: ShipId,
         status: String,
     },
+    /// A ship answered a query of its record (`bytes` long on the wire).
+    Record {
+        ship: ShipId,
+        query: RecordQuery,
+        msg: RecordMsg,
+        bytes: usize,
+    },
+    /// A ship did not answer a query of its record.
+    RecordFailed {
+        ship: ShipId,
+        query: RecordQuery,
+    },
     /// The user asked the coordinator to stop (Ctrl-C).
     Interrupt,
 }
@@ -93,12 +126,14 @@ pub enum Input {
 pub enum Action {
     /// Publish on the control key.
     Publish(ControlMsg),
-    /// The run has started: open `events.jsonl`.
+    /// The run has started: open the telemetry and `events.jsonl`.
     Started,
     /// A complete fleet step, ship 1 first: write it to the telemetry.
     Record(Vec<ShipState>),
     /// A line of `events.jsonl`.
     Event(Record),
+    /// Query ship `ship`'s record (for `Steps`, every chunk until none is left).
+    Fetch { ship: ShipId, query: RecordQuery },
     /// Tell the user (stderr).
     Say(String),
     /// Worth a warning in the log.
@@ -107,32 +142,44 @@ pub enum Action {
 
 #[derive(Debug)]
 enum Phase {
-    Ready {
-        deadline: Instant,
-    },
+    Ready { deadline: Instant },
     Recording,
-    Stopping {
-        end: End,
-        deadline: Instant,
-        graced: bool,
-    },
+    Stopping { end: End, deadline: Instant },
     Done(Result<End, String>),
+}
+
+/// The handover of a ship at the end of the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Handover {
+    NotAsked,
+    Asked,
+    Done,
+    Failed,
 }
 
 #[derive(Debug, Clone)]
 struct ShipBook {
     ready: bool,
     alive: bool,
-    /// Its final counters, once it sent them.
-    finished: Option<ShipCounters>,
+    /// Its final counters, from its handover.
+    counters: Option<ShipCounters>,
+    handover: Handover,
     /// Dead now (a rejoined ship is alive again).
     dead: bool,
+    /// Its launched process has exited: it will not come back.
+    exited: bool,
     silent: bool,
     last_heard: Instant,
     /// The newest step heard since it was last taken back.
     last_step_heard: Option<u64>,
     /// Its last recorded state.
     last: Option<ShipState>,
+    /// Steps of this ship the telemetry has (recorded live or handed over).
+    have: StepSet,
+    /// Its events as heard live; replaced by its own list at the handover.
+    events: Vec<Record>,
+    /// Steps asked of its record and not answered yet.
+    fetching: usize,
 }
 
 /// The bookkeeping of one run.
@@ -146,14 +193,24 @@ pub struct Book {
     monitor: Monitor,
     counts: Counts,
     deaths: Vec<Death>,
+    /// The coordinator's own event lines (dead, silent, rejoined, fault commands).
+    own_events: Vec<Record>,
     /// Ship events for steps not recorded yet (ships run ahead of the recording).
     pending_events: Vec<Record>,
-    event_lines: u64,
+    /// Rows handed over for steps already written without them.
+    backfill: BTreeMap<(u64, ShipId), ShipState>,
+    handover_bytes: u64,
     last_step: Option<u64>,
     last_frontier: u64,
     start: Option<StartInfo>,
     started_at: Option<Instant>,
     recorded_at: Option<Instant>,
+    /// When a repeated control message was last sent.
+    repeated_at: Option<Instant>,
+    /// Since when the next step has been waiting to be complete.
+    stalled_since: Option<Instant>,
+    /// Since when no ship has been heard (every one silent or dead).
+    quiet_since: Option<Instant>,
     actions: VecDeque<Action>,
 }
 
@@ -163,12 +220,17 @@ impl Book {
         let ship = ShipBook {
             ready: false,
             alive: false,
-            finished: None,
+            counters: None,
+            handover: Handover::NotAsked,
             dead: false,
+            exited: false,
             silent: false,
             last_heard: now.at,
             last_step_heard: None,
             last: None,
+            have: StepSet::default(),
+            events: Vec::new(),
+            fetching: 0,
         };
         Self {
             monitor: Monitor::new(&s),
@@ -182,13 +244,18 @@ impl Book {
             settings,
             counts: Counts::default(),
             deaths: Vec::new(),
+            own_events: Vec::new(),
             pending_events: Vec::new(),
-            event_lines: 0,
+            backfill: BTreeMap::new(),
+            handover_bytes: 0,
             last_step: None,
             last_frontier: 0,
             start: None,
             started_at: None,
             recorded_at: None,
+            repeated_at: None,
+            stalled_since: None,
+            quiet_since: None,
             actions: VecDeque::new(),
         }
     }
@@ -231,7 +298,6 @@ impl Book {
     /// Write an event line (only once the run has started).
     fn event(&mut self, r: Record) {
         if self.started() {
-            self.event_lines += 1;
             self.actions.push_back(Action::Event(r));
         }
     }
@@ -239,12 +305,16 @@ impl Book {
     /// An event of the coordinator's, stamped with the step being assembled.
     fn coordinator_event(&mut self, ship: Option<ShipId>, kind: Kind) {
         let step = self.assembler.next_step();
-        self.event(Record {
+        let r = Record {
             kind,
             ship,
             step,
             t: step as f64 * self.s.dt,
-        });
+        };
+        if self.started() {
+            self.own_events.push(r);
+        }
+        self.event(r);
     }
 
     /// Write the held ship events up to step `upto`.
@@ -253,10 +323,11 @@ impl Book {
             .into_iter()
             .partition(|r| r.step <= upto);
         self.pending_events = later;
-        now.into_iter().for_each(|r: Record| self.event(r));
+        for r in now {
+            if let Some(b) = r.ship.and_then(|id| self.ship(id)) {
+                b.events.push(r);
+            }
+            self.event(r);
+        }
     }
 }
-
-mod handle;
-#[cfg(test)]
-mod tests;

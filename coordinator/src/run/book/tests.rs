@@ -6,8 +6,12 @@ use std::time::{Duration, Instant};
 use shared::events::Kind;
 use shared::graph::ShipId;
 use shared::scenario::Scenario;
+use shared::ship::ShipEvent;
 use shared::ship::ShipState;
-use shared::wire::{Clock, ControlMsg, EventMsg, ShipCounters};
+use shared::wire::{
+    Clock, ControlMsg, EventMsg, RecordMsg, RecordQuery, RecordedEvent, RecordedState,
+    ShipCounters, StateMsg,
+};
 use shared::world::World;
 
 use super::super::report::End;
@@ -55,6 +59,8 @@ impl Run {
             clock,
             time_warp: 10.0,
             ready_timeout: Duration::from_secs(30),
+            orphan_end: 1000,
+            orphan_timeout: Duration::from_secs(30),
         };
         let t0 = Instant::now();
         let book = Book::new(Arc::new(s), Arc::new(world), settings, at(t0, 0));
@@ -136,13 +142,28 @@ fn events(actions: &[Action]) -> Vec<(Option<ShipId>, Kind)> {
         .collect()
 }
 
+/// Ship `ship`'s final handover: its counters (and no event).
 fn finished(ship: ShipId) -> Input {
-    Input::Event {
+    Input::Record {
         ship,
-        step: 0,
-        t: 0.0,
-        msg: EventMsg::Finished(ShipCounters::default()),
+        query: RecordQuery::Final { at_step: 0 },
+        msg: RecordMsg {
+            states: Vec::new(),
+            events: Vec::new(),
+            counters: Some(ShipCounters::default()),
+            more: false,
+        },
+        bytes: 10,
     }
+}
+
+fn fetches(actions: &[Action]) -> Vec<(ShipId, RecordQuery)> {
+    (actions.iter())
+        .filter_map(|a| match a {
+            Action::Fetch { ship, query } => Some((*ship, *query)),
+            _ => None,
+        })
+        .collect()
 }
 
 #[test]
@@ -254,27 +275,78 @@ fn a_dead_ship_stops_holding_the_others_back_and_is_taken_back_when_heard() {
 }
 
 #[test]
-fn a_silent_ship_is_noticed_after_its_limit_and_the_fleet_lost_ends_the_run() {
-    // Realtime at warp 10: max_age 0.5 s simulated is 50 ms of wall time, so the 0.2 s
+fn a_silent_ship_is_noticed_after_its_limit() {
+    // Realtime at warp 10: max_age 0.5 s simulated is 50 ms of wall time, so the 0.5 s
     // floor applies; ships are heard from 300 ms after the start on.
     let mut run = Run::new(Clock::Realtime);
     run.start();
     run.step(0, &[1, 2, 3], 320);
-    assert!(
-        events(&run.tick(500)).is_empty(),
-        "180 ms of quiet is within the limit"
-    );
-    let a = run.tick(600);
+    let quiet = run.tick(800);
+    assert!(events(&quiet).is_empty(), "within the limit: {quiet:?}");
+    let a = run.tick(830);
     let silent: Vec<_> = events(&a)
         .into_iter()
         .filter(|(_, k)| *k == Kind::ShipSilent)
         .collect();
     assert_eq!(silent.len(), 3, "{a:?}");
-    assert!(a
+}
+
+#[test]
+fn a_fleet_out_of_reach_is_waited_for_until_it_would_end_on_its_own() {
+    // Every ship silent: the coordinator's own link may be the one cut. Ships alone end
+    // at step 1000, i.e. 10 s of wall time at warp 10 after step 0 (20 ms + 300 ms).
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 320);
+    run.tick(900);
+    assert!(run.book.outcome().is_none());
+    let stop = |a: &[Action]| {
+        a.iter()
+            .any(|a| matches!(a, Action::Publish(ControlMsg::Stop { .. })))
+    };
+    assert!(
+        !stop(&run.tick(12_000)),
+        "not before the ships would have ended"
+    );
+    let a = run.tick(15_400);
+    assert!(
+        stop(&a)
+            && a.iter()
+                .any(|a| matches!(a, Action::Say(l) if l.contains("fleet is lost"))),
+        "{a:?}"
+    );
+    let asked: Vec<ShipId> = fetches(&a)
         .iter()
-        .any(|a| matches!(a, Action::Publish(ControlMsg::Stop { at_step: 0 }))));
+        .filter(|(_, q)| matches!(q, RecordQuery::Final { .. }))
+        .map(|(s, _)| *s)
+        .collect();
+    assert_eq!(
+        asked,
+        vec![1, 2, 3],
+        "silent but alive: each is asked for its handover"
+    );
     for ship in 1..=3 {
-        run.feed(finished(ship), 650);
+        run.feed(finished(ship), 15_500);
+    }
+    assert_eq!(run.book.outcome(), Some(&Ok(End::FleetLost)));
+}
+
+#[test]
+fn a_fleet_whose_agents_have_all_exited_is_lost_at_once() {
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 320);
+    for ship in 1..=3 {
+        run.feed(
+            Input::Exited {
+                ship,
+                status: "signal: 9".into(),
+            },
+            400,
+        );
+    }
+    for ship in 1..=3 {
+        run.feed(Input::Alive { ship, up: false }, 400);
     }
     assert_eq!(run.book.outcome(), Some(&Ok(End::FleetLost)));
 }
@@ -324,18 +396,41 @@ fn the_end_rule_stops_the_fleet_and_the_counters_are_collected_before_release() 
 }
 
 #[test]
-fn counters_of_a_dead_ship_get_a_short_grace_only() {
+fn a_ship_gone_before_its_handover_is_not_waited_for() {
     let mut run = Run::new(Clock::Lockstep);
     run.start();
     run.step(0, &[1, 2, 3], 100);
     run.feed(Input::Interrupt, 200);
     run.feed(finished(1), 210);
     run.feed(finished(3), 210);
-    run.feed(Input::Alive { ship: 2, up: false }, 220);
-    assert!(run.tick(400).is_empty() && run.book.outcome().is_none());
-    let a = run.tick(530);
+    assert!(run.book.outcome().is_none(), "ship 2 may still hand over");
+    let a = run.feed(Input::Alive { ship: 2, up: false }, 220);
     assert!(a.contains(&Action::Publish(ControlMsg::Release)));
     assert_eq!(run.book.outcome(), Some(&Ok(End::Interrupted)));
+}
+
+#[test]
+fn the_stop_is_repeated_until_the_handovers_are_in_and_gives_up_after_its_deadline() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    run.step(0, &[1, 2, 3], 100);
+    run.feed(Input::Interrupt, 200);
+    let stops = |a: &[Action]| {
+        a.iter()
+            .filter(|a| matches!(a, Action::Publish(ControlMsg::Stop { .. })))
+            .count()
+    };
+    assert_eq!(stops(&run.tick(600)), 0);
+    assert_eq!(stops(&run.tick(710)), 1, "again after half a second");
+    assert!(run.book.outcome().is_none());
+    run.tick(10_300);
+    assert_eq!(run.book.outcome(), Some(&Ok(End::Interrupted)));
+    assert!(run
+        .book
+        .report(End::Interrupted, true)
+        .agents
+        .iter()
+        .all(|a| a.counters.is_none()));
 }
 
 #[test]
@@ -354,12 +449,143 @@ fn ship_events_wait_for_their_step_and_those_past_the_end_are_dropped() {
     a.extend(run.step(1, &[1, 2, 3], 60));
     assert_eq!(events(&a), vec![(Some(1), Kind::LinkLost { from: 3 })]);
     run.feed(Input::Interrupt, 70);
-    for ship in 1..=3 {
+    // Ship 1's own list has both; only the recorded step's is part of the run.
+    let own = |step| RecordedEvent {
+        step,
+        t: step as f64 * 0.1,
+        event: ShipEvent::LinkLost { from: 3 },
+    };
+    let mut last = finished(1);
+    if let Input::Record { msg, .. } = &mut last {
+        msg.events = vec![own(1), own(5)];
+    }
+    run.feed(last, 80);
+    for ship in 2..=3 {
         run.feed(finished(ship), 80);
     }
+    let lines = run.book.events();
+    assert_eq!(lines.len(), 1, "step 5 was never recorded: {lines:?}");
+    assert_eq!(run.book.report(End::Interrupted, true).events, 1);
+}
+
+/// Ship `ship`'s states of steps `from..=to` as its record has them.
+fn record_of(run: &Run, ship: ShipId, from: u64, to: u64) -> Input {
+    let states = (from..=to)
+        .map(|k| {
+            let s = run.steps[k as usize][ship as usize - 1];
+            RecordedState {
+                step: s.step,
+                t: s.t,
+                state: StateMsg::from_state(&s),
+            }
+        })
+        .collect();
+    Input::Record {
+        ship,
+        query: RecordQuery::Steps { from, to },
+        msg: RecordMsg {
+            states,
+            events: Vec::new(),
+            counters: None,
+            more: false,
+        },
+        bytes: 100,
+    }
+}
+
+#[test]
+fn a_ship_heard_again_after_a_cut_hands_over_what_the_coordinator_missed() {
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    for k in 0..3 {
+        run.step(k, &[1, 2, 3], 320);
+    }
+    // Ship 2's cable is cut after step 2: it goes silent, the others go on.
+    for k in 3..10 {
+        run.step(k, &[1, 3], 890);
+    }
+    let silent = events(&run.tick(900));
+    assert_eq!(silent, vec![(Some(2), Kind::ShipSilent)]);
+    // It is heard again at step 10: its steps 3..=9 are asked of its record.
+    let a = run.step(10, &[2], 1000);
     assert_eq!(
-        run.book.report(End::Interrupted, true).events,
-        1,
-        "step 5 was never recorded"
+        fetches(&a),
+        vec![(2, RecordQuery::Steps { from: 3, to: 9 })]
+    );
+    run.step(10, &[1, 3], 1000);
+    run.feed(record_of(&run, 2, 3, 9), 1010);
+    let back: Vec<(u64, ShipId)> = run.book.backfill().map(|s| (s.step, s.ship)).collect();
+    assert_eq!(back, (3..10).map(|k| (k, 2)).collect::<Vec<_>>());
+    assert_eq!(run.book.report(End::Interrupted, true).late_rows, 7);
+    assert_eq!(run.book.report(End::Interrupted, true).handover_bytes, 100);
+}
+
+#[test]
+fn a_state_lost_on_the_way_is_fetched_from_the_ships_record() {
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 320);
+    // Ship 1's state of step 1 never arrives; its steps 2 and 3 do.
+    run.step(1, &[2, 3], 330);
+    run.step(2, &[1, 2, 3], 330);
+    let a = run.step(3, &[1, 2, 3], 340);
+    assert!(recorded(&a).is_empty(), "step 1 waits for ship 1");
+    assert!(
+        fetches(&run.tick(360)).is_empty(),
+        "within the 50 ms a reordering may take"
+    );
+    let a = run.tick(420);
+    assert_eq!(
+        fetches(&a),
+        vec![(1, RecordQuery::Steps { from: 1, to: 2 })]
+    );
+    let a = run.feed(record_of(&run, 1, 1, 2), 430);
+    assert_eq!(
+        recorded(&a),
+        vec![1, 2, 3],
+        "the step completes from the record"
+    );
+    assert_eq!(
+        run.book.backfill().count(),
+        0,
+        "nothing had been written without it"
+    );
+}
+
+#[test]
+fn a_stop_someone_else_sent_ends_the_run_as_stopped_externally() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    run.step(0, &[1, 2, 3], 100);
+    let a = run.feed(Input::Stop, 110);
+    assert_eq!(fetches(&a).len(), 3);
+    for ship in 1..=3 {
+        run.feed(finished(ship), 120);
+    }
+    assert_eq!(run.book.outcome(), Some(&Ok(End::StoppedExternally)));
+}
+
+#[test]
+fn start_is_repeated_until_every_ship_is_heard_and_the_frontier_in_lockstep() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    let starts = |a: &[Action]| {
+        a.iter()
+            .filter(|a| matches!(a, Action::Publish(ControlMsg::Start { .. })))
+            .count()
+    };
+    let frontiers = |a: &[Action]| {
+        a.iter()
+            .filter(|a| matches!(a, Action::Publish(ControlMsg::Frontier { .. })))
+            .count()
+    };
+    let a = run.tick(530);
+    assert_eq!((starts(&a), frontiers(&a)), (1, 1));
+    run.step(0, &[1, 2, 3], 600);
+    let a = run.tick(1040);
+    assert_eq!(
+        (starts(&a), frontiers(&a)),
+        (0, 1),
+        "everyone heard: no more starts"
     );
 }
