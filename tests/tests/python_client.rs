@@ -22,7 +22,8 @@ fn watch_py_prints_live_states_and_stops_the_fleet() {
         &config("thesis-3.4-case1.toml"),
         out.path(),
         port,
-        &["--run", "watched"],
+        // Realtime, so that the states of every ship come interleaved while it watches.
+        &["--run", "watched", "--clock", "realtime", "--time-warp", "20"],
     );
     let watch = Command::new("python3")
         .arg(workspace_root().join("examples/watch.py"))
