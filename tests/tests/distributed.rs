@@ -92,11 +92,19 @@ fn realtime_run_with_time_warp_reaches_the_goal_without_collision() {
     );
 }
 
-fn spawn_agent(scenario: &Path, ship: u32, run: &str, port: u16) -> std::process::Child {
+fn spawn_agent(
+    scenario: &Path,
+    ship: u32,
+    run: &str,
+    port: u16,
+    record: &Path,
+) -> std::process::Child {
     Command::new(bin("agent"))
         .arg("--scenario")
         .arg(scenario)
         .args(["--ship", &ship.to_string(), "--run", run])
+        .arg("--record")
+        .arg(record.join(format!("ship-{ship}")))
         .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -112,11 +120,12 @@ fn agents_started_before_the_coordinator_in_any_order_join_the_run() {
     let sim = simulate(&scenario);
     let port = free_port();
     let run = format!("early-{port}");
+    let records = tempfile::tempdir().unwrap();
     // Leader first, then the followers in reverse order, all before any router exists.
     let agents: Vec<_> = [3, 2, 1]
         .into_iter()
         .map(|id| {
-            let c = spawn_agent(&scenario, id, &run, port);
+            let c = spawn_agent(&scenario, id, &run, port, records.path());
             std::thread::sleep(Duration::from_millis(150));
             c
         })
@@ -186,7 +195,7 @@ fn garbage_and_foreign_run_messages_are_counted_and_ignored() {
             n += 1;
             if n == 20 {
                 agents = (1..=3)
-                    .map(|id| spawn_agent(&scenario, id, "clean", port))
+                    .map(|id| spawn_agent(&scenario, id, "clean", port, out.path()))
                     .collect();
             }
             tokio::time::sleep(Duration::from_millis(5)).await;
@@ -336,7 +345,8 @@ fn ctrl_c_on_the_coordinator_stops_the_whole_fleet_cleanly() {
 fn agent_shuts_down_within_a_second_on_sigterm() {
     // Nothing listens on this port: the agent is waiting to connect.
     let port = free_port();
-    let mut agent = spawn_agent(&fixture("short.toml"), 1, "lonely", port);
+    let records = tempfile::tempdir().unwrap();
+    let mut agent = spawn_agent(&fixture("short.toml"), 1, "lonely", port, records.path());
     std::thread::sleep(Duration::from_millis(700));
     assert!(
         agent.try_wait().unwrap().is_none(),

@@ -323,6 +323,8 @@ fn restarted_follower_rejoins_a_realtime_run_and_returns_to_its_place() {
             "--connect",
             &format!("tcp/127.0.0.1:{port}"),
         ])
+        .arg("--record")
+        .arg(out.path().join("ships").join("ship-1"))
         .stdin(std::process::Stdio::null())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
