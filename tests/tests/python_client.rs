@@ -23,7 +23,14 @@ fn watch_py_prints_live_states_and_stops_the_fleet() {
         out.path(),
         port,
         // Realtime, so that the states of every ship come interleaved while it watches.
-        &["--run", "watched", "--clock", "realtime", "--time-warp", "20"],
+        &[
+            "--run",
+            "watched",
+            "--clock",
+            "realtime",
+            "--time-warp",
+            "20",
+        ],
     );
     let watch = Command::new("python3")
         .arg(workspace_root().join("examples/watch.py"))
