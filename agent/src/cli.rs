@@ -22,6 +22,9 @@ pub struct Args {
     /// Run id (default: the scenario's name).
     #[arg(long)]
     pub run: Option<String>,
+    /// Log format on stderr: text for people, json for one object per line.
+    #[arg(long, default_value = "text")]
+    pub log_format: shoal_io::logging::LogFormat,
     /// Key prefix of the fleet.
     #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
     pub prefix: String,

@@ -1,7 +1,8 @@
 //! The ship's own record on its host, as a MOOS-IvP vehicle keeps its alog: every state
-//! it computed (`telemetry.csv`, the rows of the run's telemetry) and every event it
-//! reported (`events.jsonl`), with `ship.json` (who, which run, which clock, the final
-//! counters), the scenario and the map it ran on. `coordinator merge` rebuilds a run from
+//! it computed (`telemetry.csv`, the rows of the run's telemetry), every event it
+//! reported (`events.jsonl`), its in-link counters once per simulated second
+//! (`links.csv`), with `ship.json` (who, which run, which clock, the final counters), the
+//! scenario and the map it ran on. `coordinator merge` rebuilds a run from
 //! these directories.
 
 use std::fs::{File, OpenOptions};
@@ -17,6 +18,7 @@ use shared::telemetry;
 use shared::wire::{Clock, ShipCounters};
 
 pub use shared::record::ShipMeta as Meta;
+use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
 
 /// A file being written, named in its errors.
 struct Out {
@@ -64,6 +66,7 @@ pub struct Logbook {
     meta: Meta,
     telemetry: Out,
     events: Out,
+    links: Out,
     row: String,
     last_flush: Instant,
 }
@@ -91,11 +94,13 @@ impl Logbook {
         write("map.png", &map.to_png())?;
         let telemetry = Out::open(dir.join("telemetry.csv"), resume, Some(telemetry::HEADER))?;
         let events = Out::open(dir.join("events.jsonl"), resume, None)?;
+        let links = Out::open(dir.join("links.csv"), resume, Some(LINKS_HEADER))?;
         let book = Self {
             dir: dir.to_path_buf(),
             meta,
             telemetry,
             events,
+            links,
             row: String::with_capacity(256),
             last_flush: Instant::now(),
         };
@@ -129,6 +134,16 @@ impl Logbook {
         self.events.write("\n")
     }
 
+    /// The ship's in-link counters at a step, one line per in-link.
+    pub fn links(&mut self, sample: &LinkSample) -> Result<()> {
+        self.row.clear();
+        push_link_rows(&mut self.row, self.meta.ship, sample);
+        let rows = std::mem::take(&mut self.row);
+        let r = self.links.write(&rows);
+        self.row = rows;
+        r
+    }
+
     /// Flush at most every second, so a crash loses at most the last second.
     fn flush_if_due(&mut self) -> Result<()> {
         if self.last_flush.elapsed().as_secs() >= 1 {
@@ -140,6 +155,7 @@ impl Logbook {
     pub fn flush(&mut self) -> Result<()> {
         self.telemetry.flush()?;
         self.events.flush()?;
+        self.links.flush()?;
         self.last_flush = Instant::now();
         Ok(())
     }

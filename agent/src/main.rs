@@ -16,7 +16,7 @@ use clap::Parser;
 
 fn main() -> ExitCode {
     let args = cli::Args::parse();
-    shoal_io::logging::init("warn,agent=info");
+    shoal_io::logging::init("warn,agent=info", args.log_format);
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -24,7 +24,7 @@ fn main() -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
+            shoal_io::say!("error: cannot start the async runtime: {e}");
             return ExitCode::FAILURE;
         }
     };
@@ -35,15 +35,15 @@ fn main() -> ExitCode {
     match outcome {
         Ok(Outcome::Completed | Outcome::CompletedAlone) => ExitCode::SUCCESS,
         Ok(Outcome::Interrupted) => {
-            eprintln!("agent: interrupted, shut down cleanly");
+            shoal_io::say!("agent: interrupted, shut down cleanly");
             ExitCode::from(130)
         }
         Ok(Outcome::Failed(why)) => {
-            eprintln!("error: {why}");
+            shoal_io::say!("error: {why}");
             ExitCode::FAILURE
         }
         Err(e) => {
-            eprintln!("error: {e:#}");
+            shoal_io::say!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

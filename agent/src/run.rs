@@ -208,6 +208,11 @@ async fn drive(
                         .await?;
                     book.event(&e)?;
                 }
+                Effect::Links(sample) => {
+                    let links = EventMsg::Links(sample.links.clone());
+                    net.publish_event(sample.step, sample.t, links).await?;
+                    book.links(&sample)?;
+                }
                 Effect::Ready => {
                     // In a mesh, a state published before the direct link to a neighbour
                     // is up is lost for it: be ready only with every link up.

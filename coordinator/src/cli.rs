@@ -12,6 +12,10 @@ use shared::graph::ShipId;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+    /// Log format on stderr: text for people, json for one object per line (the lines
+    /// the coordinator tells its user included).
+    #[arg(long, global = true, default_value = "text")]
+    pub log_format: shoal_io::logging::LogFormat,
 }
 
 #[derive(Debug, Subcommand)]
@@ -23,8 +27,11 @@ pub enum Command {
     /// the leader; dx,dy the deviation and ddx,ddy its rate; mode 0 normal, 1 degraded,
     /// 2 hold, 3 stopped; leader_hops 255 without a path), DIR/events.jsonl (link and
     /// leader-path changes, safe stops), DIR/summary.json (outcome, clearances, collisions,
-    /// separations, formation error, per-ship and per-link figures) and DIR/path.csv (the
-    /// leader's timed path). Exits 0 when the run completed, whatever its outcome;
+    /// separations, formation error, per-ship and per-link figures), DIR/path.csv (the
+    /// leader's timed path), DIR/links.csv (each receiver's link counters about once a
+    /// simulated second), DIR/telemetry.mcap (the run for Foxglove or `coordinator view`)
+    /// and the plots trajectories.png/.svg, deviations.png/.svg, field.png and, when links
+    /// were degraded, comms.png. Exits 0 when the run completed, whatever its outcome;
     /// non-zero on bad input.
     Simulate {
         /// Scenario file (TOML).
@@ -34,19 +41,25 @@ pub enum Command {
         out: PathBuf,
         #[command(flatten)]
         faults: FaultArgs,
+        /// Do not draw the plots.
+        #[arg(long)]
+        no_plots: bool,
     },
     /// Plan the leader's path and export the fields.
     ///
     /// Writes DIR/path.csv (t,x,y,vx,vy at every dt), DIR/raw_path.csv (the gradient-descent
     /// points), DIR/waypoints.csv, DIR/distance.npy (float32 [rows, cols], image row order,
     /// metres to the nearest land, inf when the map has no land) and DIR/potential.npy (the
-    /// total potential, same layout).
+    /// total potential, same layout) and DIR/field.png (the distance field with the path).
     Plan {
         /// Scenario file (TOML).
         scenario: PathBuf,
         /// Output directory (created if missing).
         #[arg(long)]
         out: PathBuf,
+        /// Do not draw field.png.
+        #[arg(long)]
+        no_plots: bool,
     },
     /// Run a scenario over zenoh with one `agent` process per ship.
     ///
@@ -56,10 +69,11 @@ pub enum Command {
     /// Writes DIR/telemetry.csv, DIR/events.jsonl and DIR/summary.json with the schema of
     /// `simulate` (the summary adds end, messages_sent, messages_received, decode_errors,
     /// foreign_messages, dead_ships and each agent's counters; the events add ship_dead,
-    /// ship_silent, ship_rejoined and fault_command), DIR/path.csv, and
-    /// DIR/agent-<id>.log for launched agents. Exits 0 when the run completed, 130 when
-    /// interrupted.
-    Run(RunArgs),
+    /// ship_silent, ship_rejoined and fault_command), DIR/path.csv, DIR/links.csv,
+    /// DIR/telemetry.mcap and the plots as `simulate` does, and DIR/agent-<id>.log for
+    /// launched agents. With --serve, a live view of the fleet in the browser. Exits 0
+    /// when the run completed, 130 when interrupted.
+    Run(Box<RunArgs>),
     /// Run a bare zenoh router (no scenario) until SIGINT/SIGTERM, for fleets whose runs
     /// join it with `run --connect` (several runs, or a router on its own host).
     Router {
@@ -96,7 +110,8 @@ pub enum Command {
         command: Vec<String>,
     },
     /// Rebuild a run from the ships' own records: DIR/telemetry.csv (every ship, every
-    /// step, cut where the end rule ends the run), DIR/events.jsonl and DIR/summary.json.
+    /// step, cut where the end rule ends the run), DIR/events.jsonl, DIR/summary.json,
+    /// DIR/links.csv, DIR/telemetry.mcap and the plots.
     ///
     /// RECORDS are the ships' record directories (`agent --record`; a launched fleet keeps
     /// them in <run out>/ships/ship-<id>), one per ship, of one run. The scenario is the
@@ -112,6 +127,18 @@ pub enum Command {
         /// The scenario file, instead of the copy in the records.
         #[arg(long)]
         scenario: Option<PathBuf>,
+        /// Write no plots (telemetry.mcap is still written).
+        #[arg(long)]
+        no_plots: bool,
+    },
+    /// Replay a finished run from its telemetry.mcap in the web view, with play, pause,
+    /// speed and seek, until Ctrl-C.
+    View {
+        /// The run's output directory (or its telemetry.mcap).
+        dir: PathBuf,
+        /// Where to serve the page: open http://ADDRESS/ in a browser.
+        #[arg(long, value_name = "ADDRESS", default_value = crate::web::DEFAULT_ADDR)]
+        serve: std::net::SocketAddr,
     },
     /// Validate a scenario (its file, its map, its positions against the map, and the
     /// leader's plan) and print what it contains (ships, graph, shapes, map).
@@ -222,6 +249,13 @@ pub struct RunArgs {
     /// Peer mode across hosts: the port every ship listens on (see --host).
     #[arg(long, default_value_t = 7448)]
     pub peer_port: u16,
+    /// Do not draw the plots at the end.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Serve the live view of the run at this address (default 127.0.0.1:8080 when given
+    /// without one): open http://ADDRESS/ in a browser.
+    #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = crate::web::DEFAULT_ADDR)]
+    pub serve: Option<std::net::SocketAddr>,
     #[command(flatten)]
     pub faults: FaultArgs,
 }

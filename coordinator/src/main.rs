@@ -1,8 +1,9 @@
 //! `coordinator`: everything about a shoal fleet scenario but being a ship. `simulate` runs
 //! it in one process, `plan` exports the leader's path and fields, `check` validates it,
 //! `run` runs it over zenoh with one `agent` process per ship, `router` is a bare zenoh
-//! router for fleets that share one, and `fault` sends a live fault command to a running
-//! fleet.
+//! router for fleets that share one, `fault` sends a live fault command to a running
+//! fleet, `merge` rebuilds a run from the ships' records and `view` replays a finished run
+//! in the browser.
 
 mod cli;
 mod files;
@@ -10,7 +11,9 @@ mod launch;
 mod merge;
 mod net;
 mod offline;
+mod products;
 mod run;
+mod web;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -21,10 +24,10 @@ use shoal_io::signal::shutdown_signal;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
-    shoal_io::logging::init("warn");
+    shoal_io::logging::init("warn", cli.log_format);
     let result = match cli.command {
         cli::Command::Run(args) => on_runtime(|| async {
-            Ok(match run::run(args, shutdown_signal()).await? {
+            Ok(match run::run(*args, shutdown_signal()).await? {
                 run::End::Interrupted => ExitCode::from(130),
                 _ => ExitCode::SUCCESS,
             })
@@ -38,7 +41,7 @@ fn main() -> ExitCode {
             let keys = shared::keys::Keys::new(&prefix, &run)?;
             on_runtime(|| async {
                 net::send_fault(&connect, &keys, &run, cmd).await?;
-                eprintln!("coordinator: sent {cmd:?} to run {run:?}");
+                shoal_io::say!("coordinator: sent {cmd:?} to run {run:?}");
                 Ok(ExitCode::SUCCESS)
             })
         }),
@@ -50,12 +53,16 @@ fn main() -> ExitCode {
             net::router(&listen, lease_ms, block_ms, shutdown_signal()).await?;
             Ok(ExitCode::SUCCESS)
         }),
+        cli::Command::View { dir, serve } => on_runtime(|| async {
+            web::replay::view(&dir, serve, shutdown_signal()).await?;
+            Ok(ExitCode::SUCCESS)
+        }),
         command => offline::run(command).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            shoal_io::say!("error: {e:#}");
             ExitCode::FAILURE
         }
     }

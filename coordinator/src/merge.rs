@@ -263,8 +263,21 @@ fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<u
     Ok(events.len())
 }
 
+/// Every ship's link samples up to `last` (from the records' `links.csv`), written to
+/// `path` in step order.
+fn write_links(records: &[ShipRecordDir], last: u64, path: &Path) -> Result<()> {
+    let mut samples = Vec::new();
+    for r in records {
+        for (to, list) in crate::products::data::read_links(&r.dir.join("links.csv"))? {
+            samples.extend(list.into_iter().filter(|s| s.step <= last).map(|s| (to, s)));
+        }
+    }
+    samples.sort_by_key(|(to, s)| (s.step, *to));
+    crate::products::data::write_links(path, samples.iter().map(|(to, s)| (*to, s)))
+}
+
 /// `coordinator merge`: rebuild a run from its ships' own records.
-pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>) -> Result<()> {
+pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: bool) -> Result<()> {
     let records = read_records(dirs)?;
     let first = &records[0];
     let (s, world) = scenario_of(&first.dir, scenario)?;
@@ -281,6 +294,7 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>) -> Resul
     let (mut base, last, rule) =
         write_telemetry(telemetry, merge_sorted(sources), &s, &world, true)?;
     let events = write_events(&records, last.unwrap_or(0), out.join("events.jsonl"))?;
+    write_links(&records, last.unwrap_or(0), &out.join("links.csv"))?;
     let network: Vec<ShipNetwork> = (records.iter())
         .filter_map(|r| {
             r.meta.counters.as_ref().map(|c| ShipNetwork {
@@ -314,8 +328,9 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>) -> Resul
             .collect(),
     };
     files::write_json(out.join("summary.json"), &summary)?;
+    crate::products::write(out, &s, &world, plots)?;
     let (run, steps) = (&summary.run, summary.base.steps + 1);
-    eprintln!(
+    shoal_io::say!(
         "{run}: merged {} ship records, {steps} steps ({}), {events} events -> {}",
         records.len(),
         summary.end,

@@ -326,7 +326,7 @@ pub async fn router(
         .lease_ms(lease_ms)
         .block_ms(block_ms);
     let session = session::open(shoal_io::config(&opts)?).await?;
-    eprintln!("coordinator: zenoh router on {}", listen.join(", "));
+    shoal_io::say!("coordinator: zenoh router on {}", listen.join(", "));
     shutdown.await;
     session::close(session, Duration::from_secs(2)).await;
     Ok(())

@@ -8,10 +8,14 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use shared::events::Record;
 use shared::graph::ShipId;
+use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
 use shared::scenario::{MapSpec, Scenario};
-use shared::sim::simulate;
+use shared::ship::{EventAt, ShipState};
+use shared::sim::{simulate_observed, Observer};
 use shared::telemetry;
 use shared::world::World;
+
+use crate::products;
 
 use crate::cli::{Command, FaultArgs};
 use crate::files::{self, Output};
@@ -22,15 +26,21 @@ pub fn run(command: Command) -> Result<()> {
             scenario,
             out,
             faults,
-        } => simulate_cmd(&scenario, &out, &faults),
-        Command::Plan { scenario, out } => plan_cmd(&scenario, &out),
+            no_plots,
+        } => simulate_cmd(&scenario, &out, &faults, !no_plots),
+        Command::Plan {
+            scenario,
+            out,
+            no_plots,
+        } => plan_cmd(&scenario, &out, !no_plots),
         Command::Check { scenario } => check_cmd(&scenario),
         Command::Merge {
             records,
             out,
             scenario,
-        } => crate::merge::merge_cmd(&records, &out, scenario.as_deref()),
-        Command::Run(_) | Command::Router { .. } | Command::Fault { .. } => {
+            no_plots,
+        } => crate::merge::merge_cmd(&records, &out, scenario.as_deref(), !no_plots),
+        Command::Run(_) | Command::Router { .. } | Command::Fault { .. } | Command::View { .. } => {
             unreachable!("main dispatches the network commands")
         }
     }
@@ -45,7 +55,39 @@ fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
     Ok((loaded.scenario, world))
 }
 
-fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs) -> Result<()> {
+/// Where `simulate` writes as it goes: telemetry rows (flushed in blocks), events, link
+/// counters.
+struct Writer {
+    csv: Output,
+    buf: String,
+    events: String,
+    links: String,
+    failure: Option<anyhow::Error>,
+}
+
+impl Observer for Writer {
+    fn step(&mut self, states: &[ShipState], events: &[EventAt]) {
+        for st in states {
+            telemetry::push_row(&mut self.buf, st);
+        }
+        for e in events {
+            self.events.push_str(&Record::from(*e).to_json());
+            self.events.push('\n');
+        }
+        if self.buf.len() > 1 << 15 && self.failure.is_none() {
+            if let Err(e) = self.csv.write(&self.buf) {
+                self.failure = Some(e);
+            }
+            self.buf.clear();
+        }
+    }
+
+    fn links(&mut self, ship: ShipId, sample: &LinkSample) {
+        push_link_rows(&mut self.links, ship, sample);
+    }
+}
+
+fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Result<()> {
     let started = Instant::now();
     let (s, world) = prepare(path, faults)?;
     files::out_dir(out)?;
@@ -53,45 +95,29 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs) -> Result<()> {
     let mut csv = Output::create(out.join("telemetry.csv"))?;
     csv.write(telemetry::HEADER)?;
     csv.write("\n")?;
-    let mut buf = String::with_capacity(1 << 16);
-    let mut events = String::new();
-    let mut failure = None;
-    let mut summary = simulate(&s, &world, |states, evs| {
-        for st in states {
-            telemetry::push_row(&mut buf, st);
-        }
-        for e in evs {
-            events.push_str(&Record::from(*e).to_json());
-            events.push('\n');
-        }
-        if buf.len() > 1 << 15 && failure.is_none() {
-            if let Err(e) = csv.write(&buf) {
-                failure = Some(e);
-            }
-            buf.clear();
-        }
-    });
-    if let Some(e) = failure {
+    let mut w = Writer {
+        csv,
+        buf: String::with_capacity(1 << 16),
+        events: String::new(),
+        links: format!("{LINKS_HEADER}\n"),
+        failure: None,
+    };
+    let mut summary = simulate_observed(&s, &world, &mut w);
+    if let Some(e) = w.failure {
         return Err(e);
     }
-    csv.write(&buf)?;
-    csv.flush()?;
-    std::fs::write(out.join("events.jsonl"), &events)
-        .with_context(|| format!("cannot write {}", out.join("events.jsonl").display()))?;
+    w.csv.write(&w.buf)?;
+    w.csv.flush()?;
+    for (name, text) in [("events.jsonl", &w.events), ("links.csv", &w.links)] {
+        let p = out.join(name);
+        std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
+    }
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
-    eprintln!(
-        "{}: {} steps, {:.1} s simulated; reached goal: {}; obstacle collisions: {}; ship collisions: {}; min clearance {:.2} m; final formation error {:.3} m -> {}",
-        s.name,
-        summary.steps,
-        summary.sim_time_s,
-        summary.reached_goal,
-        summary.obstacle_collisions,
-        summary.ship_collisions,
-        summary.min_clearance_m,
-        summary.final_formation_error_m,
-        out.display()
-    );
+    let written = products::write(out, &s, &world, plots)?;
+    for line in products::table::summary(&s.name, &summary, None, out, &written).lines() {
+        shoal_io::logging::say(line);
+    }
     Ok(())
 }
 
@@ -111,7 +137,7 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
         .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
 }
 
-fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
+fn plan_cmd(path: &Path, out: &Path, plots: bool) -> Result<()> {
     let (s, world) = prepare(path, &FaultArgs::default())?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
@@ -131,7 +157,14 @@ fn plan_cmd(path: &Path, out: &Path) -> Result<()> {
         out.join("potential.npy"),
         &world.fields.total_potential(&world.map, s.leader.goal),
     )?;
-    eprintln!(
+    if plots {
+        products::plots::render(
+            &products::plots::Field::new(&s, &world),
+            &out.join("field.png"),
+            None,
+        )?;
+    }
+    shoal_io::say!(
         "{}: path of {:.1} m ({} waypoints, {} descent steps), {:.1} s at {} m/s -> {}",
         s.name,
         world.path.timed.length(),

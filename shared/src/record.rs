@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::graph::ShipId;
-use crate::ship::{EventAt, ShipState};
+use crate::ship::{EventAt, LinkStats, ShipState};
 use crate::wire::{
     RecordMsg, RecordQuery, RecordedEvent, RecordedState, ShipCounters, StateMsg, RECORD_CHUNK,
 };
@@ -24,11 +24,42 @@ pub struct ShipMeta {
     pub counters: Option<ShipCounters>,
 }
 
-/// The states and events of one ship.
+/// A ship's in-link counters at one step (they only grow).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LinkSample {
+    pub step: u64,
+    pub t: f64,
+    pub links: Vec<LinkStats>,
+}
+
+/// The header of `links.csv` (a ship's record, a run's directory): a line per in-link
+/// and sample, with the counters so far.
+pub const LINKS_HEADER: &str = "step,t,from,to,received,dropped,missing";
+
+/// Append the lines of `links.csv` for the sample of receiving ship `to`.
+pub fn push_link_rows(out: &mut String, to: ShipId, s: &LinkSample) {
+    use std::fmt::Write;
+    for l in &s.links {
+        // Writing into a String cannot fail.
+        let _ = writeln!(
+            out,
+            "{},{:?},{},{to},{},{},{}",
+            s.step, s.t, l.from, l.received, l.dropped, l.missing
+        );
+    }
+}
+
+/// Link counters are sampled once per simulated second (at least every step).
+pub fn link_sample_every(dt: f64) -> u64 {
+    (1.0 / dt).round().max(1.0) as u64
+}
+
+/// The states, events and link samples of one ship.
 #[derive(Debug, Clone, Default)]
 pub struct ShipRecord {
     states: Vec<ShipState>,
     events: Vec<EventAt>,
+    links: Vec<LinkSample>,
 }
 
 impl ShipRecord {
@@ -44,6 +75,10 @@ impl ShipRecord {
 
     pub fn push_events(&mut self, events: &[EventAt]) {
         self.events.extend_from_slice(events);
+    }
+
+    pub fn push_links(&mut self, sample: LinkSample) {
+        self.links.push(sample);
     }
 
     pub fn states(&self) -> &[ShipState] {
@@ -90,6 +125,7 @@ impl ShipRecord {
                     events: self.events_in(from, end),
                     states,
                     counters: None,
+                    links: Vec::new(),
                     more,
                 }
             }
@@ -97,6 +133,10 @@ impl ShipRecord {
                 states: Vec::new(),
                 events: self.events_in(0, at_step),
                 counters: Some(counters()),
+                links: (self.links.iter())
+                    .filter(|l| l.step <= at_step)
+                    .cloned()
+                    .collect(),
                 more: false,
             },
         }
@@ -130,6 +170,13 @@ mod tests {
             event: ShipEvent::LinkLost { from: 1 },
         };
         r.push_events(&[lost(10), lost(2500), lost(4500)]);
+        for step in [0, 2000, 4000] {
+            r.push_links(LinkSample {
+                step,
+                t: 0.0,
+                links: Vec::new(),
+            });
+        }
         let a = r.answer(
             RecordQuery::Steps {
                 from: 100,
@@ -167,6 +214,7 @@ mod tests {
         });
         assert_eq!(f.events.len(), 2);
         assert_eq!(f.counters.unwrap().sent, 7);
+        assert_eq!(f.links.len(), 2, "the samples up to the end");
     }
 
     #[test]

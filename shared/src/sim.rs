@@ -4,28 +4,66 @@
 
 use crate::graph::ShipId;
 use crate::metrics::{Monitor, ShipNetwork, Summary};
+use crate::record::{link_sample_every, LinkSample};
 use crate::scenario::Scenario;
 use crate::ship::{EventAt, Ship, ShipState};
 use crate::world::World;
 
+/// What the simulator reports as it goes.
+pub trait Observer {
+    /// Every step's states (ship 1 first, leader last), step 0 included, and the events of
+    /// the step that produced them.
+    fn step(&mut self, states: &[ShipState], events: &[EventAt]);
+    /// A ship's in-link counters, once per simulated second (as agents sample them).
+    fn links(&mut self, _ship: ShipId, _sample: &LinkSample) {}
+}
+
+/// An observer of the steps only.
+struct Steps<F>(F);
+
+impl<F: FnMut(&[ShipState], &[EventAt])> Observer for Steps<F> {
+    fn step(&mut self, states: &[ShipState], events: &[EventAt]) {
+        (self.0)(states, events)
+    }
+}
+
 /// Run the scenario to its end (arrived and settled, every follower stopped, or
-/// `max_steps`), calling `on_step` with every step's states (ship 1 first, leader last),
-/// step 0 included, and the events of the step that produced them.
+/// `max_steps`), calling `on_step` with every step's states and events.
 pub fn simulate(
     s: &Scenario,
     world: &World,
-    mut on_step: impl FnMut(&[ShipState], &[EventAt]),
+    on_step: impl FnMut(&[ShipState], &[EventAt]),
 ) -> Summary {
+    simulate_observed(s, world, &mut Steps(on_step))
+}
+
+/// [`simulate`], reporting to an observer of the steps and the link counters.
+pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observer) -> Summary {
     let mut ships: Vec<Ship> = (1..=s.ships() as ShipId)
         .map(|id| world.ship(s, id))
         .collect();
     let mut states: Vec<ShipState> = ships.iter().map(|sh| *sh.state()).collect();
     let mut events = Vec::new();
     let mut monitor = Monitor::new(s);
+    let sample_every = link_sample_every(s.dt);
     loop {
         monitor.record(&world.map, &world.fields, &states);
-        on_step(&states, &events);
+        observer.step(&states, &events);
         events.clear();
+        let k = states[0].step;
+        if k.is_multiple_of(sample_every) {
+            for ship in ships.iter().filter(|sh| sh.in_degree() > 0) {
+                let links = ship.link_stats();
+                observer.links(
+                    ship.id(),
+                    &LinkSample {
+                        step: k,
+                        t: states[0].t,
+                        links,
+                    },
+                );
+            }
+        }
         if monitor.finished() {
             break;
         }

@@ -129,6 +129,8 @@ pub enum EventMsg {
     Failed { message: String },
     /// A change in the ship's connectivity (envelope step and time say when).
     Ship(ShipEvent),
+    /// The ship's in-link counters, once per simulated second (for live views).
+    Links(Vec<LinkStats>),
 }
 
 /// A query to a ship's record (`.../ship/<id>/record`), as the query's payload.
@@ -164,6 +166,8 @@ pub struct RecordMsg {
     pub events: Vec<RecordedEvent>,
     /// With `Final`: the ship's counters.
     pub counters: Option<ShipCounters>,
+    /// With `Final`: its in-link counters once per simulated second.
+    pub links: Vec<crate::record::LinkSample>,
     /// More states of the range asked for remain.
     pub more: bool,
 }
@@ -509,6 +513,7 @@ mod tests {
                 event: ShipEvent::SafeStop,
             }],
             counters: Some(ShipCounters::default()),
+            links: Vec::new(),
             more: true,
         };
         let bytes = encode("r", 3, 0, 0.0, rec.clone());

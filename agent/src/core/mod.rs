@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use shared::graph::ShipId;
-use shared::record::ShipRecord;
+use shared::record::{link_sample_every, LinkSample, ShipRecord};
 use shared::ship::{EventAt, Receipt, Ship, ShipState};
 use shared::wire::{Clock, ControlMsg, RecordMsg, RecordQuery, ShipCounters, StatusMsg, WINDOW};
 use tokio::time::Instant;
@@ -48,6 +48,13 @@ pub struct Plan {
     pub orphan_end: u64,
 }
 
+impl Plan {
+    /// Link counters are sampled every this many steps.
+    fn sample_every(&self) -> u64 {
+        link_sample_every(self.dt)
+    }
+}
+
 /// What the driver should do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
@@ -55,6 +62,8 @@ pub enum Effect {
     State(ShipState),
     /// Publish one of the ship's events and write it to the record.
     Event(EventAt),
+    /// Publish (for live views) and record the ship's in-link counters.
+    Links(LinkSample),
     /// Announce readiness on the events key.
     Ready,
     /// Publish states with the congestion control of this clock from now on.

@@ -3,6 +3,7 @@
 
 use std::time::Duration;
 
+use shared::record::LinkSample;
 use shared::wire::Clock;
 use tokio::time::Instant;
 
@@ -18,6 +19,15 @@ impl Core {
         let events = self.ship.take_events();
         self.record.push_events(&events);
         self.out.extend(events.into_iter().map(Effect::Event));
+        if s.step.is_multiple_of(self.plan.sample_every()) && self.ship.in_degree() > 0 {
+            let sample = LinkSample {
+                step: s.step,
+                t: s.t,
+                links: self.ship.link_stats(),
+            };
+            self.record.push_links(sample.clone());
+            self.out.push_back(Effect::Links(sample));
+        }
     }
 
     /// The run starts with the coordinator's clock.

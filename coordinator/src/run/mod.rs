@@ -4,11 +4,11 @@
 //! telemetry and event lines, messages to the user. Stop the fleet, reap, report.
 
 pub mod book;
+mod progress;
 mod report;
 mod setup;
 
 use std::future::Future;
-use std::io::IsTerminal;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -25,10 +25,17 @@ pub use report::End;
 
 use crate::cli::RunArgs;
 use crate::files::{self, Output};
+
 use crate::launch::{self, Launched};
 use crate::merge;
 use crate::net::{self, Heard, Net};
+use crate::products::{
+    self,
+    table::{self, RunFigures},
+};
+use crate::web::live::Live;
 use book::{Action, Book, Input, Now};
+use progress::Progress;
 use report::RunSummary;
 use setup::Setup;
 
@@ -45,6 +52,16 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let setup = Setup::from_args(&args)?;
     files::out_dir(&args.out)?;
     crate::offline::write_path_csv(&args.out, &setup.s, &setup.world)?;
+    // The page is served before any process starts, so that a taken port is an error
+    // without a fleet to stop.
+    let live = match args.serve {
+        Some(addr) => {
+            let live = Live::start(addr, &setup.s, &setup.world).await?;
+            shoal_io::say!("coordinator: live view at http://{}/", live.addr());
+            Some(live)
+        }
+        None => None,
+    };
     let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
     let (s, run_id) = (&setup.s, &setup.run_id);
     let (net, mut rx) = Net::open(
@@ -65,7 +82,9 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         "client of"
     };
     let (n, endpoints) = (s.ships(), setup.endpoints.join(", "));
-    eprintln!("coordinator: run {run_id:?}, {n} ships, {clock} clock, zenoh {role} {endpoints}");
+    shoal_io::say!(
+        "coordinator: run {run_id:?}, {n} ships, {clock} clock, zenoh {role} {endpoints}"
+    );
     let mut agents = match launch_agents(&setup, &args).await {
         Ok(agents) => agents,
         Err(e) => {
@@ -75,15 +94,28 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     };
     tokio::pin!(shutdown);
     let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
+    let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
+    let mut sinks = Sinks {
+        rec: Records::new(&args.out),
+        live,
+        progress: Progress::new(expected, s.max_steps, s.ships()),
+    };
     let result = drive(
         &mut book,
         &net,
         &mut rx,
         &mut agents,
-        &args.out,
         &mut shutdown,
+        &mut sinks,
     )
     .await;
+    if let Some(live) = sinks.live.take() {
+        let how = match &result {
+            Ok(end) => end.name(),
+            Err(_) => "failed",
+        };
+        live.end(how).await;
+    }
     // Whatever happened, stop the fleet and reap what we launched.
     let _ = net.control(ControlMsg::Stop { at_step: u64::MAX }).await;
     let exits = reap(&mut agents, result.is_ok()).await;
@@ -109,7 +141,13 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     }
     report.base.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(args.out.join("summary.json"), &report)?;
-    tell_the_end(&setup, &report, &args.out);
+    let written = if book.started() {
+        products::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
+        products::write(&args.out, s, &setup.world, !args.no_plots)?
+    } else {
+        Vec::new()
+    };
+    tell_the_end(&setup, &report, &args.out, &written);
     Ok(end)
 }
 
@@ -121,11 +159,11 @@ async fn reap(
     let exits = launch::reap(agents, Duration::from_secs(3)).await;
     for (ship, status) in &exits {
         match status {
-            None => eprintln!(
+            None => shoal_io::say!(
                 "coordinator: agent of ship {ship} did not exit within 3 s and was killed"
             ),
             Some(st) if !st.success() && ran => {
-                eprintln!("coordinator: agent of ship {ship} exited with {st}")
+                shoal_io::say!("coordinator: agent of ship {ship} exited with {st}")
             }
             _ => {}
         }
@@ -138,7 +176,7 @@ async fn reap(
 async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
     let mut agents = Vec::new();
     let Some(plan) = &setup.launch else {
-        eprintln!(
+        shoal_io::say!(
             "coordinator: waiting for {} ships started by hand, one per line:",
             setup.s.ships()
         );
@@ -161,7 +199,7 @@ async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
                 line.push(' ');
                 line.push_str(&a);
             }
-            eprintln!("{line}");
+            shoal_io::say!("{line}");
         }
         return Ok(agents);
     };
@@ -226,18 +264,46 @@ impl Records {
     }
 }
 
+/// Where what the book produces goes: the run's files, the live view, the terminal.
+struct Sinks {
+    rec: Records,
+    live: Option<Live>,
+    progress: Progress,
+}
+
 /// Carry out what the book asks for.
-async fn act(book: &mut Book, net: &Net, rec: &mut Records) -> Result<()> {
+async fn act(book: &mut Book, net: &Net, sinks: &mut Sinks) -> Result<()> {
+    let Sinks {
+        rec,
+        live,
+        progress,
+    } = sinks;
     while let Some(action) = book.poll() {
         match action {
             Action::Publish(msg) => net.control(msg).await?,
             Action::Started => rec.open()?,
-            Action::Record(states) => states
-                .iter()
-                .for_each(|st| telemetry::push_row(&mut rec.buf, st)),
-            Action::Event(r) => rec.event(&r.to_json())?,
+            Action::Record(states) => {
+                states
+                    .iter()
+                    .for_each(|st| telemetry::push_row(&mut rec.buf, st));
+                if let Some(live) = live {
+                    live.record(&states);
+                }
+            }
+            Action::Event(r) => {
+                rec.event(&r.to_json())?;
+                if let Some(live) = live {
+                    live.event(&r);
+                }
+            }
+            Action::Links { ship, sample } => {
+                progress.links(ship, &sample);
+                if let Some(live) = live {
+                    live.sample(ship, &sample);
+                }
+            }
             Action::Fetch { ship, query } => net.fetch(ship, query),
-            Action::Say(line) => eprintln!("{line}"),
+            Action::Say(line) => progress.say(&line),
             Action::Warn(line) => tracing::warn!("{line}"),
         }
     }
@@ -250,14 +316,15 @@ async fn drive(
     net: &Net,
     rx: &mut UnboundedReceiver<Heard>,
     agents: &mut [Launched],
-    out: &Path,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
+    sinks: &mut Sinks,
 ) -> Result<End> {
-    let mut rec = Records::new(out);
+    // Frames for a live view go out at most 20 times per second.
+    let mut frame_tick = tokio::time::interval(Duration::from_secs_f64(1.0 / crate::web::MAX_HZ));
+    frame_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut tick = tokio::time::interval(Duration::from_millis(100));
-    let progress = std::io::stderr().is_terminal();
-    let run_started = Instant::now();
     let mut interrupted = false;
+    let dt = book.dt();
     while book.outcome().is_none() {
         let deadline = book.deadline().map(tokio::time::Instant::from_std);
         tokio::select! {
@@ -270,12 +337,12 @@ async fn drive(
             _ = tick.tick() => {
                 exited(book, agents)?;
                 book.tick(now());
-                if rec.last_flush.elapsed() > Duration::from_secs(1) {
-                    rec.flush()?;
+                if sinks.rec.last_flush.elapsed() > Duration::from_secs(1) {
+                    sinks.rec.flush()?;
                 }
-                if progress && book.started() {
+                if book.started() {
                     let (step, alive) = book.progress();
-                    eprint!("\r  step {step:>7}  ships alive {alive}  ({:.0} steps/s)   ", step as f64 / run_started.elapsed().as_secs_f64().max(1e-9));
+                    sinks.progress.update(step, step as f64 * dt, alive);
                 }
             }
             _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => book.tick(now()),
@@ -283,13 +350,16 @@ async fn drive(
                 interrupted = true;
                 book.handle(Input::Interrupt, now());
             }
+            _ = frame_tick.tick(), if sinks.live.is_some() => {
+                if let Some(live) = &mut sinks.live {
+                    live.publish();
+                }
+            }
         }
-        act(book, net, &mut rec).await?;
+        act(book, net, sinks).await?;
     }
-    if progress {
-        eprintln!();
-    }
-    rec.flush()?;
+    sinks.progress.finish();
+    sinks.rec.flush()?;
     match book.outcome() {
         Some(Ok(end)) => Ok(*end),
         Some(Err(why)) => Err(anyhow!("{why}")),
@@ -360,7 +430,7 @@ fn merged_ships(
 }
 
 /// The last lines: what happened to the leader, and the outcome.
-fn tell_the_end(setup: &Setup, report: &RunSummary, out: &Path) {
+fn tell_the_end(setup: &Setup, report: &RunSummary, out: &Path, written: &[std::path::PathBuf]) {
     let (s, end) = (&setup.s, report.end);
     if let Some(d) = report.dead_ships.iter().find(|d| d.ship == s.leader_id()) {
         let how = if end == End::SafeStop {
@@ -368,16 +438,21 @@ fn tell_the_end(setup: &Setup, report: &RunSummary, out: &Path) {
         } else {
             format!("the run ended by {end:?}")
         };
-        eprintln!(
+        shoal_io::say!(
             "coordinator: the leader (ship {}) died at step {}; {how}",
-            d.ship, d.step
+            d.ship,
+            d.step
         );
     }
-    let b = &report.base;
-    eprintln!(
-        "{}: {:?} after {} steps, {:.1} s simulated in {:.1} s; reached goal: {}; obstacle collisions: {}; ship collisions: {}; final formation error {:.3} m; {} state messages sent, {} received, {} decode errors, {} foreign -> {}",
-        s.name, end, b.steps, b.sim_time_s, b.wall_time_s, b.reached_goal, b.obstacle_collisions,
-        b.ship_collisions, b.final_formation_error_m, report.messages_sent,
-        report.messages_received, report.decode_errors, report.foreign_messages, out.display()
-    );
+    let figures = RunFigures {
+        end: end.name().to_string(),
+        sent: report.messages_sent,
+        lost: report
+            .messages_sent
+            .saturating_sub(report.messages_received),
+        late_rows: report.late_rows,
+    };
+    for line in table::summary(&s.name, &report.base, Some(&figures), out, written).lines() {
+        shoal_io::logging::say(line);
+    }
 }

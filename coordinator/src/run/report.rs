@@ -23,6 +23,20 @@ pub enum End {
     Interrupted,
 }
 
+impl End {
+    /// The name `summary.json` gives it (`settled`, `safe_stop`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            End::Settled => "settled",
+            End::MaxSteps => "max_steps",
+            End::StoppedExternally => "stopped_externally",
+            End::SafeStop => "safe_stop",
+            End::FleetLost => "fleet_lost",
+            End::Interrupted => "interrupted",
+        }
+    }
+}
+
 impl From<EndRule> for End {
     fn from(r: EndRule) -> Self {
         match r {
@@ -102,5 +116,24 @@ impl Counts {
             self.decode_errors += 1;
         }
         self.decode_errors + self.foreign <= 10
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::End;
+
+    #[test]
+    fn each_end_is_named_as_summary_json_names_it() {
+        for end in [
+            End::Settled,
+            End::MaxSteps,
+            End::StoppedExternally,
+            End::SafeStop,
+            End::FleetLost,
+            End::Interrupted,
+        ] {
+            assert_eq!(serde_json::to_value(end).unwrap(), end.name());
+        }
     }
 }

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 
 use shared::events::{Kind, Record};
 use shared::graph::ShipId;
+use shared::record::LinkSample;
 use shared::ship::ShipState;
 use shared::wire::{Clock, ControlMsg, EventMsg, StateMsg, StatusMsg, WINDOW};
 
@@ -179,6 +180,19 @@ impl Book {
             }
             Input::Fault(command) => {
                 self.coordinator_event(None, Kind::FaultCommand { command });
+                None
+            }
+            // Live counters are for live views; the handover brings them all.
+            Input::Event {
+                ship,
+                step,
+                t,
+                msg: EventMsg::Links(links),
+            } => {
+                if self.started() {
+                    let sample = LinkSample { step, t, links };
+                    self.actions.push_back(Action::Links { ship, sample });
+                }
                 None
             }
             Input::Record {

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use shared::events::Record;
 use shared::graph::ShipId;
 use shared::metrics::ShipNetwork;
+use shared::record::LinkSample;
 use shared::ship::ShipState;
 use shared::wire::{ControlMsg, RecordMsg, RecordQuery, ShipCounters};
 
@@ -118,6 +119,7 @@ impl Book {
                 // The ship's own list is complete and in its order.
                 b.events = events;
                 b.counters = msg.counters;
+                b.links = msg.links;
                 b.handover = Handover::Done;
             }
         }
@@ -197,6 +199,18 @@ impl Book {
             .collect();
         all.sort_by_key(|(own, r)| (r.step, *own, r.ship.unwrap_or(0)));
         all.into_iter().map(|(_, r)| r).collect()
+    }
+
+    /// Every ship's in-link counters once per simulated second, as `(ship, sample)` in
+    /// step order, up to the last recorded step.
+    pub fn link_samples(&self) -> Vec<(ShipId, &LinkSample)> {
+        let last = self.last_step.unwrap_or(0);
+        let mut all: Vec<(ShipId, &LinkSample)> = (self.ships.iter().enumerate())
+            .flat_map(|(i, b)| b.links.iter().map(move |l| (i as ShipId + 1, l)))
+            .filter(|(_, l)| l.step <= last)
+            .collect();
+        all.sort_by_key(|(ship, l)| (l.step, *ship));
+        all
     }
 
     /// The run's summary as far as the book knows it (the driver adds wall time, agents'

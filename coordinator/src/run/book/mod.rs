@@ -18,6 +18,7 @@ use shared::events::{Kind, Record};
 use shared::faults::FaultCommand;
 use shared::graph::ShipId;
 use shared::metrics::Monitor;
+use shared::record::LinkSample;
 use shared::scenario::Scenario;
 use shared::ship::ShipState;
 use shared::wire::{Clock, ControlMsg, EventMsg, RecordMsg, RecordQuery, ShipCounters, WireError};
@@ -132,6 +133,8 @@ pub enum Action {
     Record(Vec<ShipState>),
     /// A line of `events.jsonl`.
     Event(Record),
+    /// A ship's live link counters (for a live view; the records bring them all at the end).
+    Links { ship: ShipId, sample: LinkSample },
     /// Query ship `ship`'s record (for `Steps`, every chunk until none is left).
     Fetch { ship: ShipId, query: RecordQuery },
     /// Tell the user (stderr).
@@ -178,6 +181,8 @@ struct ShipBook {
     have: StepSet,
     /// Its events as heard live; replaced by its own list at the handover.
     events: Vec<Record>,
+    /// Its in-link counters once per simulated second, from its handover.
+    links: Vec<LinkSample>,
     /// Steps asked of its record and not answered yet.
     fetching: usize,
 }
@@ -230,6 +235,7 @@ impl Book {
             last: None,
             have: StepSet::default(),
             events: Vec::new(),
+            links: Vec::new(),
             fetching: 0,
         };
         Self {
@@ -275,6 +281,11 @@ impl Book {
 
     pub fn started(&self) -> bool {
         self.start.is_some()
+    }
+
+    /// The scenario's time step in seconds.
+    pub fn dt(&self) -> f64 {
+        self.s.dt
     }
 
     /// The next step to be recorded, and how many ships are alive (for progress lines).

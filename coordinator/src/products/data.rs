@@ -1,0 +1,161 @@
+//! A finished run read back from its directory, in the compact form the plots and the
+//! live views use: each ship's track, the events, the link counters.
+
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use shared::events::Record;
+use shared::graph::ShipId;
+use shared::map::Vec2;
+use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
+use shared::ship::{LinkStats, ShipState};
+
+use crate::merge::read_rows;
+
+/// One row of a ship's track.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Point {
+    pub step: u64,
+    pub t: f64,
+    pub pos: Vec2,
+    pub dev: Vec2,
+    pub mode: u8,
+}
+
+impl From<&ShipState> for Point {
+    fn from(s: &ShipState) -> Self {
+        Self {
+            step: s.step,
+            t: s.t,
+            pos: s.pos,
+            dev: s.dev,
+            mode: s.mode.code(),
+        }
+    }
+}
+
+/// A run's telemetry, events and link counters.
+#[derive(Debug, Default)]
+pub struct RunData {
+    /// Per ship (index id - 1), its rows in step order.
+    pub tracks: Vec<Vec<Point>>,
+    pub events: Vec<Record>,
+    /// Per receiving ship, its samples in step order.
+    pub links: BTreeMap<ShipId, Vec<LinkSample>>,
+}
+
+impl RunData {
+    /// Read `telemetry.csv`, `events.jsonl` and `links.csv` (the last two may be absent)
+    /// of a run of `ships` ships.
+    pub fn load(dir: &Path, ships: usize) -> Result<Self> {
+        let mut tracks = vec![Vec::new(); ships];
+        for row in read_rows(&dir.join("telemetry.csv"))? {
+            let s = row?;
+            let Some(track) = (s.ship as usize)
+                .checked_sub(1)
+                .and_then(|i| tracks.get_mut(i))
+            else {
+                bail!(
+                    "telemetry.csv has ship {}, the scenario has {ships}",
+                    s.ship
+                );
+            };
+            track.push(Point::from(&s));
+        }
+        Ok(Self {
+            tracks,
+            events: read_events(&dir.join("events.jsonl"))?,
+            links: read_links(&dir.join("links.csv"))?,
+        })
+    }
+
+    /// The simulated time of the last step.
+    pub fn duration(&self) -> f64 {
+        self.tracks
+            .iter()
+            .filter_map(|t| t.last())
+            .map(|p| p.t)
+            .fold(0.0, f64::max)
+    }
+
+    /// Whether any link lost a message.
+    pub fn any_loss(&self) -> bool {
+        (self.links.values())
+            .filter_map(|v| v.last())
+            .any(|l| l.links.iter().any(|s| s.dropped + s.missing > 0))
+    }
+}
+
+/// The lines of an `events.jsonl` (none if it is absent).
+pub fn read_events(path: &Path) -> Result<Vec<Record>> {
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    (text.lines().enumerate())
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l)
+                .with_context(|| format!("{} line {}: not an event", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// A `links.csv` (none if it is absent): the samples of each receiving ship.
+pub fn read_links(path: &Path) -> Result<BTreeMap<ShipId, Vec<LinkSample>>> {
+    let mut out: BTreeMap<ShipId, Vec<LinkSample>> = BTreeMap::new();
+    if !path.exists() {
+        return Ok(out);
+    }
+    let f = std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    for (i, line) in BufReader::new(f).lines().enumerate() {
+        let line = line.with_context(|| format!("cannot read {}", path.display()))?;
+        if i == 0 {
+            if line != LINKS_HEADER {
+                bail!("{}: not a links file (header {line:?})", path.display());
+            }
+            continue;
+        }
+        let bad = || anyhow::anyhow!("{} line {}: expected {LINKS_HEADER}", path.display(), i + 1);
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 7 {
+            return Err(bad());
+        }
+        let int = |k: usize| f[k].parse::<u64>().map_err(|_| bad());
+        let (step, t) = (int(0)?, f[1].parse::<f64>().map_err(|_| bad())?);
+        let id = |k: usize| int(k).and_then(|v| ShipId::try_from(v).map_err(|_| bad()));
+        let (from, to) = (id(2)?, id(3)?);
+        let stats = LinkStats {
+            from,
+            received: int(4)?,
+            dropped: int(5)?,
+            missing: int(6)?,
+        };
+        let samples = out.entry(to).or_default();
+        match samples.last_mut() {
+            Some(last) if last.step == step => last.links.push(stats),
+            _ => samples.push(LinkSample {
+                step,
+                t,
+                links: vec![stats],
+            }),
+        }
+    }
+    Ok(out)
+}
+
+/// Write `links.csv` from `(receiving ship, sample)` pairs in step order.
+pub fn write_links<'a>(
+    path: &Path,
+    samples: impl IntoIterator<Item = (ShipId, &'a LinkSample)>,
+) -> Result<()> {
+    let mut text = String::from(LINKS_HEADER);
+    text.push('\n');
+    for (to, s) in samples {
+        push_link_rows(&mut text, to, s);
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}

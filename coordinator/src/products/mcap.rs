@@ -1,0 +1,367 @@
+//! `telemetry.mcap`: one log of the whole run for Foxglove or Lichtblick, log time = the
+//! run's simulated time. Channels (all JSON, each with its JSON schema):
+//! `/ship/<id>/state` (every telemetry row), `/fleet/scene` (`foxglove.SceneUpdate`, about
+//! twice per simulated second), `/fleet/events` and `/fleet/links` (the ships' link
+//! counters). Attachments `overview.json` and `map.png` make the file enough for
+//! `coordinator view`, which reads it back with [`read`].
+
+use std::collections::BTreeMap;
+use std::io::{BufWriter, Seek, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use mcap::records::MessageHeader;
+use serde::{Deserialize, Serialize};
+use shared::events::Record;
+use shared::graph::ShipId;
+use shared::map::Vec2;
+use shared::record::LinkSample;
+use shared::scenario::Scenario;
+use shared::ship::{LinkStats, Mode, ShipState};
+use shared::world::World;
+
+use super::board::Board;
+use super::data::RunData;
+use super::overview::{map_png, Overview};
+use super::scene;
+use crate::merge::read_rows;
+
+pub const FILE: &str = "telemetry.mcap";
+
+const STATE_SCHEMA: &str = include_str!("../../assets/schemas/shoal.ShipState.json");
+const EVENT_SCHEMA: &str = include_str!("../../assets/schemas/shoal.Event.json");
+const LINKS_SCHEMA: &str = include_str!("../../assets/schemas/shoal.LinkSample.json");
+const SCENE_SCHEMA: &str = include_str!("../../assets/schemas/foxglove.SceneUpdate.json");
+
+/// Simulated seconds between two scene frames.
+const SCENE_EVERY_S: f64 = 0.5;
+
+/// A telemetry row as JSON: the columns of `telemetry.csv`, in its order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateJson {
+    pub step: u64,
+    pub t: f64,
+    pub ship: ShipId,
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub dx: f64,
+    pub dy: f64,
+    pub ddx: f64,
+    pub ddy: f64,
+    pub mode: u8,
+    pub leader_hops: u8,
+}
+
+impl From<&ShipState> for StateJson {
+    fn from(s: &ShipState) -> Self {
+        Self {
+            step: s.step,
+            t: s.t,
+            ship: s.ship,
+            x: s.pos.x,
+            y: s.pos.y,
+            vx: s.vel.x,
+            vy: s.vel.y,
+            dx: s.dev.x,
+            dy: s.dev.y,
+            ddx: s.dev_rate.x,
+            ddy: s.dev_rate.y,
+            mode: s.mode.code(),
+            leader_hops: s.leader_hops,
+        }
+    }
+}
+
+impl StateJson {
+    fn state(&self) -> Result<ShipState> {
+        Ok(ShipState {
+            ship: self.ship,
+            step: self.step,
+            t: self.t,
+            pos: Vec2::new(self.x, self.y),
+            vel: Vec2::new(self.vx, self.vy),
+            dev: Vec2::new(self.dx, self.dy),
+            dev_rate: Vec2::new(self.ddx, self.ddy),
+            mode: Mode::from_code(self.mode).ok_or_else(|| anyhow!("bad mode {}", self.mode))?,
+            leader_hops: self.leader_hops,
+        })
+    }
+}
+
+/// A receiver's link sample as JSON.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinksJson {
+    pub step: u64,
+    pub t: f64,
+    pub to: ShipId,
+    pub links: Vec<LinkStats>,
+}
+
+/// Nanoseconds of simulated time.
+fn ns(t: f64) -> u64 {
+    (t.max(0.0) * 1e9).round() as u64
+}
+
+struct Log<W: Write + Seek> {
+    w: mcap::Writer<W>,
+    seq: BTreeMap<u16, u32>,
+}
+
+impl<W: Write + Seek> Log<W> {
+    fn channel(&mut self, topic: &str, schema: u16) -> Result<u16> {
+        Ok(self
+            .w
+            .add_channel(schema, topic, "json", &BTreeMap::new())?)
+    }
+
+    fn put(&mut self, channel: u16, t: f64, json: &impl Serialize) -> Result<()> {
+        let data = serde_json::to_vec(json)?;
+        let seq = self.seq.entry(channel).or_insert(0);
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: *seq,
+            log_time: ns(t),
+            publish_time: ns(t),
+        };
+        Ok(self.w.write_to_known_channel(&header, &data)?)
+    }
+}
+
+/// Write `telemetry.mcap` in `out` from the run's files there.
+pub fn write(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<PathBuf> {
+    let path = out.join(FILE);
+    let file = std::fs::File::create(&path)
+        .with_context(|| format!("cannot create {}", path.display()))?;
+    let w = mcap::WriteOptions::new()
+        .profile("")
+        .create(BufWriter::new(file))
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let mut log = Log {
+        w,
+        seq: BTreeMap::new(),
+    };
+    fill(&mut log, out, s, world, data)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    log.w
+        .finish()
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path)
+}
+
+fn fill<W: Write + Seek>(
+    log: &mut Log<W>,
+    out: &Path,
+    s: &Scenario,
+    world: &World,
+    data: &RunData,
+) -> Result<()> {
+    let overview = Overview::new(s, world);
+    let attach = |log: &mut Log<W>, name: &str, media: &str, bytes: Vec<u8>| -> Result<()> {
+        log.w.attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.into(),
+            media_type: media.into(),
+            data: bytes.into(),
+        })?;
+        Ok(())
+    };
+    attach(
+        log,
+        "overview.json",
+        "application/json",
+        serde_json::to_vec(&overview)?,
+    )?;
+    attach(log, "map.png", "image/png", map_png(&world.map))?;
+    let state_schema =
+        log.w
+            .add_schema("shoal.ShipState", "jsonschema", STATE_SCHEMA.as_bytes())?;
+    let scene_schema = log.w.add_schema(
+        "foxglove.SceneUpdate",
+        "jsonschema",
+        SCENE_SCHEMA.as_bytes(),
+    )?;
+    let event_schema = log
+        .w
+        .add_schema("shoal.Event", "jsonschema", EVENT_SCHEMA.as_bytes())?;
+    let links_schema =
+        log.w
+            .add_schema("shoal.LinkSample", "jsonschema", LINKS_SCHEMA.as_bytes())?;
+    let scene_ch = log.channel("/fleet/scene", scene_schema)?;
+    let events_ch = log.channel("/fleet/events", event_schema)?;
+    let links_ch = log.channel("/fleet/links", links_schema)?;
+    let mut ships = BTreeMap::new();
+    for id in 1..=s.ships() as ShipId {
+        ships.insert(id, log.channel(&format!("/ship/{id}/state"), state_schema)?);
+    }
+    log.put(scene_ch, 0.0, &scene::background(&world.map, &overview))?;
+
+    let mut samples: Vec<(ShipId, &LinkSample)> = (data.links.iter())
+        .flat_map(|(to, v)| v.iter().map(move |sm| (*to, sm)))
+        .collect();
+    samples.sort_by_key(|(to, sm)| (sm.step, *to));
+    let (mut events, mut samples) = (
+        data.events.iter().peekable(),
+        samples.into_iter().peekable(),
+    );
+    let mut board = Board::new(s);
+    let scene_every = ((SCENE_EVERY_S / s.dt).round() as u64).max(1);
+    let (width, height) = world.map.size();
+    let ship_size = (width.max(height) / 120.0).max(1.0);
+    let leader = s.leader_id();
+    let mut last: Option<(u64, f64)> = None;
+    let frame_at = |log: &mut Log<W>, board: &Board, t: f64| -> Result<()> {
+        log.put(
+            scene_ch,
+            t,
+            &scene::frame(&board.frame(None), ns(t), leader, ship_size),
+        )
+    };
+    let mut catch_up = |log: &mut Log<W>, board: &mut Board, step: u64| -> Result<()> {
+        while let Some(e) = events.next_if(|e| e.step <= step) {
+            board.event(e);
+            log.put(events_ch, e.t, e)?;
+        }
+        while let Some((to, sm)) = samples.next_if(|(_, sm)| sm.step <= step) {
+            board.sample(to, sm);
+            let json = LinksJson {
+                step: sm.step,
+                t: sm.t,
+                to,
+                links: sm.links.clone(),
+            };
+            log.put(links_ch, sm.t, &json)?;
+        }
+        Ok(())
+    };
+    for row in read_rows(&out.join("telemetry.csv"))? {
+        let st = row?;
+        if let Some((step, t)) = last.filter(|(step, _)| *step != st.step) {
+            if step % scene_every == 0 {
+                frame_at(log, &board, t)?;
+            }
+        }
+        if last.is_none_or(|(step, _)| step != st.step) {
+            catch_up(log, &mut board, st.step)?;
+        }
+        let Some(&ch) = ships.get(&st.ship) else {
+            bail!(
+                "telemetry.csv has ship {}, the scenario has {}",
+                st.ship,
+                s.ships()
+            );
+        };
+        board.state(&st);
+        log.put(ch, st.t, &StateJson::from(&st))?;
+        last = Some((st.step, st.t));
+    }
+    // What came after the last row (events of the end, the last samples) is kept too.
+    catch_up(log, &mut board, u64::MAX)?;
+    if let Some((_, t)) = last {
+        frame_at(log, &board, t)?;
+    }
+    Ok(())
+}
+
+/// A run read back from its `telemetry.mcap`.
+#[derive(Debug)]
+pub struct Recording {
+    pub overview: Overview,
+    pub map_png: Vec<u8>,
+    /// Every state, in step order (ships in id order within a step).
+    pub states: Vec<ShipState>,
+    pub events: Vec<Record>,
+    /// (receiving ship, sample), in step order.
+    pub links: Vec<(ShipId, LinkSample)>,
+}
+
+/// Read a `telemetry.mcap` written by [`write`].
+pub fn read(path: &Path) -> Result<Recording> {
+    let buf = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let bad = |what: String| anyhow!("{}: {what}", path.display());
+    let summary = mcap::Summary::read(&buf)
+        .map_err(|e| bad(format!("not a readable MCAP file ({e})")))?
+        .ok_or_else(|| {
+            bad("has no summary section (was the run interrupted while writing it?)".into())
+        })?;
+    let (mut overview, mut map) = (None, None);
+    for index in &summary.attachment_indexes {
+        let a = mcap::read::attachment(&buf, index)
+            .map_err(|e| bad(format!("attachment {}: {e}", index.name)))?;
+        match a.name.as_str() {
+            "overview.json" => {
+                overview = Some(
+                    serde_json::from_slice::<Overview>(&a.data)
+                        .map_err(|e| bad(format!("overview.json: {e}")))?,
+                )
+            }
+            "map.png" => map = Some(a.data.into_owned()),
+            _ => {}
+        }
+    }
+    let overview = overview.ok_or_else(|| {
+        bad("has no overview.json attachment: not written by this project".into())
+    })?;
+    let map_png = map.ok_or_else(|| bad("has no map.png attachment".into()))?;
+    let (mut states, mut events, mut links) = (Vec::new(), Vec::new(), Vec::new());
+    for msg in mcap::MessageStream::new(&buf).map_err(|e| bad(e.to_string()))? {
+        let msg = msg.map_err(|e| bad(e.to_string()))?;
+        let topic = msg.channel.topic.as_str();
+        let what =
+            |e: &dyn std::fmt::Display| bad(format!("message {} on {topic}: {e}", msg.sequence));
+        if topic.starts_with("/ship/") && topic.ends_with("/state") {
+            let j: StateJson = serde_json::from_slice(&msg.data).map_err(|e| what(&e))?;
+            states.push(j.state().map_err(|e| what(&e))?);
+        } else if topic == "/fleet/events" {
+            events.push(serde_json::from_slice::<Record>(&msg.data).map_err(|e| what(&e))?);
+        } else if topic == "/fleet/links" {
+            let j: LinksJson = serde_json::from_slice(&msg.data).map_err(|e| what(&e))?;
+            links.push((
+                j.to,
+                LinkSample {
+                    step: j.step,
+                    t: j.t,
+                    links: j.links,
+                },
+            ));
+        }
+    }
+    states.sort_by_key(|s| (s.step, s.ship));
+    events.sort_by_key(|e| e.step);
+    links.sort_by_key(|(to, s)| (s.step, *to));
+    Ok(Recording {
+        overview,
+        map_png,
+        states,
+        events,
+        links,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_survives_json_exactly() {
+        let s = ShipState {
+            ship: 3,
+            step: 7,
+            t: 0.35000000000000003,
+            pos: Vec2::new(1.0 / 3.0, -1e-7),
+            vel: Vec2::new(2.5, f64::MIN_POSITIVE),
+            dev: Vec2::new(-25.0, 50.0),
+            dev_rate: Vec2::new(0.1, 0.2),
+            mode: Mode::Hold,
+            leader_hops: 255,
+        };
+        let text = serde_json::to_string(&StateJson::from(&s)).unwrap();
+        let back: StateJson = serde_json::from_str(&text).unwrap();
+        assert_eq!(back.state().unwrap(), s);
+    }
+}

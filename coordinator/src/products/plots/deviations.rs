@@ -1,0 +1,163 @@
+//! `deviations.png`/`.svg`: each follower's deviation δx and δy against time, with its
+//! S1 and S2 values as dashed reference lines (thesis figures 4.6-4.10).
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use shared::scenario::Scenario;
+
+use super::super::data::RunData;
+use super::trajectories::colour_bar;
+use super::{err, thin, Figure, Palette, FONT};
+
+pub struct Deviations<'a> {
+    s: &'a Scenario,
+    data: &'a RunData,
+    palette: Palette,
+}
+
+impl<'a> Deviations<'a> {
+    pub fn new(s: &'a Scenario, data: &'a RunData) -> Self {
+        Self {
+            s,
+            data,
+            palette: Palette::new(s),
+        }
+    }
+
+    /// Component `axis` (0 = x, 1 = y) of a vector.
+    fn pick(v: shared::map::Vec2, axis: usize) -> f64 {
+        if axis == 0 {
+            v.x
+        } else {
+            v.y
+        }
+    }
+
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        axis: usize,
+    ) -> Result<(), String> {
+        let followers = self.s.ships() - 1;
+        let end = self.data.duration().max(1e-6);
+        let shapes = |i: usize| {
+            let p = self.s.follower_params(i as u32);
+            (Self::pick(p.normal, axis), Self::pick(p.safe, axis))
+        };
+        let (lo, hi) = (1..=followers)
+            .flat_map(|i| {
+                let (a, b) = shapes(i);
+                let track = self.data.tracks[i - 1]
+                    .iter()
+                    .map(|p| Self::pick(p.dev, axis));
+                track.chain([a, b])
+            })
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        let pad = ((hi - lo) * 0.08).max(1.0);
+        let name = if axis == 0 { "δx (m)" } else { "δy (m)" };
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0..end, (lo - pad)..(hi + pad))
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("t (s)")
+            .y_desc(name)
+            .label_style((FONT, 14))
+            .light_line_style(BLACK.mix(0.06))
+            .draw()
+            .map_err(err)?;
+        for i in 1..=followers {
+            let colour = self.palette.follower(i);
+            let (s1, s2) = shapes(i);
+            let s1_style = colour.mix(0.7).stroke_width(1);
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(0.0, s1), (end, s1)],
+                    12,
+                    6,
+                    s1_style,
+                ))
+                .map_err(err)?;
+            chart
+                .draw_series(DashedLineSeries::new(
+                    vec![(0.0, s2), (end, s2)],
+                    3,
+                    5,
+                    s1_style,
+                ))
+                .map_err(err)?;
+            let pts: Vec<(f64, f64)> = thin(&self.data.tracks[i - 1], 3000)
+                .iter()
+                .map(|p| (p.t, Self::pick(p.dev, axis)))
+                .collect();
+            let style = colour.stroke_width(2);
+            let series = chart
+                .draw_series(LineSeries::new(pts, style))
+                .map_err(err)?;
+            if axis == 0 && self.palette.legend_per_ship() {
+                series
+                    .label(format!("follower {i}"))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+            }
+        }
+        if axis == 0 {
+            let grey = BLACK.mix(0.6).stroke_width(1);
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                .map_err(err)?
+                .label(format!(
+                    "normal shape {}, long dashes",
+                    self.s.formation.normal
+                ))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], grey));
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+                .map_err(err)?
+                .label(format!(
+                    "safe shape {}, short dashes",
+                    self.s.formation.safe
+                ))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 3, y)], grey));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font((FONT, 13))
+                .draw()
+                .map_err(err)?;
+        }
+        Ok(())
+    }
+}
+
+impl Figure for Deviations<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1400, 900)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        root.fill(&WHITE).map_err(err)?;
+        let (width, _) = root.dim_in_pixel();
+        let per_ship = self.palette.legend_per_ship();
+        let (area, bar) = root.split_horizontally(if per_ship { width } else { width - 110 });
+        let area = area
+            .titled(
+                &format!("{}: deviations from the leader", self.s.name),
+                (FONT, 24),
+            )
+            .map_err(err)?;
+        let panels = area.split_evenly((2, 1));
+        self.panel(&panels[0], 0)?;
+        self.panel(&panels[1], 1)?;
+        if !per_ship {
+            colour_bar(&bar, self.s.ships() - 1)?;
+        }
+        Ok(())
+    }
+}

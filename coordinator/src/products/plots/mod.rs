@@ -1,0 +1,220 @@
+//! Plots of a run, as the thesis draws them: trajectories with the formation at ten
+//! moments (figures 3.24, 4.5), each follower's deviations against time with its S1 and
+//! S2 values (4.6-4.10), the field with the planned path (4.2), and the links' delivered
+//! and lost messages when any was lost. PNG and SVG, drawn with plotters and a font
+//! shipped in the repository (`coordinator/assets/DejaVuSans.ttf`), so no system font is
+//! needed.
+
+mod comms;
+mod deviations;
+mod field;
+mod trajectories;
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use shared::map::GridMap;
+use shared::scenario::Scenario;
+use shared::world::World;
+
+use super::data::RunData;
+
+pub use comms::Comms;
+pub use deviations::Deviations;
+pub use field::Field;
+pub use trajectories::Trajectories;
+
+/// The font every plot is drawn with.
+pub const FONT: &str = "sans-serif";
+static FONT_BYTES: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+
+fn register_font() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        // The font is shipped with the binary: it always parses.
+        let _ = plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES);
+    });
+}
+
+/// A figure that can be drawn on any plotters backend.
+pub trait Figure {
+    /// Width and height in pixels.
+    fn size(&self) -> (u32, u32);
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
+}
+
+/// A plotters error as text (its type depends on the backend).
+pub fn err<E: std::fmt::Debug>(e: E) -> String {
+    format!("{e:?}")
+}
+
+/// Draw `fig` as a PNG at `png`, and as an SVG at `svg` when given.
+pub fn render(fig: &impl Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
+    register_font();
+    let (w, h) = fig.size();
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        fig.draw(&root)
+            .map_err(|e| anyhow!("drawing {}: {e}", png.display()))?;
+        root.present()
+            .map_err(|e| anyhow!("drawing {}: {e:?}", png.display()))?;
+    }
+    let img = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| anyhow!("bad image buffer"))?;
+    img.save_with_format(png, image::ImageFormat::Png)
+        .with_context(|| format!("cannot write {}", png.display()))?;
+    if let Some(svg) = svg {
+        let root = SVGBackend::new(svg, (w, h)).into_drawing_area();
+        fig.draw(&root)
+            .map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+        root.present()
+            .map_err(|e| anyhow!("cannot write {}: {e:?}", svg.display()))?;
+    }
+    Ok(())
+}
+
+/// Every plot of a run in `out`; the files written.
+pub fn write_all(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<Vec<PathBuf>> {
+    let mut written = Vec::new();
+    let both = |name: &str| {
+        (
+            out.join(format!("{name}.png")),
+            out.join(format!("{name}.svg")),
+        )
+    };
+    let (png, svg) = both("trajectories");
+    render(&Trajectories::new(s, world, data), &png, Some(&svg))?;
+    written.extend([png, svg]);
+    if s.ships() > 1 {
+        let (png, svg) = both("deviations");
+        render(&Deviations::new(s, data), &png, Some(&svg))?;
+        written.extend([png, svg]);
+    }
+    let field = out.join("field.png");
+    render(&Field::new(s, world), &field, None)?;
+    written.push(field);
+    if data.any_loss() || data.events.iter().any(|e| e.ship.is_some()) {
+        let comms = out.join("comms.png");
+        render(&Comms::new(s, data), &comms, None)?;
+        written.push(comms);
+    }
+    Ok(written)
+}
+
+/// Colours of ships: a qualitative palette for small fleets, a ramp by id for large ones
+/// (then a colour bar explains it); the leader is black.
+pub struct Palette {
+    followers: usize,
+}
+
+const TABLEAU: [(u8, u8, u8); 10] = [
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
+];
+
+impl Palette {
+    pub fn new(s: &Scenario) -> Self {
+        Self {
+            followers: s.ships() - 1,
+        }
+    }
+
+    /// Whether each ship gets a legend line of its own (else a colour bar).
+    pub fn legend_per_ship(&self) -> bool {
+        self.followers <= TABLEAU.len()
+    }
+
+    /// The colour of follower `i` (1-based); the leader is [`BLACK`].
+    pub fn follower(&self, i: usize) -> RGBColor {
+        if self.legend_per_ship() {
+            let (r, g, b) = TABLEAU[(i - 1) % TABLEAU.len()];
+            return RGBColor(r, g, b);
+        }
+        ramp((i - 1) as f64 / (self.followers.max(2) - 1) as f64)
+    }
+}
+
+/// A blue-green-yellow ramp (viridis-like) at `x` in [0, 1].
+pub fn ramp(x: f64) -> RGBColor {
+    const STOPS: [(f64, (f64, f64, f64)); 5] = [
+        (0.0, (68.0, 1.0, 84.0)),
+        (0.25, (59.0, 82.0, 139.0)),
+        (0.5, (33.0, 145.0, 140.0)),
+        (0.75, (94.0, 201.0, 98.0)),
+        (1.0, (253.0, 231.0, 37.0)),
+    ];
+    let x = x.clamp(0.0, 1.0);
+    let i = STOPS
+        .iter()
+        .rposition(|(s, _)| *s <= x)
+        .unwrap_or(0)
+        .min(STOPS.len() - 2);
+    let ((a, ca), (b, cb)) = (STOPS[i], STOPS[i + 1]);
+    let w = (x - a) / (b - a);
+    let mix = |p: f64, q: f64| (p + (q - p) * w).round() as u8;
+    RGBColor(mix(ca.0, cb.0), mix(ca.1, cb.1), mix(ca.2, cb.2))
+}
+
+/// The land of a map as rectangles in world metres: runs of land cells per row of the
+/// map, downsampled so that there are at most `max_cols` columns (a cell is land if most
+/// of its block is).
+pub fn land_rects(map: &GridMap, max_cols: usize) -> Vec<[(f64, f64); 2]> {
+    let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
+    let block = cols.div_ceil(max_cols).max(1);
+    let land = map.land();
+    let mut out = Vec::new();
+    for br in (0..rows).step_by(block) {
+        let mut run_start: Option<usize> = None;
+        for bc in (0..cols).step_by(block).chain(std::iter::once(cols)) {
+            let is_land = bc < cols && {
+                let (mut n, mut l) = (0, 0);
+                for r in br..(br + block).min(rows) {
+                    for c in bc..(bc + block).min(cols) {
+                        n += 1;
+                        l += land[r * cols + c] as usize;
+                    }
+                }
+                2 * l > n
+            };
+            match (is_land, run_start) {
+                (true, None) => run_start = Some(bc),
+                (false, Some(a)) => {
+                    let y_top = (rows - br) as f64 * res;
+                    let y_bottom = (rows - (br + block).min(rows)) as f64 * res;
+                    out.push([
+                        (a as f64 * res, y_bottom),
+                        (bc.min(cols) as f64 * res, y_top),
+                    ]);
+                    run_start = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
+/// The colour of land.
+pub const LAND: RGBColor = RGBColor(205, 190, 160);
+
+/// At most `n` points of a series, evenly picked (the last always kept).
+pub fn thin<T: Copy>(v: &[T], n: usize) -> Vec<T> {
+    if v.len() <= n || n < 2 {
+        return v.to_vec();
+    }
+    let step = (v.len() - 1) as f64 / (n - 1) as f64;
+    (0..n)
+        .map(|i| v[((i as f64 * step).round() as usize).min(v.len() - 1)])
+        .collect()
+}

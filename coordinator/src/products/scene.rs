@@ -1,0 +1,406 @@
+//! `/fleet/scene` of `telemetry.mcap`: the fleet as a `foxglove.SceneUpdate` in JSON (the
+//! schema is `coordinator/assets/foxglove.SceneUpdate.json`, from `@foxglove/schemas`).
+//! The shoreline and the planned path are sent once and kept; every frame replaces the
+//! ships (a sphere and an id each) and the formation links (coloured live, lossy, cut).
+
+use serde::Serialize;
+use shared::map::GridMap;
+
+use super::board::{Frame, LinkState, Status};
+use super::overview::Overview;
+
+/// The frame every entity is drawn in (the map's metres, x east, y north).
+pub const FRAME_ID: &str = "map";
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Time {
+    pub sec: u64,
+    pub nsec: u32,
+}
+
+impl Time {
+    pub fn from_ns(ns: u64) -> Self {
+        Self {
+            sec: ns / 1_000_000_000,
+            nsec: (ns % 1_000_000_000) as u32,
+        }
+    }
+    const ZERO: Time = Time { sec: 0, nsec: 0 };
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Vector3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Quaternion {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub w: f64,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Pose {
+    pub position: Vector3,
+    pub orientation: Quaternion,
+}
+
+impl Pose {
+    fn at(x: f64, y: f64, z: f64) -> Self {
+        Self {
+            position: Vector3 { x, y, z },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                w: 1.0,
+            },
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Color {
+    pub r: f64,
+    pub g: f64,
+    pub b: f64,
+    pub a: f64,
+}
+
+const fn rgb(r: u8, g: u8, b: u8) -> Color {
+    Color {
+        r: r as f64 / 255.0,
+        g: g as f64 / 255.0,
+        b: b as f64 / 255.0,
+        a: 1.0,
+    }
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Point3 {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+fn p(x: f64, y: f64) -> Point3 {
+    Point3 { x, y, z: 0.0 }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SpherePrimitive {
+    pub pose: Pose,
+    pub size: Vector3,
+    pub color: Color,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LinePrimitive {
+    /// 0 line strip, 1 line loop, 2 line list.
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub pose: Pose,
+    pub thickness: f64,
+    pub scale_invariant: bool,
+    pub points: Vec<Point3>,
+    pub color: Color,
+    /// Per point (then `color` is unused), or empty.
+    pub colors: Vec<Color>,
+    pub indices: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct TextPrimitive {
+    pub pose: Pose,
+    pub billboard: bool,
+    pub font_size: f64,
+    pub scale_invariant: bool,
+    pub color: Color,
+    pub text: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct KeyValuePair {
+    pub key: String,
+    pub value: String,
+}
+
+/// A `foxglove.SceneEntity`; the primitive lists this project does not use stay empty.
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneEntity {
+    pub timestamp: Time,
+    pub frame_id: &'static str,
+    pub id: String,
+    /// Zero: until replaced by an entity of the same id.
+    pub lifetime: Time,
+    pub frame_locked: bool,
+    pub metadata: Vec<KeyValuePair>,
+    pub arrows: Vec<()>,
+    pub cubes: Vec<()>,
+    pub spheres: Vec<SpherePrimitive>,
+    pub cylinders: Vec<()>,
+    pub lines: Vec<LinePrimitive>,
+    pub triangles: Vec<()>,
+    pub texts: Vec<TextPrimitive>,
+    pub models: Vec<()>,
+}
+
+impl SceneEntity {
+    fn new(id: &str, at: Time) -> Self {
+        Self {
+            timestamp: at,
+            frame_id: FRAME_ID,
+            id: id.into(),
+            lifetime: Time::ZERO,
+            frame_locked: false,
+            metadata: Vec::new(),
+            arrows: Vec::new(),
+            cubes: Vec::new(),
+            spheres: Vec::new(),
+            cylinders: Vec::new(),
+            lines: Vec::new(),
+            triangles: Vec::new(),
+            texts: Vec::new(),
+            models: Vec::new(),
+        }
+    }
+}
+
+/// A `foxglove.SceneUpdate`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SceneUpdate {
+    pub deletions: Vec<()>,
+    pub entities: Vec<SceneEntity>,
+}
+
+fn line(kind: u8, points: Vec<Point3>, thickness: f64, color: Color) -> LinePrimitive {
+    LinePrimitive {
+        kind,
+        pose: Pose::at(0.0, 0.0, 0.0),
+        thickness,
+        scale_invariant: true,
+        points,
+        color,
+        colors: Vec::new(),
+        indices: Vec::new(),
+    }
+}
+
+const SHORE: Color = rgb(120, 95, 60);
+const PATH: Color = rgb(220, 0, 200);
+const LEADER: Color = rgb(20, 20, 20);
+const LIVE: Color = rgb(0, 150, 60);
+const LOSSY: Color = rgb(240, 150, 0);
+const CUT: Color = rgb(220, 20, 20);
+const GREY: Color = rgb(150, 150, 150);
+
+/// The scene's fixed part, at the start: the shoreline and the planned path.
+pub fn background(map: &GridMap, overview: &Overview) -> SceneUpdate {
+    let mut shore = SceneEntity::new("shoreline", Time::ZERO);
+    shore.lines.push(line(2, shoreline(map, 600), 2.0, SHORE));
+    let mut path = SceneEntity::new("planned_path", Time::ZERO);
+    let points = overview.path.iter().map(|q| p(q[0], q[1])).collect();
+    path.lines.push(line(0, points, 2.0, PATH));
+    let goal = overview.goal;
+    path.texts.push(TextPrimitive {
+        pose: Pose::at(goal[0], goal[1], 1.0),
+        billboard: true,
+        font_size: 14.0,
+        scale_invariant: true,
+        color: PATH,
+        text: "goal".into(),
+    });
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![shore, path],
+    }
+}
+
+fn mode_colour(mode: &str, leader: bool) -> Color {
+    match mode {
+        _ if leader => LEADER,
+        "normal" => rgb(31, 119, 180),
+        "degraded" => rgb(255, 127, 14),
+        "hold" => rgb(214, 39, 40),
+        _ => GREY,
+    }
+}
+
+/// The moving part at one frame: ships and links.
+pub fn frame(f: &Frame, at_ns: u64, leader: shared::graph::ShipId, ship_size: f64) -> SceneUpdate {
+    let at = Time::from_ns(at_ns);
+    let mut ships = SceneEntity::new("ships", at);
+    for s in &f.ships {
+        let colour = match s.status {
+            Status::Alive => mode_colour(s.mode, s.ship == leader),
+            Status::Silent | Status::Dead => GREY,
+        };
+        ships.spheres.push(SpherePrimitive {
+            pose: Pose::at(s.x, s.y, 0.0),
+            size: Vector3 {
+                x: ship_size,
+                y: ship_size,
+                z: ship_size,
+            },
+            color: colour,
+        });
+        let mut text = s.ship.to_string();
+        match s.status {
+            Status::Alive if s.mode != "normal" => text = format!("{} ({})", s.ship, s.mode),
+            Status::Alive => {}
+            Status::Silent => text.push_str(" (silent)"),
+            Status::Dead => text.push_str(" (dead)"),
+        }
+        ships.texts.push(TextPrimitive {
+            pose: Pose::at(s.x, s.y + ship_size, 1.0),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: rgb(0, 0, 0),
+            text,
+        });
+    }
+    ships.metadata.push(KeyValuePair {
+        key: "step".into(),
+        value: f.step.to_string(),
+    });
+    let mut links = SceneEntity::new("links", at);
+    let mut segments = line(2, Vec::new(), 1.5, LIVE);
+    let pos = |id| f.ships.iter().find(|s| s.ship == id).map(|s| p(s.x, s.y));
+    for l in &f.links {
+        let (Some(a), Some(b)) = (pos(l.from), pos(l.to)) else {
+            continue;
+        };
+        let colour = match l.state {
+            LinkState::Live => LIVE,
+            LinkState::Lossy => LOSSY,
+            LinkState::Cut => CUT,
+        };
+        segments.points.extend([a, b]);
+        segments.colors.extend([colour, colour]);
+    }
+    links.lines.push(segments);
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities: vec![ships, links],
+    }
+}
+
+/// The edges between land and water as segments (pairs of points, a line list), on the
+/// map downsampled to at most `max_cols` blocks a side; runs along a row or a column
+/// are merged into one segment.
+pub fn shoreline(map: &GridMap, max_cols: usize) -> Vec<Point3> {
+    let (rows, cols) = (map.rows(), map.cols());
+    let block = rows.max(cols).div_ceil(max_cols).max(1);
+    let (br, bc) = (rows.div_ceil(block), cols.div_ceil(block));
+    let land = map.land();
+    let cell = block as f64 * map.resolution();
+    let height = rows as f64 * map.resolution();
+    let mut blocks = vec![false; br * bc];
+    for (i, b) in blocks.iter_mut().enumerate() {
+        let (r0, c0) = ((i / bc) * block, (i % bc) * block);
+        let (mut n, mut l) = (0usize, 0usize);
+        for r in r0..(r0 + block).min(rows) {
+            for c in c0..(c0 + block).min(cols) {
+                n += 1;
+                l += land[r * cols + c] as usize;
+            }
+        }
+        *b = 2 * l > n;
+    }
+    let at = |r: isize, c: isize| {
+        r >= 0
+            && c >= 0
+            && (r as usize) < br
+            && (c as usize) < bc
+            && blocks[r as usize * bc + c as usize]
+    };
+    // A corner (r, c) of the block grid in metres (row 0 is north).
+    let corner = |r: usize, c: usize| {
+        p(
+            (c as f64 * cell).min(cols as f64 * map.resolution()),
+            (height - r as f64 * cell).max(0.0),
+        )
+    };
+    let mut out = Vec::new();
+    // Horizontal edges: between block rows r-1 and r.
+    for r in 0..=br {
+        let mut start: Option<usize> = None;
+        for c in 0..=bc {
+            let edge = c < bc && at(r as isize - 1, c as isize) != at(r as isize, c as isize);
+            match (edge, start) {
+                (true, None) => start = Some(c),
+                (false, Some(a)) => {
+                    out.extend([corner(r, a), corner(r, c)]);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    // Vertical edges: between block columns c-1 and c.
+    for c in 0..=bc {
+        let mut start: Option<usize> = None;
+        for r in 0..=br {
+            let edge = r < br && at(r as isize, c as isize - 1) != at(r as isize, c as isize);
+            match (edge, start) {
+                (true, None) => start = Some(r),
+                (false, Some(a)) => {
+                    out.extend([corner(a, c), corner(r, c)]);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shoreline_of_one_land_cell_is_its_four_sides() {
+        // 3 x 3 cells of 2 m, land in the middle.
+        let mut land = vec![false; 9];
+        land[4] = true;
+        let map = GridMap::from_cells(3, 3, 2.0, land).unwrap();
+        let pts = shoreline(&map, 600);
+        assert_eq!(pts.len(), 8, "four segments");
+        let xs: Vec<f64> = pts.iter().map(|q| q.x).collect();
+        let ys: Vec<f64> = pts.iter().map(|q| q.y).collect();
+        assert!(xs.iter().all(|x| *x == 2.0 || *x == 4.0));
+        assert!(ys.iter().all(|y| *y == 2.0 || *y == 4.0));
+    }
+
+    #[test]
+    fn scene_json_names_every_field_of_the_schema() {
+        let e = SceneEntity::new("x", Time::from_ns(1_500_000_000));
+        let v = serde_json::to_value(&e).unwrap();
+        for key in [
+            "timestamp",
+            "frame_id",
+            "id",
+            "lifetime",
+            "frame_locked",
+            "metadata",
+            "arrows",
+            "cubes",
+            "spheres",
+            "cylinders",
+            "lines",
+            "triangles",
+            "texts",
+            "models",
+        ] {
+            assert!(v.get(key).is_some(), "{key}");
+        }
+        assert_eq!(v["timestamp"]["sec"], 1);
+        assert_eq!(v["timestamp"]["nsec"], 500_000_000);
+    }
+}

@@ -1,0 +1,266 @@
+//! The web view: one page (no build step, no CDN: its HTML, script and style are in the
+//! binary) showing the fleet live during `run --serve`, or replaying a finished run's
+//! `telemetry.mcap` with `view`. Endpoints: `/api/scenario` (the [`Overview`] and the
+//! mode), `/api/map.png`, `/api/trails`, `/api/stream` (server-sent events, one fleet
+//! frame per event at [`MAX_HZ`] at most whatever the fleet's step rate) and, in a replay,
+//! `POST /api/control` (play, pause, speed, seek).
+
+pub mod live;
+pub mod replay;
+pub mod trails;
+
+use std::convert::Infallible;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use axum::extract::State;
+use axum::http::{header, StatusCode};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::{Deserialize, Serialize};
+use tokio::sync::{mpsc, watch};
+
+use crate::products::board::Frame;
+use crate::products::overview::Overview;
+use trails::Trails;
+
+/// The most frames per second a page is sent.
+pub const MAX_HZ: f64 = 20.0;
+
+/// Where `--serve` listens when given without an address.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
+
+const INDEX: &str = include_str!("../../assets/web/index.html");
+const SCRIPT: &str = include_str!("../../assets/web/app.js");
+const STYLE: &str = include_str!("../../assets/web/style.css");
+
+/// What a frame on the wire adds to the board's [`Frame`].
+#[derive(Debug, Serialize)]
+pub struct WireFrame<'a> {
+    #[serde(flatten)]
+    pub frame: &'a Frame,
+    /// Live: telemetry states the coordinator recorded per wall-clock second.
+    pub heard_per_s: Option<f64>,
+    /// The trails' epoch: a page refetches `/api/trails` when it changes.
+    pub epoch: u64,
+    pub replay: Option<ReplayInfo>,
+}
+
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct ReplayInfo {
+    pub playing: bool,
+    pub speed: f64,
+    /// Simulated time of the playhead and of the recording's end.
+    pub at: f64,
+    pub duration: f64,
+}
+
+/// A replay command from the page.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Control {
+    pub play: Option<bool>,
+    pub speed: Option<f64>,
+    pub seek: Option<f64>,
+}
+
+/// What every handler reads.
+struct Feed {
+    scenario: String,
+    map_png: Vec<u8>,
+    frames: watch::Receiver<Arc<str>>,
+    trails: Arc<Mutex<Trails>>,
+    control: Option<mpsc::UnboundedSender<Control>>,
+}
+
+/// The `/api/scenario` document: the overview and whether this is live or a replay.
+#[derive(Serialize)]
+struct ScenarioDoc<'a> {
+    #[serde(flatten)]
+    overview: &'a Overview,
+    mode: &'a str,
+}
+
+/// A running web server.
+pub struct Server {
+    pub addr: SocketAddr,
+    task: tokio::task::JoinHandle<()>,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+}
+
+impl Server {
+    /// Bind `addr` and serve the page for `overview`; `frames` carries serialised
+    /// [`WireFrame`]s ("" before the first).
+    pub async fn start(
+        addr: SocketAddr,
+        overview: &Overview,
+        map_png: Vec<u8>,
+        frames: watch::Receiver<Arc<str>>,
+        trails: Arc<Mutex<Trails>>,
+        control: Option<mpsc::UnboundedSender<Control>>,
+    ) -> Result<Self> {
+        let mode = if control.is_some() { "replay" } else { "live" };
+        let scenario = serde_json::to_string(&ScenarioDoc { overview, mode })?;
+        let feed = Arc::new(Feed {
+            scenario,
+            map_png,
+            frames,
+            trails,
+            control,
+        });
+        let app = Router::new()
+            .route(
+                "/",
+                get(|| async { page(INDEX, "text/html; charset=utf-8") }),
+            )
+            .route(
+                "/app.js",
+                get(|| async { page(SCRIPT, "text/javascript; charset=utf-8") }),
+            )
+            .route(
+                "/style.css",
+                get(|| async { page(STYLE, "text/css; charset=utf-8") }),
+            )
+            .route("/api/scenario", get(scenario_doc))
+            .route("/api/map.png", get(map))
+            .route("/api/trails", get(trails_doc))
+            .route("/api/stream", get(stream))
+            .route("/api/control", post(control_cmd))
+            .with_state(feed);
+        let listener = tokio::net::TcpListener::bind(addr)
+            .await
+            .with_context(|| format!("--serve {addr}: cannot listen there"))?;
+        let addr = listener.local_addr()?;
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let task = tokio::spawn(async move {
+            let served = axum::serve(listener, app).with_graceful_shutdown(async {
+                let _ = stopped.await;
+            });
+            if let Err(e) = served.await {
+                tracing::warn!("web view: {e}");
+            }
+        });
+        Ok(Self {
+            addr,
+            task,
+            stop: Some(stop),
+        })
+    }
+
+    /// Stop accepting; give open pages up to `grace` to take the last frame (their streams
+    /// end once the frames' sender is gone).
+    pub async fn stop(mut self, grace: Duration) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if tokio::time::timeout(grace, &mut self.task).await.is_err() {
+            self.task.abort();
+        }
+    }
+}
+
+fn page(body: &'static str, kind: &'static str) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, kind),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+async fn scenario_doc(State(feed): State<Arc<Feed>>) -> Response {
+    (
+        [(header::CONTENT_TYPE, "application/json")],
+        feed.scenario.clone(),
+    )
+        .into_response()
+}
+
+async fn map(State(feed): State<Arc<Feed>>) -> Response {
+    ([(header::CONTENT_TYPE, "image/png")], feed.map_png.clone()).into_response()
+}
+
+async fn trails_doc(State(feed): State<Arc<Feed>>) -> Response {
+    // A poisoned lock only means a writer panicked mid-push; the trails are still points.
+    let json = {
+        let t = feed.trails.lock().unwrap_or_else(|e| e.into_inner());
+        serde_json::to_string(&*t).unwrap_or_default()
+    };
+    ([(header::CONTENT_TYPE, "application/json")], json).into_response()
+}
+
+/// Every new frame, as it is published (a slow page skips frames rather than queueing
+/// them); the stream ends after the last frame once the publisher is gone.
+async fn stream(
+    State(feed): State<Arc<Feed>>,
+) -> Sse<impl futures_util::Stream<Item = Result<Event, Infallible>>> {
+    let mut rx = feed.frames.clone();
+    rx.mark_changed();
+    let frames = futures_util::stream::unfold(rx, |mut rx| async move {
+        rx.changed().await.ok()?;
+        let data = rx.borrow_and_update().clone();
+        Some((data, rx))
+    });
+    let events = futures_util::StreamExt::filter_map(frames, |data| async move {
+        (!data.is_empty()).then(|| Ok(Event::default().event("frame").data(&*data)))
+    });
+    Sse::new(events).keep_alive(KeepAlive::new().interval(Duration::from_secs(5)))
+}
+
+async fn control_cmd(State(feed): State<Arc<Feed>>, body: axum::body::Bytes) -> Response {
+    let Some(tx) = &feed.control else {
+        return (
+            StatusCode::NOT_FOUND,
+            "a live run cannot be controlled: only a replay (coordinator view) can\n",
+        )
+            .into_response();
+    };
+    let c: Control = match serde_json::from_slice(&body) {
+        Ok(c) => c,
+        Err(e) => {
+            let msg = format!("bad control {:?}: {e}; expected e.g. {{\"play\": true}}, {{\"speed\": 5}} or {{\"seek\": 120.5}}\n", String::from_utf8_lossy(&body));
+            return (StatusCode::BAD_REQUEST, msg).into_response();
+        }
+    };
+    if let Some(speed) = c
+        .speed
+        .filter(|v| !(v.is_finite() && (0.01..=1000.0).contains(v)))
+    {
+        return (
+            StatusCode::BAD_REQUEST,
+            format!("bad speed {speed}: between 0.01 and 1000\n"),
+        )
+            .into_response();
+    }
+    if let Some(seek) = c.seek.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+        return (
+            StatusCode::BAD_REQUEST,
+            format!("bad seek {seek}: a simulated time in seconds, at least 0\n"),
+        )
+            .into_response();
+    }
+    let _ = tx.send(c);
+    (StatusCode::OK, Json(serde_json::json!({ "ok": true }))).into_response()
+}
+
+/// The frame as the page reads it.
+pub fn encode(
+    frame: &Frame,
+    heard_per_s: Option<f64>,
+    epoch: u64,
+    replay: Option<ReplayInfo>,
+) -> Arc<str> {
+    let wire = WireFrame {
+        frame,
+        heard_per_s,
+        epoch,
+        replay,
+    };
+    serde_json::to_string(&wire).unwrap_or_default().into()
+}
