@@ -429,6 +429,15 @@ fn ships_finish_the_mission_when_the_coordinator_is_killed_and_merge_rebuilds_th
     assert_eq!(sum["obstacle_collisions"], 0);
     assert_eq!(sum["ship_collisions"], 0);
     assert_complete(merged.path(), sum["steps"].as_u64().unwrap());
+    // The rebuilt run has what any run leaves: its log and its plots.
+    for f in [
+        "telemetry.mcap",
+        "trajectories.png",
+        "deviations.png",
+        "links.csv",
+    ] {
+        assert!(merged.path().join(f).exists(), "merge wrote no {f}");
+    }
     report("coordinator killed", &sum);
     for a in sum["agents"].as_array().unwrap() {
         assert_eq!(a["outcome"], "CompletedAlone", "{a}");

@@ -1,0 +1,583 @@
+//! What a run leaves to look at: the plots, `telemetry.mcap` (checked by independent
+//! readers: the `mcap` package from PyPI and the official Foxglove schemas from npm), the
+//! live web view and the replay in a real headless Chromium, and `--log-format json`.
+//!
+//! The browser and MCAP checks need node with `tests/web/node_modules` (`npm ci` there),
+//! Chromium and Python's `mcap` and `jsonschema`; without them they say so and pass,
+//! unless `SHOAL_WEB=require` (as in CI), where a missing tool fails them.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use shoal_tests::{
+    bin, coordinator, fixture, serial, simulate, summary, telemetry_rows, wait_with_deadline,
+    workspace_root, write_scenario, LineWatcher,
+};
+
+/// Whether the web and MCAP tools are here; `false` (after saying what is missing) when a
+/// test should skip, a panic when `SHOAL_WEB=require`.
+fn web_tools() -> bool {
+    let web = workspace_root().join("tests/web");
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let mut missing = Vec::new();
+    if !web.join("node_modules/playwright-core").exists()
+        || !web.join("node_modules/@foxglove/schemas").exists()
+    {
+        missing.push("tests/web/node_modules (run `npm ci` in tests/web)".to_string());
+    }
+    if !Path::new(&chromium).exists() {
+        missing.push(format!("Chromium at {chromium}"));
+    }
+    let python = Command::new("python3")
+        .args(["-c", "import mcap, jsonschema"])
+        .stderr(Stdio::null())
+        .status();
+    if !python.is_ok_and(|s| s.success()) {
+        missing.push("Python's mcap and jsonschema (pip install mcap jsonschema)".into());
+    }
+    if missing.is_empty() {
+        return true;
+    }
+    let what = missing.join(", ");
+    if std::env::var("SHOAL_WEB").as_deref() == Ok("require") {
+        panic!("SHOAL_WEB=require, but these are missing: {what}");
+    }
+    eprintln!("skipped: missing {what}");
+    false
+}
+
+/// Where the tests leave screenshots for people to look at: target/test-artifacts/.
+fn artifacts() -> PathBuf {
+    let dir = workspace_root().join("target/test-artifacts");
+    std::fs::create_dir_all(&dir).expect("target/test-artifacts");
+    dir
+}
+
+/// short.toml with lossy links and an outage of ship 2, so that comms.png and events exist.
+fn short_with_loss(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(fixture("short.toml")).expect("short.toml");
+    write_scenario(
+        dir,
+        "short-loss.toml",
+        &format!(
+            "{text}\n[comms]\ndrop = 0.3\noutages = [{{ ship = 2, from = 10.0, to = 14.0 }}]\n"
+        ),
+    )
+}
+
+/// Width and height of a PNG file, from its IHDR chunk (the signature checked).
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        bytes.len() > 33 && bytes.starts_with(b"\x89PNG\r\n\x1a\n") && &bytes[12..16] == b"IHDR",
+        "{} is not a PNG",
+        path.display()
+    );
+    let be = |i: usize| u32::from_be_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
+    (be(16), be(20))
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// One HTTP/1.1 request on a fresh connection; (status, body).
+fn http(addr: SocketAddr, method: &str, path: &str, body: Option<&str>) -> (u16, Vec<u8>) {
+    let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(5)).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    let body = body.unwrap_or("");
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\
+         Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw).expect("response");
+    let split = raw
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .expect("headers");
+    let head = String::from_utf8_lossy(&raw[..split]).to_string();
+    let status = head.split_whitespace().nth(1).and_then(|c| c.parse().ok());
+    (status.expect("status code"), raw[split + 4..].to_vec())
+}
+
+/// Count SSE frames on `/api/stream` during `window`; (frames, the last frame's JSON).
+fn count_frames(addr: SocketAddr, window: Duration) -> (usize, serde_json::Value) {
+    let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(5)).expect("connect");
+    s.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    write!(
+        s,
+        "GET /api/stream HTTP/1.1\r\nHost: {addr}\r\nAccept: text/event-stream\r\n\r\n"
+    )
+    .unwrap();
+    let mut r = BufReader::new(s);
+    let (start, mut frames, mut last) = (Instant::now(), 0, serde_json::Value::Null);
+    let mut line = String::new();
+    while start.elapsed() < window {
+        line.clear();
+        match r.read_line(&mut line) {
+            Ok(0) => break,
+            Ok(_) => {
+                if let Some(data) = line.trim_end().strip_prefix("data:") {
+                    if let Ok(v) = serde_json::from_str::<serde_json::Value>(data.trim()) {
+                        if v.get("ships").is_some() {
+                            frames += 1;
+                            last = v;
+                        }
+                    }
+                }
+            }
+            Err(_) => continue,
+        }
+    }
+    (frames, last)
+}
+
+/// The address a coordinator prints after "at http://" (the port may have been 0).
+fn served_addr(watch: &mut LineWatcher, needle: &str) -> SocketAddr {
+    assert!(
+        watch.wait_for(needle, Duration::from_secs(60)).is_some(),
+        "no {needle:?} line; stderr:\n{}",
+        watch.text()
+    );
+    let text = watch.text();
+    let line = text.lines().find(|l| l.contains(needle)).unwrap();
+    let url = line.split("http://").nth(1).expect("a URL");
+    url.split('/').next().unwrap().parse().expect("an address")
+}
+
+/// `node tests/web/page.js URL SHOT ARGS...`; its JSON report.
+fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
+    let o = Command::new("node")
+        .arg(workspace_root().join("tests/web/page.js"))
+        .arg(url)
+        .arg(shot)
+        .args(args)
+        .output()
+        .expect("node runs");
+    let text = String::from_utf8_lossy(&o.stdout);
+    let report: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|_| {
+        panic!(
+            "page.js printed no report: {text}\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        )
+    });
+    assert!(
+        o.status.success() && report["ok"] == true,
+        "page.js: {report:#}"
+    );
+    assert_eq!(
+        report["errors"],
+        serde_json::json!([]),
+        "errors in the page"
+    );
+    report
+}
+
+#[test]
+fn simulate_draws_trajectories_deviations_field_and_comms_and_no_plots_skips_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = short_with_loss(dir.path());
+    let out = simulate(&scenario);
+    for name in [
+        "trajectories.png",
+        "deviations.png",
+        "field.png",
+        "comms.png",
+    ] {
+        let (w, h) = png_size(&out.path().join(name));
+        assert!(w >= 800 && h >= 400, "{name} is {w}x{h}");
+    }
+    let traj = read(&out.path().join("trajectories.svg"));
+    // Start, goal, the planned path and one line per ship are in the legend.
+    for label in [
+        "follower 1",
+        "follower 2",
+        "leader (ship 3)",
+        "planned path",
+        "start",
+        "goal",
+    ] {
+        assert!(traj.contains(label), "trajectories.svg has no {label:?}");
+    }
+    let dev = read(&out.path().join("deviations.svg"));
+    for label in ["follower 1", "normal shape S1", "safe shape S2", "δx", "δy"] {
+        assert!(dev.contains(label), "deviations.svg has no {label:?}");
+    }
+
+    // A run without degraded links has no comms plot; --no-plots leaves only the data.
+    let clean = simulate(&fixture("short.toml"));
+    assert!(clean.path().join("trajectories.png").exists());
+    assert!(!clean.path().join("comms.png").exists());
+    let bare = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "simulate",
+        scenario.to_str().unwrap(),
+        "--out",
+        bare.path().to_str().unwrap(),
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let left: Vec<String> = std::fs::read_dir(bare.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .collect();
+    assert!(left.iter().any(|f| f == "telemetry.mcap"), "{left:?}");
+    assert!(
+        !left
+            .iter()
+            .any(|f| f.ends_with(".png") || f.ends_with(".svg")),
+        "--no-plots wrote {left:?}"
+    );
+}
+
+#[test]
+fn plan_draws_the_field_with_the_path_unless_told_not_to() {
+    let out = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "plan",
+        fixture("short.toml").to_str().unwrap(),
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (w, h) = png_size(&out.path().join("field.png"));
+    assert!(w > 0 && h > 0);
+    let bare = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "plan",
+        fixture("short.toml").to_str().unwrap(),
+        "--out",
+        bare.path().to_str().unwrap(),
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!bare.path().join("field.png").exists());
+}
+
+/// A V of `n` followers (two chains from the leader) on an open map.
+fn v_fleet(n: usize, steps: u64) -> String {
+    let ships = n + 1;
+    let mut adjacency = vec![vec![0u8; ships]; ships];
+    let mut followers = String::new();
+    for (i, row) in adjacency.iter_mut().take(n).enumerate() {
+        let (wing, rank) = (i % 2, i / 2 + 1);
+        // Rank 1 hears the leader, the others the ship ahead of them on their wing.
+        let ahead = if rank == 1 { ships - 1 } else { i - 2 };
+        row[ahead] = 1;
+        let side = if wing == 0 { 1.0 } else { -1.0 };
+        let (dx, dy) = (-8.0 * rank as f64, side * 8.0 * rank as f64);
+        followers.push_str(&format!(
+            "\n[[follower]]\nstart = [{}, {}]\nS1 = [{dx}, {dy}]\nS2 = [{}, {}]\n",
+            300.0 + dx,
+            400.0 + dy,
+            -8.0 * (i + 1) as f64,
+            0.0
+        ));
+    }
+    let rows: Vec<String> = adjacency.iter().map(|r| format!("  {:?},", r)).collect();
+    format!(
+        "name = \"v{n}\"\ndt = 0.1\nmax_steps = {steps}\nseed = 1\n\n[map]\nsize = [900, 800]\n\
+         resolution = 1.0\nobstacles = []\n\n[leader]\nstart = [300, 400]\ngoal = [850, 400]\n\
+         speed = 4.0\n\n[formation]\nadjacency = [\n{}\n]\nnormal = \"S1\"\nsafe = \"S2\"\n{followers}",
+        rows.join("\n")
+    )
+}
+
+#[test]
+fn plots_of_a_fifty_ship_fleet_colour_by_ship_with_a_colour_bar() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write_scenario(dir.path(), "v50.toml", &v_fleet(50, 300));
+    let out = simulate(&scenario);
+    assert_eq!(telemetry_rows(out.path()).len(), 51 * 301);
+    for name in ["trajectories.png", "deviations.png"] {
+        let (w, h) = png_size(&out.path().join(name));
+        assert!(w >= 800 && h >= 400, "{name} is {w}x{h}");
+    }
+    // Fifty legend lines would cover the map: one entry and a colour bar instead.
+    for name in ["trajectories.svg", "deviations.svg"] {
+        let svg = read(&out.path().join(name));
+        // The colour bar runs from follower 1 to follower 50.
+        assert!(svg.contains("follower 50"), "{name} has no colour bar");
+        assert!(!svg.contains("follower 37"), "{name} lists every ship");
+    }
+}
+
+#[test]
+fn telemetry_mcap_holds_every_row_and_scenes_valid_against_the_foxglove_schemas() {
+    if !web_tools() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = simulate(&short_with_loss(dir.path()));
+    let schema = dir.path().join("SceneUpdate.json");
+    let o = Command::new("node")
+        .arg(workspace_root().join("tests/web/foxglove-schema.js"))
+        .arg("foxglove.SceneUpdate")
+        .output()
+        .expect("node runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::write(&schema, &o.stdout).unwrap();
+    let check = |run: &Path| {
+        let o = Command::new("python3")
+            .arg(workspace_root().join("tests/python/check_mcap.py"))
+            .arg(run)
+            .arg(&schema)
+            .output()
+            .expect("python3 runs");
+        let text = String::from_utf8_lossy(&o.stdout).to_string();
+        let report: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_else(|_| {
+            panic!(
+                "check_mcap.py printed no report: {text}\n{}",
+                String::from_utf8_lossy(&o.stderr)
+            )
+        });
+        (o.status.success(), report)
+    };
+    let (ok, report) = check(out.path());
+    assert!(ok, "{report:#}");
+    let rows = telemetry_rows(out.path()).len();
+    assert_eq!(report["states"], rows);
+    assert_eq!(report["events"], shoal_tests::events(out.path()).len());
+    assert!(report["events"].as_u64().unwrap() > 0, "the run had events");
+    // The scenes name every ship and draw links, the path and the shoreline.
+    let texts = report["scene_texts"].to_string();
+    for id in ["\"1\"", "\"2\"", "\"3\""] {
+        assert!(texts.contains(id), "no ship {id} in the scenes: {texts}");
+    }
+    let entities = report["scene_entities"].to_string();
+    for e in ["links", "planned_path", "ships", "shoreline"] {
+        assert!(entities.contains(e), "no {e} entity: {entities}");
+    }
+
+    // The checker is not blind: a row the MCAP file lacks is reported.
+    let doctored = tempfile::tempdir().unwrap();
+    for f in ["telemetry.csv", "events.jsonl", "telemetry.mcap"] {
+        std::fs::copy(out.path().join(f), doctored.path().join(f)).unwrap();
+    }
+    let mut csv = std::fs::OpenOptions::new()
+        .append(true)
+        .open(doctored.path().join("telemetry.csv"))
+        .unwrap();
+    writeln!(csv, "99999,9999.9,1,0,0,0,0,0,0,0,0,0,0").unwrap();
+    let (ok, report) = check(doctored.path());
+    assert!(!ok, "a missing row went unnoticed: {report:#}");
+    assert!(report["problems"]
+        .to_string()
+        .contains("not in the MCAP file"));
+}
+
+#[test]
+fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
+    if !web_tools() {
+        return;
+    }
+    let _serial = serial();
+    let out = tempfile::tempdir().unwrap();
+    let port = shoal_tests::free_port();
+    let mut run = shoal_tests::spawn_run(
+        &fixture("short.toml"),
+        out.path(),
+        port,
+        &[
+            "--run",
+            &format!("live-{port}"),
+            "--clock",
+            "realtime",
+            "--time-warp",
+            "4",
+            "--serve",
+            "127.0.0.1:0",
+        ],
+    );
+    let mut watch = LineWatcher::stderr(&mut run);
+    let addr = served_addr(&mut watch, "live view at http://");
+
+    // The scenario, the map and a bounded stream, as any client sees them.
+    let (code, body) = http(addr, "GET", "/api/scenario", None);
+    assert_eq!(code, 200);
+    let scenario: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(
+        scenario["ships"].as_array().map(Vec::len),
+        Some(3),
+        "{scenario:#}"
+    );
+    assert!(scenario["adjacency"].is_array() && scenario["shapes"].is_object());
+    let (code, png) = http(addr, "GET", "/api/map.png", None);
+    assert_eq!(code, 200);
+    assert!(png.starts_with(b"\x89PNG"));
+    let window = Duration::from_secs(3);
+    let (frames, last) = count_frames(addr, window);
+    // At most 20 frames a second, however fast the fleet steps (and a second of slack).
+    assert!(
+        frames > 0 && frames <= 20 * 4,
+        "{frames} frames in {window:?}"
+    );
+    for key in ["step", "t", "ships", "links"] {
+        assert!(last.get(key).is_some(), "frame without {key}: {last}");
+    }
+    let ship = &last["ships"][0];
+    for key in ["ship", "x", "y", "vx", "vy", "mode", "leader_hops"] {
+        assert!(ship.get(key).is_some(), "ship without {key}: {ship}");
+    }
+    // A live run has no replay controls: the endpoint says so, not silently.
+    let (code, _) = http(addr, "POST", "/api/control", Some(r#"{"play":false}"#));
+    assert!(code >= 400, "control of a live run answered {code}");
+
+    let shot = artifacts().join("live.png");
+    let report = page(&format!("http://{addr}/"), &shot, &["--timeout", "120"]);
+    assert_eq!(report["expected"], 3);
+    assert_eq!(report["final"]["state"], "ended");
+    assert_eq!(
+        report["kept"]["state"], "ended",
+        "the page kept the last frame"
+    );
+    let (w, h) = png_size(&shot);
+    assert!(w > 0 && h > 0);
+    let o = wait_with_deadline(run, "the live run", 120);
+    assert!(o.status.success(), "{}", watch.text());
+    assert_eq!(summary(out.path())["end"], "settled");
+    assert!(out.path().join("telemetry.mcap").exists());
+    assert!(out.path().join("trajectories.png").exists());
+}
+
+#[test]
+fn replay_in_a_browser_plays_pauses_changes_speed_and_seeks() {
+    if !web_tools() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = simulate(&short_with_loss(dir.path()));
+    let mut view = Command::new(bin("coordinator"))
+        .arg("view")
+        .arg(out.path())
+        .args(["--serve", "127.0.0.1:0"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("coordinator view starts");
+    let mut watch = LineWatcher::stderr(&mut view);
+    let addr = served_addr(&mut watch, " at http://");
+
+    // Bad control input is refused with a reason.
+    for bad in [
+        r#"{"speed":-1}"#,
+        r#"{"seek":"soon"}"#,
+        "not json",
+        r#"{"speed":1e9}"#,
+    ] {
+        let (code, body) = http(addr, "POST", "/api/control", Some(bad));
+        assert_eq!(code, 400, "{bad} answered {code}");
+        assert!(!body.is_empty(), "{bad}: a 400 without a reason");
+    }
+    let shot = artifacts().join("replay.png");
+    let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
+    assert_eq!(report["expected"], 3);
+    let [paused, still] = [0, 1].map(|i| report["paused_at"][i].as_f64().unwrap());
+    assert!(
+        (still - paused).abs() < 0.2,
+        "paused, yet moved {paused} -> {still}"
+    );
+    assert_eq!(report["pause"], 200);
+    assert_eq!(report["speed"], 200);
+    assert_eq!(report["seek"], 200);
+    assert_eq!(report["bad_speed"], 400);
+    assert_eq!(report["clicked"]["playing"], "false");
+    shoal_tests::signal(view.id(), "INT");
+    let o = wait_with_deadline(view, "coordinator view", 20);
+    assert!(
+        o.status.code().is_some(),
+        "view did not exit: {}",
+        watch.text()
+    );
+}
+
+#[test]
+fn replay_of_a_fifty_ship_fleet_shows_every_ship_moving() {
+    if !web_tools() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write_scenario(dir.path(), "v50.toml", &v_fleet(50, 600));
+    let out = simulate(&scenario);
+    let mut view = Command::new(bin("coordinator"))
+        .arg("view")
+        .arg(out.path())
+        .args(["--serve", "127.0.0.1:0"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("coordinator view starts");
+    let mut watch = LineWatcher::stderr(&mut view);
+    let addr = served_addr(&mut watch, " at http://");
+    let shot = artifacts().join("replay-50.png");
+    let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
+    // Nothing is hard-coded to five: the page found the 51 ships from the run.
+    assert_eq!(report["expected"], 51);
+    assert_eq!(report["moving"]["moved"], "51");
+    let last = &report["clicked"];
+    eprintln!(
+        "50-ship replay: {} redraws, mean {} ms, max {} ms",
+        last["draws"], last["drawMeanMs"], last["drawMaxMs"]
+    );
+    shoal_tests::signal(view.id(), "INT");
+    wait_with_deadline(view, "coordinator view", 20);
+}
+
+#[test]
+fn view_of_a_directory_without_a_recording_names_what_is_missing() {
+    let empty = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "view",
+        empty.path().to_str().unwrap(),
+        "--serve",
+        "127.0.0.1:0",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("telemetry.mcap"), "{err}");
+    let o = coordinator(&["view", empty.path().to_str().unwrap(), "--serve", "here"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--serve"));
+}
+
+#[test]
+fn log_format_json_makes_every_stderr_line_a_json_object() {
+    let out = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "--log-format",
+        "json",
+        "simulate",
+        fixture("short.toml").to_str().unwrap(),
+        "--out",
+        out.path().to_str().unwrap(),
+        "--no-plots",
+    ]);
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    let lines: Vec<&str> = err.lines().collect();
+    assert!(!lines.is_empty());
+    let mut said = String::new();
+    for l in &lines {
+        let v: serde_json::Value =
+            serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON ({e}): {l}"));
+        assert!(v["level"].is_string() && v["timestamp"].is_string(), "{v}");
+        said.push_str(v["fields"]["message"].as_str().unwrap_or_default());
+    }
+    assert!(
+        said.contains("arrived"),
+        "the summary is in the log: {said}"
+    );
+    let o = coordinator(&["--log-format", "xml", "check", "x.toml"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("xml"));
+}
