@@ -8,6 +8,8 @@ Needs the Python zenoh package of the same minor as the Rust crate:
 Examples:
     python3 examples/watch.py --run thesis-4-case1
     python3 examples/watch.py --run thesis-4-case1 --count 50 --stop
+    python3 examples/watch.py --run thesis-4-case1 --connect tls/127.0.0.1:7447 \
+        --zenoh-config runs/case1/secrets/observer.json5
 
 The wire format is documented in ARCHITECTURE.md: bincode 2 with fixed-width
 little-endian integers inside an envelope (version u16, run string, sender u32,
@@ -24,7 +26,7 @@ import time
 
 import zenoh
 
-VERSION = 2
+VERSION = 3
 COORDINATOR = 0
 # ControlMsg variant indices (u32): Start, Stop, Frontier, Release.
 STOP = 1
@@ -74,9 +76,11 @@ def main() -> int:
     ap.add_argument("--count", type=int, default=0, help="exit after this many states (0: never)")
     ap.add_argument("--stop", action="store_true", help="send the fleet a stop (after --count states, or at once)")
     ap.add_argument("--timeout", type=float, default=0, help="give up after this many seconds (0: never)")
+    ap.add_argument("--zenoh-config", help="a secure run: an identity from <out>/secrets "
+                    "(observer.json5 to watch, coordinator.json5 to also --stop), with --connect tls/...")
     args = ap.parse_args()
 
-    conf = zenoh.Config()
+    conf = zenoh.Config.from_file(args.zenoh_config) if args.zenoh_config else zenoh.Config()
     conf.insert_json5("mode", '"client"')
     conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
     conf.insert_json5("listen/endpoints", "[]")

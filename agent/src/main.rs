@@ -4,6 +4,7 @@
 
 mod cli;
 mod core;
+mod identity;
 mod logbook;
 mod net;
 mod run;

@@ -51,6 +51,9 @@ pub fn config(args: &Args) -> Result<Config> {
         .zenoh_config
         .clone()
         .or_else(|| std::env::var_os("ZENOH_CONFIG").map(Into::into));
+    if let Some(f) = &file {
+        crate::identity::check(f, args.ship)?;
+    }
     let mode = match args.mode {
         Mode::Client => shoal_io::Mode::Client,
         Mode::Peer => shoal_io::Mode::Peer,
@@ -244,7 +247,7 @@ impl Net {
     pub async fn publish_event(&self, step: u64, time: f64, event: EventMsg) -> Result<()> {
         self.session
             .put(
-                self.keys.events(),
+                self.keys.events(self.ship),
                 wire::encode(&self.run, self.ship, step, time, event),
             )
             .congestion_control(CongestionControl::Drop)

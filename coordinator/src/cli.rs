@@ -102,9 +102,13 @@ pub enum Command {
         /// Key prefix of the fleet.
         #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
         prefix: String,
-        /// Zenoh router of the fleet.
+        /// Zenoh router of the fleet (tls/... for a secure run).
         #[arg(long, default_value = "tcp/127.0.0.1:7447")]
         connect: Vec<String>,
+        /// A secure run: the coordinator's zenoh configuration (<out>/secrets/coordinator.json5),
+        /// since only the coordinator may send control messages.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
         /// The command, e.g. `cut 5->3`.
         #[arg(required = true, num_args = 1..)]
         command: Vec<String>,
@@ -131,13 +135,63 @@ pub enum Command {
         #[arg(long)]
         no_plots: bool,
     },
+    /// Make a fleet's mutual-TLS material ahead of time, for ships on other hosts: a run
+    /// CA, and for the coordinator, an observer and every ship a certificate (every
+    /// --host as a subject name), a key and a ready zenoh configuration
+    /// (DIR/<name>.json5, for `agent --zenoh-config` or any zenoh client), with access
+    /// control generated from the adjacency matrix. DIR is made 0700, its files 0600; the
+    /// CA's key is not kept. Then `run --secrets DIR`.
+    Secrets {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// A name or address the coordinator or a ship is reached at (repeatable; at least
+        /// one). 127.0.0.1 and localhost are always added.
+        #[arg(long = "host", value_name = "NAME_OR_ADDR", required = true)]
+        hosts: Vec<String>,
+        /// Where the ships reach the coordinator (repeatable; default tls/<first host>:7447).
+        #[arg(long, value_name = "ENDPOINT")]
+        coordinator: Vec<String>,
+        /// Run id (default: the scenario's name).
+        #[arg(long)]
+        run: Option<String>,
+        /// Key prefix of the fleet.
+        #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+        prefix: String,
+    },
+    /// Print a docker-compose file for the scenario: a coordinator service (router,
+    /// recorder, live view on 127.0.0.1:8080, the telemetry volume) and one service per
+    /// ship running `agent`, on a user-defined network. Paths are relative to the current
+    /// directory, where the compose file is meant to be.
+    Compose {
+        /// Scenario file (TOML), relative to where the compose file will be.
+        scenario: PathBuf,
+        /// Image with both binaries (default: shoal:latest, built from ./Dockerfile).
+        #[arg(long)]
+        image: Option<String>,
+        /// Mutual TLS and access control: each service mounts its own identity from
+        /// --secrets (made with `coordinator secrets`, as the file's header says).
+        #[arg(long)]
+        secure: bool,
+        /// Where the identities are, relative to the compose file.
+        #[arg(long, default_value = "./secrets")]
+        secrets: String,
+        /// The run's clock.
+        #[arg(long, value_enum, default_value_t = ClockArg::Realtime)]
+        clock: ClockArg,
+        /// Realtime: simulated seconds per wall-clock second.
+        #[arg(long, default_value_t = 1.0)]
+        time_warp: f64,
+    },
     /// Replay a finished run from its telemetry.mcap in the web view, with play, pause,
     /// speed and seek, until Ctrl-C.
     View {
         /// The run's output directory (or its telemetry.mcap).
         dir: PathBuf,
         /// Where to serve the page: open http://ADDRESS/ in a browser.
-        #[arg(long, value_name = "ADDRESS", default_value = crate::web::DEFAULT_ADDR)]
+        #[arg(long, value_name = "ADDRESS", default_value = crate::web::DEFAULT_ADDR, value_parser = crate::web::parse_addr)]
         serve: std::net::SocketAddr,
     },
     /// Validate a scenario (its file, its map, its positions against the map, and the
@@ -157,6 +211,16 @@ pub enum ClockArg {
     /// Every ship ticks every dt / time-warp of wall time with its neighbours' latest
     /// states (older than comms.max_age are not used).
     Realtime,
+}
+
+impl ClockArg {
+    /// As on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClockArg::Lockstep => "lockstep",
+            ClockArg::Realtime => "realtime",
+        }
+    }
 }
 
 impl From<ClockArg> for shared::wire::Clock {
@@ -249,12 +313,22 @@ pub struct RunArgs {
     /// Peer mode across hosts: the port every ship listens on (see --host).
     #[arg(long, default_value_t = 7448)]
     pub peer_port: u16,
+    /// Mutual TLS with access control: make a run CA and a certificate, key and zenoh
+    /// configuration per ship and for the coordinator under DIR/secrets/ (0700), and run
+    /// every link over tls/ with client certificates; each ship may publish only its own
+    /// keys and hear only its in-neighbours (see the README's "Security").
+    #[arg(long)]
+    pub secure: bool,
+    /// A secure run with the material made ahead of time by `coordinator secrets` (for
+    /// ships on other hosts); implies --secure.
+    #[arg(long, value_name = "DIR")]
+    pub secrets: Option<PathBuf>,
     /// Do not draw the plots at the end.
     #[arg(long)]
     pub no_plots: bool,
     /// Serve the live view of the run at this address (default 127.0.0.1:8080 when given
     /// without one): open http://ADDRESS/ in a browser.
-    #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = crate::web::DEFAULT_ADDR)]
+    #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = crate::web::DEFAULT_ADDR, value_parser = crate::web::parse_addr)]
     pub serve: Option<std::net::SocketAddr>,
     #[command(flatten)]
     pub faults: FaultArgs,

@@ -6,6 +6,7 @@
 //! in the browser.
 
 mod cli;
+mod compose;
 mod files;
 mod launch;
 mod merge;
@@ -13,6 +14,7 @@ mod net;
 mod offline;
 mod products;
 mod run;
+mod secure;
 mod web;
 
 use std::process::ExitCode;
@@ -36,11 +38,12 @@ fn main() -> ExitCode {
             run,
             prefix,
             connect,
+            zenoh_config,
             command,
         } => cli::parse_fault(&command).and_then(|cmd| {
             let keys = shared::keys::Keys::new(&prefix, &run)?;
             on_runtime(|| async {
-                net::send_fault(&connect, &keys, &run, cmd).await?;
+                net::send_fault(&connect, &keys, &run, cmd, zenoh_config.as_deref()).await?;
                 shoal_io::say!("coordinator: sent {cmd:?} to run {run:?}");
                 Ok(ExitCode::SUCCESS)
             })

@@ -34,13 +34,19 @@ pub enum Heard {
 
 /// Zenoh configuration of the coordinator: a router listening on `listen`, or a client of
 /// the routers in `connect`.
-pub fn config(listen: &[String], connect: &[String], lease_ms: u64) -> Result<Config> {
+pub fn config(
+    listen: &[String],
+    connect: &[String],
+    lease_ms: u64,
+    file: Option<&std::path::Path>,
+) -> Result<Config> {
     let opts = if connect.is_empty() {
         ZenohOpts::new(Mode::Router).listen(listen)
     } else {
         ZenohOpts::new(Mode::Client).connect(connect)
     };
-    Ok(shoal_io::config(&opts.lease_ms(lease_ms))?)
+    let opts = opts.lease_ms(lease_ms).file(file.map(Into::into));
+    Ok(shoal_io::config(&opts)?)
 }
 
 /// The coordinator's session and declarations.
@@ -183,13 +189,17 @@ async fn subscriptions(
         })
         .await?,
     );
-    let r = run.to_string();
+    let (ke, r) = (keys.clone(), run.to_string());
     subscribers.push(
-        session::subscribe(session, keys.events(), tx.clone(), move |sample| {
+        session::subscribe(session, keys.all_events(), tx.clone(), move |sample| {
             let key = sample.key_expr().as_str();
+            let id = ke.events_ship(key)?;
+            if !ours(id) {
+                return Some(refused(key, WireError::UnknownShip(id)));
+            }
             let bytes = sample.payload().to_bytes();
-            Some(match wire::decode::<EventMsg>(&bytes, &r, None) {
-                Ok(env) if !ours(env.sender) => refused(key, WireError::UnknownShip(env.sender)),
+            // The envelope's sender must be the ship whose key it came on.
+            Some(match wire::decode::<EventMsg>(&bytes, &r, Some(id)) {
                 Ok(env) => Heard::Book(Input::Event {
                     ship: env.sender,
                     step: env.step,
@@ -338,8 +348,9 @@ pub async fn send_fault(
     keys: &Keys,
     run: &str,
     cmd: FaultCommand,
+    file: Option<&std::path::Path>,
 ) -> Result<()> {
-    let session = session::open(config(&[], connect, shoal_io::zconfig::LEASE_MS)?)
+    let session = session::open(config(&[], connect, shoal_io::zconfig::LEASE_MS, file)?)
         .await
         .map_err(|e| anyhow!("cannot reach the fleet at {}: {e}", connect.join(", ")))?;
     let put = session

@@ -40,6 +40,36 @@ pub fn run(command: Command) -> Result<()> {
             scenario,
             no_plots,
         } => crate::merge::merge_cmd(&records, &out, scenario.as_deref(), !no_plots),
+        Command::Secrets {
+            scenario,
+            out,
+            hosts,
+            coordinator,
+            run,
+            prefix,
+        } => secrets_cmd(&scenario, &out, &hosts, &coordinator, run, &prefix),
+        Command::Compose {
+            scenario,
+            image,
+            secure,
+            secrets,
+            clock,
+            time_warp,
+        } => {
+            let mut clock_args = vec!["--clock".to_string(), clock.name().to_string()];
+            if clock == crate::cli::ClockArg::Realtime {
+                clock_args.extend(["--time-warp".into(), time_warp.to_string()]);
+            }
+            let text = crate::compose::compose(&crate::compose::Request {
+                scenario: &scenario,
+                image: image.as_deref(),
+                secure,
+                secrets: &secrets,
+                clock: &clock_args,
+            })?;
+            print!("{text}");
+            Ok(())
+        }
         Command::Run(_) | Command::Router { .. } | Command::Fault { .. } | Command::View { .. } => {
             unreachable!("main dispatches the network commands")
         }
@@ -248,5 +278,56 @@ fn check_cmd(path: &Path) -> Result<()> {
         );
     }
     println!("ok");
+    Ok(())
+}
+
+/// `coordinator secrets`: the material of a secure fleet, made ahead of time.
+fn secrets_cmd(
+    scenario: &Path,
+    out: &Path,
+    hosts: &[String],
+    coordinator: &[String],
+    run: Option<String>,
+    prefix: &str,
+) -> Result<()> {
+    let loaded = files::load(scenario)?;
+    let s = loaded.scenario;
+    let run = run.unwrap_or_else(|| s.name.clone());
+    let keys = shared::keys::Keys::new(prefix, &run)
+        .context("--run / --prefix (the run id defaults to the scenario name)")?;
+    for h in hosts {
+        let valid = !h.is_empty()
+            && (h.parse::<std::net::IpAddr>().is_ok()
+                || h.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.'));
+        if !valid {
+            anyhow::bail!("--host {h:?}: not a host name or an IP address");
+        }
+    }
+    let coordinator = if coordinator.is_empty() {
+        let first = &hosts[0];
+        let host = if first.contains(':') {
+            format!("[{first}]")
+        } else {
+            first.clone()
+        };
+        vec![format!("tls/{host}:7447")]
+    } else {
+        crate::secure::as_tls(coordinator)?
+    };
+    let req = crate::secure::Request {
+        s: &s,
+        keys: &keys,
+        hosts,
+        coordinator: &coordinator,
+    };
+    let secrets = crate::secure::write(out, &req)?;
+    shoal_io::say!(
+        "coordinator: identities of run {run:?} ({} ships, the coordinator, an observer) in {}; \
+         ships connect to {}",
+        secrets.ships.len(),
+        secrets.dir.display(),
+        coordinator.join(", ")
+    );
     Ok(())
 }

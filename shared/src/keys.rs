@@ -79,8 +79,17 @@ impl Keys {
     pub fn control(&self) -> String {
         format!("{}/control", self.base)
     }
-    pub fn events(&self) -> String {
-        format!("{}/events", self.base)
+    /// A ship's events (one key per ship, so that access control can say who may say what).
+    pub fn events(&self, ship: ShipId) -> String {
+        format!("{}/events/{ship}", self.base)
+    }
+    /// Every ship's events (the coordinator's subscription).
+    pub fn all_events(&self) -> String {
+        format!("{}/events/*", self.base)
+    }
+    /// Everything of this run (for access control rules).
+    pub fn all(&self) -> String {
+        format!("{}/**", self.base)
     }
     pub fn coordinator_alive(&self) -> String {
         format!("{}/coordinator/alive", self.base)
@@ -96,6 +105,14 @@ impl Keys {
     pub fn status_ship(&self, key: &str) -> Option<ShipId> {
         key.strip_prefix(&self.base)?
             .strip_prefix("/status/")?
+            .parse()
+            .ok()
+    }
+
+    /// The ship id of an events key of this run.
+    pub fn events_ship(&self, key: &str) -> Option<ShipId> {
+        key.strip_prefix(&self.base)?
+            .strip_prefix("/events/")?
             .parse()
             .ok()
     }
@@ -121,7 +138,8 @@ mod tests {
         assert_eq!(k.record(5), "shoal/r1/ship/5/record");
         assert_eq!(k.map(), "shoal/r1/map");
         assert_eq!(k.control(), "shoal/r1/control");
-        assert_eq!(k.events(), "shoal/r1/events");
+        assert_eq!(k.events(2), "shoal/r1/events/2");
+        assert_eq!(k.all_events(), "shoal/r1/events/*");
         assert_eq!(k.status(4), "shoal/r1/status/4");
         assert_eq!(k.status_ship("shoal/r1/status/4"), Some(4));
         assert_eq!(k.status_ship("shoal/r2/status/4"), None);

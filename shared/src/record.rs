@@ -34,7 +34,7 @@ pub struct LinkSample {
 
 /// The header of `links.csv` (a ship's record, a run's directory): a line per in-link
 /// and sample, with the counters so far.
-pub const LINKS_HEADER: &str = "step,t,from,to,received,dropped,missing";
+pub const LINKS_HEADER: &str = "step,t,from,to,received,dropped,missing,implausible";
 
 /// Append the lines of `links.csv` for the sample of receiving ship `to`.
 pub fn push_link_rows(out: &mut String, to: ShipId, s: &LinkSample) {
@@ -43,8 +43,8 @@ pub fn push_link_rows(out: &mut String, to: ShipId, s: &LinkSample) {
         // Writing into a String cannot fail.
         let _ = writeln!(
             out,
-            "{},{:?},{},{to},{},{},{}",
-            s.step, s.t, l.from, l.received, l.dropped, l.missing
+            "{},{:?},{},{to},{},{},{},{}",
+            s.step, s.t, l.from, l.received, l.dropped, l.missing, l.implausible
         );
     }
 }

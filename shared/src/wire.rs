@@ -17,7 +17,7 @@ use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 /// Protocol version carried by every envelope (2: `FaultCommand::Drop` carries an
 /// `Option`; `EventMsg::Arrived` and `Finished` are gone, the final counters come with the
 /// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]).
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;

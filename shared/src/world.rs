@@ -62,7 +62,10 @@ impl World {
     /// with the same path as the reference it holds on when cut off from the leader.
     pub fn ship(&self, s: &Scenario, id: ShipId) -> Ship {
         let path = self.path.timed.clone();
-        let policy = LinkPolicy::from(&s.comms);
+        let policy = LinkPolicy {
+            max_speed: s.fastest_ship(),
+            ..LinkPolicy::from(&s.comms)
+        };
         if id == s.leader_id() {
             return Ship::leader(id, path, s.dt, policy);
         }

@@ -274,6 +274,7 @@ mod tests {
                 received,
                 dropped,
                 missing,
+                implausible: 0,
             }],
         }
     }

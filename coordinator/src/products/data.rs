@@ -121,7 +121,7 @@ pub fn read_links(path: &Path) -> Result<BTreeMap<ShipId, Vec<LinkSample>>> {
         }
         let bad = || anyhow::anyhow!("{} line {}: expected {LINKS_HEADER}", path.display(), i + 1);
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 7 {
+        if f.len() != 8 {
             return Err(bad());
         }
         let int = |k: usize| f[k].parse::<u64>().map_err(|_| bad());
@@ -133,6 +133,7 @@ pub fn read_links(path: &Path) -> Result<BTreeMap<ShipId, Vec<LinkSample>>> {
             received: int(4)?,
             dropped: int(5)?,
             missing: int(6)?,
+            implausible: int(7)?,
         };
         let samples = out.entry(to).or_default();
         match samples.last_mut() {

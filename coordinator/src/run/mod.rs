@@ -6,7 +6,7 @@
 pub mod book;
 mod progress;
 mod report;
-mod setup;
+pub mod setup;
 
 use std::future::Future;
 use std::path::Path;
@@ -62,7 +62,23 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         }
         None => None,
     };
-    let config = net::config(&args.listen, &args.connect, args.lease_ms)?;
+    let mut setup = setup;
+    setup.secure(&args)?;
+    if let Some(secrets) = &setup.secrets {
+        shoal_io::say!(
+            "coordinator: secure run: mutual TLS and access control, identities in {}",
+            secrets.dir.display()
+        );
+    }
+    let config = net::config(
+        &setup.listen,
+        &setup.connect,
+        args.lease_ms,
+        setup
+            .secrets
+            .as_ref()
+            .map(|s| s.coordinator.config.as_path()),
+    )?;
     let (s, run_id) = (&setup.s, &setup.run_id);
     let (net, mut rx) = Net::open(
         config,
@@ -76,7 +92,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         shared::wire::Clock::Lockstep => "lockstep",
         shared::wire::Clock::Realtime => "realtime",
     };
-    let role = if args.connect.is_empty() {
+    let role = if setup.connect.is_empty() {
         "router on"
     } else {
         "client of"

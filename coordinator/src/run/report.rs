@@ -86,6 +86,9 @@ pub struct RunSummary {
     pub decode_errors: u64,
     /// Well-formed messages of another run, or whose sender did not match the key.
     pub foreign_messages: u64,
+    /// States refused, by the coordinator and by the ships, for implying a jump faster
+    /// than any ship of the scenario can move (forgeries).
+    pub implausible_states: u64,
     /// Ships that died (liveliness lost, process exited or failed) during the run.
     pub dead_ships: Vec<Death>,
     /// Lines written to events.jsonl.
@@ -105,6 +108,7 @@ pub struct Counts {
     pub received: u64,
     pub decode_errors: u64,
     pub foreign: u64,
+    pub implausible: u64,
 }
 
 impl Counts {

@@ -14,6 +14,7 @@ use shared::world::World;
 
 use super::book::Settings;
 use crate::cli::{AgentMode, RunArgs};
+use crate::secure::{self, Secrets};
 use crate::{files, launch};
 
 /// How launched agents are started.
@@ -43,6 +44,11 @@ pub struct Setup {
     /// Per ship (index id - 1).
     pub agents: Vec<AgentEndpoints>,
     pub scenario_path: PathBuf,
+    /// The coordinator's own endpoints (tls/ in a secure run).
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    /// A secure run's material, once made by [`Setup::secure`].
+    pub secrets: Option<Secrets>,
 }
 
 impl Setup {
@@ -70,9 +76,23 @@ impl Setup {
                 bin: launch::agent_binary(args.agent_bin.as_deref())?,
             })
         };
-        let agents = agent_endpoints_of(args, &endpoints, s.ships())?;
+        let mut agents = agent_endpoints_of(args, &endpoints, s.ships())?;
         let scenario_path = std::fs::canonicalize(&args.scenario)
             .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
+        let (mut listen, mut connect, mut endpoints) =
+            (args.listen.clone(), args.connect.clone(), endpoints);
+        if args.secure || args.secrets.is_some() {
+            // Every link of a secure run is TLS.
+            listen = secure::as_tls(&listen)?;
+            connect = secure::as_tls(&connect)?;
+            endpoints = secure::as_tls(&endpoints)?;
+            for a in &mut agents {
+                if let Some(l) = &a.listen {
+                    a.listen = secure::as_tls(std::slice::from_ref(l))?.pop();
+                }
+                a.connect = secure::as_tls(&a.connect)?;
+            }
+        }
         Ok(Self {
             s: Arc::new(s),
             world: Arc::new(world),
@@ -83,7 +103,41 @@ impl Setup {
             launch,
             agents,
             scenario_path,
+            listen,
+            connect,
+            secrets: None,
         })
+    }
+
+    /// A secure run: make the material under `<out>/secrets/` (or take it from
+    /// `--secrets`). The certificates name every address the coordinator and the ships
+    /// are dialled at. Nothing to do for a plain run.
+    pub fn secure(&mut self, args: &RunArgs) -> Result<()> {
+        if let Some(dir) = &args.secrets {
+            self.secrets = Some(Secrets::existing(dir, self.s.ships())?);
+            return Ok(());
+        }
+        if !args.secure {
+            return Ok(());
+        }
+        let mut hosts: Vec<String> = (self.listen.iter())
+            .chain(&self.connect)
+            .chain(&self.endpoints)
+            .chain(self.agents.iter().filter_map(|a| a.listen.as_ref()))
+            .filter_map(|e| secure::host_of(e))
+            .filter(|h| !["0.0.0.0", "::"].contains(&h.as_str()))
+            .collect();
+        hosts.sort();
+        hosts.dedup();
+        let req = secure::Request {
+            s: &self.s,
+            keys: &self.keys,
+            hosts: &hosts,
+            coordinator: &self.endpoints,
+        };
+        let dir = args.out.join("secrets");
+        self.secrets = Some(secure::write(&dir, &req)?);
+        Ok(())
     }
 
     /// The command line of the agent of ship `id`.
@@ -129,6 +183,12 @@ impl Setup {
         }
         for c in &e.connect {
             a.extend(["--connect".into(), c.clone()]);
+        }
+        if let Some(secrets) = &self.secrets {
+            a.extend([
+                "--zenoh-config".into(),
+                secrets.ship(id).config.display().to_string(),
+            ]);
         }
         a
     }

@@ -34,6 +34,21 @@ pub const MAX_HZ: f64 = 20.0;
 /// Where `--serve` listens when given without an address.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8080";
 
+/// A `--serve` address: `IP:PORT`, or `NAME:PORT` resolved now (a container's own name
+/// in a compose file).
+pub fn parse_addr(s: &str) -> Result<SocketAddr, String> {
+    use std::net::ToSocketAddrs;
+    if let Ok(a) = s.parse::<SocketAddr>() {
+        return Ok(a);
+    }
+    let mut addrs = s
+        .to_socket_addrs()
+        .map_err(|e| format!("{s:?} is not an address like 127.0.0.1:8080 ({e})"))?;
+    addrs
+        .next()
+        .ok_or_else(|| format!("{s:?} resolves to no address"))
+}
+
 const INDEX: &str = include_str!("../../assets/web/index.html");
 const SCRIPT: &str = include_str!("../../assets/web/app.js");
 const STYLE: &str = include_str!("../../assets/web/style.css");

@@ -112,6 +112,12 @@ impl Scenario {
         self.followers.len() + 1
     }
 
+    /// The fastest any ship of the scenario can move (m/s): a follower's input is
+    /// saturated per axis at `formation.max_speed`, the leader cruises at `leader.speed`.
+    pub fn fastest_ship(&self) -> f64 {
+        (self.formation.max_speed * std::f64::consts::SQRT_2).max(self.leader.speed)
+    }
+
     /// The leader's id, n + 1.
     pub fn leader_id(&self) -> ShipId {
         self.formation.graph.leader()

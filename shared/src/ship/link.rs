@@ -23,6 +23,22 @@ pub enum Receipt {
     Stale,
     /// A second copy of a step already held: ignored.
     Duplicate,
+    /// Implies a move from the neighbour's last state faster than any ship of the
+    /// scenario can go: refused and counted (a forgery, or a ship that lies).
+    Implausible,
+}
+
+/// Whether a ship can be at `to` (step, position) given it was at `from`: within
+/// `max_speed` m/s over the steps between them (`dt` s each), in either order (states can
+/// arrive out of order; any two states of a real ship are that close). A little slack for
+/// rounding; a NaN position never passes; an infinite `max_speed` checks nothing.
+pub fn plausible_move(from: (u64, Vec2), to: (u64, Vec2), max_speed: f64, dt: f64) -> bool {
+    if !max_speed.is_finite() {
+        return true;
+    }
+    let steps = to.0.abs_diff(from.0) as f64;
+    let reach = max_speed * steps * dt * (1.0 + 1e-6) + 1e-6;
+    (to.1 - from.1).norm() <= reach
 }
 
 /// Per in-link counters at the receiver.
@@ -35,6 +51,8 @@ pub struct LinkStats {
     pub dropped: u64,
     /// Detected as never arrived (a gap in the sequence, or given up on in lockstep).
     pub missing: u64,
+    /// Arrived, but implied a jump faster than the scenario allows: refused, never used.
+    pub implausible: u64,
 }
 
 /// What the receiver's fault injection needs to judge a message on this link.
@@ -67,6 +85,9 @@ pub(super) struct Link {
     pub stats: LinkStats,
     /// Whether the link is in the law (its last delivered state is fresh enough).
     pub live: bool,
+    /// The newest state accepted (step, position): what the next one must be reachable
+    /// from. Forgotten when the neighbour's liveliness goes (it may come back anywhere).
+    reference: Option<(u64, Vec2)>,
 }
 
 impl Link {
@@ -87,13 +108,21 @@ impl Link {
                 ..Default::default()
             },
             live: true,
+            reference: None,
         }
     }
 
-    /// Store a received state of this neighbour.
-    pub fn receive(&mut self, s: ShipState) -> Receipt {
+    /// Store a received state of this neighbour, unless it implies a move faster than
+    /// `max_speed` (m/s) from the newest state accepted, `dt` seconds per step.
+    pub fn receive(&mut self, s: ShipState, max_speed: f64, dt: f64) -> Receipt {
         if self.used.is_some_and(|u| s.step <= u) {
             return Receipt::Stale;
+        }
+        if let Some(reference) = self.reference {
+            if !plausible_move(reference, (s.step, s.pos), max_speed, dt) {
+                self.stats.implausible += 1;
+                return Receipt::Implausible;
+            }
         }
         match self.inbox.iter().position(|held| held.step >= s.step) {
             Some(i) if self.inbox[i].step == s.step => return Receipt::Duplicate,
@@ -101,6 +130,9 @@ impl Link {
             None => self.inbox.push_back(s),
         }
         self.stats.received += 1;
+        if self.reference.is_none_or(|(step, _)| s.step > step) {
+            self.reference = Some((s.step, s.pos));
+        }
         self.heard = self.heard.max(Some(s.step));
         self.down = false;
         Receipt::Accepted
@@ -111,6 +143,7 @@ impl Link {
         self.down = !alive;
         if !alive {
             self.down_gap = true;
+            self.reference = None;
         }
     }
 
@@ -119,6 +152,7 @@ impl Link {
         self.inbox.clear();
         self.used = None;
         self.given_up = None;
+        self.reference = None;
     }
 
     pub fn holds(&self, k: u64) -> bool {

@@ -25,7 +25,7 @@ mod state;
 
 use std::sync::Arc;
 
-pub use link::{LinkStats, Receipt};
+pub use link::{plausible_move, LinkStats, Receipt};
 pub use state::{
     follower_step, leader_state, EventAt, FollowerParams, Mode, ShipEvent, ShipState, NO_PATH,
 };
@@ -47,6 +47,9 @@ pub struct LinkPolicy {
     /// How long a follower without a path to the leader holds before a safe stop (s).
     pub hold_time: f64,
     pub faults: Arc<FaultPlan>,
+    /// The fastest any ship of the scenario can move (m/s): a neighbour's state implying
+    /// a faster move from its previous one is refused and counted (`implausible`).
+    pub max_speed: f64,
 }
 
 impl From<&CommsSpec> for LinkPolicy {
@@ -55,6 +58,7 @@ impl From<&CommsSpec> for LinkPolicy {
             max_age: c.max_age,
             hold_time: c.hold_time,
             faults: Arc::new(c.faults.clone()),
+            max_speed: f64::INFINITY,
         }
     }
 }
@@ -212,8 +216,9 @@ impl Ship {
 
     /// Hand the ship a state received from the network or bus.
     pub fn receive(&mut self, s: ShipState) -> Receipt {
+        let (max_speed, dt) = (self.policy.max_speed, self.dt);
         match self.links.iter_mut().find(|l| l.from == s.ship) {
-            Some(l) => l.receive(s),
+            Some(l) => l.receive(s, max_speed, dt),
             None => Receipt::NotNeighbour,
         }
     }

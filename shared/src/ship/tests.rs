@@ -177,6 +177,7 @@ fn silent_neighbour_leaves_the_law_then_hold_then_safe_stop_then_recovery() {
         max_age: 0.3,
         hold_time: 1.0,
         faults: Arc::new(FaultPlan::none(0)),
+        max_speed: f64::INFINITY,
     };
     let mut f = follower(&[(3, 1.0)], comms);
     f.receive(at(3, 0, 50.0));
@@ -254,4 +255,27 @@ fn mode_codes_round_trip() {
         assert_eq!(Mode::from_code(m.code()), Some(m));
     }
     assert_eq!(Mode::from_code(9), None);
+}
+
+#[test]
+fn a_neighbour_state_implying_a_jump_faster_than_any_ship_is_refused_and_counted() {
+    // 10 m/s at dt 0.1: one step reaches 1 m, ten steps 10 m.
+    let policy = LinkPolicy {
+        max_speed: 10.0,
+        ..LinkPolicy::default()
+    };
+    let mut f = follower(&[(3, 1.0)], policy);
+    assert_eq!(f.receive(at(3, 0, 5.0)), Receipt::Accepted);
+    assert_eq!(f.receive(at(3, 1, 5.9)), Receipt::Accepted);
+    // A forged state "teleporting" the leader 40 m is never stored, whatever its step.
+    assert_eq!(f.receive(at(3, 2, 45.0)), Receipt::Implausible);
+    assert_eq!(f.receive(at(3, 50, 80.0)), Receipt::Implausible);
+    // Far in the future a long way off is reachable; NaN never is.
+    assert_eq!(f.receive(at(3, 11, 15.0)), Receipt::Accepted);
+    assert_eq!(f.receive(at(3, 12, f64::NAN)), Receipt::Implausible);
+    let stats = f.link_stats()[0];
+    assert_eq!((stats.received, stats.implausible), (3, 3));
+    // A neighbour whose liveliness went may come back anywhere (a restarted ship).
+    f.set_neighbour_alive(3, false);
+    assert_eq!(f.receive(at(3, 20, 90.0)), Receipt::Accepted);
 }

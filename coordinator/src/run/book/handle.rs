@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use shared::events::{Kind, Record};
 use shared::graph::ShipId;
 use shared::record::LinkSample;
-use shared::ship::ShipState;
+use shared::ship::{plausible_move, ShipState};
 use shared::wire::{Clock, ControlMsg, EventMsg, StateMsg, StatusMsg, WINDOW};
 
 use super::super::report::{Death, End};
@@ -271,10 +271,27 @@ impl Book {
 
     fn state(&mut self, st: ShipState, now: Instant) {
         let (id, step) = (st.ship, st.step);
+        let (max_speed, dt) = (self.s.fastest_ship(), self.s.dt);
         let Some(b) = self.ship(id) else {
             self.counts.foreign += 1;
             return;
         };
+        // A forged state on a ship's own key (its credentials stolen) that teleports it.
+        if let Some(reference) = b.reference {
+            if !plausible_move(reference, (step, st.pos), max_speed, dt) {
+                self.counts.implausible += 1;
+                if self.counts.implausible <= 3 {
+                    self.actions.push_back(Action::Warn(format!(
+                        "refused a state of ship {id} at step {step}: a jump faster than any \
+                         ship of the scenario"
+                    )));
+                }
+                return;
+            }
+        }
+        if b.reference.is_none_or(|(k, _)| step > k) {
+            b.reference = Some((step, st.pos));
+        }
         b.last_heard = now;
         b.last_step_heard = b.last_step_heard.max(Some(step));
         if b.silent || b.dead {
@@ -305,6 +322,8 @@ impl Book {
             return;
         }
         b.dead = true;
+        // A restarted ship may come back anywhere.
+        b.reference = None;
         self.deaths.push(Death { ship: id, step });
         self.assembler.release_ship(id);
         let role = if id == self.s.leader_id() {

@@ -260,6 +260,8 @@ impl Book {
             messages_received: self.counts.received,
             decode_errors: self.counts.decode_errors + sum(|c| c.decode_errors),
             foreign_messages: self.counts.foreign + sum(|c| c.foreign),
+            implausible_states: self.counts.implausible
+                + sum(|c| c.links.iter().map(|l| l.implausible).sum()),
             dead_ships: self.deaths.clone(),
             events: self.events().len() as u64,
             late_rows: self.backfill().count() as u64,

@@ -177,6 +177,8 @@ struct ShipBook {
     last_step_heard: Option<u64>,
     /// Its last recorded state.
     last: Option<ShipState>,
+    /// Its newest state heard (step, position): the next must be reachable from it.
+    reference: Option<(u64, shared::map::Vec2)>,
     /// Steps of this ship the telemetry has (recorded live or handed over).
     have: StepSet,
     /// Its events as heard live; replaced by its own list at the handover.
@@ -233,6 +235,7 @@ impl Book {
             last_heard: now.at,
             last_step_heard: None,
             last: None,
+            reference: None,
             have: StepSet::default(),
             events: Vec::new(),
             links: Vec::new(),

@@ -591,3 +591,26 @@ fn start_is_repeated_until_every_ship_is_heard_and_the_frontier_in_lockstep() {
         "everyone heard: no more starts"
     );
 }
+
+#[test]
+fn a_forged_state_that_teleports_a_ship_is_refused_and_counted() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    for k in 0..3 {
+        run.step(k, &[1, 2, 3], 100 + k as u64 * 10);
+    }
+    // Ship 2's next step, 100 m away from where it was.
+    let mut forged = run.steps[3][1];
+    assert_eq!(forged.ship, 2);
+    forged.pos.y += 100.0;
+    let out = run.feed(Input::State(forged), 200);
+    assert!(
+        out.iter()
+            .any(|a| matches!(a, Action::Warn(w) if w.contains("ship 2 at step 3"))),
+        "{out:?}"
+    );
+    assert_eq!(run.book.counts.implausible, 1);
+    // The real state of that step is still taken, and the step recorded.
+    let out = run.step(3, &[1, 2, 3], 210);
+    assert_eq!(recorded(&out), vec![3]);
+}
