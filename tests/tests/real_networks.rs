@@ -451,3 +451,45 @@ fn ships_finish_the_mission_when_the_coordinator_is_killed_and_merge_rebuilds_th
         .collect();
     assert!(own.lines().skip(1).zip(&of3).all(|(a, b)| a == *b) && !of3.is_empty());
 }
+
+#[test]
+fn a_secure_fleet_across_hosts_equals_simulate_and_no_ship_joins_as_another() {
+    let _serial = serial();
+    let Some(lab) = lab() else { return };
+    let scenario = config("thesis-4-case1.toml");
+    let sim = simulate(&scenario);
+    let out = tempfile::tempdir().unwrap();
+    let run = NetRun::start(&lab, &scenario, out.path(), "ns-secure", &["--secure"]);
+    let secrets = out.path().join("secrets");
+    // The certificates name the hosts' addresses, which the ships dial over TLS.
+    let o = std::process::Command::new("openssl")
+        .args(["x509", "-noout", "-ext", "subjectAltName", "-in"])
+        .arg(secrets.join("ship-1.pem"))
+        .output()
+        .expect("openssl runs");
+    let san = String::from_utf8_lossy(&o.stdout);
+    for h in 0..=SHIPS {
+        assert!(san.contains(&lab.addr(h)), "{} not in {san}", lab.addr(h));
+    }
+    // Ship 2's identity on ship 3's host cannot join as ship 3.
+    let o = lab
+        .command(3, &bin("agent"))
+        .arg("--scenario")
+        .arg(&scenario)
+        .args(["--ship", "3", "--run", "ns-secure", "--connect"])
+        .arg(format!("tls/{}:7447", lab.addr(0)))
+        .arg("--zenoh-config")
+        .arg(secrets.join("ship-2.json5"))
+        .stdin(Stdio::null())
+        .output()
+        .expect("agent runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("\"ship-2\""), "{err}");
+    let (sum, _) = run.finish();
+    assert_eq!(sum["end"], "settled");
+    assert_same_telemetry(sim.path(), out.path());
+    assert_eq!(
+        sum["late_rows"], 0,
+        "lockstep hears everything live, over TLS too"
+    );
+}
