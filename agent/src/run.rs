@@ -105,6 +105,9 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
         };
         let world = World::prepare(&scenario, map)
             .context("the scenario does not fit the coordinator's map")?;
+        if let Some(why) = &world.path.fallback {
+            tracing::info!(ship = id, "planned with the wavefront: the potential field could not ({why})");
+        }
         let dir = (args.record.clone())
             .unwrap_or_else(|| PathBuf::from("records").join(&run_id).join(format!("ship-{id}")));
         let meta = Meta {

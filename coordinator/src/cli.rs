@@ -161,6 +161,36 @@ pub enum Command {
         #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
         prefix: String,
     },
+    /// Write a valid scenario for a fleet of any size: followers in a shape behind the
+    /// leader (S1) and a file behind it (S2), no two ships closer than 10 m in either, a
+    /// spanning tree rooted at the leader, and a map that makes the fleet shrink to S2 and
+    /// expand back. The file is parsed and its leader's path planned before it is written.
+    Generate {
+        /// Ships in all, the leader included (2..=1000).
+        #[arg(long)]
+        ships: usize,
+        /// The normal shape S1.
+        #[arg(long, value_enum, default_value_t = crate::generate::Shape::V)]
+        shape: crate::generate::Shape,
+        /// The map.
+        #[arg(long, value_enum, default_value_t = crate::generate::MapKind::Channel)]
+        map: crate::generate::MapKind,
+        /// Who hears whom: a tree of bounded out-degree, or one chain.
+        #[arg(long, value_enum, default_value_t = crate::generate::GraphKind::Tree)]
+        graph: crate::generate::GraphKind,
+        /// Tree: at most this many followers hear any one ship.
+        #[arg(long, default_value_t = 2)]
+        degree: usize,
+        /// WIDTHxHEIGHT in metres (default: fitted to the fleet).
+        #[arg(long, value_parser = crate::generate::parse_size)]
+        size: Option<(f64, f64)>,
+        /// The scenario's name (default: from the options).
+        #[arg(long)]
+        name: Option<String>,
+        /// The scenario file to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print a docker-compose file for the scenario: a coordinator service (router,
     /// recorder, live view on 127.0.0.1:8080, the telemetry volume) and one service per
     /// ship running `agent`, on a user-defined network. Paths are relative to the current

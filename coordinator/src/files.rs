@@ -103,3 +103,13 @@ pub fn write_npy(path: PathBuf, grid: &Grid) -> Result<()> {
     }
     fs::write(&path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
+
+/// Say when the leader's path was not planned by the potential field it asked for.
+pub fn say_plan(world: &shared::world::World) {
+    if let Some(why) = &world.path.fallback {
+        shoal_io::say!(
+            "coordinator: the potential field could not plan the leader's path ({why}); \
+             planned with the wavefront instead (planner.method = \"fm\", no local minima)"
+        );
+    }
+}

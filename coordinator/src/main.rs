@@ -8,6 +8,7 @@
 mod cli;
 mod compose;
 mod files;
+mod generate;
 mod launch;
 mod merge;
 mod net;

@@ -138,7 +138,8 @@ pub fn write_telemetry(
     out.flush()?;
     drop(out);
     std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))?;
-    let summary = monitor.summary(0.0);
+    let mut summary = monitor.summary(0.0);
+    summary.planner = world.path.report();
     let last = if ended { Some(summary.steps) } else { last };
     Ok((summary, last, monitor.end().filter(|_| end_rule)))
 }

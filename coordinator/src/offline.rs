@@ -48,6 +48,38 @@ pub fn run(command: Command) -> Result<()> {
             run,
             prefix,
         } => secrets_cmd(&scenario, &out, &hosts, &coordinator, run, &prefix),
+        Command::Generate {
+            ships,
+            shape,
+            map,
+            graph,
+            degree,
+            size,
+            name,
+            out,
+        } => {
+            let name = name.unwrap_or_else(|| {
+                let lower = |v: String| v.to_lowercase();
+                format!(
+                    "{}-{ships}-{}",
+                    lower(format!("{map:?}")),
+                    lower(format!("{shape:?}"))
+                )
+            });
+            let text = crate::generate::generate(&crate::generate::Request {
+                ships,
+                shape,
+                map,
+                graph,
+                degree,
+                size,
+                name,
+            })?;
+            std::fs::write(&out, text)
+                .with_context(|| format!("cannot write {}", out.display()))?;
+            shoal_io::say!("coordinator: wrote {} ({ships} ships)", out.display());
+            Ok(())
+        }
         Command::Compose {
             scenario,
             image,
@@ -82,6 +114,7 @@ fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
     faults.apply(&mut loaded.scenario)?;
     let world = World::prepare(&loaded.scenario, loaded.map)
         .with_context(|| format!("invalid scenario {}", path.display()))?;
+    files::say_plan(&world);
     Ok((loaded.scenario, world))
 }
 

@@ -16,6 +16,7 @@ pub mod graph;
 pub mod keys;
 pub mod map;
 pub mod metrics;
+pub mod navigation;
 pub mod pchip;
 pub mod planner;
 pub mod record;

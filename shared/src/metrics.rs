@@ -58,6 +58,8 @@ pub struct LinkSummary {
     pub received: u64,
     pub dropped_injected: u64,
     pub missing: u64,
+    /// Refused for implying a jump faster than any ship of the scenario (forgeries).
+    pub implausible: u64,
 }
 
 /// One ship's network figures, as the simulator or an agent reports them.
@@ -95,6 +97,9 @@ pub struct Summary {
     pub ships: Vec<ShipSummary>,
     /// Per directed link, in (to, from) order.
     pub links: Vec<LinkSummary>,
+    /// How the leader's path was planned (and whether the potential field had to give way
+    /// to the wavefront).
+    pub planner: crate::planner::PlanReport,
 }
 
 impl Summary {
@@ -114,6 +119,7 @@ impl Summary {
                     received: l.received,
                     dropped_injected: l.dropped,
                     missing: l.missing,
+                    implausible: l.implausible,
                 });
             }
         }
@@ -309,6 +315,7 @@ impl Monitor {
             all_stopped: self.all_stopped,
             ships,
             links: Vec::new(),
+            planner: Default::default(),
         }
     }
 }

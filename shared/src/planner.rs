@@ -14,8 +14,30 @@ use std::sync::Arc;
 
 use crate::field::Fields;
 use crate::map::{GridMap, Vec2};
+use crate::navigation::{wavefront_path, NavError};
 use crate::pchip::Pchip;
 use crate::scenario::LeaderSpec;
+
+/// How the leader's raw path is found (`[planner] method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlanMethod {
+    /// The thesis's potential field: gradient descent on the total potential.
+    #[default]
+    Pfm,
+    /// A navigation function without local minima: a wavefront over a speed map from the
+    /// distance field (`navigation`).
+    Fm,
+}
+
+impl PlanMethod {
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanMethod::Pfm => "pfm",
+            PlanMethod::Fm => "fm",
+        }
+    }
+}
 
 /// Planner parameters (scenario section `[planner]`).
 ///
@@ -33,6 +55,11 @@ pub struct PlannerParams {
     /// Window, in metres of travelled path, over which progress is judged: a descent whose
     /// net displacement over the window is under a quarter of it is trapped.
     pub trap_window: f64,
+    /// `pfm` (the thesis, default) or `fm` (no local minima).
+    pub method: PlanMethod,
+    /// With `pfm`: when the descent is trapped (a bay, a pier), plan with `fm` instead and
+    /// say so (default true).
+    pub fallback: bool,
 }
 
 impl Default for PlannerParams {
@@ -42,6 +69,8 @@ impl Default for PlannerParams {
             tolerance: 2.0,
             waypoint_spacing: 25.0,
             trap_window: 40.0,
+            method: PlanMethod::Pfm,
+            fallback: true,
         }
     }
 }
@@ -61,6 +90,8 @@ pub enum PlanError {
     LeftWater { x: f64, y: f64, iterations: usize },
     #[error("the smoothed path crosses land near ({x:.2}, {y:.2}) even with waypoints every {spacing:.1} m")]
     SmoothingHitsLand { x: f64, y: f64, spacing: f64 },
+    #[error("the wavefront planner: {0}")]
+    Unreachable(NavError),
 }
 
 /// A planned leader path: the raw descent, the waypoints, and the smoothed timed curve.
@@ -70,6 +101,28 @@ pub struct PlannedPath {
     pub waypoints: Vec<Vec2>,
     /// Shared by every ship of an in-process fleet.
     pub timed: Arc<TimedPath>,
+    /// The method that planned it.
+    pub method: PlanMethod,
+    /// Why the potential field's descent was given up for the wavefront, if it was.
+    pub fallback: Option<String>,
+}
+
+impl PlannedPath {
+    /// What `summary.json` says about the plan.
+    pub fn report(&self) -> PlanReport {
+        PlanReport {
+            method: self.method,
+            fallback_from_pfm: self.fallback.clone(),
+        }
+    }
+}
+
+/// How the leader's path was planned, for `summary.json`.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct PlanReport {
+    pub method: PlanMethod,
+    /// The potential field's failure, when the wavefront planned instead.
+    pub fallback_from_pfm: Option<String>,
 }
 
 /// Plan the leader's path from its start to its goal.
@@ -82,8 +135,38 @@ pub fn plan(
     leader: &LeaderSpec,
     params: &PlannerParams,
 ) -> Result<PlannedPath, PlanError> {
+    let (start, goal) = (leader.start, leader.goal);
+    let fm = || -> Result<PlannedPath, PlanError> {
+        let raw = wavefront_path(map, fields, start, goal).map_err(PlanError::Unreachable)?;
+        smooth_raw(map, raw, leader, params, PlanMethod::Fm)
+    };
+    match params.method {
+        PlanMethod::Fm => fm(),
+        PlanMethod::Pfm => {
+            let pfm = descend(map, fields, start, goal, params)
+                .and_then(|raw| smooth_raw(map, raw, leader, params, PlanMethod::Pfm));
+            match pfm {
+                Err(e) if params.fallback => {
+                    let mut path = fm()?;
+                    path.fallback = Some(e.to_string());
+                    Ok(path)
+                }
+                other => other,
+            }
+        }
+    }
+}
+
+/// Waypoints on the raw path, PCHIP through them, re-timed at the cruise speed; waypoints
+/// closer together while the curve cuts land.
+fn smooth_raw(
+    map: &GridMap,
+    raw: Vec<Vec2>,
+    leader: &LeaderSpec,
+    params: &PlannerParams,
+    method: PlanMethod,
+) -> Result<PlannedPath, PlanError> {
     let (goal, speed) = (leader.goal, leader.speed);
-    let raw = descend(map, fields, leader.start, goal, params)?;
     let mut spacing = params.waypoint_spacing;
     loop {
         let waypoints = pick_waypoints(&raw, goal, spacing);
@@ -94,6 +177,8 @@ pub fn plan(
                     raw,
                     waypoints,
                     timed: Arc::new(timed),
+                    method,
+                    fallback: None,
                 })
             }
             Some(p) if spacing <= 2.0 * params.step => {
@@ -356,13 +441,12 @@ mod tests {
         ];
         let map = GridMap::from_obstacles(300.0, 200.0, 1.0, &obstacles).unwrap();
         let f = Fields::new(&map, PotentialParams::default());
-        let err = plan(
-            &map,
-            &f,
-            &leg(Vec2::new(50.0, 100.0), Vec2::new(250.0, 100.0), 2.0),
-            &PlannerParams::default(),
-        )
-        .unwrap_err();
+        let leader = leg(Vec2::new(50.0, 100.0), Vec2::new(250.0, 100.0), 2.0);
+        let pfm_only = PlannerParams {
+            fallback: false,
+            ..PlannerParams::default()
+        };
+        let err = plan(&map, &f, &leader, &pfm_only).unwrap_err();
         match err {
             PlanError::Trapped { x, y, dist, .. } => {
                 assert!(
@@ -373,6 +457,50 @@ mod tests {
             }
             other => panic!("expected a trap, got {other}"),
         }
+        // By default the wavefront takes over, and says why.
+        let path = plan(&map, &f, &leader, &PlannerParams::default()).unwrap();
+        assert_eq!(path.method, PlanMethod::Fm);
+        assert!(path.fallback.as_deref().unwrap().contains("trapped"));
+        let timed = &path.timed;
+        assert!(timed.samples.iter().all(|p| map.is_water(*p)));
+        assert!((timed.end() - leader.goal).norm() < 1e-9);
+        // Round the U, with room: the narrowest passage here is the 20 m between the U
+        // and the map's edge, so the curve keeps to its middle.
+        let clearance = (timed.samples.iter())
+            .map(|p| f.clearance(*p))
+            .fold(f64::INFINITY, f64::min);
+        assert!(clearance >= 1.5, "min clearance {clearance}");
+    }
+
+    #[test]
+    fn the_wavefront_keeps_the_clearance_the_potential_asks_for_where_there_is_room() {
+        // An island in open water: the potential's influence distance is 50 m.
+        let map = GridMap::from_obstacles(
+            600.0,
+            400.0,
+            1.0,
+            &[Obstacle::Circle {
+                center: Vec2::new(300.0, 200.0),
+                radius: 40.0,
+            }],
+        )
+        .unwrap();
+        let f = Fields::new(&map, PotentialParams::default());
+        let fm = PlannerParams {
+            method: PlanMethod::Fm,
+            ..PlannerParams::default()
+        };
+        let leader = leg(Vec2::new(30.0, 200.0), Vec2::new(570.0, 200.0), 2.0);
+        let path = plan(&map, &f, &leader, &fm).unwrap();
+        assert_eq!(
+            (path.method, path.fallback.as_deref()),
+            (PlanMethod::Fm, None)
+        );
+        let clearance = (path.timed.samples.iter())
+            .map(|p| f.clearance(*p))
+            .fold(f64::INFINITY, f64::min);
+        let wanted = PotentialParams::default().influence_distance();
+        assert!(clearance >= 0.9 * wanted, "{clearance} m of {wanted} m");
     }
 
     #[test]

@@ -80,6 +80,7 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
         }
     }
     let mut summary = monitor.summary(0.0);
+    summary.planner = world.path.report();
     let sent = states[0].step + 1;
     let network: Vec<ShipNetwork> = ships
         .iter()

@@ -58,6 +58,7 @@ impl Setup {
         let s = loaded.scenario;
         let world = World::prepare(&s, loaded.map)
             .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+        files::say_plan(&world);
         let mut settings = settings(args, &s)?;
         settings.orphan_end = world.orphan_end(&s);
         let run_id = args.run.clone().unwrap_or_else(|| s.name.clone());

@@ -217,6 +217,7 @@ impl Book {
     /// exit statuses, and a summary of the merged telemetry when rows were handed over).
     pub fn report(&self, end: End, launched: bool) -> RunSummary {
         let mut base = self.monitor.summary(0.0);
+        base.planner = self.world.path.report();
         let network: Vec<ShipNetwork> = (self.ships.iter().enumerate())
             .filter_map(|(i, b)| {
                 b.counters.as_ref().map(|c| ShipNetwork {

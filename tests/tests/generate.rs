@@ -1,0 +1,143 @@
+//! `coordinator generate` writes valid scenarios of any size, whose fleets shrink from S1
+//! to S2 in the narrows and expand back; and the wavefront planner takes over where the
+//! potential field is trapped (a bay), saying so.
+
+use shoal_tests::*;
+
+fn generate(dir: &std::path::Path, name: &str, args: &[&str]) -> std::path::PathBuf {
+    let out = dir.join(name);
+    let mut all = vec!["generate", "--out", out.to_str().unwrap()];
+    all.extend(args);
+    let o = coordinator(&all);
+    assert!(
+        o.status.success(),
+        "generate {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out
+}
+
+#[test]
+fn generate_writes_valid_scenarios_for_every_shape_map_and_graph() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cases = Vec::new();
+    for shape in ["v", "line", "wedge", "grid"] {
+        for map in ["open", "channel", "harbour"] {
+            cases.push((shape, map, "tree"));
+        }
+    }
+    cases.push(("wedge", "harbour", "chain"));
+    for (shape, map, graph) in cases {
+        let f = generate(
+            dir.path(),
+            &format!("{shape}-{map}-{graph}.toml"),
+            &[
+                "--ships", "9", "--shape", shape, "--map", map, "--graph", graph,
+            ],
+        );
+        let o = coordinator(&["check", f.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    // Two hundred ships, with one command.
+    let f = generate(dir.path(), "v200.toml", &["--ships", "200"]);
+    let o = coordinator(&["check", f.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("200"),
+        "check names the fleet"
+    );
+}
+
+#[test]
+fn generate_refuses_what_cannot_be_a_fleet_and_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.toml");
+    let out = out.to_str().unwrap();
+    for (args, says) in [
+        (vec!["--ships", "1"], "at least one follower"),
+        (vec!["--ships", "5", "--degree", "0"], "--degree 0"),
+        (vec!["--ships", "5", "--size", "300"], "WIDTHxHEIGHT"),
+        (
+            vec!["--ships", "101", "--shape", "line", "--size", "1200x450"],
+            "taller",
+        ),
+    ] {
+        let mut all = vec!["generate", "--out", out];
+        all.extend(&args);
+        let o = coordinator(&all);
+        assert!(!o.status.success(), "{args:?} was accepted");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_generated_fleet_shrinks_to_s2_in_the_narrows_and_expands_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = generate(
+        dir.path(),
+        "c11.toml",
+        &["--ships", "11", "--map", "channel"],
+    );
+    let out = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--out",
+        out.path().to_str().unwrap(),
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sum = summary(out.path());
+    assert_eq!(sum["settled"], true, "{sum}");
+    assert_eq!(sum["obstacle_collisions"], 0);
+    assert_eq!(sum["ship_collisions"], 0);
+    assert!(
+        sum["final_formation_error_m"].as_f64().unwrap() < 1.0,
+        "back in S1"
+    );
+    // The outermost wing (followers 9 and 10, 50 m to the side in S1) closes in.
+    let rows = telemetry_rows(out.path());
+    let narrowest = (rows.iter())
+        .filter(|(_, ship, _)| *ship == 9)
+        .map(|(_, _, f)| f[8].parse::<f64>().unwrap().abs())
+        .fold(f64::INFINITY, f64::min);
+    assert!(narrowest < 25.0, "follower 9 kept |dy| >= {narrowest} m");
+}
+
+#[test]
+fn the_wavefront_takes_over_where_the_potential_field_is_trapped_in_a_bay() {
+    let out = tempfile::tempdir().unwrap();
+    let o = coordinator(&[
+        "simulate",
+        fixture("bay.toml").to_str().unwrap(),
+        "--out",
+        out.path().to_str().unwrap(),
+        "--no-plots",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("planned with the wavefront"),
+        "said in the log: {err}"
+    );
+    let sum = summary(out.path());
+    assert_eq!(sum["planner"]["method"], "fm");
+    let why = sum["planner"]["fallback_from_pfm"].as_str().unwrap();
+    assert!(why.contains("trapped"), "{why}");
+    assert_eq!(sum["reached_goal"], true);
+    let leader = (sum["ships"].as_array().unwrap().iter())
+        .find(|s| s["ship"] == 5)
+        .unwrap();
+    assert_eq!(leader["obstacle_collisions"], 0);
+    // The passages beside the bay are 45 m wide: the leader keeps to their middle.
+    assert!(
+        leader["min_clearance_m"].as_f64().unwrap() > 15.0,
+        "{leader}"
+    );
+    // A thesis scenario keeps the potential field.
+    let thesis = simulate(&config("thesis-4-case1.toml"));
+    let sum = summary(thesis.path());
+    assert_eq!(sum["planner"]["method"], "pfm");
+    assert!(sum["planner"]["fallback_from_pfm"].is_null());
+}
