@@ -11,7 +11,7 @@ FROM debian:bookworm-slim
 COPY --from=build /src/target/release/coordinator /src/target/release/agent /usr/local/bin/
 COPY configs /shoal/configs
 WORKDIR /shoal
-# Unprivileged; the volumes of the compose file are written by this user.
-RUN useradd --system --uid 10001 shoal && mkdir -p /runs /records && chown shoal /runs /records
-USER shoal
+# Root in the container: a secure fleet's identities are mounted as they were written,
+# 0600 and owned by whoever ran `coordinator secrets`, and only root reads them then.
+RUN mkdir -p /runs /records
 CMD ["coordinator", "--help"]
