@@ -141,3 +141,41 @@ fn the_wavefront_takes_over_where_the_potential_field_is_trapped_in_a_bay() {
     assert_eq!(sum["planner"]["method"], "pfm");
     assert!(sum["planner"]["fallback_from_pfm"].is_null());
 }
+
+#[test]
+fn fifty_followers_in_fifty_one_processes_equal_simulate_in_lockstep() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let f = generate(
+        dir.path(),
+        "v51.toml",
+        &["--ships", "51", "--map", "open", "--size", "1300x700"],
+    );
+    // The first 20 simulated seconds: enough to prove the fleet steps together.
+    let text = std::fs::read_to_string(&f).unwrap();
+    let short: String = (text.lines())
+        .map(|l| {
+            if l.starts_with("max_steps") {
+                "max_steps = 400".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&f, short).unwrap();
+    let sim = simulate(&f);
+    let out = tempfile::tempdir().unwrap();
+    let run = spawn_run(
+        &f,
+        out.path(),
+        free_port(),
+        &["--run", "fifty", "--no-plots", "--ready-timeout", "300"],
+    );
+    let o = wait_with_deadline(run, "the 51-process run", 600);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_telemetry(sim.path(), out.path());
+    let sum = summary(out.path());
+    assert_eq!(sum["dead_ships"], serde_json::json!([]));
+    assert_eq!(sum["agents"].as_array().unwrap().len(), 51);
+}
