@@ -158,12 +158,14 @@ pub fn compose(req: &Request) -> Result<String> {
     let _ = writeln!(y, "      - {}", q(&format!("{dir}:{SCENARIO_DIR}:ro")));
     let _ = writeln!(y, "      - {}", q(&format!("telemetry:{RUNS_DIR}")));
     if req.secure {
-        let f = "coordinator.json5";
-        let _ = writeln!(
-            y,
-            "      - {}",
-            q(&format!("{}/{f}:{SECRETS_DIR}/{f}:ro", req.secrets))
-        );
+        // Its identity, and what the identities were made for (checked at the start).
+        for f in ["coordinator.json5", "manifest.json"] {
+            let _ = writeln!(
+                y,
+                "      - {}",
+                q(&format!("{}/{f}:{SECRETS_DIR}/{f}:ro", req.secrets))
+            );
+        }
     }
     // The ships.
     for id in 1..=ships as ShipId {

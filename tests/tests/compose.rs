@@ -95,10 +95,11 @@ fn a_secure_compose_file_mounts_each_identity_into_its_own_service_only() {
         .collect();
     assert_eq!(
         coordinator.len(),
-        1,
+        2,
         "the coordinator mounts its own only: {coordinator:?}"
     );
     assert!(coordinator[0].contains("coordinator.json5"));
+    assert!(coordinator[1].contains("manifest.json"));
     assert!(text.contains("\"--secrets\", \"/secrets\""));
     assert!(text.contains("--zenoh-config\", \"/secrets/ship-2.json5\""));
     assert!(text.contains("tls/coordinator:7447") && !text.contains("tcp/"));

@@ -352,3 +352,52 @@ fn a_plain_run_without_secure_still_speaks_tcp() {
     assert!(!out.path().join("secrets").exists());
     assert_same_telemetry(simulate(&fixture("short.toml")).path(), out.path());
 }
+
+#[test]
+fn a_run_refuses_secrets_made_for_another_run_and_secure_with_an_outside_router() {
+    let dir = tempfile::tempdir().unwrap();
+    let secrets = dir.path().join("s");
+    let o = coordinator(&[
+        "secrets",
+        fixture("short.toml").to_str().unwrap(),
+        "--out",
+        secrets.to_str().unwrap(),
+        "--host",
+        "127.0.0.1",
+        "--run",
+        "alpha",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("out");
+    let port = free_port().to_string();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let o = coordinator(&[
+        "run",
+        fixture("short.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--listen",
+        &listen,
+        "--run",
+        "beta",
+        "--secrets",
+        secrets.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("shoal/alpha/**") && err.contains("again"),
+        "{err}"
+    );
+    let o = coordinator(&[
+        "run",
+        fixture("short.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--connect",
+        &listen,
+        "--secure",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--connect"));
+}

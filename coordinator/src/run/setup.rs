@@ -114,8 +114,14 @@ impl Setup {
     /// `--secrets`). The certificates name every address the coordinator and the ships
     /// are dialled at. Nothing to do for a plain run.
     pub fn secure(&mut self, args: &RunArgs) -> Result<()> {
+        if (args.secure || args.secrets.is_some()) && !args.connect.is_empty() {
+            bail!(
+                "--secure with --connect: a secure run is its own router (its access control \
+                 and certificates are the run's); drop --connect"
+            );
+        }
         if let Some(dir) = &args.secrets {
-            self.secrets = Some(Secrets::existing(dir, self.s.ships())?);
+            self.secrets = Some(Secrets::existing(dir, self.s.ships(), &self.keys)?);
             return Ok(());
         }
         if !args.secure {

@@ -33,13 +33,14 @@ const ALL_MESSAGES: [&str; 9] = [
 /// What travels towards a remote node, other than data: declarations, queries, replies
 /// and liveliness. Allowed on the run's keys towards every member of the fleet, so that
 /// routes form; what a ship may receive is bounded by the puts allowed towards it.
-const EGRESS_CONTROL_PLANE: [&str; 6] = [
+const EGRESS_CONTROL_PLANE: [&str; 7] = [
     "declare_subscriber",
     "query",
     "declare_queryable",
     "reply",
     "liveliness_token",
     "declare_liveliness_subscriber",
+    "liveliness_query",
 ];
 
 fn rule(id: &str, flow: &str, messages: &[&str], keys: Vec<String>) -> Value {
@@ -148,8 +149,6 @@ pub fn access_control(keys: &Keys, graph: &Graph) -> Value {
                 &EGRESS_CONTROL_PLANE,
                 vec![all.clone()],
             ),
-            // The replies to its liveliness queries.
-            rule(&r("liveliness"), "egress", &["reply"], vec![all.clone()]),
         ]);
         subjects.push(json!({ "id": cn, "cert_common_names": [cn] }));
         let names: Vec<String> = [
@@ -161,7 +160,6 @@ pub fn access_control(keys: &Keys, graph: &Graph) -> Value {
             "ask",
             "hear",
             "routes",
-            "liveliness",
         ]
         .iter()
         .map(|w| r(w))

@@ -44,9 +44,29 @@ impl Secrets {
         &self.ships[id as usize - 1]
     }
 
-    /// The material `write` made in `dir` ahead of time (`coordinator secrets`).
-    pub fn existing(dir: &Path, ships: usize) -> Result<Self> {
+    /// The material `write` made in `dir` ahead of time (`coordinator secrets`), which
+    /// must be for this run: its access control names this run's keys and ships.
+    pub fn existing(dir: &Path, ships: usize, keys: &Keys) -> Result<Self> {
         let s = Self::layout(dir, ships);
+        let manifest = dir.join(MANIFEST);
+        let text = std::fs::read_to_string(&manifest).with_context(|| {
+            format!(
+                "cannot read {} (make the secrets with `coordinator secrets`)",
+                manifest.display()
+            )
+        })?;
+        let m: Manifest = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a secrets manifest", manifest.display()))?;
+        let want = keys.all();
+        if m.keys != want || m.ships != ships {
+            bail!(
+                "{} were made for {} ships on {:?}, this run has {ships} ships on {want:?}: \
+                 make them again with `coordinator secrets` (same scenario, --run and --prefix)",
+                dir.display(),
+                m.ships,
+                m.keys
+            );
+        }
         // The coordinator needs its own identity only; the ships' files go to their hosts.
         if !s.coordinator.config.is_file() {
             bail!(
@@ -76,6 +96,17 @@ impl Secrets {
             ships: (1..=ships as ShipId).map(|i| id(ship_cn(i))).collect(),
         }
     }
+}
+
+/// What a secrets directory was made for.
+const MANIFEST: &str = "manifest.json";
+
+#[derive(Debug, serde::Serialize, serde::Deserialize)]
+struct Manifest {
+    /// The run's key space (`<prefix>/<run>/**`).
+    keys: String,
+    ships: usize,
+    hosts: Vec<String>,
 }
 
 /// Where the material goes and what it says.
@@ -136,6 +167,15 @@ pub fn write(dir: &Path, req: &Request) -> Result<Secrets> {
     let ca_pem = ca_cert.pem();
     let issuer = Issuer::new(ca, ca_key);
     private(&dir.join("ca.pem"), &ca_pem)?;
+    let manifest = Manifest {
+        keys: req.keys.all(),
+        ships: req.s.ships(),
+        hosts: names.clone(),
+    };
+    private(
+        &dir.join(MANIFEST),
+        &serde_json::to_string_pretty(&manifest)?,
+    )?;
 
     let access = acl::access_control(req.keys, &req.s.formation.graph);
     let secrets = Secrets::layout(dir, req.s.ships());

@@ -41,6 +41,13 @@ pub fn plausible_move(from: (u64, Vec2), to: (u64, Vec2), max_speed: f64, dt: f6
     (to.1 - from.1).norm() <= reach
 }
 
+/// Whether a state's time is its step's: every ship of a run computes `t = step * dt`, so
+/// a state whose time is off was not made by one (it would stall a realtime inbox).
+pub fn plausible_time(step: u64, t: f64, dt: f64) -> bool {
+    let expected = step as f64 * dt;
+    (t - expected).abs() <= 1e-9 * (1.0 + expected.abs())
+}
+
 /// Per in-link counters at the receiver.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct LinkStats {
@@ -51,7 +58,9 @@ pub struct LinkStats {
     pub dropped: u64,
     /// Detected as never arrived (a gap in the sequence, or given up on in lockstep).
     pub missing: u64,
-    /// Arrived, but implied a jump faster than the scenario allows: refused, never used.
+    /// Refused, never used: its time was not its step's, or it implied a jump faster
+    /// than the scenario allows (when it came, or when its step came; in the latter case
+    /// it was counted `received` too).
     pub implausible: u64,
 }
 
@@ -61,6 +70,8 @@ pub(super) struct Judge<'a> {
     pub live: &'a LiveFaults,
     pub to: ShipId,
     pub receiver: Vec2,
+    pub max_speed: f64,
+    pub dt: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -85,7 +96,7 @@ pub(super) struct Link {
     pub stats: LinkStats,
     /// Whether the link is in the law (its last delivered state is fresh enough).
     pub live: bool,
-    /// The newest state accepted (step, position): what the next one must be reachable
+    /// The last state delivered (step, position): what the next one must be reachable
     /// from. Forgotten when the neighbour's liveliness goes (it may come back anywhere).
     reference: Option<(u64, Vec2)>,
 }
@@ -112,17 +123,17 @@ impl Link {
         }
     }
 
-    /// Store a received state of this neighbour, unless it implies a move faster than
-    /// `max_speed` (m/s) from the newest state accepted, `dt` seconds per step.
+    /// Store a received state of this neighbour, unless its time is not its step's, or
+    /// it implies a move faster than `max_speed` (m/s) from the last state delivered,
+    /// `dt` seconds per step.
     pub fn receive(&mut self, s: ShipState, max_speed: f64, dt: f64) -> Receipt {
         if self.used.is_some_and(|u| s.step <= u) {
             return Receipt::Stale;
         }
-        if let Some(reference) = self.reference {
-            if !plausible_move(reference, (s.step, s.pos), max_speed, dt) {
-                self.stats.implausible += 1;
-                return Receipt::Implausible;
-            }
+        let moved = |r: (u64, Vec2)| plausible_move(r, (s.step, s.pos), max_speed, dt);
+        if !plausible_time(s.step, s.t, dt) || self.reference.is_some_and(|r| !moved(r)) {
+            self.stats.implausible += 1;
+            return Receipt::Implausible;
         }
         match self.inbox.iter().position(|held| held.step >= s.step) {
             Some(i) if self.inbox[i].step == s.step => return Receipt::Duplicate,
@@ -130,9 +141,6 @@ impl Link {
             None => self.inbox.push_back(s),
         }
         self.stats.received += 1;
-        if self.reference.is_none_or(|(step, _)| s.step > step) {
-            self.reference = Some((s.step, s.pos));
-        }
         self.heard = self.heard.max(Some(s.step));
         self.down = false;
         Receipt::Accepted
@@ -175,6 +183,14 @@ impl Link {
     }
 
     fn deliver(&mut self, s: ShipState, j: &Judge) {
+        // Checked again against the state delivered just before it: a forgery far ahead
+        // (whose step gap made it look reachable when it came) never enters the law.
+        if let Some(r) = self.reference {
+            if !plausible_move(r, (s.step, s.pos), j.max_speed, j.dt) {
+                self.stats.implausible += 1;
+                return;
+            }
+        }
         let (faults, live) = (j.faults, j.live);
         let verdict = faults.judge(
             live,
@@ -187,7 +203,10 @@ impl Link {
             j.receiver,
         );
         match verdict {
-            None => self.last = Some(s),
+            None => {
+                self.last = Some(s);
+                self.reference = Some((s.step, s.pos));
+            }
             Some(_) => self.stats.dropped += 1,
         }
     }

@@ -25,7 +25,7 @@ mod state;
 
 use std::sync::Arc;
 
-pub use link::{plausible_move, LinkStats, Receipt};
+pub use link::{plausible_move, plausible_time, LinkStats, Receipt};
 pub use state::{
     follower_step, leader_state, EventAt, FollowerParams, Mode, ShipEvent, ShipState, NO_PATH,
 };
@@ -260,6 +260,8 @@ impl Ship {
             live: &self.live_faults,
             to: self.state.ship,
             receiver: self.state.pos,
+            max_speed: self.policy.max_speed,
+            dt: self.dt,
         };
         self.links.iter_mut().for_each(|l| l.use_step(k, &judge));
         Some(self.advance())
@@ -274,6 +276,8 @@ impl Ship {
             live: &self.live_faults,
             to: self.state.ship,
             receiver: self.state.pos,
+            max_speed: self.policy.max_speed,
+            dt: self.dt,
         };
         let now = self.state.t;
         self.links

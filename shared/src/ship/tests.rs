@@ -266,16 +266,29 @@ fn a_neighbour_state_implying_a_jump_faster_than_any_ship_is_refused_and_counted
     };
     let mut f = follower(&[(3, 1.0)], policy);
     assert_eq!(f.receive(at(3, 0, 5.0)), Receipt::Accepted);
+    assert!(f.step().is_some(), "step 0 used: the reference");
     assert_eq!(f.receive(at(3, 1, 5.9)), Receipt::Accepted);
-    // A forged state "teleporting" the leader 40 m is never stored, whatever its step.
+    // A forged state "teleporting" the leader 40 m is never stored.
     assert_eq!(f.receive(at(3, 2, 45.0)), Receipt::Implausible);
-    assert_eq!(f.receive(at(3, 50, 80.0)), Receipt::Implausible);
-    // Far in the future a long way off is reachable; NaN never is.
-    assert_eq!(f.receive(at(3, 11, 15.0)), Receipt::Accepted);
+    // Nor one whose time is not its step's (it would hold up a realtime inbox).
+    let mut late = at(3, 2, 6.5);
+    late.t += 1000.0;
+    assert_eq!(f.receive(late), Receipt::Implausible);
+    // Far ahead, a long way off looks reachable when it comes...
+    assert_eq!(f.receive(at(3, 40, 40.0)), Receipt::Accepted);
     assert_eq!(f.receive(at(3, 12, f64::NAN)), Receipt::Implausible);
+    // ... but its step comes after the real states', and it is refused then.
+    for k in 1..40 {
+        let x = 5.9 + 0.1 * (k - 1) as f64;
+        if k > 1 {
+            assert_eq!(f.receive(at(3, k, x)), Receipt::Accepted, "step {k}");
+        }
+        assert!(f.step().is_some());
+    }
+    assert!(f.step().is_some(), "step 40: the forgery is judged");
     let stats = f.link_stats()[0];
-    assert_eq!((stats.received, stats.implausible), (3, 3));
+    assert_eq!(stats.implausible, 4, "{stats:?}");
     // A neighbour whose liveliness went may come back anywhere (a restarted ship).
     f.set_neighbour_alive(3, false);
-    assert_eq!(f.receive(at(3, 20, 90.0)), Receipt::Accepted);
+    assert_eq!(f.receive(at(3, 60, 90.0)), Receipt::Accepted);
 }

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use shared::events::{Kind, Record};
 use shared::graph::ShipId;
 use shared::record::LinkSample;
-use shared::ship::{plausible_move, ShipState};
+use shared::ship::{plausible_move, plausible_time, ShipState};
 use shared::wire::{Clock, ControlMsg, EventMsg, StateMsg, StatusMsg, WINDOW};
 
 use super::super::report::{Death, End};
@@ -272,24 +272,30 @@ impl Book {
     fn state(&mut self, st: ShipState, now: Instant) {
         let (id, step) = (st.ship, st.step);
         let (max_speed, dt) = (self.s.fastest_ship(), self.s.dt);
+        let next = self.assembler.next_step();
         let Some(b) = self.ship(id) else {
             self.counts.foreign += 1;
             return;
         };
-        // A forged state on a ship's own key (its credentials stolen) that teleports it.
-        if let Some(reference) = b.reference {
-            if !plausible_move(reference, (step, st.pos), max_speed, dt) {
-                self.counts.implausible += 1;
-                if self.counts.implausible <= 3 {
-                    self.actions.push_back(Action::Warn(format!(
-                        "refused a state of ship {id} at step {step}: a jump faster than any \
-                         ship of the scenario"
-                    )));
-                }
-                return;
+        // A forged state on a ship's own key (its credentials stolen): a time that is not
+        // its step's, a step far past the run's, or a teleport.
+        let ahead = (2 * WINDOW).max((120.0 / dt).ceil() as u64);
+        let too_far = step > next.saturating_add(ahead);
+        let moved = |r: (u64, shared::map::Vec2)| plausible_move(r, (step, st.pos), max_speed, dt);
+        if too_far || !plausible_time(step, st.t, dt) || b.reference.is_some_and(|r| !moved(r)) {
+            self.counts.implausible += 1;
+            if self.counts.implausible <= 3 {
+                self.actions.push_back(Action::Warn(format!(
+                    "refused a state of ship {id} at step {step}: its time is not its step's, \
+                     its step is far ahead of the run's, or it is a jump faster than any ship \
+                     of the scenario"
+                )));
             }
+            return;
         }
-        if b.reference.is_none_or(|(k, _)| step > k) {
+        // Only states near the run's front become the reference: one far ahead (reachable
+        // on paper from its step gap) must not vouch for the next forgery.
+        if step <= next.saturating_add(WINDOW) && b.reference.is_none_or(|(k, _)| step > k) {
             b.reference = Some((step, st.pos));
         }
         b.last_heard = now;
