@@ -442,7 +442,14 @@ fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
     let (w, h) = png_size(&shot);
     assert!(w > 0 && h > 0);
     let o = wait_with_deadline(run, "the live run", 120);
-    assert!(o.status.success(), "{}", watch.text());
+    let text = watch.text();
+    assert!(o.status.success(), "{text}");
+    // Not a terminal: a plain progress line every 10 s (the run takes about 17 s).
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("coordinator: step ") && l.contains("ships alive 3/3")),
+        "{text}"
+    );
     assert_eq!(summary(out.path())["end"], "settled");
     assert!(out.path().join("telemetry.mcap").exists());
     assert!(out.path().join("trajectories.png").exists());
@@ -580,4 +587,40 @@ fn log_format_json_makes_every_stderr_line_a_json_object() {
     let o = coordinator(&["--log-format", "xml", "check", "x.toml"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("xml"));
+}
+
+#[test]
+fn run_on_a_terminal_shows_a_progress_bar() {
+    if Command::new("script").arg("--version").output().is_err() {
+        eprintln!("skipped: no `script` to give the run a terminal");
+        return;
+    }
+    let _serial = serial();
+    let out = tempfile::tempdir().unwrap();
+    let port = shoal_tests::free_port();
+    let cmd = format!(
+        "{} run {} --out {} --no-plots --run tty-{port} --listen tcp/127.0.0.1:{port} \
+         --clock realtime --time-warp 8",
+        bin("coordinator").display(),
+        fixture("short.toml").display(),
+        out.path().display()
+    );
+    let child = Command::new("script")
+        .args(["-qfec", &cmd, "/dev/null"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("script runs");
+    let o = wait_with_deadline(child, "the run on a terminal", 120);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}");
+    // The bar: step of steps, simulated time, ships alive, losses and the time left.
+    for want in ["step ", "ships alive 3/3", "lost ", "ETA "] {
+        assert!(text.contains(want), "no {want:?} on the terminal: {text}");
+    }
+    assert!(
+        text.contains("arrived"),
+        "the summary table follows: {text}"
+    );
 }
