@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use shared::events::Record;
 use shared::graph::ShipId;
 use shared::metrics::{EndRule, Monitor, ShipNetwork, Summary};
 use shared::record::ShipMeta;
@@ -251,7 +250,15 @@ fn read_records(dirs: &[PathBuf]) -> Result<Vec<ShipRecordDir>> {
 fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<usize> {
     let mut events = Vec::new();
     for r in records {
-        events.extend(read_events(&r.dir.join("events.jsonl"))?);
+        // Every ship's record has its events file, empty or not.
+        let path = r.dir.join("events.jsonl");
+        if !path.exists() {
+            bail!(
+                "cannot read {}: the ship's record has no events",
+                path.display()
+            );
+        }
+        events.extend(crate::products::data::read_events(&path)?);
     }
     events.retain(|e| e.step <= last);
     events.sort_by_key(|e| (e.step, e.ship.unwrap_or(0)));
@@ -338,17 +345,4 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: b
         out.display()
     );
     Ok(())
-}
-
-/// The lines of an `events.jsonl`.
-fn read_events(path: &Path) -> Result<Vec<Record>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    (text.lines().enumerate())
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| {
-            serde_json::from_str(l)
-                .with_context(|| format!("{} line {}: not an event", path.display(), i + 1))
-        })
-        .collect()
 }

@@ -153,6 +153,52 @@ fn served_addr(watch: &mut LineWatcher, needle: &str) -> SocketAddr {
     url.split('/').next().unwrap().parse().expect("an address")
 }
 
+/// `coordinator view DIR --serve 127.0.0.1:0`, killed if the test fails before `stop`.
+struct View {
+    child: Option<std::process::Child>,
+    watch: LineWatcher,
+    addr: SocketAddr,
+}
+
+impl View {
+    fn start(dir: &Path) -> Self {
+        let mut child = Command::new(bin("coordinator"))
+            .arg("view")
+            .arg(dir)
+            .args(["--serve", "127.0.0.1:0"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("coordinator view starts");
+        let watch = LineWatcher::stderr(&mut child);
+        let mut view = Self {
+            child: Some(child),
+            watch,
+            addr: SocketAddr::from(([127, 0, 0, 1], 0)),
+        };
+        view.addr = served_addr(&mut view.watch, " at http://");
+        view
+    }
+
+    /// Ctrl-C, then wait for it to exit; its output and stderr.
+    fn stop(&mut self) -> (std::process::Output, String) {
+        let child = self.child.take().expect("running");
+        shoal_tests::signal(child.id(), "INT");
+        let o = wait_with_deadline(child, "coordinator view", 20);
+        (o, self.watch.text())
+    }
+}
+
+impl Drop for View {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
 /// `node tests/web/page.js URL SHOT ARGS...`; its JSON report.
 fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
     let o = Command::new("node")
@@ -462,17 +508,8 @@ fn replay_in_a_browser_plays_pauses_changes_speed_and_seeks() {
     }
     let dir = tempfile::tempdir().unwrap();
     let out = simulate(&short_with_loss(dir.path()));
-    let mut view = Command::new(bin("coordinator"))
-        .arg("view")
-        .arg(out.path())
-        .args(["--serve", "127.0.0.1:0"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("coordinator view starts");
-    let mut watch = LineWatcher::stderr(&mut view);
-    let addr = served_addr(&mut watch, " at http://");
+    let mut view = View::start(out.path());
+    let addr = view.addr;
 
     // Bad control input is refused with a reason.
     for bad in [
@@ -498,13 +535,8 @@ fn replay_in_a_browser_plays_pauses_changes_speed_and_seeks() {
     assert_eq!(report["seek"], 200);
     assert_eq!(report["bad_speed"], 400);
     assert_eq!(report["clicked"]["playing"], "false");
-    shoal_tests::signal(view.id(), "INT");
-    let o = wait_with_deadline(view, "coordinator view", 20);
-    assert!(
-        o.status.code().is_some(),
-        "view did not exit: {}",
-        watch.text()
-    );
+    let (o, text) = view.stop();
+    assert!(o.status.code().is_some(), "view did not exit: {text}");
 }
 
 #[test]
@@ -515,17 +547,8 @@ fn replay_of_a_fifty_ship_fleet_shows_every_ship_moving() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = write_scenario(dir.path(), "v50.toml", &v_fleet(50, 600));
     let out = simulate(&scenario);
-    let mut view = Command::new(bin("coordinator"))
-        .arg("view")
-        .arg(out.path())
-        .args(["--serve", "127.0.0.1:0"])
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("coordinator view starts");
-    let mut watch = LineWatcher::stderr(&mut view);
-    let addr = served_addr(&mut watch, " at http://");
+    let mut view = View::start(out.path());
+    let addr = view.addr;
     let shot = artifacts().join("replay-50.png");
     let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
     // Nothing is hard-coded to five: the page found the 51 ships from the run.
@@ -536,8 +559,7 @@ fn replay_of_a_fifty_ship_fleet_shows_every_ship_moving() {
         "50-ship replay: {} redraws, mean {} ms, max {} ms",
         last["draws"], last["drawMeanMs"], last["drawMaxMs"]
     );
-    shoal_tests::signal(view.id(), "INT");
-    wait_with_deadline(view, "coordinator view", 20);
+    view.stop();
 }
 
 #[test]
