@@ -12,7 +12,7 @@ use shared::graph::ShipId;
 use shared::scenario::Scenario;
 
 use super::super::data::RunData;
-use super::{err, Figure, FONT};
+use super::{err, legend, Figure, FONT};
 
 pub struct Comms<'a> {
     s: &'a Scenario,
@@ -152,14 +152,7 @@ impl<'a> Comms<'a> {
         .label("lost (injected, dropped or missing)")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], red));
         self.mark_events(&mut chart, top)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, 13)?;
         Ok(())
     }
 

@@ -7,7 +7,7 @@ use shared::scenario::Scenario;
 
 use super::super::data::RunData;
 use super::trajectories::colour_bar;
-use super::{err, thin, Figure, Palette, FONT};
+use super::{err, legend, thin, Figure, Palette, FONT};
 
 pub struct Deviations<'a> {
     s: &'a Scenario,
@@ -123,14 +123,7 @@ impl<'a> Deviations<'a> {
                     self.s.formation.safe
                 ))
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 3, y)], grey));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 13))
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, 13)?;
         }
         Ok(())
     }

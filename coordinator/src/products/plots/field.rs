@@ -7,7 +7,7 @@ use plotters::prelude::*;
 use shared::scenario::Scenario;
 use shared::world::World;
 
-use super::{err, ramp, thin, Figure, FONT};
+use super::{err, legend, map_chart, ramp, thin, Figure};
 
 pub struct Field<'a> {
     s: &'a Scenario,
@@ -32,29 +32,17 @@ impl Figure for Field<'_> {
         let map = &self.world.map;
         let (w, h) = map.size();
         let influence = self.s.potential.influence_distance();
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!(
+        let mut chart = map_chart(
+            root,
+            format!(
                     "{}: distance to land (colour up to {:.0} m; the repulsive potential reaches {:.0} m)",
                     self.s.name,
                     2.0 * influence,
                     influence
                 ),
-                (FONT, 20),
-            )
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..w, 0.0..h)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .label_style((FONT, 15))
-            .draw()
-            .map_err(err)?;
+            20,
+            (w, h),
+        )?;
         let d = &self.world.fields.distance;
         let cols = 360usize.min(d.cols);
         let cell = w / cols as f64;
@@ -89,14 +77,7 @@ impl Figure for Field<'_> {
             .iter()
             .map(|p| Circle::new((p.x, p.y), 3, WHITE.filled()));
         chart.draw_series(waypoints).map_err(err)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 15))
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, 15)?;
         Ok(())
     }
 }

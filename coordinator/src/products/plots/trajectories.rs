@@ -11,7 +11,7 @@ use shared::scenario::Scenario;
 use shared::world::World;
 
 use super::super::data::{Point, RunData};
-use super::{err, land_rects, ramp, thin, Figure, Palette, FONT, LAND};
+use super::{err, land_rects, legend, map_chart, ramp, thin, Figure, Palette, FONT, LAND};
 
 /// Moments at which the formation is drawn.
 const MOMENTS: usize = 10;
@@ -66,21 +66,7 @@ impl Figure for Trajectories<'_> {
         let per_ship = self.palette.legend_per_ship();
         let (area, bar) = root.split_horizontally(if per_ship { width } else { width - 110 });
         let (w, h) = self.world.map.size();
-        let mut chart = ChartBuilder::on(&area)
-            .caption(format!("{}: trajectories", self.s.name), (FONT, 26))
-            .margin(15)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..w, 0.0..h)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .label_style((FONT, 15))
-            .draw()
-            .map_err(err)?;
+        let mut chart = map_chart(&area, format!("{}: trajectories", self.s.name), 26, (w, h))?;
         let land = land_rects(&self.world.map, 800);
         chart
             .draw_series(land.iter().map(|r| Rectangle::new(*r, LAND.filled())))
@@ -98,14 +84,7 @@ impl Figure for Trajectories<'_> {
             .label("leader's planned path (on top)")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], planned));
         self.draw_ends(&mut chart)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 15))
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, 15)?;
         if !per_ship {
             colour_bar(&bar, self.s.ships() - 1)?;
         }
