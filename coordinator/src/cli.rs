@@ -49,8 +49,9 @@ pub enum Command {
     ///
     /// Writes DIR/path.csv (t,x,y,vx,vy at every dt), DIR/raw_path.csv (the gradient-descent
     /// points), DIR/waypoints.csv, DIR/distance.npy (float32 [rows, cols], image row order,
-    /// metres to the nearest land, inf when the map has no land) and DIR/potential.npy (the
-    /// total potential, same layout) and DIR/field.png (the distance field with the path).
+    /// metres to the nearest land, exact up to twice the potential's influence distance plus
+    /// two cells, that value from there on), DIR/potential.npy (the total potential, same
+    /// layout) and DIR/field.png (the distance field with the path).
     Plan {
         /// Scenario file (TOML).
         scenario: PathBuf,

@@ -215,7 +215,7 @@ fn plan_cmd(path: &Path, out: &Path, plots: bool) -> Result<()> {
         std::fs::write(out.join(name), text)
             .with_context(|| format!("cannot write {}", out.join(name).display()))?;
     }
-    files::write_npy(out.join("distance.npy"), &world.fields.distance)?;
+    files::write_npy(out.join("distance.npy"), &world.fields.distance_grid())?;
     files::write_npy(
         out.join("potential.npy"),
         &world.fields.total_potential(&world.map, s.leader.goal),

@@ -10,7 +10,8 @@
 //!   sampled bilinearly.
 
 use crate::edt;
-use crate::map::{Grid, GridMap, Vec2};
+use crate::map::{bilinear, Grid, GridMap, Vec2};
+use crate::tiled::{Block, Tiled, TILE};
 
 /// Potential-field parameters; `Default` gives the thesis values (appendix E-2).
 ///
@@ -68,51 +69,155 @@ impl PotentialParams {
     }
 }
 
-/// Fields precomputed for one map: distance to land, repulsive potential and force.
+/// Maps with more cells than this compute their distance transform window by window
+/// (each window holding one group of tiles and a halo as wide as the band); smaller maps
+/// in one piece. Both give the same values (tested).
+const WHOLE_MAP_EDT_CELLS: usize = 1 << 22;
+
+/// Side, in tiles, of the group of tiles one distance-transform window covers.
+const WINDOW_TILES: usize = 8;
+
+/// Squared distance stored for a cell at least the band away from land.
+const FAR: u32 = u32::MAX;
+
+/// Fields precomputed for one map: distance to land and the repulsive force, stored in
+/// tiles (`tiled`) that are uniform away from the shore.
+///
+/// Only what a ship can feel is kept exactly: distances below `band` (twice the influence
+/// distance plus two cells), bit for bit the exact transform's; at or beyond it the
+/// distance reads as `band`. The repulsive potential is zero from the influence distance
+/// on, so the potential and its force are those of the exact transform everywhere.
 #[derive(Debug, Clone)]
 pub struct Fields {
     pub params: PotentialParams,
-    /// Distance to the nearest land cell in metres (0 on land, +inf when there is no land).
-    pub distance: Grid,
-    /// Repulsive potential U_rep per cell.
-    pub repulsive: Grid,
-    /// Repulsive force `-grad U_rep`, x component.
-    force_x: Grid,
-    /// Repulsive force `-grad U_rep`, y component.
-    force_y: Grid,
+    rows: usize,
+    cols: usize,
+    resolution: f64,
+    band: f64,
+    /// Squared distance to land in cells, `FAR` from the band on.
+    squared: Tiled<u32>,
+    /// Repulsive force `-grad U_rep`, x component, per cell.
+    force_x: Tiled<f64>,
+    /// Repulsive force `-grad U_rep`, y component, per cell.
+    force_y: Tiled<f64>,
 }
 
 impl Fields {
-    /// Distance transform of the map, then the repulsive potential and its force.
+    /// Distance transform of the map, then the repulsive potential's force.
     pub fn new(map: &GridMap, params: PotentialParams) -> Self {
+        let windowed = map.rows() * map.cols() > WHOLE_MAP_EDT_CELLS;
+        Self::build(map, params, windowed.then_some(WINDOW_TILES))
+    }
+
+    /// As `new`, with the distance transform in windows of `window` x `window` tiles
+    /// when given, in one piece otherwise.
+    pub fn build(map: &GridMap, params: PotentialParams, window: Option<usize>) -> Self {
         let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
-        let distance = Grid {
-            rows,
-            cols,
-            resolution: res,
-            data: edt::distance_transform(map.land(), rows, cols, res),
+        let band = 2.0 * params.influence_distance().max(0.0) + 2.0 * res;
+        let keep = |sq: f64| {
+            if sq.is_finite() && sq.sqrt() * res < band {
+                sq as u32
+            } else {
+                FAR
+            }
         };
-        let repulsive = Grid {
-            rows,
-            cols,
-            resolution: res,
-            data: distance.data.iter().map(|&d| params.repulsive(d)).collect(),
+        let squared = match window {
+            None => {
+                let sq = edt::squared_edt(map.land(), rows, cols);
+                Tiled::build(
+                    rows,
+                    cols,
+                    1,
+                    |b, out| copy_block(&sq, cols, b, out, keep),
+                    0,
+                )
+            }
+            Some(group) => {
+                let halo = (band / res).ceil() as usize + 1;
+                let mut window = Window::default();
+                Tiled::build(
+                    rows,
+                    cols,
+                    group,
+                    |b, out| window.fill(map, group, halo, b, out, keep),
+                    0,
+                )
+            }
         };
-        let (mut force_x, mut force_y) = repulsive.gradient();
-        force_x.data.iter_mut().for_each(|v| *v = -*v);
-        force_y.data.iter_mut().for_each(|v| *v = -*v);
-        Self {
+        let mut fields = Self {
             params,
-            distance,
-            repulsive,
-            force_x,
-            force_y,
+            rows,
+            cols,
+            resolution: res,
+            band,
+            squared,
+            force_x: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
+            force_y: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
+        };
+        let fx = Tiled::build(rows, cols, 1, |b, o| fields.force_block(b, o, true), 0.0);
+        let fy = Tiled::build(rows, cols, 1, |b, o| fields.force_block(b, o, false), 0.0);
+        (fields.force_x, fields.force_y) = (fx, fy);
+        fields
+    }
+
+    /// `-grad U_rep` over a block (x or y component), by central differences as MATLAB's
+    /// `gradient` divided by the resolution, one-sided at the map's borders.
+    fn force_block(&self, b: Block, out: &mut [f64], x: bool) {
+        let (rows, cols, res) = (self.rows, self.cols, self.resolution);
+        let rep = |r: usize, c: usize| self.params.repulsive(self.distance_at(r, c));
+        let w = b.c1 - b.c0;
+        for r in b.r0..b.r1 {
+            for c in b.c0..b.c1 {
+                let g = if x {
+                    let (cl, ch) = (c.saturating_sub(1), (c + 1).min(cols - 1));
+                    if ch > cl {
+                        (rep(r, ch) - rep(r, cl)) / ((ch - cl) as f64 * res)
+                    } else {
+                        0.0
+                    }
+                } else {
+                    let (rl, rh) = (r.saturating_sub(1), (r + 1).min(rows - 1));
+                    // Row index grows downwards, y grows upwards.
+                    if rh > rl {
+                        (rep(rl, c) - rep(rh, c)) / ((rh - rl) as f64 * res)
+                    } else {
+                        0.0
+                    }
+                };
+                out[(r - b.r0) * w + c - b.c0] = -g;
+            }
+        }
+    }
+
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Distances at or beyond this (metres) all read as this.
+    pub fn band(&self) -> f64 {
+        self.band
+    }
+
+    /// Distance in metres from cell (`row`, `col`) to the nearest land cell (0 on land),
+    /// exact below `band`, `band` from there on.
+    pub fn distance_at(&self, row: usize, col: usize) -> f64 {
+        match self.squared.get(row, col) {
+            FAR => self.band,
+            sq => (sq as f64).sqrt() * self.resolution,
         }
     }
 
     /// Repulsive force vector at a world position (bilinear).
     pub fn repulsive_force(&self, q: Vec2) -> Vec2 {
-        Vec2::new(self.force_x.sample(q), self.force_y.sample(q))
+        let (rows, cols, res) = (self.rows, self.cols, self.resolution);
+        Vec2::new(
+            bilinear(rows, cols, res, q, |r, c| self.force_x.get(r, c)),
+            bilinear(rows, cols, res, q, |r, c| self.force_y.get(r, c)),
+        )
     }
 
     /// Total force (attractive + repulsive) at a world position.
@@ -120,23 +225,108 @@ impl Fields {
         self.params.attractive_force(q, goal) + self.repulsive_force(q)
     }
 
-    /// Distance to land at a world position (bilinear between cell centres).
+    /// Distance to land at a world position (bilinear between cell centres), exact where
+    /// the four cells around it are nearer than `band`.
     pub fn clearance(&self, q: Vec2) -> f64 {
-        self.distance.sample(q)
+        bilinear(self.rows, self.cols, self.resolution, q, |r, c| {
+            self.distance_at(r, c)
+        })
     }
 
-    /// Total potential per cell (attractive + repulsive), image order.
+    /// The distance per cell as a whole grid (for export).
+    pub fn distance_grid(&self) -> Grid {
+        self.grid(|r, c| self.distance_at(r, c))
+    }
+
+    /// Total potential per cell (attractive + repulsive), image order (for export).
     pub fn total_potential(&self, map: &GridMap, goal: Vec2) -> Grid {
-        let mut data = self.repulsive.data.clone();
-        for r in 0..map.rows() {
-            for c in 0..map.cols() {
-                data[r * map.cols() + c] += self.params.attractive(map.centre(r, c), goal);
+        self.grid(|r, c| {
+            self.params.repulsive(self.distance_at(r, c))
+                + self.params.attractive(map.centre(r, c), goal)
+        })
+    }
+
+    fn grid(&self, f: impl Fn(usize, usize) -> f64) -> Grid {
+        let cells = (0..self.rows).flat_map(|r| (0..self.cols).map(move |c| (r, c)));
+        Grid {
+            rows: self.rows,
+            cols: self.cols,
+            resolution: self.resolution,
+            data: cells.map(|(r, c)| f(r, c)).collect(),
+        }
+    }
+
+    /// Bytes the fields hold on the heap.
+    pub fn heap_bytes(&self) -> usize {
+        self.squared.heap_bytes() + self.force_x.heap_bytes() + self.force_y.heap_bytes()
+    }
+}
+
+/// Copy `b` out of a whole-map row-major grid, converted by `keep`.
+fn copy_block(sq: &[f64], cols: usize, b: Block, out: &mut [u32], keep: impl Fn(f64) -> u32) {
+    let w = b.c1 - b.c0;
+    for r in b.r0..b.r1 {
+        for (o, v) in out[(r - b.r0) * w..][..w]
+            .iter_mut()
+            .zip(&sq[r * cols + b.c0..])
+        {
+            *o = keep(*v);
+        }
+    }
+}
+
+/// The distance transform of one group of tiles and a halo around it: exact for every
+/// cell of the group nearer to land than the halo, since such land lies inside it.
+#[derive(Default)]
+struct Window {
+    /// The window's first row and column, its width, and its squared distances.
+    origin: Option<(usize, usize)>,
+    r0: usize,
+    c0: usize,
+    width: usize,
+    squared: Vec<f64>,
+}
+
+impl Window {
+    fn fill(
+        &mut self,
+        map: &GridMap,
+        group: usize,
+        halo: usize,
+        b: Block,
+        out: &mut [u32],
+        keep: impl Fn(f64) -> u32,
+    ) {
+        let span = group * TILE;
+        let key = (b.r0 / span, b.c0 / span);
+        if self.origin != Some(key) {
+            self.compute(map, key, span, halo);
+        }
+        let w = b.c1 - b.c0;
+        for r in b.r0..b.r1 {
+            let from = (r - self.r0) * self.width + (b.c0 - self.c0);
+            for (o, v) in out[(r - b.r0) * w..][..w]
+                .iter_mut()
+                .zip(&self.squared[from..])
+            {
+                *o = keep(*v);
             }
         }
-        Grid {
-            data,
-            ..self.repulsive.clone()
+    }
+
+    fn compute(&mut self, map: &GridMap, key: (usize, usize), span: usize, halo: usize) {
+        let (rows, cols) = (map.rows(), map.cols());
+        let (gr0, gc0) = (key.0 * span, key.1 * span);
+        let (r0, c0) = (gr0.saturating_sub(halo), gc0.saturating_sub(halo));
+        let (r1, c1) = ((gr0 + span + halo).min(rows), (gc0 + span + halo).min(cols));
+        let width = c1 - c0;
+        let land = map.land();
+        let mut window = Vec::with_capacity((r1 - r0) * width);
+        for r in r0..r1 {
+            window.extend_from_slice(&land[r * cols + c0..r * cols + c1]);
         }
+        self.squared = edt::squared_edt(&window, r1 - r0, width);
+        (self.origin, self.r0, self.c0, self.width) = (Some(key), r0, c0, width);
     }
 }
 
@@ -144,6 +334,8 @@ impl Fields {
 mod tests {
     use super::*;
     use crate::map::Obstacle;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     #[test]
     fn thesis_defaults_give_a_fifty_metre_influence_and_finite_value_on_land() {
@@ -185,6 +377,119 @@ mod tests {
             (got - expected).abs() / expected < 0.01,
             "{got} vs {expected}"
         );
+    }
+
+    /// A random coast: discs and rectangles of land, some touching the borders.
+    fn random_map(rng: &mut ChaCha8Rng, rows: usize, cols: usize, res: f64) -> GridMap {
+        let mut land = vec![false; rows * cols];
+        for _ in 0..rng.gen_range(0..12) {
+            let (r0, c0) = (rng.gen_range(0..rows), rng.gen_range(0..cols));
+            let (h, w) = (
+                rng.gen_range(1..rows / 3 + 2),
+                rng.gen_range(1..cols / 3 + 2),
+            );
+            let disc = rng.gen_bool(0.5);
+            for r in r0..(r0 + h).min(rows) {
+                for c in c0..(c0 + w).min(cols) {
+                    let (dr, dc) = (r as f64 - r0 as f64, c as f64 - c0 as f64);
+                    if !disc || dr * dr + dc * dc <= (h.min(w) * h.min(w)) as f64 {
+                        land[r * cols + c] = true;
+                    }
+                }
+            }
+        }
+        GridMap::from_cells(rows, cols, res, land).unwrap()
+    }
+
+    /// Today's reference, the whole-grid computation: the exact transform, the potential
+    /// of every cell and MATLAB's `gradient` of it.
+    fn exact(map: &GridMap, p: PotentialParams) -> (Grid, Grid, Grid) {
+        let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
+        let d = edt::distance_transform(map.land(), rows, cols, res);
+        let rep = Grid {
+            rows,
+            cols,
+            resolution: res,
+            data: d.iter().map(|&d| p.repulsive(d)).collect(),
+        };
+        let (gx, gy) = rep.gradient();
+        let neg = |g: Grid| Grid {
+            data: g.data.iter().map(|v| -v).collect(),
+            ..g
+        };
+        let d = Grid {
+            data: d,
+            ..rep.clone()
+        };
+        (d, neg(gx), neg(gy))
+    }
+
+    #[test]
+    fn tiled_fields_equal_the_exact_transform_below_the_band_and_its_force_everywhere() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xba4d);
+        for trial in 0..24 {
+            let (rows, cols) = (rng.gen_range(1..260), rng.gen_range(1..260));
+            let res = [0.5, 1.0, 2.5][trial % 3];
+            let p = PotentialParams {
+                scale: [5.0, 20.0, 50.0][(trial / 3) % 3] * res,
+                ..PotentialParams::default()
+            };
+            let map = random_map(&mut rng, rows, cols, res);
+            let (d, fx, fy) = exact(&map, p);
+            for window in [None, Some(1), Some(2)] {
+                let f = Fields::build(&map, p, window);
+                let band = f.band();
+                assert!(band > p.influence_distance());
+                for r in 0..rows {
+                    for c in 0..cols {
+                        let (want, got) = (d.at(r, c), f.distance_at(r, c));
+                        let at = format!("trial {trial} {rows}x{cols} {window:?} ({r}, {c})");
+                        if want < band {
+                            assert_eq!(got.to_bits(), want.to_bits(), "{at}: distance");
+                        } else {
+                            assert_eq!(got, band, "{at}: {want} beyond the band");
+                        }
+                        assert_eq!(f.force_x.get(r, c).to_bits(), fx.at(r, c).to_bits(), "{at}");
+                        assert_eq!(f.force_y.get(r, c).to_bits(), fy.at(r, c).to_bits(), "{at}");
+                    }
+                }
+                for _ in 0..200 {
+                    let (w, h) = map.size();
+                    let q = Vec2::new(rng.gen_range(0.0..w), rng.gen_range(0.0..h));
+                    let want = Vec2::new(fx.sample(q), fy.sample(q));
+                    assert_eq!(f.repulsive_force(q), want, "trial {trial} at {q:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn open_water_and_inland_cost_no_cells_only_the_shore_does() {
+        // 1280 x 640 m at 1 m: land on the left quarter, open water elsewhere.
+        let map = GridMap::from_obstacles(
+            1280.0,
+            640.0,
+            1.0,
+            &[Obstacle::Rect {
+                min: Vec2::new(0.0, 0.0),
+                max: Vec2::new(320.0, 640.0),
+            }],
+        )
+        .unwrap();
+        let f = Fields::new(&map, PotentialParams::default());
+        // The shore's band (102 m for the distance, 51 m for the force) touches at most
+        // three of the 20 columns of tiles.
+        let (dense, all) = f.squared.dense_tiles();
+        assert_eq!(all, 200);
+        assert!(dense <= 30, "{dense} dense distance tiles");
+        let full = 3 * 8 * map.rows() * map.cols();
+        assert!(
+            f.heap_bytes() * 4 < full,
+            "{} of {full} bytes",
+            f.heap_bytes()
+        );
+        assert_eq!(f.clearance(Vec2::new(1200.0, 300.0)), f.band());
+        assert_eq!(f.repulsive_force(Vec2::new(1200.0, 300.0)), Vec2::zeros());
     }
 
     #[test]

@@ -24,6 +24,7 @@ pub mod scenario;
 pub mod ship;
 pub mod sim;
 pub mod telemetry;
+pub mod tiled;
 pub mod wire;
 pub mod world;
 

@@ -290,6 +290,37 @@ fn cell_centre(rows: usize, res: f64, row: usize, col: usize) -> Vec2 {
     )
 }
 
+/// Bilinear interpolation between the centres of a `rows x cols` grid of cells of side
+/// `res`, whose values `at(row, col)` gives; positions outside are clamped to the border
+/// cells. Every sampled grid goes through here, so they interpolate alike, bit for bit.
+pub fn bilinear(
+    rows: usize,
+    cols: usize,
+    res: f64,
+    p: Vec2,
+    at: impl Fn(usize, usize) -> f64,
+) -> f64 {
+    let fc = (p.x / res - 0.5).clamp(0.0, (cols - 1) as f64);
+    let fr = (rows as f64 - p.y / res - 0.5).clamp(0.0, (rows - 1) as f64);
+    let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
+    let (c1, r1) = ((c0 + 1).min(cols - 1), (r0 + 1).min(rows - 1));
+    let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
+    // Terms with zero weight are skipped so that infinite cells (no land) never turn
+    // into NaN through `inf * 0`.
+    let mut acc = 0.0;
+    for (w, r, c) in [
+        ((1.0 - tx) * (1.0 - ty), r0, c0),
+        (tx * (1.0 - ty), r0, c1),
+        ((1.0 - tx) * ty, r1, c0),
+        (tx * ty, r1, c1),
+    ] {
+        if w > 0.0 {
+            acc += w * at(r, c);
+        }
+    }
+    acc
+}
+
 /// A scalar grid in image order with bilinear sampling between cell centres.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grid {
@@ -307,26 +338,9 @@ impl Grid {
     /// Bilinear interpolation at a world point; positions outside the grid are clamped
     /// to the border cells.
     pub fn sample(&self, p: Vec2) -> f64 {
-        let fc = (p.x / self.resolution - 0.5).clamp(0.0, (self.cols - 1) as f64);
-        let fr =
-            (self.rows as f64 - p.y / self.resolution - 0.5).clamp(0.0, (self.rows - 1) as f64);
-        let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
-        let (c1, r1) = ((c0 + 1).min(self.cols - 1), (r0 + 1).min(self.rows - 1));
-        let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
-        // Terms with zero weight are skipped so that infinite cells (no land) never turn
-        // into NaN through `inf * 0`.
-        let mut acc = 0.0;
-        for (w, r, c) in [
-            ((1.0 - tx) * (1.0 - ty), r0, c0),
-            (tx * (1.0 - ty), r0, c1),
-            ((1.0 - tx) * ty, r1, c0),
-            (tx * ty, r1, c1),
-        ] {
-            if w > 0.0 {
-                acc += w * self.at(r, c);
-            }
-        }
-        acc
+        bilinear(self.rows, self.cols, self.resolution, p, |r, c| {
+            self.at(r, c)
+        })
     }
 
     /// Central-difference gradient in world units (d/dx, d/dy with y up), one-sided at the

@@ -71,8 +71,7 @@ pub fn wavefront_path(
     };
     let land = map.land();
     let full = fields.params.influence_distance().max(res);
-    let dist = &fields.distance.data;
-    let slowness = |i: usize| 1.0 / speed(dist[i], full);
+    let slowness = |i: usize| 1.0 / speed(fields.distance_at(i / cols, i % cols), full);
     let n = rows * cols;
     let mut time = vec![f64::INFINITY; n];
     let mut next = vec![usize::MAX; n];

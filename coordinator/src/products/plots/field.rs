@@ -43,8 +43,8 @@ impl Figure for Field<'_> {
             20,
             (w, h),
         )?;
-        let d = &self.world.fields.distance;
-        let cols = 360usize.min(d.cols);
+        let d = &self.world.fields;
+        let cols = 360usize.min(d.cols());
         let cell = w / cols as f64;
         let rows = ((h / cell).ceil() as usize).max(1);
         let cells = (0..rows).flat_map(|r| (0..cols).map(move |c| (r, c)));
@@ -55,7 +55,7 @@ impl Figure for Field<'_> {
                 let colour = if !map.is_water(p) {
                     RGBColor(70, 60, 50)
                 } else {
-                    ramp(1.0 - (d.sample(p) / (2.0 * influence)).min(1.0))
+                    ramp(1.0 - (d.clearance(p) / (2.0 * influence)).min(1.0))
                 };
                 let (x0, y0) = (c as f64 * cell, r as f64 * cell);
                 Rectangle::new([(x0, y0), (x0 + cell, y0 + cell)], colour.filled())
