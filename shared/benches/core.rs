@@ -43,8 +43,9 @@ fn main() {
         map.land_cells()
     );
 
+    let land = map.land().to_bools();
     let edt = time(50, || {
-        distance_transform(map.land(), map.rows(), map.cols(), map.resolution())
+        distance_transform(&land, map.rows(), map.cols(), map.resolution())
     });
     println!(
         "distance transform: {:.3} ms (median of 50)",

@@ -96,10 +96,8 @@ pub struct Fields {
     band: f64,
     /// Squared distance to land in cells, `FAR` from the band on.
     squared: Tiled<u32>,
-    /// Repulsive force `-grad U_rep`, x component, per cell.
-    force_x: Tiled<f64>,
-    /// Repulsive force `-grad U_rep`, y component, per cell.
-    force_y: Tiled<f64>,
+    /// Repulsive potential `U_rep` per cell (its force is taken from it where sampled).
+    repulsive: Tiled<f64>,
 }
 
 impl Fields {
@@ -123,7 +121,7 @@ impl Fields {
         };
         let squared = match window {
             None => {
-                let sq = edt::squared_edt(map.land(), rows, cols);
+                let sq = edt::squared_edt(&map.land().to_bools(), rows, cols);
                 Tiled::build(
                     rows,
                     cols,
@@ -151,42 +149,45 @@ impl Fields {
             resolution: res,
             band,
             squared,
-            force_x: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
-            force_y: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
+            repulsive: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
         };
-        let fx = Tiled::build(rows, cols, 1, |b, o| fields.force_block(b, o, true), 0.0);
-        let fy = Tiled::build(rows, cols, 1, |b, o| fields.force_block(b, o, false), 0.0);
-        (fields.force_x, fields.force_y) = (fx, fy);
+        fields.repulsive = Tiled::build(
+            rows,
+            cols,
+            1,
+            |b, out| {
+                let w = b.c1 - b.c0;
+                for r in b.r0..b.r1 {
+                    for c in b.c0..b.c1 {
+                        out[(r - b.r0) * w + c - b.c0] =
+                            fields.params.repulsive(fields.distance_at(r, c));
+                    }
+                }
+            },
+            0.0,
+        );
         fields
     }
 
-    /// `-grad U_rep` over a block (x or y component), by central differences as MATLAB's
+    /// `-grad U_rep` at cell (`row`, `col`), by central differences as MATLAB's
     /// `gradient` divided by the resolution, one-sided at the map's borders.
-    fn force_block(&self, b: Block, out: &mut [f64], x: bool) {
+    pub fn force_at(&self, row: usize, col: usize) -> Vec2 {
         let (rows, cols, res) = (self.rows, self.cols, self.resolution);
-        let rep = |r: usize, c: usize| self.params.repulsive(self.distance_at(r, c));
-        let w = b.c1 - b.c0;
-        for r in b.r0..b.r1 {
-            for c in b.c0..b.c1 {
-                let g = if x {
-                    let (cl, ch) = (c.saturating_sub(1), (c + 1).min(cols - 1));
-                    if ch > cl {
-                        (rep(r, ch) - rep(r, cl)) / ((ch - cl) as f64 * res)
-                    } else {
-                        0.0
-                    }
-                } else {
-                    let (rl, rh) = (r.saturating_sub(1), (r + 1).min(rows - 1));
-                    // Row index grows downwards, y grows upwards.
-                    if rh > rl {
-                        (rep(rl, c) - rep(rh, c)) / ((rh - rl) as f64 * res)
-                    } else {
-                        0.0
-                    }
-                };
-                out[(r - b.r0) * w + c - b.c0] = -g;
-            }
-        }
+        let rep = |r: usize, c: usize| self.repulsive.get(r, c);
+        let (cl, ch) = (col.saturating_sub(1), (col + 1).min(cols - 1));
+        let gx = if ch > cl {
+            (rep(row, ch) - rep(row, cl)) / ((ch - cl) as f64 * res)
+        } else {
+            0.0
+        };
+        let (rl, rh) = (row.saturating_sub(1), (row + 1).min(rows - 1));
+        // Row index grows downwards, y grows upwards.
+        let gy = if rh > rl {
+            (rep(rl, col) - rep(rh, col)) / ((rh - rl) as f64 * res)
+        } else {
+            0.0
+        };
+        Vec2::new(-gx, -gy)
     }
 
     pub fn rows(&self) -> usize {
@@ -214,10 +215,20 @@ impl Fields {
     /// Repulsive force vector at a world position (bilinear).
     pub fn repulsive_force(&self, q: Vec2) -> Vec2 {
         let (rows, cols, res) = (self.rows, self.cols, self.resolution);
-        Vec2::new(
-            bilinear(rows, cols, res, q, |r, c| self.force_x.get(r, c)),
-            bilinear(rows, cols, res, q, |r, c| self.force_y.get(r, c)),
-        )
+        // Every cell the interpolation's differences read lies within two cells of q's;
+        // where they share one uniform tile every difference, hence the force, is zero.
+        let (fc, fr) = (q.x / res, rows as f64 - q.y / res);
+        let (c, r) = (
+            fc.clamp(0.0, (cols - 1) as f64),
+            fr.clamp(0.0, (rows - 1) as f64),
+        );
+        let (c, r) = (c as usize, r as usize);
+        let (r0, c0) = (r.saturating_sub(2), c.saturating_sub(2));
+        let (r1, c1) = ((r + 2).min(rows - 1), (c + 2).min(cols - 1));
+        if self.repulsive.uniform_over(r0, r1, c0, c1).is_some() {
+            return Vec2::zeros();
+        }
+        bilinear(rows, cols, res, q, |r, c| self.force_at(r, c))
     }
 
     /// Total force (attractive + repulsive) at a world position.
@@ -240,10 +251,7 @@ impl Fields {
 
     /// Total potential per cell (attractive + repulsive), image order (for export).
     pub fn total_potential(&self, map: &GridMap, goal: Vec2) -> Grid {
-        self.grid(|r, c| {
-            self.params.repulsive(self.distance_at(r, c))
-                + self.params.attractive(map.centre(r, c), goal)
-        })
+        self.grid(|r, c| self.repulsive.get(r, c) + self.params.attractive(map.centre(r, c), goal))
     }
 
     fn grid(&self, f: impl Fn(usize, usize) -> f64) -> Grid {
@@ -258,7 +266,7 @@ impl Fields {
 
     /// Bytes the fields hold on the heap.
     pub fn heap_bytes(&self) -> usize {
-        self.squared.heap_bytes() + self.force_x.heap_bytes() + self.force_y.heap_bytes()
+        self.squared.heap_bytes() + self.repulsive.heap_bytes()
     }
 }
 
@@ -323,7 +331,7 @@ impl Window {
         let land = map.land();
         let mut window = Vec::with_capacity((r1 - r0) * width);
         for r in r0..r1 {
-            window.extend_from_slice(&land[r * cols + c0..r * cols + c1]);
+            land.extend_into(r * cols + c0, r * cols + c1, &mut window);
         }
         self.squared = edt::squared_edt(&window, r1 - r0, width);
         (self.origin, self.r0, self.c0, self.width) = (Some(key), r0, c0, width);
@@ -405,7 +413,7 @@ mod tests {
     /// of every cell and MATLAB's `gradient` of it.
     fn exact(map: &GridMap, p: PotentialParams) -> (Grid, Grid, Grid) {
         let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
-        let d = edt::distance_transform(map.land(), rows, cols, res);
+        let d = edt::distance_transform(&map.land().to_bools(), rows, cols, res);
         let rep = Grid {
             rows,
             cols,
@@ -449,8 +457,9 @@ mod tests {
                         } else {
                             assert_eq!(got, band, "{at}: {want} beyond the band");
                         }
-                        assert_eq!(f.force_x.get(r, c).to_bits(), fx.at(r, c).to_bits(), "{at}");
-                        assert_eq!(f.force_y.get(r, c).to_bits(), fy.at(r, c).to_bits(), "{at}");
+                        let force = f.force_at(r, c);
+                        assert_eq!(force.x.to_bits(), fx.at(r, c).to_bits(), "{at}");
+                        assert_eq!(force.y.to_bits(), fy.at(r, c).to_bits(), "{at}");
                     }
                 }
                 for _ in 0..200 {

@@ -15,6 +15,7 @@ pub mod formation;
 pub mod graph;
 pub mod keys;
 pub mod map;
+pub mod mask;
 pub mod metrics;
 pub mod navigation;
 pub mod pchip;

@@ -10,6 +10,8 @@
 
 use nalgebra::Vector2;
 
+pub use crate::mask::LandMask;
+
 /// A 2-D world vector in metres (or metres per second).
 pub type Vec2 = Vector2<f64>;
 
@@ -116,7 +118,7 @@ pub struct GridMap {
     rows: usize,
     cols: usize,
     resolution: f64,
-    land: Vec<bool>,
+    land: LandMask,
 }
 
 impl GridMap {
@@ -126,6 +128,16 @@ impl GridMap {
         cols: usize,
         resolution: f64,
         land: Vec<bool>,
+    ) -> Result<Self, MapError> {
+        Self::from_mask(rows, cols, resolution, LandMask::from_bools(&land))
+    }
+
+    /// Build from a row-major land mask in image order.
+    pub fn from_mask(
+        rows: usize,
+        cols: usize,
+        resolution: f64,
+        land: LandMask,
     ) -> Result<Self, MapError> {
         if !(resolution.is_finite() && resolution > 0.0) {
             return Err(MapError::BadResolution(resolution));
@@ -161,8 +173,11 @@ impl GridMap {
         resolution: f64,
         luma: &[u8],
     ) -> Result<Self, MapError> {
-        let land = luma.iter().map(|&v| v < 128).collect();
-        Self::from_cells(rows, cols, resolution, land)
+        let mut land = LandMask::water(luma.len());
+        for (i, _) in luma.iter().enumerate().filter(|(_, &v)| v < 128) {
+            land.set(i);
+        }
+        Self::from_mask(rows, cols, resolution, land)
     }
 
     /// Decode a PNG or BMP (any colour type; converted to greyscale) and threshold it:
@@ -174,17 +189,36 @@ impl GridMap {
         Self::from_luma(rows, cols, resolution, luma.as_raw())
     }
 
-    /// The map as a greyscale PNG (water white, land black), which
-    /// [`GridMap::from_image_bytes`] reads back as the same map.
+    /// The map as a one-bit greyscale PNG (water white, land black), which
+    /// [`GridMap::from_image_bytes`] reads back as the same map. Encoded row by row, so
+    /// it costs the compressed image and one row, not a byte per cell.
     pub fn to_png(&self) -> Vec<u8> {
-        let luma: Vec<u8> = self.land.iter().map(|&l| if l { 0 } else { 255 }).collect();
-        let mut out = std::io::Cursor::new(Vec::new());
-        let img = image::GrayImage::from_raw(self.cols as u32, self.rows as u32, luma);
-        // Encoding a well-formed greyscale buffer into memory cannot fail.
-        if let Some(img) = img {
-            let _ = img.write_to(&mut out, image::ImageFormat::Png);
+        let mut out = Vec::new();
+        // Encoding into memory cannot fail for a well-formed size (rows and cols are
+        // positive and within MAX_CELLS); a failure would leave the bytes short, and
+        // `from_image_bytes` would refuse them.
+        let _ = self.write_png(&mut out);
+        out
+    }
+
+    fn write_png(&self, out: &mut Vec<u8>) -> Result<(), png::EncodingError> {
+        use std::io::Write;
+        let mut enc = png::Encoder::new(out, self.cols as u32, self.rows as u32);
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::One);
+        let mut writer = enc.write_header()?;
+        let mut stream = writer.stream_writer()?;
+        let mut row = vec![0u8; self.cols.div_ceil(8)];
+        for r in 0..self.rows {
+            row.iter_mut().for_each(|b| *b = 0);
+            for c in 0..self.cols {
+                if !self.land.get(r * self.cols + c) {
+                    row[c / 8] |= 0x80 >> (c % 8);
+                }
+            }
+            stream.write_all(&row)?;
         }
-        out.into_inner()
+        stream.finish()
     }
 
     /// Rasterise vector obstacles on a map of `width` x `height` metres: a cell is land
@@ -214,14 +248,16 @@ impl GridMap {
             });
         }
         let (rows, cols) = (rows as usize, cols as usize);
-        let mut land = vec![false; rows * cols];
+        let mut land = LandMask::water(rows * cols);
         for r in 0..rows {
             for c in 0..cols {
                 let p = cell_centre(rows, resolution, r, c);
-                land[r * cols + c] = obstacles.iter().any(|o| o.contains(p));
+                if obstacles.iter().any(|o| o.contains(p)) {
+                    land.set(r * cols + c);
+                }
             }
         }
-        Self::from_cells(rows, cols, resolution, land)
+        Self::from_mask(rows, cols, resolution, land)
     }
 
     pub fn rows(&self) -> usize {
@@ -234,7 +270,7 @@ impl GridMap {
         self.resolution
     }
     /// Row-major land mask in image order.
-    pub fn land(&self) -> &[bool] {
+    pub fn land(&self) -> &LandMask {
         &self.land
     }
     /// Width and height in metres.
@@ -264,7 +300,8 @@ impl GridMap {
     /// Whether a world point is on land; points outside the map count as not water
     /// (`None`), which callers treat as unsafe.
     pub fn is_land(&self, p: Vec2) -> Option<bool> {
-        self.cell_of(p).map(|(r, c)| self.land[r * self.cols + c])
+        self.cell_of(p)
+            .map(|(r, c)| self.land.get(r * self.cols + c))
     }
 
     /// Whether a world point is inside the map and on water.
@@ -279,7 +316,7 @@ impl GridMap {
 
     /// Number of land cells.
     pub fn land_cells(&self) -> usize {
-        self.land.iter().filter(|&&l| l).count()
+        self.land.count()
     }
 }
 
@@ -290,16 +327,30 @@ fn cell_centre(rows: usize, res: f64, row: usize, col: usize) -> Vec2 {
     )
 }
 
+/// A value that grids interpolate: a scalar, or a vector per component.
+pub trait Sampled: Copy + std::ops::Mul<f64, Output = Self> + std::ops::AddAssign {
+    fn zero() -> Self;
+}
+
+impl Sampled for f64 {
+    fn zero() -> Self {
+        0.0
+    }
+}
+
+impl Sampled for Vec2 {
+    fn zero() -> Self {
+        Vec2::zeros()
+    }
+}
+
 /// Bilinear interpolation between the centres of a `rows x cols` grid of cells of side
 /// `res`, whose values `at(row, col)` gives; positions outside are clamped to the border
 /// cells. Every sampled grid goes through here, so they interpolate alike, bit for bit.
-pub fn bilinear(
-    rows: usize,
-    cols: usize,
-    res: f64,
-    p: Vec2,
-    at: impl Fn(usize, usize) -> f64,
-) -> f64 {
+pub fn bilinear<T>(rows: usize, cols: usize, res: f64, p: Vec2, at: impl Fn(usize, usize) -> T) -> T
+where
+    T: Sampled,
+{
     let fc = (p.x / res - 0.5).clamp(0.0, (cols - 1) as f64);
     let fr = (rows as f64 - p.y / res - 0.5).clamp(0.0, (rows - 1) as f64);
     let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
@@ -307,7 +358,7 @@ pub fn bilinear(
     let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
     // Terms with zero weight are skipped so that infinite cells (no land) never turn
     // into NaN through `inf * 0`.
-    let mut acc = 0.0;
+    let mut acc = T::zero();
     for (w, r, c) in [
         ((1.0 - tx) * (1.0 - ty), r0, c0),
         (tx * (1.0 - ty), r0, c1),
@@ -315,7 +366,7 @@ pub fn bilinear(
         (tx * ty, r1, c1),
     ] {
         if w > 0.0 {
-            acc += w * at(r, c);
+            acc += at(r, c) * w;
         }
     }
     acc
@@ -390,6 +441,12 @@ mod tests {
         .unwrap();
         let back = GridMap::from_image_bytes(&map.to_png(), 0.5).unwrap();
         assert_eq!(back, map);
+        // Rows of one bit per cell that do not fill their last byte, and a lone cell.
+        for (rows, cols) in [(13, 37), (1, 1), (3, 9)] {
+            let land = (0..rows * cols).map(|i| (i * 7 + i / 5) % 3 == 0).collect();
+            let map = GridMap::from_cells(rows, cols, 2.0, land).unwrap();
+            assert_eq!(GridMap::from_image_bytes(&map.to_png(), 2.0).unwrap(), map);
+        }
     }
 
     #[test]

@@ -122,6 +122,19 @@ impl<T: Cell> Tiled<T> {
         }
     }
 
+    /// The one value of every cell in rows `r0..=r1`, columns `c0..=c1` when they all lie
+    /// in one uniform tile (a quick answer for open water and inland).
+    pub fn uniform_over(&self, r0: usize, r1: usize, c0: usize, c1: usize) -> Option<T> {
+        let (tr, tc) = (r0 / TILE, c0 / TILE);
+        if r1 / TILE != tr || c1 / TILE != tc {
+            return None;
+        }
+        match self.tiles.get(tr * self.across + tc)? {
+            Tile::Uniform(v) => Some(*v),
+            Tile::Dense(_) => None,
+        }
+    }
+
     /// Bytes held on the heap (the tile table and the dense tiles).
     pub fn heap_bytes(&self) -> usize {
         let dense = self

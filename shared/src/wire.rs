@@ -368,7 +368,7 @@ impl MapMsg {
     pub fn from_map(map: &GridMap) -> Self {
         let mut runs = Vec::new();
         let (mut current, mut len) = (false, 0u32);
-        for &land in map.land() {
+        for land in map.land().iter() {
             if land != current {
                 runs.push(len);
                 (current, len) = (land, 0);
@@ -403,11 +403,15 @@ impl MapMsg {
                 expected: cells,
             });
         }
-        let mut land = Vec::with_capacity(cells);
+        let mut land = crate::map::LandMask::water(cells);
+        let mut at = 0;
         for (i, &r) in self.runs.iter().enumerate() {
-            land.resize(land.len() + r as usize, i % 2 == 1);
+            if i % 2 == 1 {
+                land.set_range(at, at + r as usize);
+            }
+            at += r as usize;
         }
-        GridMap::from_cells(rows, cols, self.resolution, land)
+        GridMap::from_mask(rows, cols, self.resolution, land)
     }
 }
 
