@@ -108,17 +108,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
         if let Some(why) = &world.path.fallback {
             tracing::info!(ship = id, "planned with the wavefront: the potential field could not ({why})");
         }
-        let dir = (args.record.clone())
-            .unwrap_or_else(|| PathBuf::from("records").join(&run_id).join(format!("ship-{id}")));
-        let meta = Meta {
-            run: run_id.clone(),
-            ship: id,
-            scenario: scenario.name.clone(),
-            clock: None,
-            outcome: None,
-            counters: None,
-        };
-        let mut book = Logbook::create(&dir, meta, &text, &world.map, args.rejoin)?;
+        let (mut book, dir) = open_logbook(&args, &scenario, &text, &world, &run_id)?;
         let mut core = Core::new(world.ship(&scenario, id), plan(&scenario, &world, &args), Instant::now());
         if args.rejoin {
             let status = tokio::select! {
@@ -128,15 +118,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             core.rejoin(&status, unix_ns()).map_err(anyhow::Error::msg)?;
         }
         let outcome = drive(&mut core, &mut net, &mut rx, &mut book, &mut shutdown, args.peers).await;
-        let ended = match &outcome {
-            Ok(o) => format!("{o:?}"),
-            Err(e) => format!("error: {e:#}"),
-        };
-        let counters = shared::wire::ShipCounters {
-            peak_rss_kib: peak_rss_kib(),
-            ..core.counters()
-        };
-        book.finish(&ended, counters)?;
+        finish(book, &core, &outcome)?;
         tracing::info!(ship = id, record = %dir.display(), "record written");
         outcome
     }
@@ -149,6 +131,45 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
     }
     net.close().await;
     result
+}
+
+/// The ship's record, in `--record` or `records/<run>/ship-<id>`, and where it is.
+fn open_logbook(
+    args: &Args,
+    scenario: &Scenario,
+    text: &str,
+    world: &World,
+    run_id: &str,
+) -> Result<(Logbook, PathBuf)> {
+    let id = args.ship;
+    let dir = (args.record.clone()).unwrap_or_else(|| {
+        PathBuf::from("records")
+            .join(run_id)
+            .join(format!("ship-{id}"))
+    });
+    let meta = Meta {
+        run: run_id.to_string(),
+        ship: id,
+        scenario: scenario.name.clone(),
+        clock: None,
+        outcome: None,
+        counters: None,
+    };
+    let book = Logbook::create(&dir, meta, text, &world.map, args.rejoin)?;
+    Ok((book, dir))
+}
+
+/// Close the ship's record with how the run ended for it and the core's counters.
+fn finish(book: Logbook, core: &Core, outcome: &Result<Outcome>) -> Result<()> {
+    let ended = match outcome {
+        Ok(o) => format!("{o:?}"),
+        Err(e) => format!("error: {e:#}"),
+    };
+    let counters = shared::wire::ShipCounters {
+        peak_rss_kib: peak_rss_kib(),
+        ..core.counters()
+    };
+    book.finish(&ended, counters)
 }
 
 /// Realtime ticks: the tick of step k is at t0 + k * period (a late tick is made up at
@@ -175,24 +196,20 @@ async fn drive(
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
     peers: usize,
 ) -> Result<Outcome> {
-    let mut clock: Option<Interval> = None;
-    let mut mesh_logged = Instant::now();
+    let mut hands = Hands {
+        net,
+        book,
+        clock: None,
+        peers,
+        mesh_logged: Instant::now(),
+    };
     loop {
         let deadline = core.deadline();
+        let clock = &mut hands.clock;
         tokio::select! {
             heard = rx.recv() => {
                 let Some(heard) = heard else { bail!("zenoh session ended") };
-                let mut next = Some(heard);
-                // Take whatever else is already queued before stepping again.
-                while let Some(heard) = next.take().or_else(|| rx.try_recv().ok()) {
-                    match heard {
-                        Heard::Core(msg) => core.take(msg, Instant::now()),
-                        Heard::Record { query, reply } => {
-                            let _ = reply.send(core.answer(query, peak_rss_kib(), Instant::now()));
-                        }
-                    }
-                }
-                core.advance(Instant::now());
+                take_all(core, rx, heard);
             }
             _ = async { clock.as_mut().expect("guarded").tick().await }, if clock.is_some() => core.tick(),
             _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await }, if deadline.is_some() => {
@@ -201,46 +218,7 @@ async fn drive(
             _ = shutdown.as_mut() => core.interrupt(),
         }
         while let Some(effect) = core.poll() {
-            match effect {
-                Effect::State(s) => {
-                    net.publish_state(&s).await?;
-                    book.state(&s)?;
-                }
-                Effect::Event(e) => {
-                    net.publish_event(e.step, e.t, EventMsg::Ship(e.event))
-                        .await?;
-                    book.event(&e)?;
-                }
-                Effect::Links(sample) => {
-                    let links = EventMsg::Links(sample.links.clone());
-                    net.publish_event(sample.step, sample.t, links).await?;
-                    book.links(&sample)?;
-                }
-                Effect::Ready => {
-                    // In a mesh, a state published before the direct link to a neighbour
-                    // is up is lost for it: be ready only with every link up.
-                    let up = net.direct_peers().await;
-                    if up >= peers {
-                        net.publish_event(0, 0.0, EventMsg::Ready).await?;
-                    } else if mesh_logged.elapsed() > Duration::from_secs(5) {
-                        tracing::info!(
-                            ship = core.ship().id(),
-                            "waiting for the mesh: {up} of {peers} peers connected"
-                        );
-                        mesh_logged = Instant::now();
-                    }
-                }
-                Effect::Clock(c) => {
-                    net.set_clock(c).await?;
-                    book.set_clock(c)?;
-                }
-                Effect::Ticks {
-                    t0_unix_ns,
-                    period,
-                    step,
-                } => clock = Some(ticks(t0_unix_ns, period, step)),
-                Effect::Say(line) => tracing::info!(ship = core.ship().id(), "{line}"),
-            }
+            hands.carry_out(core, effect).await?;
         }
         if let Some(outcome) = core.outcome() {
             return match outcome.clone() {
@@ -248,5 +226,84 @@ async fn drive(
                 other => Ok(other),
             };
         }
+    }
+}
+
+/// Hand the core `heard` and whatever else is already queued, then let it step.
+fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard) {
+    let mut next = Some(heard);
+    // Take whatever else is already queued before stepping again.
+    while let Some(heard) = next.take().or_else(|| rx.try_recv().ok()) {
+        match heard {
+            Heard::Core(msg) => core.take(msg, Instant::now()),
+            Heard::Record { query, reply } => {
+                let _ = reply.send(core.answer(query, peak_rss_kib(), Instant::now()));
+            }
+        }
+    }
+    core.advance(Instant::now());
+}
+
+/// What carries out the core's effects: the session, the ship's record, the realtime
+/// clock, and the wait for the mesh.
+struct Hands<'a> {
+    net: &'a mut Net,
+    book: &'a mut Logbook,
+    /// Realtime ticks, once the core has asked for them.
+    clock: Option<Interval>,
+    /// Peers that must be directly connected before the ship is ready.
+    peers: usize,
+    /// When the wait for them was last logged.
+    mesh_logged: Instant,
+}
+
+impl Hands<'_> {
+    /// Carry out one of the core's effects.
+    async fn carry_out(&mut self, core: &Core, effect: Effect) -> Result<()> {
+        let (net, book) = (&mut *self.net, &mut *self.book);
+        match effect {
+            Effect::State(s) => {
+                net.publish_state(&s).await?;
+                book.state(&s)?;
+            }
+            Effect::Event(e) => {
+                net.publish_event(e.step, e.t, EventMsg::Ship(e.event))
+                    .await?;
+                book.event(&e)?;
+            }
+            Effect::Links(sample) => {
+                let links = EventMsg::Links(sample.links.clone());
+                net.publish_event(sample.step, sample.t, links).await?;
+                book.links(&sample)?;
+            }
+            Effect::Ready => self.ready(core).await?,
+            Effect::Clock(c) => {
+                net.set_clock(c).await?;
+                book.set_clock(c)?;
+            }
+            Effect::Ticks {
+                t0_unix_ns,
+                period,
+                step,
+            } => self.clock = Some(ticks(t0_unix_ns, period, step)),
+            Effect::Say(line) => tracing::info!(ship = core.ship().id(), "{line}"),
+        }
+        Ok(())
+    }
+
+    /// Announce readiness, once every direct link of a mesh is up: a state published
+    /// before the direct link to a neighbour is up is lost for it.
+    async fn ready(&mut self, core: &Core) -> Result<()> {
+        let (up, peers) = (self.net.direct_peers().await, self.peers);
+        if up >= peers {
+            self.net.publish_event(0, 0.0, EventMsg::Ready).await?;
+        } else if self.mesh_logged.elapsed() > Duration::from_secs(5) {
+            tracing::info!(
+                ship = core.ship().id(),
+                "waiting for the mesh: {up} of {peers} peers connected"
+            );
+            self.mesh_logged = Instant::now();
+        }
+        Ok(())
     }
 }

@@ -49,24 +49,50 @@ fn list(words: &[String]) -> String {
 
 /// The compose file for `req`.
 pub fn compose(req: &Request) -> Result<String> {
-    let file = req
-        .scenario
-        .file_name()
-        .and_then(|f| f.to_str())
-        .context("the scenario path has no file name")?;
-    let dir = match req.scenario.parent().and_then(|p| p.to_str()) {
-        Some("") | None => ".".to_string(),
-        Some(d) if d.starts_with('/') || d.starts_with('.') => d.to_string(),
-        Some(d) => format!("./{d}"),
-    };
+    let (file, dir) = scenario_place(req.scenario)?;
     let inside = format!("{SCENARIO_DIR}/{file}");
     // The coordinator's command, parsed by `run` itself so that the ships' endpoints are
     // laid out exactly as `run --no-launch --host` lays them out.
     let mut loaded = crate::files::load(req.scenario)?;
     let ships = loaded.scenario.ships();
     let run_id = std::mem::take(&mut loaded.scenario.name);
+    let words = run_words(req, &inside, &run_id, ships);
+    let setup = host_setup(req, &words, ships)?;
+    let services = Services {
+        req,
+        dir,
+        inside,
+        run_id,
+    };
+    let mut y = String::new();
+    push_header(&mut y, req, ships);
+    services.coordinator(&mut y, words);
+    for id in 1..=ships as ShipId {
+        services.ship(&mut y, &setup, id);
+    }
+    push_footer(&mut y, ships);
+    Ok(y)
+}
+
+/// The scenario's file name, and its directory as a relative or absolute path on the host
+/// (`.` when it has none).
+fn scenario_place(scenario: &Path) -> Result<(&str, String)> {
+    let file = scenario
+        .file_name()
+        .and_then(|f| f.to_str())
+        .context("the scenario path has no file name")?;
+    let dir = match scenario.parent().and_then(|p| p.to_str()) {
+        Some("") | None => ".".to_string(),
+        Some(d) if d.starts_with('/') || d.starts_with('.') => d.to_string(),
+        Some(d) => format!("./{d}"),
+    };
+    Ok((file, dir))
+}
+
+/// The arguments of the coordinator's `run` inside its container.
+fn run_words(req: &Request, inside: &str, run_id: &str, ships: usize) -> Vec<String> {
     let scheme = if req.secure { "tls" } else { "tcp" };
-    let mut words: Vec<String> = ["run", &inside, "--out", &format!("{RUNS_DIR}/{run_id}")]
+    let mut words: Vec<String> = ["run", inside, "--out", &format!("{RUNS_DIR}/{run_id}")]
         .map(String::from)
         .to_vec();
     words.extend(
@@ -90,9 +116,13 @@ pub fn compose(req: &Request) -> Result<String> {
     if req.secure {
         words.extend(["--secrets".into(), SECRETS_DIR.into()]);
     }
-    // Parse it as given on the host (the scenario is read here, not in a container; the
-    // live view's address is a name only the containers resolve).
-    let mut host_words = words.clone();
+    words
+}
+
+/// `run`'s setup of `words`, parsed as given on the host (the scenario is read here, not
+/// in a container; the live view's address is a name only the containers resolve).
+fn host_setup(req: &Request, words: &[String], ships: usize) -> Result<Setup> {
+    let mut host_words = words.to_vec();
     host_words[1] = req.scenario.display().to_string();
     if let Some(i) = host_words.iter().position(|w| w == "--serve") {
         host_words.drain(i..i + 2);
@@ -106,8 +136,11 @@ pub fn compose(req: &Request) -> Result<String> {
     if req.secure {
         setup.secrets = Some(Secrets::at(Path::new(SECRETS_DIR), ships));
     }
+    Ok(setup)
+}
 
-    let mut y = String::new();
+/// The comment at the top of the file and the start of its `services`.
+fn push_header(y: &mut String, req: &Request, ships: usize) {
     let cmd = format!(
         "coordinator compose {}{}",
         req.scenario.display(),
@@ -135,50 +168,87 @@ pub fn compose(req: &Request) -> Result<String> {
         );
     }
     let _ = writeln!(y, "version: \"3.8\"\n\nservices:");
-    let image = req.image.unwrap_or("shoal:latest");
-    let build = req.image.is_none();
-    let service = |y: &mut String, name: &str| {
-        let _ = writeln!(y, "  {name}:\n    image: {}", q(image));
-        if build {
+}
+
+/// The networks and named volumes at the end of the file.
+fn push_footer(y: &mut String, ships: usize) {
+    let _ = writeln!(y, "\nnetworks:\n  fleet:\n    driver: bridge\n\nvolumes:");
+    let _ = writeln!(y, "  telemetry: {{}}");
+    for id in 1..=ships {
+        let _ = writeln!(y, "  ship-{id}-record: {{}}");
+    }
+}
+
+/// What every service of the file shares: the image, the scenario's directory and the run.
+struct Services<'a> {
+    req: &'a Request<'a>,
+    /// The scenario's directory on the host, and the scenario's path inside.
+    dir: String,
+    inside: String,
+    run_id: String,
+}
+
+impl Services<'_> {
+    /// The lines every service starts with: its name, image and network.
+    fn service(&self, y: &mut String, name: &str) {
+        let _ = writeln!(
+            y,
+            "  {name}:\n    image: {}",
+            q(self.req.image.unwrap_or("shoal:latest"))
+        );
+        if self.req.image.is_none() {
             let _ = writeln!(y, "    build: .");
         }
         let _ = writeln!(y, "    networks: [fleet]");
-    };
-    // The coordinator.
-    service(&mut y, "coordinator");
-    let mut cmd = vec!["coordinator".to_string()];
-    cmd.extend(words);
-    let _ = writeln!(y, "    command: {}", list(&cmd));
-    let _ = writeln!(
-        y,
-        "    ports: [{}]",
-        q(&format!("127.0.0.1:{WEB_PORT}:{WEB_PORT}"))
-    );
-    let _ = writeln!(y, "    volumes:");
-    let _ = writeln!(y, "      - {}", q(&format!("{dir}:{SCENARIO_DIR}:ro")));
-    let _ = writeln!(y, "      - {}", q(&format!("telemetry:{RUNS_DIR}")));
-    if req.secure {
-        // Its identity, and what the identities were made for (checked at the start).
-        for f in ["coordinator.json5", "manifest.json"] {
-            let _ = writeln!(
-                y,
-                "      - {}",
-                q(&format!("{}/{f}:{SECRETS_DIR}/{f}:ro", req.secrets))
-            );
+    }
+
+    /// A read-only mount of `f` from the secrets directory.
+    fn secret(&self, y: &mut String, f: &str) {
+        let _ = writeln!(
+            y,
+            "      - {}",
+            q(&format!("{}/{f}:{SECRETS_DIR}/{f}:ro", self.req.secrets))
+        );
+    }
+
+    /// The coordinator's service, running `coordinator` with `words`.
+    fn coordinator(&self, y: &mut String, words: Vec<String>) {
+        self.service(y, "coordinator");
+        let mut cmd = vec!["coordinator".to_string()];
+        cmd.extend(words);
+        let _ = writeln!(y, "    command: {}", list(&cmd));
+        let _ = writeln!(
+            y,
+            "    ports: [{}]",
+            q(&format!("127.0.0.1:{WEB_PORT}:{WEB_PORT}"))
+        );
+        let _ = writeln!(y, "    volumes:");
+        let _ = writeln!(
+            y,
+            "      - {}",
+            q(&format!("{}:{SCENARIO_DIR}:ro", self.dir))
+        );
+        let _ = writeln!(y, "      - {}", q(&format!("telemetry:{RUNS_DIR}")));
+        if self.req.secure {
+            // Its identity, and what the identities were made for (checked at the start).
+            for f in ["coordinator.json5", "manifest.json"] {
+                self.secret(y, f);
+            }
         }
     }
-    // The ships.
-    for id in 1..=ships as ShipId {
+
+    /// Ship `id`'s service, running `agent` with the endpoints `setup` gives it.
+    fn ship(&self, y: &mut String, setup: &Setup, id: ShipId) {
         let _ = writeln!(y);
-        service(&mut y, &format!("ship-{id}"));
+        self.service(y, &format!("ship-{id}"));
         let mut cmd: Vec<String> = [
             "agent",
             "--scenario",
-            &inside,
+            &self.inside,
             "--ship",
             &id.to_string(),
             "--run",
-            &run_id,
+            &self.run_id,
             "--record",
             RECORD_DIR,
         ]
@@ -188,25 +258,18 @@ pub fn compose(req: &Request) -> Result<String> {
         let _ = writeln!(y, "    command: {}", list(&cmd));
         let _ = writeln!(y, "    depends_on: [coordinator]");
         let _ = writeln!(y, "    volumes:");
-        let _ = writeln!(y, "      - {}", q(&format!("{dir}:{SCENARIO_DIR}:ro")));
+        let _ = writeln!(
+            y,
+            "      - {}",
+            q(&format!("{}:{SCENARIO_DIR}:ro", self.dir))
+        );
         let _ = writeln!(
             y,
             "      - {}",
             q(&format!("ship-{id}-record:{RECORD_DIR}"))
         );
-        if req.secure {
-            let f = format!("{}.json5", secure::ship_cn(id));
-            let _ = writeln!(
-                y,
-                "      - {}",
-                q(&format!("{}/{f}:{SECRETS_DIR}/{f}:ro", req.secrets))
-            );
+        if self.req.secure {
+            self.secret(y, &format!("{}.json5", secure::ship_cn(id)));
         }
     }
-    let _ = writeln!(y, "\nnetworks:\n  fleet:\n    driver: bridge\n\nvolumes:");
-    let _ = writeln!(y, "  telemetry: {{}}");
-    for id in 1..=ships {
-        let _ = writeln!(y, "  ship-{id}-record: {{}}");
-    }
-    Ok(y)
 }

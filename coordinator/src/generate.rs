@@ -178,6 +178,20 @@ fn tree(normal: &[Xy], graph: GraphKind, degree: usize) -> Vec<Option<usize>> {
 
 /// The scenario's TOML text.
 pub fn generate(req: &Request) -> Result<String> {
+    check_request(req)?;
+    let fleet = Fleet::new(req);
+    let area = Area::fit(req, &fleet)?;
+    let obstacles = obstacles(req.map, &fleet, &area);
+    let t = toml_text(req, &fleet, &area, &obstacles);
+    // What is written must run: parse and plan it here.
+    let s = shared::scenario::Scenario::parse(&t).context("the generated scenario")?;
+    let map = s.build_map(None).context("the generated map")?;
+    shared::world::World::prepare(&s, map).context("the generated scenario")?;
+    Ok(t)
+}
+
+/// The limits on the fleet's size and the tree's degree.
+fn check_request(req: &Request) -> Result<()> {
     if req.ships < 2 {
         bail!(
             "--ships {}: a fleet is a leader and at least one follower",
@@ -190,114 +204,243 @@ pub fn generate(req: &Request) -> Result<String> {
     if req.degree == 0 {
         bail!("--degree 0: every ship must be heard by someone");
     }
-    let n = req.ships - 1;
-    let normal = normal_shape(req.shape, n);
-    let safe = safe_shape(&normal);
-    let parent = tree(&normal, req.graph, req.degree);
-    let extent = |shape: &[Xy]| {
-        shape
-            .iter()
-            .fold((0.0f64, 0.0f64), |(depth, half), &(x, y)| {
-                (depth.max(-x), half.max(y.abs()))
-            })
-    };
-    let (depth1, half1) = extent(&normal);
-    let (depth2, half2) = extent(&safe);
-    let depth = depth1.max(depth2);
-    // Room beside the fleet for the shores' influence (50 m with the thesis potential).
-    let margin = 120.0;
-    let (width, height) = req.size.unwrap_or_else(|| {
-        let h = (2.0 * (half1 + margin)).max(450.0).ceil();
-        let w = (4.0 * depth + 1500.0).max(1200.0).ceil();
-        (w, h)
-    });
-    let mid = height / 2.0;
-    if 2.0 * half1 + 40.0 > height {
-        bail!(
-            "--size {width}x{height}: the normal shape is {:.0} m wide; the map must be taller",
-            2.0 * half1
-        );
+    Ok(())
+}
+
+/// The followers' two shapes, who hears whom, and how far the shapes reach.
+struct Fleet {
+    /// Followers (the leader not counted).
+    n: usize,
+    normal: Vec<Xy>,
+    safe: Vec<Xy>,
+    parent: Vec<Option<usize>>,
+    /// Half the width of S1 and of S2.
+    half1: f64,
+    half2: f64,
+    /// How far behind the leader the deeper of the two shapes reaches.
+    depth: f64,
+}
+
+impl Fleet {
+    fn new(req: &Request) -> Self {
+        let n = req.ships - 1;
+        let normal = normal_shape(req.shape, n);
+        let safe = safe_shape(&normal);
+        let parent = tree(&normal, req.graph, req.degree);
+        let (depth1, half1) = extent(&normal);
+        let (depth2, half2) = extent(&safe);
+        Self {
+            n,
+            normal,
+            safe,
+            parent,
+            half1,
+            half2,
+            depth: depth1.max(depth2),
+        }
     }
-    let start = (depth + 40.0, mid);
-    let goal = (width - 50.0, mid);
-    if start.0 + 200.0 > goal.0 {
-        bail!("--size {width}x{height}: too short for a fleet {depth:.0} m deep");
+}
+
+/// Depth behind the leader and half-width of a shape.
+fn extent(shape: &[Xy]) -> (f64, f64) {
+    shape
+        .iter()
+        .fold((0.0f64, 0.0f64), |(depth, half), &(x, y)| {
+            (depth.max(-x), half.max(y.abs()))
+        })
+}
+
+/// The map's size and the leader's start and goal on its middle line.
+struct Area {
+    width: f64,
+    height: f64,
+    mid: f64,
+    start: Xy,
+    goal: Xy,
+}
+
+impl Area {
+    /// The requested size (or one fitted to the fleet), checked to hold the fleet.
+    fn fit(req: &Request, fleet: &Fleet) -> Result<Self> {
+        let (half1, depth) = (fleet.half1, fleet.depth);
+        // Room beside the fleet for the shores' influence (50 m with the thesis potential).
+        let margin = 120.0;
+        let (width, height) = req.size.unwrap_or_else(|| {
+            let h = (2.0 * (half1 + margin)).max(450.0).ceil();
+            let w = (4.0 * depth + 1500.0).max(1200.0).ceil();
+            (w, h)
+        });
+        let mid = height / 2.0;
+        if 2.0 * half1 + 40.0 > height {
+            bail!(
+                "--size {width}x{height}: the normal shape is {:.0} m wide; the map must be taller",
+                2.0 * half1
+            );
+        }
+        let start = (depth + 40.0, mid);
+        let goal = (width - 50.0, mid);
+        if start.0 + 200.0 > goal.0 {
+            bail!("--size {width}x{height}: too short for a fleet {depth:.0} m deep");
+        }
+        Ok(Self {
+            width,
+            height,
+            mid,
+            start,
+            goal,
+        })
     }
+}
+
+/// Where the narrows are: their ends along x, and the length of the ramps into them.
+struct Narrows {
+    a: f64,
+    b: f64,
+    ramp: f64,
+}
+
+/// The map's obstacles as TOML inline tables.
+fn obstacles(kind: MapKind, fleet: &Fleet, area: &Area) -> Vec<String> {
     let mut obstacles = Vec::new();
-    if req.map != MapKind::Open {
-        // The narrows: as wide as S2 plus room for the shores' influence on each side, and
-        // narrower than S1 plus that room, so the wings feel the shore.
-        let half_gap = (half2 + 45.0).max(40.0).min(half1 + 40.0);
-        let (a, b) = (width / 3.0, 2.0 * width / 3.0);
-        let ramp = (width / 12.0).min(300.0);
-        let (top, bottom) = (mid + half_gap, mid - half_gap);
-        obstacles.push(format!(
+    if kind == MapKind::Open {
+        return obstacles;
+    }
+    let narrows = Narrows {
+        a: area.width / 3.0,
+        b: 2.0 * area.width / 3.0,
+        ramp: (area.width / 12.0).min(300.0),
+    };
+    obstacles.extend(shores(fleet, area, &narrows));
+    if kind == MapKind::Harbour {
+        obstacles.extend(piers(fleet, area, &narrows));
+        obstacles.extend(bay(fleet, area));
+    }
+    obstacles
+}
+
+/// The two shores of the narrows.
+fn shores(fleet: &Fleet, area: &Area, n: &Narrows) -> [String; 2] {
+    // The narrows: as wide as S2 plus room for the shores' influence on each side, and
+    // narrower than S1 plus that room, so the wings feel the shore.
+    let half_gap = (fleet.half2 + 45.0).max(40.0).min(fleet.half1 + 40.0);
+    let (a, b, ramp, height) = (n.a, n.b, n.ramp, area.height);
+    let (top, bottom) = (area.mid + half_gap, area.mid - half_gap);
+    [
+        format!(
             "{{ type = \"polygon\", points = [[{:.1}, {height:.1}], [{:.1}, {top:.1}], [{:.1}, {top:.1}], [{:.1}, {height:.1}]] }}",
             a - ramp,
             a,
             b,
             b + ramp
-        ));
-        obstacles.push(format!(
+        ),
+        format!(
             "{{ type = \"polygon\", points = [[{:.1}, 0.0], [{:.1}, {bottom:.1}], [{:.1}, {bottom:.1}], [{:.1}, 0.0]] }}",
             a - ramp,
             a,
             b,
             b + ramp
-        ));
-        if req.map == MapKind::Harbour {
-            // Piers from both shores, in the open water before and after the narrows,
-            // reaching half-way to the fleet's lane.
-            let reach = ((height / 2.0 - half1 - 20.0) * 0.5).max(0.0);
-            let pier = |x: f64, from_top: bool| {
-                let (y0, y1) = if from_top {
-                    (height - reach, height)
-                } else {
-                    (0.0, reach)
-                };
-                format!(
-                    "{{ type = \"rect\", min = [{:.1}, {y0:.1}], max = [{:.1}, {y1:.1}] }}",
-                    x - 4.0,
-                    x + 4.0
-                )
-            };
-            if reach >= 10.0 {
-                for k in 1..=3 {
-                    let before = start.0 + (a - ramp - start.0) * k as f64 / 4.0;
-                    let after = b + ramp + (goal.0 - b - ramp) * k as f64 / 4.0;
-                    for x in [before, after] {
-                        obstacles.push(pier(x, k % 2 == 0));
-                        obstacles.push(pier(x + 30.0, k % 2 == 1));
-                    }
-                }
-            }
-            // A bay open towards the start beside the leader's lane: three quays.
-            let (bx, by) = (start.0 + 60.0, (mid + half1 + 30.0).min(height - 80.0));
-            if by + 60.0 < height {
-                obstacles.push(format!(
-                    "{{ type = \"rect\", min = [{:.1}, {by:.1}], max = [{:.1}, {:.1}] }}",
-                    bx,
-                    bx + 80.0,
-                    by + 4.0
-                ));
-                obstacles.push(format!(
-                    "{{ type = \"rect\", min = [{:.1}, {by:.1}], max = [{:.1}, {:.1}] }}",
-                    bx + 76.0,
-                    bx + 80.0,
-                    by + 50.0
-                ));
-                obstacles.push(format!(
-                    "{{ type = \"rect\", min = [{:.1}, {:.1}], max = [{:.1}, {:.1}] }}",
-                    bx,
-                    by + 46.0,
-                    bx + 80.0,
-                    by + 50.0
-                ));
+        ),
+    ]
+}
+
+/// Piers from both shores, in the open water before and after the narrows, reaching
+/// half-way to the fleet's lane (none where that is under 10 m).
+fn piers(fleet: &Fleet, area: &Area, n: &Narrows) -> Vec<String> {
+    let height = area.height;
+    let reach = ((height / 2.0 - fleet.half1 - 20.0) * 0.5).max(0.0);
+    let pier = |x: f64, from_top: bool| {
+        let (y0, y1) = if from_top {
+            (height - reach, height)
+        } else {
+            (0.0, reach)
+        };
+        format!(
+            "{{ type = \"rect\", min = [{:.1}, {y0:.1}], max = [{:.1}, {y1:.1}] }}",
+            x - 4.0,
+            x + 4.0
+        )
+    };
+    let mut out = Vec::new();
+    if reach >= 10.0 {
+        let (start, goal) = (area.start.0, area.goal.0);
+        for k in 1..=3 {
+            let before = start + (n.a - n.ramp - start) * k as f64 / 4.0;
+            let after = n.b + n.ramp + (goal - n.b - n.ramp) * k as f64 / 4.0;
+            for x in [before, after] {
+                out.push(pier(x, k % 2 == 0));
+                out.push(pier(x + 30.0, k % 2 == 1));
             }
         }
     }
+    out
+}
+
+/// A bay open towards the start beside the leader's lane: three quays (none where the map
+/// has no room for it).
+fn bay(fleet: &Fleet, area: &Area) -> Vec<String> {
+    let height = area.height;
+    let (bx, by) = (
+        area.start.0 + 60.0,
+        (area.mid + fleet.half1 + 30.0).min(height - 80.0),
+    );
+    if by + 60.0 < height {
+        vec![
+            format!(
+                "{{ type = \"rect\", min = [{:.1}, {by:.1}], max = [{:.1}, {:.1}] }}",
+                bx,
+                bx + 80.0,
+                by + 4.0
+            ),
+            format!(
+                "{{ type = \"rect\", min = [{:.1}, {by:.1}], max = [{:.1}, {:.1}] }}",
+                bx + 76.0,
+                bx + 80.0,
+                by + 50.0
+            ),
+            format!(
+                "{{ type = \"rect\", min = [{:.1}, {:.1}], max = [{:.1}, {:.1}] }}",
+                bx,
+                by + 46.0,
+                bx + 80.0,
+                by + 50.0
+            ),
+        ]
+    } else {
+        Vec::new()
+    }
+}
+
+/// The whole file: the header, the map, the leader, the formation, the followers.
+fn toml_text(req: &Request, fleet: &Fleet, area: &Area, obstacles: &[String]) -> String {
+    let (width, height, start, goal) = (area.width, area.height, area.start, area.goal);
     let speed = 2.5;
     let steps = ((goal.0 - start.0) / speed * 1.6 / 0.05 + 4000.0).ceil() as u64;
+    let mut t = header(req, fleet.n, width, height);
+    let _ = writeln!(
+        t,
+        "name = {}\ndt = 0.05\nmax_steps = {steps}\nseed = 1\n",
+        toml_str(&req.name)
+    );
+    let _ = writeln!(
+        t,
+        "[map]\nsize = [{width:.1}, {height:.1}]\nresolution = 1.0\nobstacles = ["
+    );
+    for o in obstacles {
+        let _ = writeln!(t, "  {o},");
+    }
+    let _ = writeln!(t, "]\n");
+    let _ = writeln!(
+        t,
+        "[leader]\nstart = [{:.1}, {:.1}]\ngoal = [{:.1}, {:.1}]\nspeed = {speed}\n",
+        start.0, start.1, goal.0, goal.1
+    );
+    push_formation(&mut t, fleet);
+    push_followers(&mut t, fleet, start);
+    t
+}
+
+/// The comment at the top: what was asked for.
+fn header(req: &Request, n: usize, width: f64, height: f64) -> String {
     let mut t = String::new();
     let shape = format!("{:?}", req.shape).to_lowercase();
     let map = format!("{:?}", req.map).to_lowercase();
@@ -312,29 +455,17 @@ pub fn generate(req: &Request) -> Result<String> {
          # S1 is the {shape}, S2 a file behind the leader; ships are {SPACING} m apart in both.",
         req.ships, req.ships
     );
-    let _ = writeln!(
-        t,
-        "name = {}\ndt = 0.05\nmax_steps = {steps}\nseed = 1\n",
-        toml_str(&req.name)
-    );
-    let _ = writeln!(
-        t,
-        "[map]\nsize = [{width:.1}, {height:.1}]\nresolution = 1.0\nobstacles = ["
-    );
-    for o in &obstacles {
-        let _ = writeln!(t, "  {o},");
-    }
-    let _ = writeln!(t, "]\n");
-    let _ = writeln!(
-        t,
-        "[leader]\nstart = [{:.1}, {:.1}]\ngoal = [{:.1}, {:.1}]\nspeed = {speed}\n",
-        start.0, start.1, goal.0, goal.1
-    );
+    t
+}
+
+/// The `[formation]` table: the shapes' names and the adjacency matrix, a row per ship.
+fn push_formation(t: &mut String, fleet: &Fleet) {
+    let n = fleet.n;
     let _ = writeln!(
         t,
         "[formation]\nnormal = \"S1\"\nsafe = \"S2\"\nadjacency = ["
     );
-    for (i, p) in parent.iter().enumerate() {
+    for (i, p) in fleet.parent.iter().enumerate() {
         let heard = p.map_or(n, |j| j);
         let row: Vec<&str> = (0..=n)
             .map(|k| if k == heard { "1" } else { "0" })
@@ -342,23 +473,22 @@ pub fn generate(req: &Request) -> Result<String> {
         let _ = writeln!(t, "  [{}], # follower {}", row.join(", "), i + 1);
     }
     let _ = writeln!(t, "  [{}], # the leader\n]", vec!["0"; n + 1].join(", "));
-    for i in 0..n {
+}
+
+/// One `[[follower]]` table per follower: its start in S1 and its two offsets.
+fn push_followers(t: &mut String, fleet: &Fleet, start: Xy) {
+    for (normal, safe) in fleet.normal.iter().zip(&fleet.safe) {
         let _ = writeln!(
             t,
             "\n[[follower]]\nstart = [{:.1}, {:.1}]\nS1 = [{:.1}, {:.1}]\nS2 = [{:.1}, {:.1}]",
-            start.0 + normal[i].0,
-            start.1 + normal[i].1,
-            normal[i].0,
-            normal[i].1,
-            safe[i].0,
-            safe[i].1
+            start.0 + normal.0,
+            start.1 + normal.1,
+            normal.0,
+            normal.1,
+            safe.0,
+            safe.1
         );
     }
-    // What is written must run: parse and plan it here.
-    let s = shared::scenario::Scenario::parse(&t).context("the generated scenario")?;
-    let map = s.build_map(None).context("the generated map")?;
-    shared::world::World::prepare(&s, map).context("the generated scenario")?;
-    Ok(t)
 }
 
 fn toml_str(s: &str) -> String {

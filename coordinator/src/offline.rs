@@ -58,15 +58,8 @@ pub fn run(command: Command) -> Result<()> {
             name,
             out,
         } => {
-            let name = name.unwrap_or_else(|| {
-                let lower = |v: String| v.to_lowercase();
-                format!(
-                    "{}-{ships}-{}",
-                    lower(format!("{map:?}")),
-                    lower(format!("{shape:?}"))
-                )
-            });
-            let text = crate::generate::generate(&crate::generate::Request {
+            let name = name.unwrap_or_else(|| default_name(map, ships, shape));
+            let req = crate::generate::Request {
                 ships,
                 shape,
                 map,
@@ -74,11 +67,8 @@ pub fn run(command: Command) -> Result<()> {
                 degree,
                 size,
                 name,
-            })?;
-            std::fs::write(&out, text)
-                .with_context(|| format!("cannot write {}", out.display()))?;
-            shoal_io::say!("coordinator: wrote {} ({ships} ships)", out.display());
-            Ok(())
+            };
+            generate_cmd(&req, &out)
         }
         Command::Compose {
             scenario,
@@ -87,25 +77,65 @@ pub fn run(command: Command) -> Result<()> {
             secrets,
             clock,
             time_warp,
-        } => {
-            let mut clock_args = vec!["--clock".to_string(), clock.name().to_string()];
-            if clock == crate::cli::ClockArg::Realtime {
-                clock_args.extend(["--time-warp".into(), time_warp.to_string()]);
-            }
-            let text = crate::compose::compose(&crate::compose::Request {
-                scenario: &scenario,
-                image: image.as_deref(),
-                secure,
-                secrets: &secrets,
-                clock: &clock_args,
-            })?;
-            print!("{text}");
-            Ok(())
-        }
+        } => compose_cmd(
+            &scenario,
+            image.as_deref(),
+            secure,
+            &secrets,
+            clock,
+            time_warp,
+        ),
         Command::Run(_) | Command::Router { .. } | Command::Fault { .. } | Command::View { .. } => {
             unreachable!("main dispatches the network commands")
         }
     }
+}
+
+/// `generate`'s default scenario name: map, fleet size and shape, as in `channel-10-v`.
+fn default_name(
+    map: crate::generate::MapKind,
+    ships: usize,
+    shape: crate::generate::Shape,
+) -> String {
+    let lower = |v: String| v.to_lowercase();
+    format!(
+        "{}-{ships}-{}",
+        lower(format!("{map:?}")),
+        lower(format!("{shape:?}"))
+    )
+}
+
+/// `coordinator generate`: write the scenario `req` asks for to `out`.
+fn generate_cmd(req: &crate::generate::Request, out: &Path) -> Result<()> {
+    let text = crate::generate::generate(req)?;
+    std::fs::write(out, text).with_context(|| format!("cannot write {}", out.display()))?;
+    shoal_io::say!("coordinator: wrote {} ({} ships)", out.display(), req.ships);
+    Ok(())
+}
+
+/// `coordinator compose`: print the compose file of `scenario`, with `run`'s clock
+/// arguments.
+fn compose_cmd(
+    scenario: &Path,
+    image: Option<&str>,
+    secure: bool,
+    secrets: &str,
+    clock: crate::cli::ClockArg,
+    time_warp: f64,
+) -> Result<()> {
+    let mut clock_args = vec!["--clock".to_string(), clock.name().to_string()];
+    if clock == crate::cli::ClockArg::Realtime {
+        clock_args.extend(["--time-warp".into(), time_warp.to_string()]);
+    }
+    let text = crate::compose::compose(&crate::compose::Request {
+        scenario,
+        image,
+        secure,
+        secrets,
+        clock: &clock_args,
+    })?;
+    print!("{text}");
+    Ok(())
 }
 
 /// Load, validate and set up a scenario: the one place its positions meet the map.
@@ -283,6 +313,14 @@ fn check_cmd(path: &Path) -> Result<()> {
         "graph: {} followers + leader, spanning tree rooted at the leader: yes",
         g.followers()
     );
+    print_followers(s);
+    println!("ok");
+    Ok(())
+}
+
+/// One line per follower: its start, whom it hears with which weight, its eta and shapes.
+fn print_followers(s: &Scenario) {
+    let g = &s.formation.graph;
     for (i, fol) in s.followers.iter().enumerate() {
         let id = i as ShipId + 1;
         let links: Vec<String> = g
@@ -310,8 +348,6 @@ fn check_cmd(path: &Path) -> Result<()> {
             shapes.join(" ")
         );
     }
-    println!("ok");
-    Ok(())
 }
 
 /// `coordinator secrets`: the material of a secure fleet, made ahead of time.

@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
+use std::iter::Peekable;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -153,6 +154,7 @@ pub fn write(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<
     Ok(path)
 }
 
+/// The attachments, the channels and every message of the run, in log time order.
 fn fill<W: Write + Seek>(
     log: &mut Log<W>,
     out: &Path,
@@ -161,16 +163,6 @@ fn fill<W: Write + Seek>(
     data: &RunData,
 ) -> Result<()> {
     let overview = Overview::new(s, world);
-    let attach = |log: &mut Log<W>, name: &str, media: &str, bytes: Vec<u8>| -> Result<()> {
-        log.w.attach(&mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: name.into(),
-            media_type: media.into(),
-            data: bytes.into(),
-        })?;
-        Ok(())
-    };
     attach(
         log,
         "overview.json",
@@ -178,94 +170,165 @@ fn fill<W: Write + Seek>(
         serde_json::to_vec(&overview)?,
     )?;
     attach(log, "map.png", "image/png", map_png(&world.map))?;
-    let state_schema =
-        log.w
-            .add_schema("shoal.ShipState", "jsonschema", STATE_SCHEMA.as_bytes())?;
-    let scene_schema = log.w.add_schema(
-        "foxglove.SceneUpdate",
-        "jsonschema",
-        SCENE_SCHEMA.as_bytes(),
+    let channels = Channels::declare(log, s.ships())?;
+    log.put(
+        channels.scene,
+        0.0,
+        &scene::background(&world.map, &overview),
     )?;
-    let event_schema = log
-        .w
-        .add_schema("shoal.Event", "jsonschema", EVENT_SCHEMA.as_bytes())?;
-    let links_schema =
-        log.w
-            .add_schema("shoal.LinkSample", "jsonschema", LINKS_SCHEMA.as_bytes())?;
-    let scene_ch = log.channel("/fleet/scene", scene_schema)?;
-    let events_ch = log.channel("/fleet/events", event_schema)?;
-    let links_ch = log.channel("/fleet/links", links_schema)?;
-    let mut ships = BTreeMap::new();
-    for id in 1..=s.ships() as ShipId {
-        ships.insert(id, log.channel(&format!("/ship/{id}/state"), state_schema)?);
-    }
-    log.put(scene_ch, 0.0, &scene::background(&world.map, &overview))?;
-
-    let mut samples: Vec<(ShipId, &LinkSample)> = (data.links.iter())
-        .flat_map(|(to, v)| v.iter().map(move |sm| (*to, sm)))
-        .collect();
-    samples.sort_by_key(|(to, sm)| (sm.step, *to));
-    let (mut events, mut samples) = (
-        data.events.iter().peekable(),
-        samples.into_iter().peekable(),
-    );
-    let mut board = Board::new(s);
-    let scene_every = ((SCENE_EVERY_S / s.dt).round() as u64).max(1);
-    let (width, height) = world.map.size();
-    let ship_size = (width.max(height) / 120.0).max(1.0);
-    let leader = s.leader_id();
+    let mut replay = Replay::new(s, world, data, &channels);
     let mut last: Option<(u64, f64)> = None;
-    let frame_at = |log: &mut Log<W>, board: &Board, t: f64| -> Result<()> {
-        log.put(
-            scene_ch,
-            t,
-            &scene::frame(&board.frame(None), ns(t), leader, ship_size),
-        )
-    };
-    let mut catch_up = |log: &mut Log<W>, board: &mut Board, step: u64| -> Result<()> {
-        while let Some(e) = events.next_if(|e| e.step <= step) {
-            board.event(e);
-            log.put(events_ch, e.t, e)?;
-        }
-        while let Some((to, sm)) = samples.next_if(|(_, sm)| sm.step <= step) {
-            board.sample(to, sm);
-            let json = LinksJson {
-                step: sm.step,
-                t: sm.t,
-                to,
-                links: sm.links.clone(),
-            };
-            log.put(links_ch, sm.t, &json)?;
-        }
-        Ok(())
-    };
     for row in read_rows(&out.join("telemetry.csv"))? {
         let st = row?;
         if let Some((step, t)) = last.filter(|(step, _)| *step != st.step) {
-            if step % scene_every == 0 {
-                frame_at(log, &board, t)?;
+            if step % replay.scene_every == 0 {
+                replay.frame(log, t)?;
             }
         }
         if last.is_none_or(|(step, _)| step != st.step) {
-            catch_up(log, &mut board, st.step)?;
+            replay.catch_up(log, st.step)?;
         }
-        let Some(&ch) = ships.get(&st.ship) else {
+        let Some(&ch) = channels.ships.get(&st.ship) else {
             bail!(
                 "telemetry.csv has ship {}, the scenario has {}",
                 st.ship,
                 s.ships()
             );
         };
-        board.state(&st);
+        replay.board.state(&st);
         log.put(ch, st.t, &StateJson::from(&st))?;
         last = Some((st.step, st.t));
     }
     // What came after the last row (events of the end, the last samples) is kept too.
-    catch_up(log, &mut board, u64::MAX)?;
+    replay.catch_up(log, u64::MAX)?;
     if let Some((_, t)) = last {
-        frame_at(log, &board, t)?;
+        replay.frame(log, t)?;
     }
     Ok(())
+}
+
+/// Attach a file named `name` to the log, at time 0.
+fn attach<W: Write + Seek>(
+    log: &mut Log<W>,
+    name: &str,
+    media: &str,
+    bytes: Vec<u8>,
+) -> Result<()> {
+    log.w.attach(&mcap::Attachment {
+        log_time: 0,
+        create_time: 0,
+        name: name.into(),
+        media_type: media.into(),
+        data: bytes.into(),
+    })?;
+    Ok(())
+}
+
+/// The log's channels, each with its schema.
+struct Channels {
+    scene: u16,
+    events: u16,
+    links: u16,
+    /// Each ship's state channel, by ship id.
+    ships: BTreeMap<ShipId, u16>,
+}
+
+impl Channels {
+    /// Add the schemas, then the channels of the fleet and of each of its `ships` ships.
+    fn declare<W: Write + Seek>(log: &mut Log<W>, ships: usize) -> Result<Self> {
+        let state_schema =
+            log.w
+                .add_schema("shoal.ShipState", "jsonschema", STATE_SCHEMA.as_bytes())?;
+        let scene_schema = log.w.add_schema(
+            "foxglove.SceneUpdate",
+            "jsonschema",
+            SCENE_SCHEMA.as_bytes(),
+        )?;
+        let event_schema =
+            log.w
+                .add_schema("shoal.Event", "jsonschema", EVENT_SCHEMA.as_bytes())?;
+        let links_schema =
+            log.w
+                .add_schema("shoal.LinkSample", "jsonschema", LINKS_SCHEMA.as_bytes())?;
+        let scene = log.channel("/fleet/scene", scene_schema)?;
+        let events = log.channel("/fleet/events", event_schema)?;
+        let links = log.channel("/fleet/links", links_schema)?;
+        let mut by_ship = BTreeMap::new();
+        for id in 1..=ships as ShipId {
+            by_ship.insert(id, log.channel(&format!("/ship/{id}/state"), state_schema)?);
+        }
+        Ok(Self {
+            scene,
+            events,
+            links,
+            ships: by_ship,
+        })
+    }
+}
+
+/// The run replayed on a [`Board`] as the rows are logged: the events and link samples
+/// are logged as their steps come, and the scene frames drawn from the board.
+struct Replay<'a> {
+    board: Board,
+    events: Peekable<std::slice::Iter<'a, Record>>,
+    /// (receiving ship, sample), in step order.
+    samples: Peekable<std::vec::IntoIter<(ShipId, &'a LinkSample)>>,
+    /// Steps between two scene frames.
+    scene_every: u64,
+    ship_size: f64,
+    leader: ShipId,
+    scene_ch: u16,
+    events_ch: u16,
+    links_ch: u16,
+}
+
+impl<'a> Replay<'a> {
+    fn new(s: &Scenario, world: &World, data: &'a RunData, channels: &Channels) -> Self {
+        let mut samples: Vec<(ShipId, &LinkSample)> = (data.links.iter())
+            .flat_map(|(to, v)| v.iter().map(move |sm| (*to, sm)))
+            .collect();
+        samples.sort_by_key(|(to, sm)| (sm.step, *to));
+        let (width, height) = world.map.size();
+        Self {
+            board: Board::new(s),
+            events: data.events.iter().peekable(),
+            samples: samples.into_iter().peekable(),
+            scene_every: ((SCENE_EVERY_S / s.dt).round() as u64).max(1),
+            ship_size: (width.max(height) / 120.0).max(1.0),
+            leader: s.leader_id(),
+            scene_ch: channels.scene,
+            events_ch: channels.events,
+            links_ch: channels.links,
+        }
+    }
+
+    /// Log a scene frame of the board at `t`.
+    fn frame<W: Write + Seek>(&self, log: &mut Log<W>, t: f64) -> Result<()> {
+        log.put(
+            self.scene_ch,
+            t,
+            &scene::frame(&self.board.frame(None), ns(t), self.leader, self.ship_size),
+        )
+    }
+
+    /// Log (and show on the board) the events and samples up to `step`.
+    fn catch_up<W: Write + Seek>(&mut self, log: &mut Log<W>, step: u64) -> Result<()> {
+        while let Some(e) = self.events.next_if(|e| e.step <= step) {
+            self.board.event(e);
+            log.put(self.events_ch, e.t, e)?;
+        }
+        while let Some((to, sm)) = self.samples.next_if(|(_, sm)| sm.step <= step) {
+            self.board.sample(to, sm);
+            let json = LinksJson {
+                step: sm.step,
+                t: sm.t,
+                to,
+                links: sm.links.clone(),
+            };
+            log.put(self.links_ch, sm.t, &json)?;
+        }
+        Ok(())
+    }
 }
 
 /// A run read back from its `telemetry.mcap`.

@@ -23,22 +23,13 @@ pub fn summary(
     written: &[PathBuf],
 ) -> String {
     let mut t = String::new();
-    let end = run.map_or_else(
-        || {
-            if s.settled {
-                "settled".to_string()
-            } else if s.all_stopped {
-                "safe stop".into()
-            } else {
-                "max steps".into()
-            }
-        },
-        |r| r.end.replace('_', " "),
-    );
     let _ = writeln!(
         t,
-        "{name}: {end} after {} steps, {:.1} s simulated in {:.1} s",
-        s.steps, s.sim_time_s, s.wall_time_s
+        "{name}: {} after {} steps, {:.1} s simulated in {:.1} s",
+        end(s, run),
+        s.steps,
+        s.sim_time_s,
+        s.wall_time_s
     );
     let mut row = |k: &str, v: String| {
         let _ = writeln!(t, "  {k:<18}{v}");
@@ -72,11 +63,42 @@ pub fn summary(
             s.final_formation_error_m
         ),
     );
+    row("messages lost", lost(s, run));
+    row("degraded", degraded(s));
+    if let Some(r) = run.filter(|r| r.late_rows > 0) {
+        row(
+            "late rows",
+            format!("{} (merged from the ships' records)", r.late_rows),
+        );
+    }
+    row("files", files(out, written));
+    t
+}
+
+/// How the run ended, in words: the networked run's own end, or what the summary says.
+fn end(s: &Summary, run: Option<&RunFigures>) -> String {
+    run.map_or_else(
+        || {
+            if s.settled {
+                "settled".to_string()
+            } else if s.all_stopped {
+                "safe stop".into()
+            } else {
+                "max steps".into()
+            }
+        },
+        |r| r.end.replace('_', " "),
+    )
+}
+
+/// Messages dropped or missing on the links, and what the coordinator heard of a
+/// networked run.
+fn lost(s: &Summary, run: Option<&RunFigures>) -> String {
     let (dropped, missing) = s
         .links
         .iter()
         .fold((0, 0), |(d, m), l| (d + l.dropped_injected, m + l.missing));
-    let lost = match run {
+    match run {
         Some(r) => format!(
             "{} injected, {} missing on the links; the coordinator heard {} of {} states live",
             dropped,
@@ -85,26 +107,24 @@ pub fn summary(
             r.sent
         ),
         None => format!("{dropped} injected, {missing} missing on the links"),
-    };
-    row("messages lost", lost);
+    }
+}
+
+/// The ships that spent time degraded, and how long, or `none`.
+fn degraded(s: &Summary) -> String {
     let degraded: Vec<String> = (s.ships.iter())
         .filter(|sh| sh.degraded_s > 0.0)
         .map(|sh| format!("ship {} {:.1} s", sh.ship, sh.degraded_s))
         .collect();
-    row(
-        "degraded",
-        if degraded.is_empty() {
-            "none".into()
-        } else {
-            degraded.join(", ")
-        },
-    );
-    if let Some(r) = run.filter(|r| r.late_rows > 0) {
-        row(
-            "late rows",
-            format!("{} (merged from the ships' records)", r.late_rows),
-        );
+    if degraded.is_empty() {
+        "none".into()
+    } else {
+        degraded.join(", ")
     }
+}
+
+/// The output directory and the files in it: the records, then what was `written`.
+fn files(out: &Path, written: &[PathBuf]) -> String {
     let mut files: Vec<String> = ["telemetry.csv", "events.jsonl", "summary.json"]
         .map(String::from)
         .to_vec();
@@ -114,9 +134,5 @@ pub fn summary(
             .filter_map(|p| p.file_name())
             .map(|f| f.to_string_lossy().to_string()),
     );
-    row(
-        "files",
-        format!("{}/ ({})", out.display(), files.join(", ")),
-    );
-    t
+    format!("{}/ ({})", out.display(), files.join(", "))
 }

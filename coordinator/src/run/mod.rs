@@ -49,21 +49,66 @@ fn now() -> Now {
 pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<End> {
     let started = Instant::now();
     // Everything that can be wrong with the input is checked before any process starts.
-    let setup = Setup::from_args(&args)?;
+    let mut setup = Setup::from_args(&args)?;
     files::out_dir(&args.out)?;
     crate::offline::write_path_csv(&args.out, &setup.s, &setup.world)?;
     // The page is served before any process starts, so that a taken port is an error
     // without a fleet to stop.
-    let live = match args.serve {
-        Some(addr) => {
-            let live = Live::start(addr, &setup.s, &setup.world).await?;
-            shoal_io::say!("coordinator: live view at http://{}/", live.addr());
-            Some(live)
-        }
-        None => None,
-    };
-    let mut setup = setup;
+    let live = serve(&args, &setup).await?;
     setup.secure(&args)?;
+    let (net, mut rx) = open_net(&setup, &args).await?;
+    let mut agents = match launch_agents(&setup, &args).await {
+        Ok(agents) => agents,
+        Err(e) => {
+            net.close().await;
+            return Err(e);
+        }
+    };
+    tokio::pin!(shutdown);
+    let s = &setup.s;
+    let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
+    let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
+    let mut sinks = Sinks {
+        rec: Records::new(&args.out),
+        live,
+        progress: Progress::new(expected, s.max_steps, s.ships()),
+    };
+    let result = drive(
+        &mut book,
+        &net,
+        &mut rx,
+        &mut agents,
+        &mut shutdown,
+        &mut sinks,
+    )
+    .await;
+    let exits = wind_down(net, &mut agents, &mut sinks, &result).await;
+    let end = result?;
+    let mut report = final_report(&book, &setup, &args.out, end, &exits)?;
+    report.base.wall_time_s = started.elapsed().as_secs_f64();
+    files::write_json(args.out.join("summary.json"), &report)?;
+    let written = if book.started() {
+        products::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
+        products::write(&args.out, s, &setup.world, !args.no_plots)?
+    } else {
+        Vec::new()
+    };
+    tell_the_end(&setup, &report, &args.out, &written);
+    Ok(end)
+}
+
+/// The live view, when `--serve` asks for one.
+async fn serve(args: &RunArgs, setup: &Setup) -> Result<Option<Live>> {
+    let Some(addr) = args.serve else {
+        return Ok(None);
+    };
+    let live = Live::start(addr, &setup.s, &setup.world).await?;
+    shoal_io::say!("coordinator: live view at http://{}/", live.addr());
+    Ok(Some(live))
+}
+
+/// The coordinator's zenoh session, opened as `setup` says, and told to the user.
+async fn open_net(setup: &Setup, args: &RunArgs) -> Result<(Net, UnboundedReceiver<Heard>)> {
     if let Some(secrets) = &setup.secrets {
         shoal_io::say!(
             "coordinator: secure run: mutual TLS and access control, identities in {}",
@@ -80,7 +125,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
             .map(|s| s.coordinator.config.as_path()),
     )?;
     let (s, run_id) = (&setup.s, &setup.run_id);
-    let (net, mut rx) = Net::open(
+    let opened = Net::open(
         config,
         setup.keys.clone(),
         run_id.clone(),
@@ -101,45 +146,42 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     shoal_io::say!(
         "coordinator: run {run_id:?}, {n} ships, {clock} clock, zenoh {role} {endpoints}"
     );
-    let mut agents = match launch_agents(&setup, &args).await {
-        Ok(agents) => agents,
-        Err(e) => {
-            net.close().await;
-            return Err(e);
-        }
-    };
-    tokio::pin!(shutdown);
-    let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
-    let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
-    let mut sinks = Sinks {
-        rec: Records::new(&args.out),
-        live,
-        progress: Progress::new(expected, s.max_steps, s.ships()),
-    };
-    let result = drive(
-        &mut book,
-        &net,
-        &mut rx,
-        &mut agents,
-        &mut shutdown,
-        &mut sinks,
-    )
-    .await;
+    Ok(opened)
+}
+
+/// Whatever happened: tell the live view how the run ended, stop the fleet, reap what we
+/// launched and close the session; returns how each agent exited.
+async fn wind_down(
+    net: Net,
+    agents: &mut [Launched],
+    sinks: &mut Sinks,
+    result: &Result<End>,
+) -> Vec<(ShipId, Option<std::process::ExitStatus>)> {
     if let Some(live) = sinks.live.take() {
-        let how = match &result {
+        let how = match result {
             Ok(end) => end.name(),
             Err(_) => "failed",
         };
         live.end(how).await;
     }
-    // Whatever happened, stop the fleet and reap what we launched.
     let _ = net.control(ControlMsg::Stop { at_step: u64::MAX }).await;
-    let exits = reap(&mut agents, result.is_ok()).await;
+    let exits = reap(agents, result.is_ok()).await;
     net.close().await;
-    let end = result?;
+    exits
+}
+
+/// The run's summary: the book's report, with the figures of the merged telemetry when
+/// the ships handed rows over, and how each launched agent exited.
+fn final_report(
+    book: &Book,
+    setup: &Setup,
+    out: &Path,
+    end: End,
+    exits: &[(ShipId, Option<std::process::ExitStatus>)],
+) -> Result<RunSummary> {
     let mut report = book.report(end, setup.launch.is_some());
     if book.started() {
-        if let Some(merged) = complete_the_records(&book, &setup, &args.out)? {
+        if let Some(merged) = complete_the_records(book, setup, out)? {
             let network = std::mem::take(&mut report.base.links);
             let ships = std::mem::take(&mut report.base.ships);
             report.base = Summary {
@@ -149,22 +191,13 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
             };
         }
     }
-    report.run = run_id.clone();
+    report.run = setup.run_id.clone();
     for a in &mut report.agents {
         if let Some((_, st)) = exits.iter().find(|(ship, _)| *ship == a.ship) {
             a.exit = st.map(|s| s.to_string()).unwrap_or_else(|| "killed".into());
         }
     }
-    report.base.wall_time_s = started.elapsed().as_secs_f64();
-    files::write_json(args.out.join("summary.json"), &report)?;
-    let written = if book.started() {
-        products::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
-        products::write(&args.out, s, &setup.world, !args.no_plots)?
-    } else {
-        Vec::new()
-    };
-    tell_the_end(&setup, &report, &args.out, &written);
-    Ok(end)
+    Ok(report)
 }
 
 /// Reap the launched agents (3 s grace), saying which had to be killed or failed.

@@ -55,38 +55,7 @@ fn rule(id: &str, flow: &str, messages: &[&str], keys: Vec<String>) -> Value {
 
 /// The `access_control` section of every zenoh configuration of the run.
 pub fn access_control(keys: &Keys, graph: &Graph) -> Value {
-    let all = keys.all();
-    let mut rules = vec![
-        rule(
-            "coordinator-in",
-            "ingress",
-            &ALL_MESSAGES,
-            vec![all.clone()],
-        ),
-        rule(
-            "coordinator-out",
-            "egress",
-            &ALL_MESSAGES,
-            vec![all.clone()],
-        ),
-        // An observer hears everything and says nothing.
-        rule(
-            "observer-in",
-            "ingress",
-            &[
-                "declare_subscriber",
-                "declare_liveliness_subscriber",
-                "liveliness_query",
-            ],
-            vec![all.clone()],
-        ),
-        rule(
-            "observer-out",
-            "egress",
-            &["put", "reply", "liveliness_token"],
-            vec![all.clone()],
-        ),
-    ];
+    let mut rules = fixed_rules(&keys.all());
     let mut subjects = vec![
         json!({ "id": "coordinator", "cert_common_names": [COORDINATOR_CN] }),
         json!({ "id": "observer", "cert_common_names": [OBSERVER_CN] }),
@@ -97,73 +66,9 @@ pub fn access_control(keys: &Keys, graph: &Graph) -> Value {
     ];
     for id in 1..=graph.ships() as ShipId {
         let cn = ship_cn(id);
-        let heard: Vec<ShipId> = graph.in_links(id).iter().map(|(j, _)| *j).collect();
-        let mut subscribe: Vec<String> = heard.iter().map(|j| keys.state(*j)).collect();
-        subscribe.push(keys.control());
-        let mut watch: Vec<String> = heard.iter().map(|j| keys.alive(*j)).collect();
-        watch.push(keys.coordinator_alive());
-        let mut towards: Vec<String> = heard.iter().map(|j| keys.state(*j)).collect();
-        towards.push(keys.control());
-        let r = |what: &str| format!("{cn}-{what}");
-        rules.extend([
-            rule(
-                &r("publish"),
-                "ingress",
-                &["put"],
-                vec![keys.state(id), keys.events(id)],
-            ),
-            rule(
-                &r("alive"),
-                "ingress",
-                &["liveliness_token"],
-                vec![keys.alive(id)],
-            ),
-            rule(
-                &r("record"),
-                "ingress",
-                &["declare_queryable", "reply"],
-                vec![keys.record(id)],
-            ),
-            rule(
-                &r("subscribe"),
-                "ingress",
-                &["declare_subscriber"],
-                subscribe,
-            ),
-            rule(
-                &r("watch"),
-                "ingress",
-                &["declare_liveliness_subscriber", "liveliness_query"],
-                watch,
-            ),
-            rule(
-                &r("ask"),
-                "ingress",
-                &["query"],
-                vec![keys.map(), keys.status(id)],
-            ),
-            rule(&r("hear"), "egress", &["put"], towards),
-            rule(
-                &r("routes"),
-                "egress",
-                &EGRESS_CONTROL_PLANE,
-                vec![all.clone()],
-            ),
-        ]);
+        rules.extend(ship_rules(keys, graph, id));
         subjects.push(json!({ "id": cn, "cert_common_names": [cn] }));
-        let names: Vec<String> = [
-            "publish",
-            "alive",
-            "record",
-            "subscribe",
-            "watch",
-            "ask",
-            "hear",
-            "routes",
-        ]
-        .iter()
-        .map(|w| r(w))
-        .collect();
+        let names: Vec<String> = SHIP_RULES.iter().map(|w| format!("{cn}-{w}")).collect();
         policies.push(json!({ "rules": names, "subjects": [cn] }));
     }
     json!({
@@ -173,6 +78,101 @@ pub fn access_control(keys: &Keys, graph: &Graph) -> Value {
         "subjects": subjects,
         "policies": policies,
     })
+}
+
+/// The rules of the coordinator and the observer, over all of the run's keys `all`.
+fn fixed_rules(all: &str) -> Vec<Value> {
+    let everything = || vec![all.to_string()];
+    vec![
+        rule("coordinator-in", "ingress", &ALL_MESSAGES, everything()),
+        rule("coordinator-out", "egress", &ALL_MESSAGES, everything()),
+        // An observer hears everything and says nothing.
+        rule(
+            "observer-in",
+            "ingress",
+            &[
+                "declare_subscriber",
+                "declare_liveliness_subscriber",
+                "liveliness_query",
+            ],
+            everything(),
+        ),
+        rule(
+            "observer-out",
+            "egress",
+            &["put", "reply", "liveliness_token"],
+            everything(),
+        ),
+    ]
+}
+
+/// The names of a ship's rules after its common name, in the order of [`ship_rules`].
+const SHIP_RULES: [&str; 8] = [
+    "publish",
+    "alive",
+    "record",
+    "subscribe",
+    "watch",
+    "ask",
+    "hear",
+    "routes",
+];
+
+/// Ship `id`'s rules, named `<cn>-<what>` with `what` from [`SHIP_RULES`], in that order.
+fn ship_rules(keys: &Keys, graph: &Graph, id: ShipId) -> [Value; 8] {
+    let cn = ship_cn(id);
+    let heard: Vec<ShipId> = graph.in_links(id).iter().map(|(j, _)| *j).collect();
+    let mut subscribe: Vec<String> = heard.iter().map(|j| keys.state(*j)).collect();
+    subscribe.push(keys.control());
+    let mut watch: Vec<String> = heard.iter().map(|j| keys.alive(*j)).collect();
+    watch.push(keys.coordinator_alive());
+    let towards = subscribe.clone();
+    let r = |what: &str| format!("{cn}-{what}");
+    [
+        rule(
+            &r("publish"),
+            "ingress",
+            &["put"],
+            vec![keys.state(id), keys.events(id)],
+        ),
+        rule(
+            &r("alive"),
+            "ingress",
+            &["liveliness_token"],
+            vec![keys.alive(id)],
+        ),
+        rule(
+            &r("record"),
+            "ingress",
+            &["declare_queryable", "reply"],
+            vec![keys.record(id)],
+        ),
+        rule(
+            &r("subscribe"),
+            "ingress",
+            &["declare_subscriber"],
+            subscribe,
+        ),
+        rule(
+            &r("watch"),
+            "ingress",
+            &["declare_liveliness_subscriber", "liveliness_query"],
+            watch,
+        ),
+        rule(
+            &r("ask"),
+            "ingress",
+            &["query"],
+            vec![keys.map(), keys.status(id)],
+        ),
+        rule(&r("hear"), "egress", &["put"], towards),
+        rule(
+            &r("routes"),
+            "egress",
+            &EGRESS_CONTROL_PLANE,
+            vec![keys.all()],
+        ),
+    ]
 }
 
 #[cfg(test)]

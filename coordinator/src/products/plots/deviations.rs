@@ -1,6 +1,7 @@
 //! `deviations.png`/`.svg`: each follower's deviation δx and δy against time, with its
 //! S1 and S2 values as dashed reference lines (thesis figures 4.6-4.10).
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use shared::scenario::Scenario;
@@ -8,6 +9,9 @@ use shared::scenario::Scenario;
 use super::super::data::RunData;
 use super::trajectories::colour_bar;
 use super::{err, legend, thin, Figure, Palette, FONT};
+
+/// A panel's chart: time against deviation, in metres.
+type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 pub struct Deviations<'a> {
     s: &'a Scenario,
@@ -33,20 +37,17 @@ impl<'a> Deviations<'a> {
         }
     }
 
-    fn panel<DB: DrawingBackend>(
-        &self,
-        area: &DrawingArea<DB, Shift>,
-        axis: usize,
-    ) -> Result<(), String> {
-        let followers = self.s.ships() - 1;
-        let end = self.data.duration().max(1e-6);
-        let shapes = |i: usize| {
-            let p = self.s.follower_params(i as u32);
-            (Self::pick(p.normal, axis), Self::pick(p.safe, axis))
-        };
-        let (lo, hi) = (1..=followers)
+    /// Follower `i`'s S1 and S2 offsets along `axis`.
+    fn shapes(&self, i: usize, axis: usize) -> (f64, f64) {
+        let p = self.s.follower_params(i as u32);
+        (Self::pick(p.normal, axis), Self::pick(p.safe, axis))
+    }
+
+    /// The lowest and highest deviation along `axis`, the shapes' offsets included.
+    fn range(&self, axis: usize) -> (f64, f64) {
+        (1..=self.s.ships() - 1)
             .flat_map(|i| {
-                let (a, b) = shapes(i);
+                let (a, b) = self.shapes(i, axis);
                 let track = self.data.tracks[i - 1]
                     .iter()
                     .map(|p| Self::pick(p.dev, axis));
@@ -54,7 +55,18 @@ impl<'a> Deviations<'a> {
             })
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
                 (lo.min(v), hi.max(v))
-            });
+            })
+    }
+
+    /// The panel of `axis`: every follower's deviation against time, with its shapes'
+    /// offsets; the legend goes on the δx panel.
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        axis: usize,
+    ) -> Result<(), String> {
+        let end = self.data.duration().max(1e-6);
+        let (lo, hi) = self.range(axis);
         let pad = ((hi - lo) * 0.08).max(1.0);
         let name = if axis == 0 { "δx (m)" } else { "δy (m)" };
         let mut chart = ChartBuilder::on(area)
@@ -71,61 +83,83 @@ impl<'a> Deviations<'a> {
             .light_line_style(BLACK.mix(0.06))
             .draw()
             .map_err(err)?;
-        for i in 1..=followers {
-            let colour = self.palette.follower(i);
-            let (s1, s2) = shapes(i);
-            let s1_style = colour.mix(0.7).stroke_width(1);
-            chart
-                .draw_series(DashedLineSeries::new(
-                    vec![(0.0, s1), (end, s1)],
-                    12,
-                    6,
-                    s1_style,
-                ))
-                .map_err(err)?;
-            chart
-                .draw_series(DashedLineSeries::new(
-                    vec![(0.0, s2), (end, s2)],
-                    3,
-                    5,
-                    s1_style,
-                ))
-                .map_err(err)?;
-            let pts: Vec<(f64, f64)> = thin(&self.data.tracks[i - 1], 3000)
-                .iter()
-                .map(|p| (p.t, Self::pick(p.dev, axis)))
-                .collect();
-            let style = colour.stroke_width(2);
-            let series = chart
-                .draw_series(LineSeries::new(pts, style))
-                .map_err(err)?;
-            if axis == 0 && self.palette.legend_per_ship() {
-                series
-                    .label(format!("follower {i}"))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
-            }
+        for i in 1..=self.s.ships() - 1 {
+            self.follower(&mut chart, i, axis, end)?;
         }
         if axis == 0 {
-            let grey = BLACK.mix(0.6).stroke_width(1);
-            chart
-                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-                .map_err(err)?
-                .label(format!(
-                    "normal shape {}, long dashes",
-                    self.s.formation.normal
-                ))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], grey));
-            chart
-                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-                .map_err(err)?
-                .label(format!(
-                    "safe shape {}, short dashes",
-                    self.s.formation.safe
-                ))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 3, y)], grey));
-            legend(&mut chart, 13)?;
+            self.shapes_legend(&mut chart)?;
         }
         Ok(())
+    }
+
+    /// Follower `i` on the panel of `axis`: its S1 offset in long dashes, its S2 offset in
+    /// short ones, up to `end`, and its deviation (labelled when each ship has a legend
+    /// entry).
+    fn follower<DB: DrawingBackend>(
+        &self,
+        chart: &mut Panel<'_, DB>,
+        i: usize,
+        axis: usize,
+        end: f64,
+    ) -> Result<(), String> {
+        let colour = self.palette.follower(i);
+        let (s1, s2) = self.shapes(i, axis);
+        let s1_style = colour.mix(0.7).stroke_width(1);
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(0.0, s1), (end, s1)],
+                12,
+                6,
+                s1_style,
+            ))
+            .map_err(err)?;
+        chart
+            .draw_series(DashedLineSeries::new(
+                vec![(0.0, s2), (end, s2)],
+                3,
+                5,
+                s1_style,
+            ))
+            .map_err(err)?;
+        let pts: Vec<(f64, f64)> = thin(&self.data.tracks[i - 1], 3000)
+            .iter()
+            .map(|p| (p.t, Self::pick(p.dev, axis)))
+            .collect();
+        let style = colour.stroke_width(2);
+        let series = chart
+            .draw_series(LineSeries::new(pts, style))
+            .map_err(err)?;
+        if axis == 0 && self.palette.legend_per_ship() {
+            series
+                .label(format!("follower {i}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        }
+        Ok(())
+    }
+
+    /// The legend's entries for the two kinds of dashes, then the legend box.
+    fn shapes_legend<'c, DB: DrawingBackend + 'c>(
+        &self,
+        chart: &mut Panel<'c, DB>,
+    ) -> Result<(), String> {
+        let grey = BLACK.mix(0.6).stroke_width(1);
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(err)?
+            .label(format!(
+                "normal shape {}, long dashes",
+                self.s.formation.normal
+            ))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], grey));
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(err)?
+            .label(format!(
+                "safe shape {}, short dashes",
+                self.s.formation.safe
+            ))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 3, y)], grey));
+        legend(chart, 13)
     }
 }
 
