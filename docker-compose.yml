@@ -19,7 +19,7 @@ services:
     image: "shoal:latest"
     build: .
     networks: [fleet]
-    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "1", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-1:7448", "--peers", "4", "--connect", "tcp/coordinator:7447"]
+    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "1", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-1:7448", "--peers", "3", "--connect", "tcp/coordinator:7447"]
     depends_on: [coordinator]
     volumes:
       - "./configs:/shoal/scenario:ro"
@@ -29,7 +29,7 @@ services:
     image: "shoal:latest"
     build: .
     networks: [fleet]
-    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "2", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-2:7448", "--peers", "4", "--connect", "tcp/coordinator:7447", "--connect", "tcp/ship-1:7448"]
+    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "2", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-2:7448", "--peers", "2", "--connect", "tcp/coordinator:7447"]
     depends_on: [coordinator]
     volumes:
       - "./configs:/shoal/scenario:ro"
@@ -39,7 +39,7 @@ services:
     image: "shoal:latest"
     build: .
     networks: [fleet]
-    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "3", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-3:7448", "--peers", "4", "--connect", "tcp/coordinator:7447", "--connect", "tcp/ship-1:7448", "--connect", "tcp/ship-2:7448"]
+    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "3", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-3:7448", "--peers", "3", "--connect", "tcp/coordinator:7447", "--connect", "tcp/ship-1:7448", "--connect", "tcp/ship-2:7448"]
     depends_on: [coordinator]
     volumes:
       - "./configs:/shoal/scenario:ro"
@@ -49,7 +49,7 @@ services:
     image: "shoal:latest"
     build: .
     networks: [fleet]
-    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "4", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-4:7448", "--peers", "4", "--connect", "tcp/coordinator:7447", "--connect", "tcp/ship-1:7448", "--connect", "tcp/ship-2:7448", "--connect", "tcp/ship-3:7448"]
+    command: ["agent", "--scenario", "/shoal/scenario/thesis-4-case1.toml", "--ship", "4", "--run", "thesis-4-case1", "--record", "/records", "--mode", "peer", "--listen", "tcp/ship-4:7448", "--peers", "2", "--connect", "tcp/coordinator:7447", "--connect", "tcp/ship-1:7448"]
     depends_on: [coordinator]
     volumes:
       - "./configs:/shoal/scenario:ro"

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use shared::graph::ShipId;
+use shared::graph::{Graph, ShipId};
 use shared::keys::Keys;
 use shared::scenario::Scenario;
 use shared::wire::Clock;
@@ -25,9 +25,11 @@ pub struct LaunchPlan {
 /// Where one agent listens and what it connects to.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct AgentEndpoints {
-    /// Peer mode: its own endpoint, which the ships after it connect to.
+    /// Peer mode: its own endpoint, which its neighbours after it connect to.
     pub listen: Option<String>,
     pub connect: Vec<String>,
+    /// Peer mode: how many ships it links to directly (its neighbours either way).
+    pub peers: usize,
 }
 
 /// A run, validated.
@@ -77,7 +79,7 @@ impl Setup {
                 bin: launch::agent_binary(args.agent_bin.as_deref())?,
             })
         };
-        let mut agents = agent_endpoints_of(args, &endpoints, s.ships())?;
+        let mut agents = agent_endpoints_of(args, &endpoints, &s.formation.graph)?;
         let scenario_path = std::fs::canonicalize(&args.scenario)
             .with_context(|| format!("cannot resolve {}", args.scenario.display()))?;
         let (mut listen, mut connect, mut endpoints) =
@@ -185,8 +187,8 @@ impl Setup {
                 "--listen".into(),
                 listen.clone(),
             ]);
-            // Ready only once the whole mesh is up at this ship.
-            a.extend(["--peers".into(), (self.s.ships() - 1).to_string()]);
+            // Ready only once every direct link of this ship is up.
+            a.extend(["--peers".into(), e.peers.to_string()]);
         }
         for c in &e.connect {
             a.extend(["--connect".into(), c.clone()]);
@@ -235,15 +237,19 @@ fn agent_endpoints(args: &RunArgs) -> Vec<String> {
         .collect()
 }
 
-/// Every agent's endpoints. Client mode: the router only. Peer mode: a clique in which
-/// each agent listens on its own endpoint and dials the router and the agents before it
+/// Every agent's endpoints. Client mode: the router only. Peer mode: a mesh along the
+/// communication graph, in which each agent listens on its own endpoint and dials the
+/// router and those of its neighbours (either way of the adjacency) numbered before it
 /// (links are two-way): on 127.0.0.1 for launched agents, on each `--host` address
-/// otherwise.
+/// otherwise. A ship hears only its in-neighbours, so no other link would carry a state;
+/// a clique costs n(n-1)/2 transports, 1,275 for 51 ships, and each one its buffers,
+/// keep-alives and handshake at launch.
 fn agent_endpoints_of(
     args: &RunArgs,
     router: &[String],
-    ships: usize,
+    graph: &Graph,
 ) -> Result<Vec<AgentEndpoints>> {
+    let ships = graph.ships();
     if args.agent_mode == AgentMode::Client {
         if !args.hosts.is_empty() {
             bail!("--host lays out a peer mesh: it goes with --agent-mode peer");
@@ -251,6 +257,7 @@ fn agent_endpoints_of(
         let e = AgentEndpoints {
             listen: None,
             connect: router.to_vec(),
+            peers: 0,
         };
         return Ok(vec![e; ships]);
     }
@@ -280,16 +287,35 @@ fn agent_endpoints_of(
             .map(|p| format!("tcp/127.0.0.1:{p}"))
             .collect()
     };
-    Ok((0..ships)
-        .map(|i| AgentEndpoints {
-            listen: Some(listen[i].clone()),
-            connect: router
-                .iter()
-                .cloned()
-                .chain(listen[..i].iter().cloned())
-                .collect(),
+    Ok(mesh(&listen, router, graph))
+}
+
+/// The peer mesh along `graph`: ship i listens on `listen[i - 1]` and dials the router and
+/// its neighbours numbered before it.
+fn mesh(listen: &[String], router: &[String], graph: &Graph) -> Vec<AgentEndpoints> {
+    (0..graph.ships())
+        .map(|i| {
+            let neighbours = neighbours(graph, i as ShipId + 1);
+            let before = (neighbours.iter()).filter(|&&j| (j as usize) <= i);
+            AgentEndpoints {
+                listen: Some(listen[i].clone()),
+                connect: (router.iter().cloned())
+                    .chain(before.map(|&j| listen[j as usize - 1].clone()))
+                    .collect(),
+                peers: neighbours.len(),
+            }
         })
-        .collect())
+        .collect()
+}
+
+/// The ships `ship` hears or is heard by, in order.
+fn neighbours(graph: &Graph, ship: ShipId) -> Vec<ShipId> {
+    let mut n: Vec<ShipId> = (graph.in_links(ship).iter().map(|(j, _)| *j))
+        .chain(graph.out_links(ship))
+        .collect();
+    n.sort_unstable();
+    n.dedup();
+    n
 }
 
 /// `--host ID=ADDRESS` for every ship, in ship order.
@@ -342,4 +368,50 @@ fn local_ports(base: Option<u16>, ships: usize) -> Result<Vec<u16>> {
         .map(|l| Ok(l.local_addr()?.port()))
         .collect::<std::io::Result<Vec<_>>>()
         .context("cannot find free loopback ports for the peer agents")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_peer_mesh_links_each_pair_of_neighbours_once_and_no_other_ships() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/thesis-4-case1.toml"
+        ))
+        .unwrap();
+        let s = Scenario::parse(&text).unwrap();
+        let g = &s.formation.graph;
+        let listen: Vec<String> = (1..=5)
+            .map(|i| format!("tcp/127.0.0.1:{}", 7500 + i))
+            .collect();
+        let router = vec!["tcp/127.0.0.1:7447".to_string()];
+        let mesh = mesh(&listen, &router, g);
+        let mut dialled = Vec::new();
+        for (i, e) in mesh.iter().enumerate() {
+            let ship = i as ShipId + 1;
+            assert_eq!(e.connect[0], router[0], "every ship dials the router");
+            assert_eq!(e.listen.as_deref(), Some(listen[i].as_str()));
+            for c in &e.connect[1..] {
+                let j = listen.iter().position(|l| l == c).unwrap() as ShipId + 1;
+                assert!(j < ship, "ship {ship} dials {j}, numbered after it");
+                dialled.push((j, ship));
+            }
+            assert_eq!(e.peers, neighbours(g, ship).len());
+        }
+        // Exactly the graph's edges, either way, each dialled once.
+        let mut edges: Vec<(ShipId, ShipId)> = (1..=5)
+            .flat_map(|i| {
+                g.in_links(i)
+                    .iter()
+                    .map(move |(j, _)| (i.min(*j), i.max(*j)))
+            })
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        dialled.sort_unstable();
+        assert_eq!(dialled, edges);
+        assert!(edges.len() < 10, "case 1 is not a clique");
+    }
 }
