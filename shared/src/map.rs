@@ -353,7 +353,9 @@ where
 {
     let fc = (p.x / res - 0.5).clamp(0.0, (cols - 1) as f64);
     let fr = (rows as f64 - p.y / res - 0.5).clamp(0.0, (rows - 1) as f64);
-    let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
+    // Both are clamped to >= 0 (or NaN, which casts to 0 as its floor does), so the
+    // cast truncates to the floor without a libm call.
+    let (c0, r0) = (fc as usize, fr as usize);
     let (c1, r1) = ((c0 + 1).min(cols - 1), (r0 + 1).min(rows - 1));
     let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
     // Terms with zero weight are skipped so that infinite cells (no land) never turn
