@@ -5,6 +5,7 @@
 mod cli;
 mod core;
 mod identity;
+mod lateness;
 mod logbook;
 mod net;
 mod run;

@@ -18,7 +18,8 @@ use tokio::sync::mpsc::UnboundedReceiver;
 use tokio::time::{Instant, Interval, MissedTickBehavior};
 
 use crate::cli::Args;
-use crate::core::{Core, Effect, Outcome, Plan};
+use crate::core::{Core, Effect, Measured, Outcome, Plan};
+use crate::lateness::Lateness;
 use crate::logbook::{Logbook, Meta};
 use crate::net::{self, Heard, Net};
 
@@ -117,8 +118,9 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             };
             core.rejoin(&status, unix_ns()).map_err(anyhow::Error::msg)?;
         }
-        let outcome = drive(&mut core, &mut net, &mut rx, &mut book, &mut shutdown, args.peers).await;
-        finish(book, &core, &outcome)?;
+        let mut late = Lateness::default();
+        let outcome = drive(&mut core, &mut net, &mut rx, &mut book, &mut shutdown, args.peers, &mut late).await;
+        finish(book, &core, &late, &outcome)?;
         tracing::info!(ship = id, record = %dir.display(), "record written");
         outcome
     }
@@ -160,16 +162,20 @@ fn open_logbook(
 }
 
 /// Close the ship's record with how the run ended for it and the core's counters.
-fn finish(book: Logbook, core: &Core, outcome: &Result<Outcome>) -> Result<()> {
+fn finish(book: Logbook, core: &Core, late: &Lateness, outcome: &Result<Outcome>) -> Result<()> {
     let ended = match outcome {
         Ok(o) => format!("{o:?}"),
         Err(e) => format!("error: {e:#}"),
     };
-    let counters = shared::wire::ShipCounters {
+    book.finish(&ended, core.counters_with(measured(late)))
+}
+
+/// The process's peak RSS and the clock's lateness so far.
+fn measured(late: &Lateness) -> Measured {
+    Measured {
         peak_rss_kib: peak_rss_kib(),
-        ..core.counters()
-    };
-    book.finish(&ended, counters)
+        tick_late_us: [late.quantile_us(0.5), late.quantile_us(0.99), late.max_us()],
+    }
 }
 
 /// Realtime ticks: the tick of step k is at t0 + k * period (a late tick is made up at
@@ -195,6 +201,7 @@ async fn drive(
     book: &mut Logbook,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
     peers: usize,
+    late: &mut Lateness,
 ) -> Result<Outcome> {
     let mut hands = Hands {
         net,
@@ -209,9 +216,12 @@ async fn drive(
         tokio::select! {
             heard = rx.recv() => {
                 let Some(heard) = heard else { bail!("zenoh session ended") };
-                take_all(core, rx, heard);
+                take_all(core, rx, heard, late);
             }
-            _ = async { clock.as_mut().expect("guarded").tick().await }, if clock.is_some() => core.tick(),
+            at = async { clock.as_mut().expect("guarded").tick().await }, if clock.is_some() => {
+                late.record(at.elapsed());
+                core.tick();
+            }
             _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await }, if deadline.is_some() => {
                 core.timer(Instant::now());
             }
@@ -230,14 +240,14 @@ async fn drive(
 }
 
 /// Hand the core `heard` and whatever else is already queued, then let it step.
-fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard) {
+fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard, late: &Lateness) {
     let mut next = Some(heard);
     // Take whatever else is already queued before stepping again.
     while let Some(heard) = next.take().or_else(|| rx.try_recv().ok()) {
         match heard {
             Heard::Core(msg) => core.take(msg, Instant::now()),
             Heard::Record { query, reply } => {
-                let _ = reply.send(core.answer(query, peak_rss_kib(), Instant::now()));
+                let _ = reply.send(core.answer(query, measured(late), Instant::now()));
             }
         }
     }

@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use shared::graph::ShipId;
 use shared::metrics::{EndRule, Monitor, ShipNetwork, Summary};
-use shared::record::ShipMeta;
+use shared::record::{LinkSample, ShipMeta};
 use shared::scenario::{MapSpec, Scenario};
 use shared::ship::ShipState;
 use shared::telemetry;
@@ -164,6 +164,20 @@ fn read_record_dir(dir: &Path) -> Result<ShipRecordDir> {
         dir: dir.to_path_buf(),
         meta,
     })
+}
+
+/// A finished ship's final counters and in-link samples from its own record (`None`
+/// while it has not finished).
+pub fn final_of_record(dir: &Path) -> Result<Option<(ShipCounters, Vec<LinkSample>)>> {
+    let r = read_record_dir(dir)?;
+    let Some(counters) = r.meta.counters else {
+        return Ok(None);
+    };
+    let mut links = crate::products::data::read_links(&dir.join("links.csv"))?;
+    Ok(Some((
+        counters,
+        links.remove(&r.meta.ship).unwrap_or_default(),
+    )))
 }
 
 /// The scenario and map the records were made with: `--scenario`, or the copy in the

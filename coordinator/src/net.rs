@@ -141,7 +141,7 @@ impl Net {
                 let _ = tx.send(Heard::Book(Input::Record {
                     ship,
                     query,
-                    msg,
+                    msg: Box::new(msg),
                     bytes,
                 }));
                 match next {

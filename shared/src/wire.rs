@@ -16,8 +16,9 @@ use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 
 /// Protocol version carried by every envelope (2: `FaultCommand::Drop` carries an
 /// `Option`; `EventMsg::Arrived` and `Finished` are gone, the final counters come with the
-/// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]).
-pub const VERSION: u16 = 3;
+/// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]; 4: [`ShipCounters`]
+/// carry the realtime tick lateness).
+pub const VERSION: u16 = 4;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;
@@ -187,6 +188,11 @@ pub struct ShipCounters {
     pub peak_rss_kib: u64,
     /// Simulated seconds spent degraded, holding or stopped.
     pub degraded_s: f64,
+    /// Realtime: how late the ship's ticks woke against their schedule, in microseconds,
+    /// median, 99th percentile and worst (0 in lockstep).
+    pub tick_late_p50_us: u64,
+    pub tick_late_p99_us: u64,
+    pub tick_late_max_us: u64,
     /// Per in-link counters.
     pub links: Vec<LinkStats>,
 }

@@ -36,6 +36,15 @@ pub enum Outcome {
 }
 
 /// What the ship's run needs to know beyond the ship itself.
+/// What the driver measures of its process and clock, for the ship's counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Measured {
+    /// Peak resident set size in KiB (0 where unknown).
+    pub peak_rss_kib: u64,
+    /// Realtime tick lateness in microseconds: median, 99th percentile, worst.
+    pub tick_late_us: [u64; 3],
+}
+
 #[derive(Debug, Clone, Copy)]
 pub struct Plan {
     pub dt: f64,
@@ -178,9 +187,20 @@ impl Core {
         }
     }
 
+    /// The counters with what the driver measured of the process and its clock.
+    pub fn counters_with(&self, m: Measured) -> ShipCounters {
+        ShipCounters {
+            peak_rss_kib: m.peak_rss_kib,
+            tick_late_p50_us: m.tick_late_us[0],
+            tick_late_p99_us: m.tick_late_us[1],
+            tick_late_max_us: m.tick_late_us[2],
+            ..self.counters()
+        }
+    }
+
     /// Answer a handover query from the ship's record. A final one means the coordinator
     /// has ended the run: the ship stops stepping, and leaves soon after.
-    pub fn answer(&mut self, q: RecordQuery, peak_rss_kib: u64, now: Instant) -> RecordMsg {
+    pub fn answer(&mut self, q: RecordQuery, m: Measured, now: Instant) -> RecordMsg {
         if let RecordQuery::Final { .. } = q {
             if !matches!(self.phase, Phase::Done(_)) {
                 self.phase = Phase::Stopping {
@@ -188,10 +208,7 @@ impl Core {
                 };
             }
         }
-        let counters = ShipCounters {
-            peak_rss_kib,
-            ..self.counters()
-        };
+        let counters = self.counters_with(m);
         self.record.answer(q, || counters)
     }
 

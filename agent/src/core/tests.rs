@@ -9,7 +9,7 @@ use shared::wire::{Clock, ControlMsg, RecordQuery};
 use shared::world::World;
 use tokio::time::Instant;
 
-use super::{Core, Effect, Outcome, Plan};
+use super::{Core, Effect, Measured, Outcome, Plan};
 use crate::net::Incoming;
 
 /// Follower 1 hears ship 2 and the leader (3); follower 2 hears the leader.
@@ -235,13 +235,20 @@ fn realtime_with_its_coordinator_waits_for_the_stop_then_the_release() {
     a.take(Incoming::Control(ControlMsg::Stop { at_step: 120 }), 200);
     a.core.tick();
     assert_eq!(a.core.ship().state().step, 150, "no step after the stop");
-    let reply = a
-        .core
-        .answer(RecordQuery::Steps { from: 100, to: 120 }, 0, a.at(210));
+    let reply = a.core.answer(
+        RecordQuery::Steps { from: 100, to: 120 },
+        Measured::default(),
+        a.at(210),
+    );
     assert_eq!(reply.states.len(), 21);
-    let last = a
-        .core
-        .answer(RecordQuery::Final { at_step: 120 }, 1234, a.at(220));
+    let last = a.core.answer(
+        RecordQuery::Final { at_step: 120 },
+        Measured {
+            peak_rss_kib: 1234,
+            tick_late_us: [0; 3],
+        },
+        a.at(220),
+    );
     assert_eq!(
         last.counters.map(|c| (c.sent, c.peak_rss_kib)),
         Some((151, 1234))
@@ -260,8 +267,11 @@ fn a_stopped_agent_leaves_when_its_coordinator_goes_or_after_the_handover() {
     let mut b = Agent::new(2);
     b.start(Clock::Realtime);
     b.take(Incoming::Control(ControlMsg::Stop { at_step: 0 }), 100);
-    b.core
-        .answer(RecordQuery::Final { at_step: 0 }, 0, b.at(200));
+    b.core.answer(
+        RecordQuery::Final { at_step: 0 },
+        Measured::default(),
+        b.at(200),
+    );
     b.timer(1100);
     assert!(b.core.outcome().is_none());
     b.timer(1200);

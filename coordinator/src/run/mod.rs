@@ -57,6 +57,8 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let live = serve(&args, &setup).await?;
     setup.secure(&args)?;
     let (net, mut rx) = open_net(&setup, &args).await?;
+    // Opened before the launch: the summary's launch_to_start_s counts from here.
+    let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
     let mut agents = match launch_agents(&setup, &args).await {
         Ok(agents) => agents,
         Err(e) => {
@@ -66,7 +68,6 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     };
     tokio::pin!(shutdown);
     let s = &setup.s;
-    let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
     let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
     let mut sinks = Sinks {
         rec: Records::new(&args.out),
@@ -84,8 +85,12 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     .await;
     let exits = wind_down(net, &mut agents, &mut sinks, &result).await;
     let end = result?;
+    if setup.launch.is_some() {
+        finals_from_records(&mut book, &args.out);
+    }
     let mut report = final_report(&book, &setup, &args.out, end, &exits)?;
     report.base.wall_time_s = started.elapsed().as_secs_f64();
+    report.coordinator_peak_rss_kib = shoal_io::process::peak_rss_kib();
     files::write_json(args.out.join("summary.json"), &report)?;
     let written = if book.started() {
         products::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
@@ -198,6 +203,28 @@ fn final_report(
         }
     }
     Ok(report)
+}
+
+/// Launched ships whose final handover was lost (a transport closed as the run ended)
+/// wrote their counters into their own records on this host: take them from there.
+fn finals_from_records(book: &mut Book, out: &Path) {
+    for ship in book.without_final_counters() {
+        let dir = out.join("ships").join(format!("ship-{ship}"));
+        match merge::final_of_record(&dir) {
+            Ok(Some((counters, links))) => {
+                shoal_io::say!(
+                    "coordinator: ship {ship}'s final handover did not arrive; its counters are from {}",
+                    dir.display()
+                );
+                book.final_from_record(ship, counters, links);
+            }
+            Ok(None) => shoal_io::say!(
+                "coordinator: ship {ship} reported no final counters (its record {} is unfinished)",
+                dir.display()
+            ),
+            Err(e) => shoal_io::say!("coordinator: ship {ship} reported no final counters: {e:#}"),
+        }
+    }
 }
 
 /// Reap the launched agents (3 s grace), saying which had to be killed or failed.

@@ -73,6 +73,9 @@ pub struct RunSummary {
     pub clock: Clock,
     pub time_warp: f64,
     pub end: End,
+    /// Wall time from launching the agents (or from waiting for ships started by hand)
+    /// until every ship was alive with the map and the start was sent, in seconds.
+    pub launch_to_start_s: f64,
     /// Wall time from the start command to the last recorded step, in seconds.
     pub run_phase_s: f64,
     /// Recorded fleet steps (steps + 1) per second of `run_phase_s`.
@@ -99,6 +102,8 @@ pub struct RunSummary {
     pub late_rows: u64,
     /// Bytes of the ships' record replies (the handover at the end included).
     pub handover_bytes: u64,
+    /// The coordinator's own peak resident set size in KiB (0 where unknown).
+    pub coordinator_peak_rss_kib: u64,
     pub agents: Vec<AgentReport>,
 }
 

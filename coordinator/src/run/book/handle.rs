@@ -201,7 +201,7 @@ impl Book {
                 msg,
                 bytes,
             } => {
-                self.took_record(ship, query, msg, bytes);
+                self.took_record(ship, query, *msg, bytes);
                 None
             }
             Input::RecordFailed { ship, query } => {

@@ -19,6 +19,30 @@ use super::{Action, Book, Handover, Phase, COLLECT};
 const HOLE: Duration = Duration::from_millis(50);
 
 impl Book {
+    /// Ships whose final handover never came (a transport closed at the end, say).
+    pub fn without_final_counters(&self) -> Vec<ShipId> {
+        (self.ships.iter().enumerate())
+            .filter(|(_, b)| b.counters.is_none())
+            .map(|(i, _)| i as ShipId + 1)
+            .collect()
+    }
+
+    /// The final counters and in-link samples of `ship`, read from its own record on
+    /// this host instead of its handover.
+    pub fn final_from_record(
+        &mut self,
+        ship: ShipId,
+        counters: ShipCounters,
+        links: Vec<LinkSample>,
+    ) {
+        if let Some(b) = self.ships.get_mut(ship as usize - 1) {
+            if b.counters.is_none() {
+                b.counters = Some(counters);
+                b.links = links;
+            }
+        }
+    }
+
     /// Fetch ship `id`'s rows missing from the telemetry up to step `to`.
     pub(super) fn fetch_gaps(&mut self, id: ShipId, to: u64) {
         let Some(b) = self.ship(id) else { return };
@@ -247,12 +271,16 @@ impl Book {
             (Some(a), Some(b)) => b.saturating_duration_since(a).as_secs_f64(),
             _ => 0.0,
         };
+        let launch_to_start = (self.started_at).map_or(0.0, |a| {
+            a.saturating_duration_since(self.created_at).as_secs_f64()
+        });
         RunSummary {
             base,
             run: String::new(),
             clock: self.settings.clock,
             time_warp: self.settings.time_warp,
             end,
+            launch_to_start_s: launch_to_start,
             run_phase_s: run_phase,
             fleet_steps_per_s: self
                 .last_step
@@ -267,6 +295,8 @@ impl Book {
             events: self.events().len() as u64,
             late_rows: self.backfill().count() as u64,
             handover_bytes: self.handover_bytes,
+            // Filled in by the driver, which may read the process.
+            coordinator_peak_rss_kib: 0,
             agents,
         }
     }

@@ -110,7 +110,8 @@ pub enum Input {
     Record {
         ship: ShipId,
         query: RecordQuery,
-        msg: RecordMsg,
+        /// Boxed: it is by far the largest input.
+        msg: Box<RecordMsg>,
         bytes: usize,
     },
     /// A ship did not answer a query of its record.
@@ -210,6 +211,8 @@ pub struct Book {
     last_step: Option<u64>,
     last_frontier: u64,
     start: Option<StartInfo>,
+    /// When the book was opened: the agents are launched (or awaited) from here.
+    created_at: Instant,
     started_at: Option<Instant>,
     recorded_at: Option<Instant>,
     /// When a repeated control message was last sent.
@@ -260,6 +263,7 @@ impl Book {
             last_step: None,
             last_frontier: 0,
             start: None,
+            created_at: now.at,
             started_at: None,
             recorded_at: None,
             repeated_at: None,

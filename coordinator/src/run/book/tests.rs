@@ -147,13 +147,13 @@ fn finished(ship: ShipId) -> Input {
     Input::Record {
         ship,
         query: RecordQuery::Final { at_step: 0 },
-        msg: RecordMsg {
+        msg: Box::new(RecordMsg {
             states: Vec::new(),
             events: Vec::new(),
             counters: Some(ShipCounters::default()),
             links: Vec::new(),
             more: false,
-        },
+        }),
         bytes: 10,
     }
 }
@@ -484,13 +484,13 @@ fn record_of(run: &Run, ship: ShipId, from: u64, to: u64) -> Input {
     Input::Record {
         ship,
         query: RecordQuery::Steps { from, to },
-        msg: RecordMsg {
+        msg: Box::new(RecordMsg {
             states,
             events: Vec::new(),
             counters: None,
             links: Vec::new(),
             more: false,
-        },
+        }),
         bytes: 100,
     }
 }
@@ -613,4 +613,27 @@ fn a_forged_state_that_teleports_a_ship_is_refused_and_counted() {
     // The real state of that step is still taken, and the step recorded.
     let out = run.step(3, &[1, 2, 3], 210);
     assert_eq!(recorded(&out), vec![3]);
+}
+
+#[test]
+fn counters_whose_handover_was_lost_are_taken_from_the_ships_record() {
+    let mut run = Run::new(Clock::Lockstep);
+    run.start();
+    run.step(0, &[1, 2, 3], 60);
+    run.feed(Input::Interrupt, 70);
+    run.feed(finished(1), 80);
+    run.feed(finished(3), 80);
+    assert_eq!(run.book.without_final_counters(), vec![2]);
+    let counters = ShipCounters {
+        sent: 7,
+        ..ShipCounters::default()
+    };
+    run.book.final_from_record(2, counters, Vec::new());
+    assert!(run.book.without_final_counters().is_empty());
+    let report = run.book.report(End::Interrupted, true);
+    assert_eq!(report.messages_sent, 7, "the record's count is in the sums");
+    // A late handover does not overwrite what was taken; the record's is not taken twice.
+    run.book
+        .final_from_record(2, ShipCounters::default(), Vec::new());
+    assert_eq!(run.book.report(End::Interrupted, true).messages_sent, 7);
 }
