@@ -319,8 +319,8 @@ pub struct RunArgs {
     /// Key prefix of the fleet.
     #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
     pub prefix: String,
-    /// Seconds to wait for every ship to be alive and have the map (default 30, or 600
-    /// with --no-launch).
+    /// Seconds to wait for every ship to be alive and have the map (default 30 plus one
+    /// per ship, or 600 with --no-launch).
     #[arg(long)]
     pub ready_timeout: Option<f64>,
     /// Zenoh transport lease in milliseconds (for the coordinator and launched agents).

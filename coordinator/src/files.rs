@@ -6,7 +6,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use shared::map::{Grid, GridMap};
+use shared::map::GridMap;
 use shared::scenario::{MapSpec, Scenario};
 
 /// A scenario with its map, loaded from disk.
@@ -84,24 +84,37 @@ pub fn write_json(path: PathBuf, value: &impl serde::Serialize) -> Result<()> {
     fs::write(&path, text + "\n").with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Write a grid as a float32 `.npy` array of shape [rows, cols] (image row order).
-pub fn write_npy(path: PathBuf, grid: &Grid) -> Result<()> {
-    let mut header = format!(
-        "{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}",
-        grid.rows, grid.cols
-    );
+/// Write a `rows x cols` grid, cell (r, c) being `at(r, c)`, as a float32 `.npy` array of
+/// shape [rows, cols] (image row order), streamed: a harbour map's 64 M cells never sit in
+/// memory as a whole.
+pub fn write_npy(
+    path: PathBuf,
+    rows: usize,
+    cols: usize,
+    at: impl Fn(usize, usize) -> f64,
+) -> Result<()> {
+    let mut header =
+        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({rows}, {cols}), }}");
     // Magic (6) + version (2) + length (2) + header + '\n' must be a multiple of 64.
     let total = 10 + header.len() + 1;
     header.push_str(&" ".repeat((64 - total % 64) % 64));
     header.push('\n');
-    let mut bytes = Vec::with_capacity(10 + header.len() + grid.data.len() * 4);
-    bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
-    bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    bytes.extend_from_slice(header.as_bytes());
-    for v in &grid.data {
-        bytes.extend_from_slice(&(*v as f32).to_le_bytes());
-    }
-    fs::write(&path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    let write = || -> std::io::Result<()> {
+        let mut out = BufWriter::new(File::create(&path)?);
+        out.write_all(b"\x93NUMPY\x01\x00")?;
+        out.write_all(&(header.len() as u16).to_le_bytes())?;
+        out.write_all(header.as_bytes())?;
+        let mut row = Vec::with_capacity(cols * 4);
+        for r in 0..rows {
+            row.clear();
+            for c in 0..cols {
+                row.extend_from_slice(&(at(r, c) as f32).to_le_bytes());
+            }
+            out.write_all(&row)?;
+        }
+        out.flush()
+    };
+    write().with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Say when the leader's path was not planned by the potential field it asked for.

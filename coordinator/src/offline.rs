@@ -245,11 +245,15 @@ fn plan_cmd(path: &Path, out: &Path, plots: bool) -> Result<()> {
         std::fs::write(out.join(name), text)
             .with_context(|| format!("cannot write {}", out.join(name).display()))?;
     }
-    files::write_npy(out.join("distance.npy"), &world.fields.distance_grid())?;
-    files::write_npy(
-        out.join("potential.npy"),
-        &world.fields.total_potential(&world.map, s.leader.goal),
-    )?;
+    let f = &world.fields;
+    let (rows, cols) = (f.rows(), f.cols());
+    files::write_npy(out.join("distance.npy"), rows, cols, |r, c| {
+        f.distance_at(r, c)
+    })?;
+    let goal = s.leader.goal;
+    files::write_npy(out.join("potential.npy"), rows, cols, |r, c| {
+        f.potential_at(&world.map, goal, r, c)
+    })?;
     if plots {
         products::plots::render(
             &products::plots::Field::new(&s, &world),

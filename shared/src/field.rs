@@ -10,7 +10,7 @@
 //!   sampled bilinearly.
 
 use crate::edt;
-use crate::map::{bilinear, Grid, GridMap, Vec2};
+use crate::map::{bilinear, GridMap, Vec2};
 use crate::tiled::{Block, Tiled, TILE};
 
 /// Potential-field parameters; `Default` gives the thesis values (appendix E-2).
@@ -244,24 +244,9 @@ impl Fields {
         })
     }
 
-    /// The distance per cell as a whole grid (for export).
-    pub fn distance_grid(&self) -> Grid {
-        self.grid(|r, c| self.distance_at(r, c))
-    }
-
-    /// Total potential per cell (attractive + repulsive), image order (for export).
-    pub fn total_potential(&self, map: &GridMap, goal: Vec2) -> Grid {
-        self.grid(|r, c| self.repulsive.get(r, c) + self.params.attractive(map.centre(r, c), goal))
-    }
-
-    fn grid(&self, f: impl Fn(usize, usize) -> f64) -> Grid {
-        let cells = (0..self.rows).flat_map(|r| (0..self.cols).map(move |c| (r, c)));
-        Grid {
-            rows: self.rows,
-            cols: self.cols,
-            resolution: self.resolution,
-            data: cells.map(|(r, c)| f(r, c)).collect(),
-        }
+    /// Total potential (attractive + repulsive) of cell (`row`, `col`) towards `goal`.
+    pub fn potential_at(&self, map: &GridMap, goal: Vec2, row: usize, col: usize) -> f64 {
+        self.repulsive.get(row, col) + self.params.attractive(map.centre(row, col), goal)
     }
 
     /// Bytes the fields hold on the heap.
@@ -341,7 +326,7 @@ impl Window {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::Obstacle;
+    use crate::map::{Grid, Obstacle};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 

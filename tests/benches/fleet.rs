@@ -156,9 +156,9 @@ fn zenoh_floor() -> Duration {
         let peer = |listen: bool| {
             let opts = shoal_io::ZenohOpts::new(shoal_io::Mode::Peer);
             let opts = if listen {
-                opts.listen(&[ep.clone()])
+                opts.listen(std::slice::from_ref(&ep))
             } else {
-                opts.connect(&[ep.clone()])
+                opts.connect(std::slice::from_ref(&ep))
             };
             zenoh::open(shoal_io::config(&opts).unwrap())
         };
@@ -198,7 +198,7 @@ fn run(scenario: &Path, name: &str, extra: &[&str]) -> (Value, tempfile::TempDir
         .arg("--out")
         .arg(out.path())
         .args(["--listen", &format!("tcp/127.0.0.1:{port}")])
-        .args(["--run", &format!("bench-{name}"), "--no-plots"])
+        .args(["--run", &format!("bench-{}", slug(name)), "--no-plots"])
         .args(extra)
         .output()
         .unwrap();
@@ -208,6 +208,14 @@ fn run(scenario: &Path, name: &str, extra: &[&str]) -> (Value, tempfile::TempDir
         String::from_utf8_lossy(&o.stderr)
     );
     (shoal_tests::summary(out.path()), out)
+}
+
+/// `name` as a run id: letters and digits, the rest dashes.
+fn slug(name: &str) -> String {
+    let s: String = (name.chars())
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
+        .collect();
+    s.chars().take(50).collect()
 }
 
 fn agents_max(sum: &Value, key: &str) -> f64 {
@@ -316,21 +324,28 @@ fn harbour(t: &mut Table, dir: &Path) {
         "plan < 2 s",
     );
     let sim = tempfile::tempdir().unwrap();
-    let o = Command::new(release_bin("coordinator"))
-        .arg("simulate")
-        .arg(&path)
-        .arg("--out")
-        .arg(sim.path())
+    // simulate's summary has no process figures: GNU time reports its peak RSS.
+    let time = Path::new("/usr/bin/time");
+    let mut cmd = if time.exists() {
+        let mut c = Command::new(time);
+        c.args(["-f", "peak_rss_kib=%M"])
+            .arg(release_bin("coordinator"));
+        c
+    } else {
+        Command::new(release_bin("coordinator"))
+    };
+    let o = (cmd.arg("simulate").arg(&path).arg("--out").arg(sim.path()))
         .arg("--no-plots")
         .output()
         .unwrap();
     assert!(o.status.success());
-    let simulated = shoal_tests::summary(sim.path());
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let rss = (stderr.lines())
+        .find_map(|l| l.strip_prefix("peak_rss_kib="))
+        .and_then(|v| v.trim().parse::<f64>().ok());
     t.row(
         "harbour: simulate peak RSS",
-        mib(simulated["coordinator_peak_rss_kib"]
-            .as_f64()
-            .unwrap_or(0.0)),
+        rss.map_or("n/a (no /usr/bin/time)".into(), mib),
         "< 500 MB",
     );
     let (sum, out) = run(&path, "harbour", &[]);

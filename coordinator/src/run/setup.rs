@@ -210,7 +210,13 @@ fn settings(args: &RunArgs, s: &Scenario) -> Result<Settings> {
     }
     let ready = args
         .ready_timeout
-        .unwrap_or(if args.no_launch { 600.0 } else { 30.0 });
+        // Launched on this host, every agent builds its fields and plans on the same
+        // cores: 200 ships on a 9.5 x 2.2 km map take about two minutes on two cores.
+        .unwrap_or(if args.no_launch {
+            600.0
+        } else {
+            30.0 + s.ships() as f64
+        });
     if !(ready.is_finite() && ready > 0.0 && ready <= 1e6) {
         bail!("--ready-timeout must be a positive number of seconds, got {ready}");
     }
