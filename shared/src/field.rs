@@ -151,21 +151,9 @@ impl Fields {
             squared,
             repulsive: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
         };
-        fields.repulsive = Tiled::build(
-            rows,
-            cols,
-            1,
-            |b, out| {
-                let w = b.c1 - b.c0;
-                for r in b.r0..b.r1 {
-                    for c in b.c0..b.c1 {
-                        out[(r - b.r0) * w + c - b.c0] =
-                            fields.params.repulsive(fields.distance_at(r, c));
-                    }
-                }
-            },
-            0.0,
-        );
+        fields.repulsive = Tiled::from_fn(rows, cols, 1, 0.0, |r, c| {
+            fields.params.repulsive(fields.distance_at(r, c))
+        });
         fields
     }
 

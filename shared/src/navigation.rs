@@ -11,7 +11,7 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use crate::field::Fields;
-use crate::map::{GridMap, Vec2};
+use crate::map::{GridMap, LandMask, Vec2};
 
 /// Why the wavefront found no path.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -82,16 +82,6 @@ pub fn wavefront_path(
         time: 0.0,
         cell: goal_cell,
     });
-    const STEPS: [(isize, isize, f64); 8] = [
-        (-1, 0, 1.0),
-        (1, 0, 1.0),
-        (0, -1, 1.0),
-        (0, 1, 1.0),
-        (-1, -1, std::f64::consts::SQRT_2),
-        (-1, 1, std::f64::consts::SQRT_2),
-        (1, -1, std::f64::consts::SQRT_2),
-        (1, 1, std::f64::consts::SQRT_2),
-    ];
     while let Some(Item { time: t, cell }) = heap.pop() {
         if t > time[cell] {
             continue;
@@ -99,26 +89,7 @@ pub fn wavefront_path(
         if cell == start_cell {
             break;
         }
-        let (r, c) = ((cell / cols) as isize, (cell % cols) as isize);
-        for (dr, dc, len) in STEPS {
-            let (nr, nc) = (r + dr, c + dc);
-            if nr < 0 || nc < 0 || nr >= rows as isize || nc >= cols as isize {
-                continue;
-            }
-            let j = nr as usize * cols + nc as usize;
-            if land[j] {
-                continue;
-            }
-            // A diagonal step must not cut a corner of land.
-            if dr != 0 && dc != 0 {
-                let (a, b) = (
-                    r as usize * cols + nc as usize,
-                    nr as usize * cols + c as usize,
-                );
-                if land[a] || land[b] {
-                    continue;
-                }
-            }
+        for (j, len) in water_steps(land, rows, cols, cell) {
             let tj = t + len * res * 0.5 * (slowness(cell) + slowness(j));
             if tj < time[j] {
                 time[j] = tj;
@@ -139,6 +110,42 @@ pub fn wavefront_path(
     path.pop();
     path.push(goal);
     Ok(path)
+}
+
+/// The water cells one step from `cell` (8-connected, a diagonal not cutting a corner of
+/// land), with the step's length in cells.
+fn water_steps(
+    land: &LandMask,
+    rows: usize,
+    cols: usize,
+    cell: usize,
+) -> impl Iterator<Item = (usize, f64)> + '_ {
+    const STEPS: [(isize, isize, f64); 8] = [
+        (-1, 0, 1.0),
+        (1, 0, 1.0),
+        (0, -1, 1.0),
+        (0, 1, 1.0),
+        (-1, -1, std::f64::consts::SQRT_2),
+        (-1, 1, std::f64::consts::SQRT_2),
+        (1, -1, std::f64::consts::SQRT_2),
+        (1, 1, std::f64::consts::SQRT_2),
+    ];
+    let (r, c) = ((cell / cols) as isize, (cell % cols) as isize);
+    STEPS.into_iter().filter_map(move |(dr, dc, len)| {
+        let (nr, nc) = (r + dr, c + dc);
+        if nr < 0 || nc < 0 || nr >= rows as isize || nc >= cols as isize {
+            return None;
+        }
+        let j = nr as usize * cols + nc as usize;
+        let corner = |a: usize, b: usize| land[a] || land[b];
+        let cut = dr != 0
+            && dc != 0
+            && corner(
+                r as usize * cols + nc as usize,
+                nr as usize * cols + c as usize,
+            );
+        (!land[j] && !cut).then_some((j, len))
+    })
 }
 
 #[cfg(test)]

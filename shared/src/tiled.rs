@@ -92,6 +92,25 @@ impl<T: Cell> Tiled<T> {
         }
     }
 
+    /// Build from the value of each cell, `f(row, col)`, grouped as `build` says.
+    pub fn from_fn(
+        rows: usize,
+        cols: usize,
+        group: usize,
+        zero: T,
+        f: impl Fn(usize, usize) -> T,
+    ) -> Self {
+        let fill = |b: Block, out: &mut [T]| {
+            let w = b.c1 - b.c0;
+            for r in b.r0..b.r1 {
+                for c in b.c0..b.c1 {
+                    out[(r - b.r0) * w + c - b.c0] = f(r, c);
+                }
+            }
+        };
+        Self::build(rows, cols, group, fill, zero)
+    }
+
     /// One tile from its block's values: uniform when they are all the same.
     fn tile(values: &[T], b: Block, zero: T) -> Tile<T> {
         let first = values[0];
@@ -165,20 +184,7 @@ mod tests {
         group: usize,
         f: impl Fn(usize, usize) -> f64,
     ) -> Tiled<f64> {
-        Tiled::build(
-            rows,
-            cols,
-            group,
-            |b, out| {
-                let w = b.c1 - b.c0;
-                for r in b.r0..b.r1 {
-                    for c in b.c0..b.c1 {
-                        out[(r - b.r0) * w + c - b.c0] = f(r, c);
-                    }
-                }
-            },
-            0.0,
-        )
+        Tiled::from_fn(rows, cols, group, 0.0, f)
     }
 
     #[test]
