@@ -65,8 +65,9 @@ pub struct Args {
     #[arg(long)]
     pub record: Option<PathBuf>,
     /// In a peer mesh: announce readiness only once this many other ships are connected
-    /// directly (the coordinator's commands give the fleet size minus one), so that no
-    /// state is published before every direct link and its subscriptions are up.
+    /// directly (the coordinator's commands give the ship's neighbour count, either way of
+    /// the adjacency), so that no state is published before every direct link and its
+    /// subscriptions are up.
     #[arg(long, default_value_t = 0)]
     pub peers: usize,
     /// Lockstep: seconds to go on without the coordinator (whose flow control paces the

@@ -327,8 +327,9 @@ pub struct RunArgs {
     #[arg(long, default_value_t = shoal_io::zconfig::LEASE_MS)]
     pub lease_ms: u64,
     /// How the agents join: `peer` (the default: a mesh in which every agent listens and
-    /// connects to every other agent and to the router, so ship-to-ship states never pass
-    /// through the coordinator, and the fleet sails on without it) or `client` (a star
+    /// connects to its neighbours in the communication graph and to the router, so
+    /// ship-to-ship states never pass through the coordinator, and the fleet sails on
+    /// without it) or `client` (a star
     /// around the router: every state goes through the coordinator's host).
     #[arg(long, value_enum, default_value_t = AgentMode::Peer)]
     pub agent_mode: AgentMode,
