@@ -1,5 +1,7 @@
 //! How late the realtime ticks wake against their schedule: a log-scale histogram with
-//! bounded memory, read as median, 99th percentile and worst.
+//! bounded memory, read as median, 99th percentile and worst. The schedule is the one the
+//! ticks were set up with: a ship that joined (or rejoined) after its first tick's time
+//! starts its schedule at once, and that first offset is not counted here.
 
 use std::time::Duration;
 

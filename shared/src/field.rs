@@ -435,11 +435,31 @@ mod tests {
                         assert_eq!(force.y.to_bits(), fy.at(r, c).to_bits(), "{at}");
                     }
                 }
-                for _ in 0..200 {
-                    let (w, h) = map.size();
-                    let q = Vec2::new(rng.gen_range(0.0..w), rng.gen_range(0.0..h));
-                    let want = Vec2::new(fx.sample(q), fy.sample(q));
-                    assert_eq!(f.repulsive_force(q), want, "trial {trial} at {q:?}");
+                let (w, h) = map.size();
+                // Inside, beyond every border, on the borders, and NaN.
+                let mut points: Vec<Vec2> = (0..200)
+                    .map(|_| {
+                        Vec2::new(
+                            rng.gen_range(-20.0..w + 20.0),
+                            rng.gen_range(-20.0..h + 20.0),
+                        )
+                    })
+                    .collect();
+                points.extend([
+                    Vec2::new(0.0, 0.0),
+                    Vec2::new(w, h),
+                    Vec2::new(w, 0.0),
+                    Vec2::new(0.0, h),
+                    Vec2::new(f64::NAN, h / 2.0),
+                ]);
+                for q in points {
+                    let (want, got) = (Vec2::new(fx.sample(q), fy.sample(q)), f.repulsive_force(q));
+                    let bits = |v: Vec2| (v.x.to_bits(), v.y.to_bits());
+                    assert_eq!(
+                        bits(got),
+                        bits(want),
+                        "trial {trial} at {q:?}: {got:?} {want:?}"
+                    );
                 }
             }
         }

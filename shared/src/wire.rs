@@ -189,9 +189,12 @@ pub struct ShipCounters {
     /// Simulated seconds spent degraded, holding or stopped.
     pub degraded_s: f64,
     /// Realtime: how late the ship's ticks woke against their schedule, in microseconds,
-    /// median, 99th percentile and worst (0 in lockstep).
+    /// median, 99th percentile and worst (0 in lockstep; absent from older records).
+    #[serde(default)]
     pub tick_late_p50_us: u64,
+    #[serde(default)]
     pub tick_late_p99_us: u64,
+    #[serde(default)]
     pub tick_late_max_us: u64,
     /// Per in-link counters.
     pub links: Vec<LinkStats>,

@@ -259,18 +259,21 @@ fn a_fleet_in_a_peer_mesh_sails_on_while_the_coordinators_cable_is_pulled() {
     lab.cable(0, true);
     let (sum, text) = run.finish();
     let ev = events(out.path());
-    let ship_events: Vec<_> = ev
-        .iter()
-        .filter(|e| {
-            e["event"] != "ship_silent"
-                && e["event"] != "ship_dead"
-                && e["event"] != "ship_rejoined"
-        })
+    // What the issue asks: no ship holds or stops. (A link lost everywhere at one step,
+    // far from the cut, is the 2-core machine stalling every process past `max_age`, 50
+    // ms of wall time at x10; seen once in CI while another build ran. It is reported.)
+    let stops: Vec<_> = (ev.iter()).filter(|e| e["event"] == "safe_stop").collect();
+    assert!(stops.is_empty(), "no ship stops: {stops:?}");
+    let held: Vec<_> = (telemetry_rows(out.path()).into_iter())
+        .filter(|(_, _, f)| f[11] == "2" || f[11] == "3")
+        .map(|(step, ship, _)| (step, ship))
         .collect();
     assert!(
-        ship_events.is_empty(),
-        "no ship holds, stops or even loses a link: {ship_events:?}"
+        held.is_empty(),
+        "no ship holds or stops (step, ship): {held:?}"
     );
+    let lost = (ev.iter()).filter(|e| e["event"] == "link_lost").count();
+    eprintln!("coordinator's cable: {lost} link losses between ships");
     assert!(
         text.contains("silent"),
         "the coordinator noticed it heard nobody: {text}"

@@ -35,7 +35,6 @@ pub enum Outcome {
     Failed(String),
 }
 
-/// What the ship's run needs to know beyond the ship itself.
 /// What the driver measures of its process and clock, for the ship's counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Measured {
@@ -45,6 +44,7 @@ pub struct Measured {
     pub tick_late_us: [u64; 3],
 }
 
+/// What the ship's run needs to know beyond the ship itself.
 #[derive(Debug, Clone, Copy)]
 pub struct Plan {
     pub dt: f64,

@@ -59,6 +59,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let (net, mut rx) = open_net(&setup, &args).await?;
     // Opened before the launch: the summary's launch_to_start_s counts from here.
     let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
+    let launched_at = std::time::SystemTime::now();
     let mut agents = match launch_agents(&setup, &args).await {
         Ok(agents) => agents,
         Err(e) => {
@@ -85,8 +86,8 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     .await;
     let exits = wind_down(net, &mut agents, &mut sinks, &result).await;
     let end = result?;
-    if setup.launch.is_some() {
-        finals_from_records(&mut book, &args.out);
+    if setup.launch.is_some() && book.started() {
+        finals_from_records(&mut book, &args.out, launched_at);
     }
     let mut report = final_report(&book, &setup, &args.out, end, &exits)?;
     report.base.wall_time_s = started.elapsed().as_secs_f64();
@@ -206,10 +207,21 @@ fn final_report(
 }
 
 /// Launched ships whose final handover was lost (a transport closed as the run ended)
-/// wrote their counters into their own records on this host: take them from there.
-fn finals_from_records(book: &mut Book, out: &Path) {
+/// wrote their counters into their own records on this host: take them from there, if
+/// this run wrote them (a reused `--out` may hold an earlier run's).
+fn finals_from_records(book: &mut Book, out: &Path, launched_at: std::time::SystemTime) {
     for ship in book.without_final_counters() {
         let dir = out.join("ships").join(format!("ship-{ship}"));
+        let fresh = std::fs::metadata(dir.join("ship.json"))
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t >= launched_at);
+        if !fresh {
+            shoal_io::say!(
+                "coordinator: ship {ship} reported no final counters, and {} has none of this run",
+                dir.display()
+            );
+            continue;
+        }
         match merge::final_of_record(&dir) {
             Ok(Some((counters, links))) => {
                 shoal_io::say!(

@@ -211,7 +211,8 @@ fn settings(args: &RunArgs, s: &Scenario) -> Result<Settings> {
     let ready = args
         .ready_timeout
         // Launched on this host, every agent builds its fields and plans on the same
-        // cores: 200 ships on a 9.5 x 2.2 km map take about two minutes on two cores.
+        // cores, so the wait grows with the fleet: 200 agents on a 9.5 x 2.2 km map were
+        // all ready after 68 s on two cores.
         .unwrap_or(if args.no_launch {
             600.0
         } else {

@@ -48,6 +48,10 @@ pub struct Scenario {
     leader_lines: LeaderLines,
 }
 
+/// The most cells the potential's influence may span: the fields keep squared distances
+/// in cells as `u32` up to twice the influence plus two cells.
+pub const MAX_INFLUENCE_CELLS: f64 = 16_384.0;
+
 impl Scenario {
     /// Parse and validate a scenario from its TOML text.
     pub fn parse(text: &str) -> Result<Self> {
@@ -166,6 +170,19 @@ impl Scenario {
         )?;
         for (i, f) in self.followers.iter().enumerate() {
             check(format!("follower[{}].start", i + 1), f.line, f.start)?;
+        }
+        // The fields keep squared distances in cells as u32 up to twice the influence.
+        let cells = self.potential.influence_distance() / map.resolution();
+        if cells > MAX_INFLUENCE_CELLS {
+            return Err(invalid(
+                "potential.scale",
+                None,
+                format!(
+                    "the influence distance scale * (d0 - 1) = {} m is {cells:.0} cells of the map's {} m; at most {MAX_INFLUENCE_CELLS} cells",
+                    self.potential.influence_distance(),
+                    map.resolution()
+                ),
+            ));
         }
         Ok(())
     }

@@ -220,3 +220,20 @@ fn defaults_are_those_of_each_sections_default() {
     assert_eq!(s.leader.goal_tolerance, 2.0);
     assert_eq!(s.formation.settle_tolerance, 0.1);
 }
+
+#[test]
+fn an_influence_wider_than_the_fields_can_hold_is_refused_with_its_size() {
+    let text = SMALL.replace("[leader]", "[potential]\nscale = 20000.0\n\n[leader]");
+    let s = Scenario::parse(&text).unwrap();
+    let err = s
+        .check_map(&s.build_map(None).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("potential.scale") && err.contains("20000 cells"),
+        "{err}"
+    );
+    // The thesis scale is far inside the bound.
+    let s = Scenario::parse(SMALL).unwrap();
+    s.check_map(&s.build_map(None).unwrap()).unwrap();
+}
