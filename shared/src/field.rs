@@ -142,19 +142,18 @@ impl Fields {
                 )
             }
         };
-        let mut fields = Self {
+        let repulsive = Tiled::from_fn(rows, cols, 1, 0.0, |r, c| {
+            params.repulsive(metres(squared.get(r, c), res, band))
+        });
+        Self {
             params,
             rows,
             cols,
             resolution: res,
             band,
             squared,
-            repulsive: Tiled::build(0, 0, 1, |_, _| {}, 0.0),
-        };
-        fields.repulsive = Tiled::from_fn(rows, cols, 1, 0.0, |r, c| {
-            fields.params.repulsive(fields.distance_at(r, c))
-        });
-        fields
+            repulsive,
+        }
     }
 
     /// `-grad U_rep` at cell (`row`, `col`), by central differences as MATLAB's
@@ -194,10 +193,7 @@ impl Fields {
     /// Distance in metres from cell (`row`, `col`) to the nearest land cell (0 on land),
     /// exact below `band`, `band` from there on.
     pub fn distance_at(&self, row: usize, col: usize) -> f64 {
-        match self.squared.get(row, col) {
-            FAR => self.band,
-            sq => (sq as f64).sqrt() * self.resolution,
-        }
+        metres(self.squared.get(row, col), self.resolution, self.band)
     }
 
     /// Repulsive force vector at a world position (bilinear).
@@ -240,6 +236,14 @@ impl Fields {
     /// Bytes the fields hold on the heap.
     pub fn heap_bytes(&self) -> usize {
         self.squared.heap_bytes() + self.repulsive.heap_bytes()
+    }
+}
+
+/// A stored squared distance in cells as metres: `band` for `FAR`.
+fn metres(squared: u32, res: f64, band: f64) -> f64 {
+    match squared {
+        FAR => band,
+        sq => (sq as f64).sqrt() * res,
     }
 }
 
