@@ -247,12 +247,21 @@ fn plan_cmd(path: &Path, out: &Path, plots: bool) -> Result<()> {
     }
     let f = &world.fields;
     let (rows, cols) = (f.rows(), f.cols());
-    files::write_npy(out.join("distance.npy"), rows, cols, |r, c| {
-        f.distance_at(r, c)
-    })?;
     let goal = s.leader.goal;
-    files::write_npy(out.join("potential.npy"), rows, cols, |r, c| {
-        f.potential_at(&world.map, goal, r, c)
+    // The two exports are independent and each as big as the map: one thread each.
+    std::thread::scope(|scope| {
+        let distance = scope.spawn(|| {
+            files::write_npy(out.join("distance.npy"), rows, cols, |r, c| {
+                f.distance_at(r, c)
+            })
+        });
+        let potential = files::write_npy(out.join("potential.npy"), rows, cols, |r, c| {
+            f.potential_at(&world.map, goal, r, c)
+        });
+        let distance = distance
+            .join()
+            .map_err(|_| anyhow::anyhow!("the distance.npy writer panicked"))?;
+        distance.and(potential)
     })?;
     if plots {
         products::plots::render(

@@ -142,9 +142,7 @@ impl Fields {
                 )
             }
         };
-        let repulsive = Tiled::from_fn(rows, cols, 1, 0.0, |r, c| {
-            params.repulsive(metres(squared.get(r, c), res, band))
-        });
+        let repulsive = squared.map(0.0, |sq| params.repulsive(metres(sq, res, band)));
         Self {
             params,
             rows,
@@ -270,6 +268,8 @@ struct Window {
     c0: usize,
     width: usize,
     squared: Vec<f64>,
+    /// The one value of every cell when the window is all water or all land.
+    uniform: Option<f64>,
 }
 
 impl Window {
@@ -286,6 +286,10 @@ impl Window {
         let key = (b.r0 / span, b.c0 / span);
         if self.origin != Some(key) {
             self.compute(map, key, span, halo);
+        }
+        if let Some(v) = self.uniform {
+            out.fill(keep(v));
+            return;
         }
         let w = b.c1 - b.c0;
         for r in b.r0..b.r1 {
@@ -306,12 +310,25 @@ impl Window {
         let (r1, c1) = ((gr0 + span + halo).min(rows), (gc0 + span + halo).min(cols));
         let width = c1 - c0;
         let land = map.land();
+        (self.origin, self.r0, self.c0, self.width) = (Some(key), r0, c0, width);
+        let count: usize = (r0..r1)
+            .map(|r| land.count_range(r * cols + c0, r * cols + c1))
+            .sum();
+        // A window of open water or of land only needs no transform: what it would give
+        // is no land in reach (infinite) or zero everywhere.
+        self.uniform = match count {
+            0 => Some(f64::INFINITY),
+            n if n == (r1 - r0) * width => Some(0.0),
+            _ => None,
+        };
+        if self.uniform.is_some() {
+            return;
+        }
         let mut window = Vec::with_capacity((r1 - r0) * width);
         for r in r0..r1 {
             land.extend_into(r * cols + c0, r * cols + c1, &mut window);
         }
         self.squared = edt::squared_edt(&window, r1 - r0, width);
-        (self.origin, self.r0, self.c0, self.width) = (Some(key), r0, c0, width);
     }
 }
 
@@ -365,6 +382,31 @@ mod tests {
     }
 
     /// A random coast: discs and rectangles of land, some touching the borders.
+    /// Windows of open water or solid land skip the transform; their cells must read as
+    /// the whole-map transform's.
+    #[test]
+    fn windows_of_only_water_or_only_land_give_the_whole_map_values() {
+        let (rows, cols) = (450, 420);
+        let land: Vec<bool> = (0..rows * cols)
+            .map(|i| {
+                let (r, c) = (i / cols, i % cols);
+                r < 190 || (300..310).contains(&r) && (200..215).contains(&c)
+            })
+            .collect();
+        let map = GridMap::from_cells(rows, cols, 1.0, land).unwrap();
+        let p = PotentialParams::default();
+        let whole = Fields::build(&map, p, None);
+        let windowed = Fields::build(&map, p, Some(1));
+        for r in 0..rows {
+            for c in 0..cols {
+                let (a, b) = (whole.distance_at(r, c), windowed.distance_at(r, c));
+                assert_eq!(a.to_bits(), b.to_bits(), "({r}, {c})");
+                assert_eq!(whole.force_at(r, c), windowed.force_at(r, c), "({r}, {c})");
+            }
+        }
+        assert!(whole.distance_at(0, 0) == 0.0 && whole.distance_at(449, 0) == whole.band());
+    }
+
     fn random_map(rng: &mut ChaCha8Rng, rows: usize, cols: usize, res: f64) -> GridMap {
         let mut land = vec![false; rows * cols];
         for _ in 0..rng.gen_range(0..12) {

@@ -60,6 +60,24 @@ impl LandMask {
         }
     }
 
+    /// How many of cells `from..to` are land, a word at a time.
+    pub fn count_range(&self, from: usize, to: usize) -> usize {
+        let mut n = 0;
+        let mut i = from;
+        while i < to {
+            let (w, bit) = (i / 64, i % 64);
+            let take = (64 - bit).min(to - i);
+            let mask = if take == 64 {
+                u64::MAX
+            } else {
+                ((1u64 << take) - 1) << bit
+            };
+            n += (self.words[w] & mask).count_ones() as usize;
+            i += take;
+        }
+        n
+    }
+
     /// Every cell in order.
     pub fn iter(&self) -> impl Iterator<Item = bool> + '_ {
         (0..self.len).map(|i| self.get(i))
@@ -112,6 +130,17 @@ mod tests {
         r.set_range(130, 260);
         assert_eq!(r, m);
         assert!(m[0] && !m[1] && m[259] && !m[260]);
+        for (a, b) in [
+            (0, 300),
+            (1, 299),
+            (64, 128),
+            (63, 65),
+            (130, 130),
+            (5, 200),
+        ] {
+            let want = cells[a..b].iter().filter(|&&l| l).count();
+            assert_eq!(m.count_range(a, b), want, "{a}..{b}");
+        }
         let mut part = Vec::new();
         m.extend_into(125, 135, &mut part);
         assert_eq!(part, cells[125..135]);

@@ -111,6 +111,39 @@ impl<T: Cell> Tiled<T> {
         Self::build(rows, cols, group, fill, zero)
     }
 
+    /// The grid of `f` of every cell, as `from_fn` would build it (uniform tiles map to
+    /// one value without visiting their cells).
+    pub fn map<U: Cell>(&self, zero: U, f: impl Fn(T) -> U) -> Tiled<U> {
+        let mut buf = [zero; TILE * TILE];
+        let tiles = (self.tiles.iter().enumerate())
+            .map(|(i, tile)| match tile {
+                Tile::Uniform(v) => Tile::Uniform(f(*v)),
+                Tile::Dense(d) => {
+                    let (tr, tc) = (i / self.across, i % self.across);
+                    let b = Block {
+                        r0: tr * TILE,
+                        r1: ((tr + 1) * TILE).min(self.rows),
+                        c0: tc * TILE,
+                        c1: ((tc + 1) * TILE).min(self.cols),
+                    };
+                    let w = b.c1 - b.c0;
+                    for r in 0..b.r1 - b.r0 {
+                        for c in 0..w {
+                            buf[r * w + c] = f(d[r * TILE + c]);
+                        }
+                    }
+                    Tiled::tile(&buf[..(b.r1 - b.r0) * w], b, zero)
+                }
+            })
+            .collect();
+        Tiled {
+            rows: self.rows,
+            cols: self.cols,
+            across: self.across,
+            tiles,
+        }
+    }
+
     /// One tile from its block's values: uniform when they are all the same.
     fn tile(values: &[T], b: Block, zero: T) -> Tile<T> {
         let first = values[0];
@@ -206,6 +239,14 @@ mod tests {
         assert_eq!(t.dense_tiles(), (0, 4));
         assert!(t.get(0, 0).is_sign_negative() && t.get(100, 0).is_sign_positive());
         let mixed = from_fn(128, 128, 1, |r, c| if r == 1 && c == 1 { 2.0 } else { 0.0 });
+        let halved = mixed.map(0.0, |v| v / 2.0);
+        assert_eq!(halved.dense_tiles(), (1, 4));
+        assert_eq!(
+            (halved.get(1, 1), halved.get(1, 2), halved.get(100, 100)),
+            (1.0, 0.0, 0.0)
+        );
+        // A dense tile whose mapped values are all the same becomes uniform.
+        assert_eq!(mixed.map(0.0, |_| 3.0).dense_tiles(), (0, 4));
         assert_eq!(mixed.dense_tiles(), (1, 4));
         assert!(mixed.heap_bytes() >= TILE * TILE * 8);
     }
