@@ -10,7 +10,7 @@
 //!   sampled bilinearly.
 
 use crate::edt;
-use crate::map::{bilinear, GridMap, Vec2};
+use crate::map::{bilinear_cached, Corners, GridMap, Lattice, Vec2};
 use crate::tiled::{Block, Tiled, TILE};
 
 /// Potential-field parameters; `Default` gives the thesis values (appendix E-2).
@@ -98,6 +98,8 @@ pub struct Fields {
     squared: Tiled<u32>,
     /// Repulsive potential `U_rep` per cell (its force is taken from it where sampled).
     repulsive: Tiled<f64>,
+    /// The grid's shape for sampling.
+    lattice: Lattice,
 }
 
 impl Fields {
@@ -151,6 +153,7 @@ impl Fields {
             band,
             squared,
             repulsive,
+            lattice: Lattice::new(rows, cols, res),
         }
     }
 
@@ -210,7 +213,14 @@ impl Fields {
         if self.repulsive.uniform_over(r0, r1, c0, c1).is_some() {
             return Vec2::zeros();
         }
-        bilinear(rows, cols, res, q, |r, c| self.force_at(r, c))
+        self.repulsive_force_near(q, &mut Corners::default())
+    }
+
+    /// [`Fields::repulsive_force`], keeping the corner forces of the last sample in
+    /// `cache` for the next one. The same value, bit for bit: over a uniform tile the
+    /// corner forces are all `-0.0`, and their weighted sum `+0.0` as the quick answer.
+    pub fn repulsive_force_near(&self, q: Vec2, cache: &mut Corners<Vec2>) -> Vec2 {
+        bilinear_cached(&self.lattice, q, cache, |r, c| self.force_at(r, c))
     }
 
     /// Total force (attractive + repulsive) at a world position.
@@ -221,9 +231,13 @@ impl Fields {
     /// Distance to land at a world position (bilinear between cell centres), exact where
     /// the four cells around it are nearer than `band`.
     pub fn clearance(&self, q: Vec2) -> f64 {
-        bilinear(self.rows, self.cols, self.resolution, q, |r, c| {
-            self.distance_at(r, c)
-        })
+        self.clearance_near(q, &mut Corners::default())
+    }
+
+    /// [`Fields::clearance`], keeping the corner distances of the last sample in `cache`
+    /// for the next one (the same value, bit for bit).
+    pub fn clearance_near(&self, q: Vec2, cache: &mut Corners<f64>) -> f64 {
+        bilinear_cached(&self.lattice, q, cache, |r, c| self.distance_at(r, c))
     }
 
     /// Total potential (attractive + repulsive) of cell (`row`, `col`) towards `goal`.
@@ -405,6 +419,34 @@ mod tests {
             }
         }
         assert!(whole.distance_at(0, 0) == 0.0 && whole.distance_at(449, 0) == whole.band());
+    }
+
+    /// A ship's cached samples, along a walk that crosses open water, the shore and land,
+    /// read what the uncached ones read, bit for bit.
+    #[test]
+    fn cached_samples_along_a_walk_equal_fresh_samples() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let map = random_map(&mut rng, 230, 250, 1.0);
+        let f = Fields::new(&map, PotentialParams::default());
+        let (mut force, mut clear) = (Corners::default(), Corners::default());
+        let mut q = Vec2::new(-3.0, 120.0);
+        for i in 0..20_000 {
+            let step = Vec2::new(rng.gen_range(-0.2..0.45), rng.gen_range(-0.3..0.3));
+            q += if i % 997 == 0 { step * 40.0 } else { step };
+            // Back in from beyond the right border, and bounced off the others.
+            if q.x > 255.0 {
+                q.x = -3.0;
+            }
+            q.y = q.y.clamp(-4.0, 234.0);
+            let (a, b) = (f.repulsive_force(q), f.repulsive_force_near(q, &mut force));
+            assert_eq!(
+                (a.x.to_bits(), a.y.to_bits()),
+                (b.x.to_bits(), b.y.to_bits()),
+                "{q:?}"
+            );
+            let (a, b) = (f.clearance(q), f.clearance_near(q, &mut clear));
+            assert_eq!(a.to_bits(), b.to_bits(), "{q:?}");
+        }
     }
 
     fn random_map(rng: &mut ChaCha8Rng, rows: usize, cols: usize, res: f64) -> GridMap {

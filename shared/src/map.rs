@@ -478,27 +478,121 @@ pub fn bilinear<T>(rows: usize, cols: usize, res: f64, p: Vec2, at: impl Fn(usiz
 where
     T: Sampled,
 {
-    let fc = (p.x / res - 0.5).clamp(0.0, (cols - 1) as f64);
-    let fr = (rows as f64 - p.y / res - 0.5).clamp(0.0, (rows - 1) as f64);
-    // Both are clamped to >= 0 (or NaN, which casts to 0 as its floor does), so the
-    // cast truncates to the floor without a libm call.
-    let (c0, r0) = (fc as usize, fr as usize);
-    let (c1, r1) = ((c0 + 1).min(cols - 1), (r0 + 1).min(rows - 1));
-    let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
+    let (key, weights) = Lattice::new(rows, cols, res).corners(p);
+    let cells = corner_cells(rows, cols, key);
     // Terms with zero weight are skipped so that infinite cells (no land) never turn
     // into NaN through `inf * 0`.
     let mut acc = T::zero();
-    for (w, r, c) in [
-        ((1.0 - tx) * (1.0 - ty), r0, c0),
-        (tx * (1.0 - ty), r0, c1),
-        ((1.0 - tx) * ty, r1, c0),
-        (tx * ty, r1, c1),
-    ] {
+    for (w, (r, c)) in weights.into_iter().zip(cells) {
         if w > 0.0 {
             acc += at(r, c) * w;
         }
     }
     acc
+}
+
+/// The four cell values around the last point a caller sampled, kept between samples: a
+/// ship moves a fraction of a cell per step, so most samples read the same four cells.
+#[derive(Debug, Clone, Copy)]
+pub struct Corners<T> {
+    key: Option<(usize, usize)>,
+    values: [T; 4],
+}
+
+impl<T: Sampled> Default for Corners<T> {
+    fn default() -> Self {
+        Self {
+            key: None,
+            values: [T::zero(); 4],
+        }
+    }
+}
+
+/// A grid's shape as [`bilinear`] uses it, the conversions to floats done once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lattice {
+    rows: usize,
+    cols: usize,
+    res: f64,
+    rows_f: f64,
+    last_col: f64,
+    last_row: f64,
+}
+
+impl Lattice {
+    pub fn new(rows: usize, cols: usize, res: f64) -> Self {
+        Self {
+            rows,
+            cols,
+            res,
+            rows_f: rows as f64,
+            last_col: (cols - 1) as f64,
+            last_row: (rows - 1) as f64,
+        }
+    }
+
+    /// The top-left cell (row, column) of the four around `p` and their weights, in the
+    /// order top-left, top-right, bottom-left, bottom-right.
+    fn corners(&self, p: Vec2) -> ((usize, usize), [f64; 4]) {
+        // As f64::clamp (NaN stays NaN), without its check that the bounds are ordered.
+        let clamp = |v: f64, hi: f64| {
+            if v < 0.0 {
+                0.0
+            } else if v > hi {
+                hi
+            } else {
+                v
+            }
+        };
+        let fc = clamp(p.x / self.res - 0.5, self.last_col);
+        let fr = clamp(self.rows_f - p.y / self.res - 0.5, self.last_row);
+        // Both are clamped to 0..=cols-1 and 0..=rows-1 (or NaN, which casts to 0 as its
+        // floor does), so the cast truncates to the floor without a libm call; through
+        // u32, which holds any index of a map of at most MAX_CELLS cells, as it takes
+        // fewer instructions than a saturating cast to usize.
+        let (c0, r0) = (fc as u32 as usize, fr as u32 as usize);
+        let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
+        let weights = [
+            (1.0 - tx) * (1.0 - ty),
+            tx * (1.0 - ty),
+            (1.0 - tx) * ty,
+            tx * ty,
+        ];
+        ((r0, c0), weights)
+    }
+}
+
+/// [`bilinear`], reading the four cells through `cache` (the same value, bit for bit, when
+/// `at` is a function of the cell; the cells are the same whatever the weights).
+pub fn bilinear_cached<T>(
+    lattice: &Lattice,
+    p: Vec2,
+    cache: &mut Corners<T>,
+    at: impl Fn(usize, usize) -> T,
+) -> T
+where
+    T: Sampled,
+{
+    let (key, weights) = lattice.corners(p);
+    if cache.key != Some(key) {
+        let cells = corner_cells(lattice.rows, lattice.cols, key);
+        cache.values = cells.map(|(r, c)| at(r, c));
+        cache.key = Some(key);
+    }
+    let [v0, v1, v2, v3] = cache.values;
+    let term = |w: f64, v: T| if w > 0.0 { v * w } else { T::zero() };
+    let mut acc = T::zero();
+    acc += term(weights[0], v0);
+    acc += term(weights[1], v1);
+    acc += term(weights[2], v2);
+    acc += term(weights[3], v3);
+    acc
+}
+
+/// The four cells from the top-left one, clamped to the grid, in [`corners`]' order.
+fn corner_cells(rows: usize, cols: usize, (r0, c0): (usize, usize)) -> [(usize, usize); 4] {
+    let (c1, r1) = ((c0 + 1).min(cols - 1), (r0 + 1).min(rows - 1));
+    [(r0, c0), (r0, c1), (r1, c0), (r1, c1)]
 }
 
 /// A scalar grid in image order with bilinear sampling between cell centres.

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use crate::field::Fields;
 use crate::graph::ShipId;
-use crate::map::{GridMap, Vec2};
+use crate::map::{Corners, GridMap, Vec2};
 use crate::scenario::Scenario;
 use crate::ship::{LinkStats, Mode, ShipState};
 
@@ -149,6 +149,8 @@ pub struct Monitor {
     all_stopped: bool,
     /// Ships present in the last recorded step.
     present: Vec<bool>,
+    /// Each ship's last clearance sample's corners.
+    clearance: Vec<Corners<f64>>,
 }
 
 impl Monitor {
@@ -196,6 +198,7 @@ impl Monitor {
             settled: false,
             all_stopped: false,
             present: vec![false; n],
+            clearance: vec![Corners::default(); n],
         }
     }
 
@@ -211,7 +214,7 @@ impl Monitor {
             };
             let on_water = map.is_water(s.pos);
             let clearance = if on_water {
-                fields.clearance(s.pos)
+                fields.clearance_near(s.pos, &mut self.clearance[i])
             } else {
                 0.0
             };
@@ -225,15 +228,21 @@ impl Monitor {
             self.last[i] = Some(*s);
             self.present[i] = true;
         }
+        // Squared distances, the root taken only where it can matter: the square root is
+        // monotonic, so the nearest pair's root is the smallest distance, and a square
+        // well above the separation's cannot have a root below it.
+        let near = self.min_separation * self.min_separation * (1.0 + 1e-9);
+        let mut nearest = f64::INFINITY;
         for (i, a) in states.iter().enumerate() {
             for b in &states[i + 1..] {
-                let d = (a.pos - b.pos).norm();
-                self.min_sep = self.min_sep.min(d);
-                if d < self.min_separation {
+                let d2 = (a.pos - b.pos).norm_squared();
+                nearest = nearest.min(d2);
+                if d2 <= near && d2.sqrt() < self.min_separation {
                     self.ship_collisions += 1;
                 }
             }
         }
+        self.min_sep = self.min_sep.min(nearest.sqrt());
         if let Some(l) = leader {
             if self.arrival.is_none() && (l.pos - self.goal).norm() <= self.goal_tolerance {
                 self.arrival = Some(l.t);

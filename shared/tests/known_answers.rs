@@ -65,7 +65,8 @@ fn run(
                     .in_links(i)
                     .iter()
                     .map(|(j, a)| (*a, &states[*j as usize - 1]));
-                follower_step(&fields, &params(i), H, &states[i as usize - 1], n)
+                let own = &states[i as usize - 1];
+                follower_step(fields.repulsive_force(own.pos), &params(i), H, own, n)
             })
             .chain([leader(k + 1)])
             .collect();

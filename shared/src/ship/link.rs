@@ -72,6 +72,29 @@ pub(super) struct Judge<'a> {
     pub receiver: Vec2,
     pub max_speed: f64,
     pub dt: f64,
+    /// No fault can drop anything: neither the plan nor a live command (judged once per
+    /// step instead of once per link).
+    pub quiet: bool,
+}
+
+impl<'a> Judge<'a> {
+    pub fn new(
+        faults: &'a FaultPlan,
+        live: &'a LiveFaults,
+        own: &ShipState,
+        max_speed: f64,
+        dt: f64,
+    ) -> Self {
+        Self {
+            faults,
+            live,
+            to: own.ship,
+            receiver: own.pos,
+            max_speed,
+            dt,
+            quiet: live.is_empty() && faults.drops_nothing(),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -192,16 +215,20 @@ impl Link {
             }
         }
         let (faults, live) = (j.faults, j.live);
-        let verdict = faults.judge(
-            live,
-            &mut self.chain,
-            self.from,
-            j.to,
-            s.step,
-            s.t,
-            s.pos,
-            j.receiver,
-        );
+        let verdict = if j.quiet {
+            None
+        } else {
+            faults.judge(
+                live,
+                &mut self.chain,
+                self.from,
+                j.to,
+                s.step,
+                s.t,
+                s.pos,
+                j.receiver,
+            )
+        };
         match verdict {
             None => {
                 self.last = Some(s);

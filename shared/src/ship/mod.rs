@@ -27,13 +27,14 @@ use std::sync::Arc;
 
 pub use link::{plausible_move, plausible_time, LinkStats, Receipt};
 pub use state::{
-    follower_step, leader_state, EventAt, FollowerParams, Mode, ShipEvent, ShipState, NO_PATH,
+    follower_step, leader_state, leader_state_after, EventAt, FollowerParams, Mode, ShipEvent,
+    ShipState, NO_PATH,
 };
 
 use crate::faults::{FaultCommand, FaultPlan, LiveFaults};
 use crate::field::Fields;
 use crate::graph::ShipId;
-use crate::map::Vec2;
+use crate::map::{Corners, Vec2};
 use crate::planner::TimedPath;
 use crate::scenario::CommsSpec;
 
@@ -116,6 +117,10 @@ pub struct Ship {
     events: Vec<EventAt>,
     /// Reused every step: the neighbour states the law uses (no allocation per step).
     scratch: Vec<(f64, ShipState)>,
+    /// The corner forces of the last repulsive-force sample.
+    force_cache: Corners<Vec2>,
+    /// The leader's last step computed from its path, and the path's position there.
+    path_at: Option<(u64, Vec2)>,
 }
 
 impl Ship {
@@ -131,6 +136,8 @@ impl Ship {
             degraded_steps: 0,
             events: Vec::new(),
             scratch: Vec::new(),
+            force_cache: Corners::default(),
+            path_at: None,
         }
     }
 
@@ -255,14 +262,13 @@ impl Ship {
             return None;
         }
         let k = self.state.step;
-        let judge = Judge {
-            faults: &self.policy.faults,
-            live: &self.live_faults,
-            to: self.state.ship,
-            receiver: self.state.pos,
-            max_speed: self.policy.max_speed,
-            dt: self.dt,
-        };
+        let judge = Judge::new(
+            &self.policy.faults,
+            &self.live_faults,
+            &self.state,
+            self.policy.max_speed,
+            self.dt,
+        );
         self.links.iter_mut().for_each(|l| l.use_step(k, &judge));
         Some(self.advance())
     }
@@ -271,14 +277,13 @@ impl Ship {
     /// (those whose delay has passed, judged as they become usable), extrapolated to now;
     /// states older than `max_age` leave the law. Returns the new state.
     pub fn step_latest(&mut self) -> ShipState {
-        let judge = Judge {
-            faults: &self.policy.faults,
-            live: &self.live_faults,
-            to: self.state.ship,
-            receiver: self.state.pos,
-            max_speed: self.policy.max_speed,
-            dt: self.dt,
-        };
+        let judge = Judge::new(
+            &self.policy.faults,
+            &self.live_faults,
+            &self.state,
+            self.policy.max_speed,
+            self.dt,
+        );
         let now = self.state.t;
         self.links
             .iter_mut()
@@ -291,7 +296,10 @@ impl Ship {
         let k = self.state.step;
         let (fields, params, reference, leader) = match &self.role {
             Role::Leader { path } => {
-                self.state = leader_state(self.state.ship, path, self.dt, k + 1);
+                // The path's position of step k is known when step k came from the path.
+                let before = self.path_at.filter(|&(at, _)| at == k).map(|(_, p)| p);
+                self.state = leader_state_after(self.state.ship, path, self.dt, k + 1, before);
+                self.path_at = Some((k + 1, self.state.pos));
                 return self.state;
             }
             Role::Follower {
@@ -329,7 +337,8 @@ impl Ship {
             Mode::Stopped => views.clear(),
         }
         let neighbours = views.iter().map(|(w, s)| (*w, s));
-        let mut next = follower_step(fields, params, self.dt, &self.state, neighbours);
+        let force = fields.repulsive_force_near(self.state.pos, &mut self.force_cache);
+        let mut next = follower_step(force, params, self.dt, &self.state, neighbours);
         self.scratch = views;
         next.mode = mode;
         next.leader_hops = leader_hops;

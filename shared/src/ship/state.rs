@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::consensus::{saturate, tracking_input, NeighbourState};
+#[cfg(doc)]
 use crate::field::Fields;
 use crate::formation::{rate_limited, target_deviation, AdaptParams};
 use crate::graph::ShipId;
@@ -111,16 +112,16 @@ pub struct FollowerParams {
 }
 
 /// Follower step k -> k+1 from the given in-neighbour states (eq. 3.10 over exactly these
-/// links, so η is the sum of their weights). With no neighbour at all the follower keeps
+/// links, so η is the sum of their weights) and `force`, the repulsive force at its own
+/// position ([`Fields::repulsive_force`]). With no neighbour at all the follower keeps
 /// its deviation and stops (u = 0).
 pub fn follower_step<'a>(
-    fields: &Fields,
+    force: Vec2,
     p: &FollowerParams,
     dt: f64,
     own: &ShipState,
     neighbours: impl IntoIterator<Item = (f64, &'a ShipState)>,
 ) -> ShipState {
-    let force = fields.repulsive_force(own.pos);
     let target = target_deviation(p.normal, p.safe, force, &p.adapt);
     let (dev, dev_rate) = rate_limited(own.dev, target, p.adapt.max_rate, dt);
     let u = tracking_input(
@@ -147,12 +148,25 @@ pub fn follower_step<'a>(
 
 /// Leader state at step k on its timed path.
 pub fn leader_state(ship: ShipId, path: &TimedPath, dt: f64, step: u64) -> ShipState {
+    leader_state_after(ship, path, dt, step, None)
+}
+
+/// [`leader_state`], given the path's position at step k - 1 when the caller has it
+/// (`path.position((k - 1) dt)`, so the result is the same).
+pub fn leader_state_after(
+    ship: ShipId,
+    path: &TimedPath,
+    dt: f64,
+    step: u64,
+    before: Option<Vec2>,
+) -> ShipState {
     let t = step as f64 * dt;
     let pos = path.position(t);
     let vel = if step == 0 {
         Vec2::zeros()
     } else {
-        (pos - path.position((step - 1) as f64 * dt)) / dt
+        let before = before.unwrap_or_else(|| path.position((step - 1) as f64 * dt));
+        (pos - before) / dt
     };
     ShipState {
         vel,

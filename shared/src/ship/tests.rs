@@ -84,7 +84,13 @@ fn follower_in_place_behind_a_steady_leader_stays_in_formation() {
         vel: Vec2::new(2.0, 0.0),
         ..ShipState::at_rest(1, Vec2::new(40.0, 55.0), p.normal)
     };
-    let next = follower_step(&fields, &p, 0.1, &own, [(1.0, &leader)]);
+    let next = follower_step(
+        fields.repulsive_force(own.pos),
+        &p,
+        0.1,
+        &own,
+        [(1.0, &leader)],
+    );
     assert!((next.vel - Vec2::new(2.0, 0.0)).norm() < 1e-12);
     assert!((next.pos - Vec2::new(40.2, 55.0)).norm() < 1e-12);
     assert_eq!(next.dev, p.normal);
@@ -124,7 +130,13 @@ fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
     let Role::Follower { fields, params, .. } = f.role().clone() else {
         unreachable!()
     };
-    let only_2 = follower_step(&fields, &params, 0.1, &before, [(1.0, &at(2, 6, 11.0))]);
+    let only_2 = follower_step(
+        fields.repulsive_force(before.pos),
+        &params,
+        0.1,
+        &before,
+        [(1.0, &at(2, 6, 11.0))],
+    );
     assert_eq!(next.pos, only_2.pos, "η over the live link only");
     assert_eq!(next.mode, Mode::Degraded, "ship 2 still reaches the leader");
     let ev: Vec<ShipEvent> = f.take_events().into_iter().map(|e| e.event).collect();
