@@ -114,13 +114,18 @@ impl Fields {
     pub fn build(map: &GridMap, params: PotentialParams, window: Option<usize>) -> Self {
         let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
         let band = 2.0 * params.influence_distance().max(0.0) + 2.0 * res;
-        let keep = |sq: f64| {
-            if sq.is_finite() && sq.sqrt() * res < band {
-                sq as u32
-            } else {
-                FAR
-            }
-        };
+        // A squared distance is kept when its distance is inside the band. The transform's
+        // squares are whole numbers (or infinite), and the test is monotonic in them, so
+        // it is one comparison with the largest square that passes.
+        let inside = |sq: f64| sq.sqrt() * res < band;
+        let mut limit = ((band / res) * (band / res)).floor();
+        while limit >= 0.0 && !inside(limit) {
+            limit -= 1.0;
+        }
+        while inside(limit + 1.0) {
+            limit += 1.0;
+        }
+        let keep = |sq: f64| if sq <= limit { sq as u32 } else { FAR };
         let squared = match window {
             None => {
                 let sq = edt::squared_edt(&map.land().to_bools(), rows, cols);

@@ -219,6 +219,9 @@ impl GridMap {
         let mut enc = png::Encoder::new(out, self.cols as u32, self.rows as u32);
         enc.set_color(png::ColorType::Grayscale);
         enc.set_depth(png::BitDepth::One);
+        // Every agent writes its map into its record before it is ready: fdeflate's fast
+        // mode takes a fraction of the default's time on these long runs of one value.
+        enc.set_compression(png::Compression::Fast);
         let mut writer = enc.write_header()?;
         let mut stream = writer.stream_writer()?;
         let mut row = vec![0u8; self.cols.div_ceil(8)];
