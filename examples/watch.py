@@ -26,7 +26,7 @@ import time
 
 import zenoh
 
-VERSION = 4
+VERSION = 5
 COORDINATOR = 0
 # ControlMsg variant indices (u32): Start, Stop, Frontier, Release.
 STOP = 1
@@ -53,13 +53,13 @@ MODES = ["normal", "degraded", "hold", "stopped"]
 
 def decode_state(b: bytes):
     run, sender, step, t, off = decode_envelope(b)
-    if len(b) != off + 8 * 8 + 2:
-        raise ValueError("a state body is 8 f64, a mode byte and a leader-hops byte")
-    x, y, vx, vy, dx, dy, ddx, ddy, mode, hops = struct.unpack_from("<8dBB", b, off)
+    if len(b) != off + 10 * 8 + 2:
+        raise ValueError("a state body is 10 f64, a mode byte and a leader-hops byte")
+    x, y, vx, vy, dx, dy, ddx, ddy, psi, r, mode, hops = struct.unpack_from("<10dBB", b, off)
     if mode >= len(MODES):
         raise ValueError(f"bad mode {mode}")
     return dict(run=run, ship=sender, step=step, t=t, x=x, y=y, vx=vx, vy=vy, dx=dx, dy=dy,
-                mode=MODES[mode], leader_hops=None if hops == 255 else hops)
+                psi=psi, r=r, mode=MODES[mode], leader_hops=None if hops == 255 else hops)
 
 
 def encode_stop(run: str, at_step: int) -> bytes:

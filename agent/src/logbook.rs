@@ -69,6 +69,8 @@ pub struct Logbook {
     links: Out,
     row: String,
     last_flush: Instant,
+    /// Rows with `psi` and `r`.
+    kinetic: bool,
 }
 
 impl Logbook {
@@ -79,6 +81,7 @@ impl Logbook {
         scenario_text: &str,
         map: &GridMap,
         resume: bool,
+        kinetic: bool,
     ) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| {
             format!(
@@ -92,7 +95,8 @@ impl Logbook {
         };
         write("scenario.toml", scenario_text.as_bytes())?;
         write("map.png", &map.to_png())?;
-        let telemetry = Out::open(dir.join("telemetry.csv"), resume, Some(telemetry::HEADER))?;
+        let header = telemetry::header(kinetic);
+        let telemetry = Out::open(dir.join("telemetry.csv"), resume, Some(header))?;
         let events = Out::open(dir.join("events.jsonl"), resume, None)?;
         let links = Out::open(dir.join("links.csv"), resume, Some(LINKS_HEADER))?;
         let book = Self {
@@ -103,6 +107,7 @@ impl Logbook {
             links,
             row: String::with_capacity(256),
             last_flush: Instant::now(),
+            kinetic,
         };
         book.write_meta()?;
         Ok(book)
@@ -121,7 +126,7 @@ impl Logbook {
 
     pub fn state(&mut self, s: &ShipState) -> Result<()> {
         self.row.clear();
-        telemetry::push_row(&mut self.row, s);
+        telemetry::push_row_as(&mut self.row, s, self.kinetic);
         let row = std::mem::take(&mut self.row);
         let r = self.telemetry.write(&row);
         self.row = row;

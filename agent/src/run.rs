@@ -157,7 +157,8 @@ fn open_logbook(
         outcome: None,
         counters: None,
     };
-    let book = Logbook::create(&dir, meta, text, &world.map, args.rejoin)?;
+    let kinetic = scenario.kinetic();
+    let book = Logbook::create(&dir, meta, text, &world.map, args.rejoin, kinetic)?;
     Ok((book, dir))
 }
 

@@ -31,7 +31,7 @@ pub fn read_rows(path: &Path) -> Result<Rows> {
     let path = path.to_path_buf();
     let mut lines = BufReader::new(f).lines().enumerate();
     match lines.next() {
-        Some((_, Ok(h))) if h == telemetry::HEADER => {}
+        Some((_, Ok(h))) if h == telemetry::HEADER || h == telemetry::KINETIC_HEADER => {}
         Some((_, Ok(h))) => bail!("{}: not a telemetry file (header {h:?})", path.display()),
         Some((_, Err(e))) => bail!("cannot read {}: {e}", path.display()),
         None => return Ok(Box::new(std::iter::empty())),
@@ -106,15 +106,16 @@ pub fn write_telemetry(
 ) -> Result<(Summary, Option<u64>, Option<EndRule>)> {
     let tmp = path.with_extension("csv.part");
     let mut out = Output::create(tmp.clone())?;
-    out.write(telemetry::HEADER)?;
+    let kinetic = s.kinetic();
+    out.write(telemetry::header(kinetic))?;
     out.write("\n")?;
-    let mut monitor = Monitor::new(s);
+    let mut monitor = Monitor::new(s, &world.path.timed);
     let (mut step, mut last) = (Vec::new(), None);
     let mut buf = String::with_capacity(1 << 16);
     let mut flush_step =
         |states: &mut Vec<ShipState>, out: &mut Output, buf: &mut String| -> Result<bool> {
             monitor.record(&world.map, &world.fields, states);
-            states.iter().for_each(|st| telemetry::push_row(buf, st));
+            (states.iter()).for_each(|st| telemetry::push_row_as(buf, st, kinetic));
             states.clear();
             out.write(buf)?;
             buf.clear();

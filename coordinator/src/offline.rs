@@ -152,6 +152,8 @@ fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
 /// counters.
 struct Writer {
     csv: Output,
+    /// Rows with `psi` and `r`.
+    kinetic: bool,
     buf: String,
     events: String,
     links: String,
@@ -161,7 +163,7 @@ struct Writer {
 impl Observer for Writer {
     fn step(&mut self, states: &[ShipState], events: &[EventAt]) {
         for st in states {
-            telemetry::push_row(&mut self.buf, st);
+            telemetry::push_row_as(&mut self.buf, st, self.kinetic);
         }
         for e in events {
             self.events.push_str(&Record::from(*e).to_json());
@@ -186,10 +188,11 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Res
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
     let mut csv = Output::create(out.join("telemetry.csv"))?;
-    csv.write(telemetry::HEADER)?;
+    csv.write(telemetry::header(s.kinetic()))?;
     csv.write("\n")?;
     let mut w = Writer {
         csv,
+        kinetic: s.kinetic(),
         buf: String::with_capacity(1 << 16),
         events: String::new(),
         links: format!("{LINKS_HEADER}\n"),

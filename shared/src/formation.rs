@@ -5,6 +5,27 @@
 
 use crate::map::Vec2;
 
+/// The frame the deviations are written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Frame {
+    /// World axes (the thesis): a V stays pointed east whatever the channel does.
+    #[default]
+    World,
+    /// The leader's path frame: x along the planned path's tangent, y to port.
+    Path,
+}
+
+/// `v` in world axes when written in a frame at heading `theta` (counter-clockwise).
+pub fn to_world(v: Vec2, theta: f64) -> Vec2 {
+    let (c, s) = (theta.cos(), theta.sin());
+    Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+/// `v` (world axes) written in a frame at heading `theta`.
+pub fn from_world(v: Vec2, theta: f64) -> Vec2 {
+    to_world(v, -theta)
+}
+
 /// Adaptation parameters; `Default` gives the thesis values (appendix E-3, E-1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdaptParams {

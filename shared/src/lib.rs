@@ -21,6 +21,7 @@ pub mod metrics;
 pub mod navigation;
 pub mod pchip;
 pub mod planner;
+mod raster;
 pub mod record;
 pub mod scenario;
 pub mod ship;

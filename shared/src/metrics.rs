@@ -4,11 +4,15 @@
 //! The same [`Monitor`] decides when a run ends in the simulator and in the coordinator,
 //! so both stop at the same step.
 
+use std::sync::Arc;
+
 use serde::Serialize;
 
 use crate::field::Fields;
+use crate::formation::{to_world, Frame};
 use crate::graph::ShipId;
 use crate::map::{Corners, GridMap, Vec2};
+use crate::planner::TimedPath;
 use crate::scenario::Scenario;
 use crate::ship::{LinkStats, Mode, ShipState};
 
@@ -151,10 +155,14 @@ pub struct Monitor {
     present: Vec<bool>,
     /// Each ship's last clearance sample's corners.
     clearance: Vec<Corners<f64>>,
+    /// The leader's plan, when the shapes are in its path frame (the end's S1 turns with
+    /// it).
+    path_frame: Option<Arc<TimedPath>>,
 }
 
 impl Monitor {
-    pub fn new(s: &Scenario) -> Self {
+    /// A monitor of scenario `s` whose leader plans `path`.
+    pub fn new(s: &Scenario, path: &Arc<TimedPath>) -> Self {
         let n = s.ships();
         let normal = (1..=n as ShipId)
             .map(|id| {
@@ -199,6 +207,7 @@ impl Monitor {
             all_stopped: false,
             present: vec![false; n],
             clearance: vec![Corners::default(); n],
+            path_frame: (s.formation.frame == Frame::Path).then(|| path.clone()),
         }
     }
 
@@ -297,7 +306,11 @@ impl Monitor {
                 continue;
             }
             if let (Some(s), Some(l)) = (self.last[i], leader) {
-                sum.final_formation_error_m = (s.pos - l.pos - self.normal[i]).norm();
+                let normal = match &self.path_frame {
+                    None => self.normal[i],
+                    Some(path) => to_world(self.normal[i], path.heading(l.t)),
+                };
+                sum.final_formation_error_m = (s.pos - l.pos - normal).norm();
             }
         }
         let steps = self.step.unwrap_or(0);

@@ -276,6 +276,9 @@ fn pick_waypoints(raw: &[Vec2], goal: Vec2, spacing: f64) -> Vec<Vec2> {
     out
 }
 
+/// The length of path over which [`TimedPath::heading`] takes its direction (m).
+pub const HEADING_SPAN: f64 = 20.0;
+
 /// A curve re-timed at constant speed: position as a function of time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TimedPath {
@@ -353,6 +356,28 @@ impl TimedPath {
         self.samples[self.samples.len() - 1]
     }
 
+    /// The path's heading at time `t` (rad, counter-clockwise from +x): the direction
+    /// from `HEADING_SPAN / 2` metres of path behind the point of the moment to as far
+    /// ahead (the first or last span beyond the ends), so that a path's small wiggles and
+    /// the corners of its smoothing do not jerk a frame that turns with it. 0 for a path
+    /// without length.
+    pub fn heading(&self, t: f64) -> f64 {
+        let half = 0.5 * HEADING_SPAN / self.speed;
+        // The window stays on the path: beyond the ends it is the first or last span.
+        let t = t.clamp(half, (self.duration() - half).max(half));
+        let (a, b) = (self.position(t - half), self.position(t + half));
+        let d = if b != a {
+            b - a
+        } else {
+            self.end() - self.start()
+        };
+        if d.norm() == 0.0 {
+            0.0
+        } else {
+            d.y.atan2(d.x)
+        }
+    }
+
     /// Position at time `t` (clamped to the ends).
     pub fn position(&self, t: f64) -> Vec2 {
         let s = (t * self.speed).clamp(0.0, self.length());
@@ -374,6 +399,28 @@ mod tests {
     use super::*;
     use crate::field::PotentialParams;
     use crate::map::Obstacle;
+
+    #[test]
+    fn the_path_heading_follows_its_legs_and_holds_beyond_the_ends() {
+        use std::f64::consts::FRAC_PI_2;
+        // East for 100 m, then north for 100 m, at 1 m/s.
+        let pts: Vec<Vec2> = (0..=200)
+            .map(|i| {
+                let i = i as f64;
+                if i <= 100.0 {
+                    Vec2::new(i, 0.0)
+                } else {
+                    Vec2::new(100.0, i - 100.0)
+                }
+            })
+            .collect();
+        let p = TimedPath::from_polyline(pts, 1.0);
+        assert!(p.heading(20.0).abs() < 1e-9);
+        assert!((p.heading(150.0) - FRAC_PI_2).abs() < 1e-9);
+        // Halfway round the corner, and at both ends and beyond.
+        assert!((p.heading(100.0) - FRAC_PI_2 / 2.0).abs() < 1e-6);
+        assert!(p.heading(-5.0).abs() < 1e-9 && (p.heading(1e6) - FRAC_PI_2).abs() < 1e-9);
+    }
 
     fn leg(start: Vec2, goal: Vec2, speed: f64) -> LeaderSpec {
         LeaderSpec {

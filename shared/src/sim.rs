@@ -44,7 +44,7 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
         .collect();
     let mut states: Vec<ShipState> = ships.iter().map(|sh| *sh.state()).collect();
     let mut events = Vec::new();
-    let mut monitor = Monitor::new(s);
+    let mut monitor = Monitor::new(s, &world.path.timed);
     let sample_every = link_sample_every(s.dt);
     loop {
         monitor.record(&world.map, &world.fields, &states);

@@ -13,7 +13,30 @@ use crate::ship::{Mode, ShipState};
 /// the leader over live links (0 for the leader, 255 without a path).
 pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops";
 
-/// Append one row (with newline) for a state.
+/// The header under a kinetic model: two more columns, `psi` the heading in radians
+/// counter-clockwise from +x, `r` the yaw rate in rad/s. The point model keeps [`HEADER`]
+/// (it has no heading, and its files stay as they were).
+pub const KINETIC_HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops,psi,r";
+
+/// The header of a run's telemetry: kinetic or not.
+pub fn header(kinetic: bool) -> &'static str {
+    if kinetic {
+        KINETIC_HEADER
+    } else {
+        HEADER
+    }
+}
+
+/// Append one row (with newline) for a state, with `psi` and `r` when `kinetic`.
+pub fn push_row_as(out: &mut String, s: &ShipState, kinetic: bool) {
+    push_row(out, s);
+    if kinetic {
+        out.pop();
+        let _ = writeln!(out, ",{:?},{:?}", s.psi, s.r);
+    }
+}
+
+/// Append one row (with newline) for a state, point-model columns.
 pub fn push_row(out: &mut String, s: &ShipState) {
     // Writing into a String cannot fail.
     let _ = writeln!(
@@ -38,8 +61,11 @@ pub fn push_row(out: &mut String, s: &ShipState) {
 /// Read a row back (without its newline): the exact state [`push_row`] wrote.
 pub fn parse_row(line: &str) -> Result<ShipState, String> {
     let f: Vec<&str> = line.split(',').collect();
-    if f.len() != 13 {
-        return Err(format!("expected 13 fields, got {}", f.len()));
+    if f.len() != 13 && f.len() != 15 {
+        return Err(format!(
+            "expected 13 fields (15 with psi and r), got {}",
+            f.len()
+        ));
     }
     let num = |i: usize| {
         f[i].parse::<f64>()
@@ -64,6 +90,8 @@ pub fn parse_row(line: &str) -> Result<ShipState, String> {
         dev_rate: Vec2::new(num(9)?, num(10)?),
         mode,
         leader_hops: small(12)?,
+        psi: if f.len() == 15 { num(13)? } else { 0.0 },
+        r: if f.len() == 15 { num(14)? } else { 0.0 },
     })
 }
 
@@ -81,6 +109,8 @@ mod tests {
             vel: Vec2::new(-2.5, 0.0),
             dev: Vec2::new(-50.0, 100.0),
             dev_rate: Vec2::zeros(),
+            psi: 0.0,
+            r: 0.0,
             mode: crate::ship::Mode::Hold,
             leader_hops: crate::ship::NO_PATH,
         };
@@ -95,5 +125,21 @@ mod tests {
         assert_eq!(parse_row(out.trim_end()), Ok(s));
         assert!(parse_row("1,2,3").is_err());
         assert!(parse_row(&out.trim_end().replace(",2,255", ",7,255")).is_err());
+        let turning = ShipState {
+            psi: -2.5,
+            r: 0.125,
+            ..s
+        };
+        let mut kinetic = String::new();
+        push_row_as(&mut kinetic, &turning, true);
+        assert!(kinetic.ends_with(",2,255,-2.5,0.125\n"), "{kinetic}");
+        assert_eq!(
+            kinetic.trim_end().split(',').count(),
+            KINETIC_HEADER.split(',').count()
+        );
+        assert_eq!(parse_row(kinetic.trim_end()), Ok(turning));
+        let mut point = String::new();
+        push_row_as(&mut point, &turning, false);
+        assert_eq!(point, out);
     }
 }

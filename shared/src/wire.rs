@@ -18,7 +18,7 @@ use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 /// `Option`; `EventMsg::Arrived` and `Finished` are gone, the final counters come with the
 /// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]; 4: [`ShipCounters`]
 /// carry the realtime tick lateness).
-pub const VERSION: u16 = 4;
+pub const VERSION: u16 = 5;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;
@@ -60,6 +60,10 @@ pub struct StateMsg {
     pub vel: [f64; 2],
     pub dev: [f64; 2],
     pub dev_rate: [f64; 2],
+    /// Heading (rad, counter-clockwise from +x) and yaw rate (rad/s); 0 and 0 under the
+    /// point model.
+    pub psi: f64,
+    pub r: f64,
     /// 0 normal, 1 degraded, 2 hold, 3 stopped.
     pub mode: u8,
     /// Hops from the leader over live links; 255 = no path.
@@ -336,13 +340,21 @@ impl StateMsg {
             vel: arr(s.vel),
             dev: arr(s.dev),
             dev_rate: arr(s.dev_rate),
+            psi: s.psi,
+            r: s.r,
             mode: s.mode.code(),
             leader_hops: s.leader_hops,
         }
     }
 
     pub fn to_state(&self, ship: ShipId, step: u64, t: f64) -> Result<ShipState, WireError> {
-        let all = [self.pos, self.vel, self.dev, self.dev_rate];
+        let all = [
+            self.pos,
+            self.vel,
+            self.dev,
+            self.dev_rate,
+            [self.psi, self.r],
+        ];
         if !t.is_finite() || all.iter().flatten().any(|v| !v.is_finite()) {
             return Err(WireError::Malformed("non-finite value in a state".into()));
         }
@@ -355,6 +367,8 @@ impl StateMsg {
             vel: v(self.vel),
             dev: v(self.dev),
             dev_rate: v(self.dev_rate),
+            psi: self.psi,
+            r: self.r,
             mode: Mode::from_code(self.mode)
                 .ok_or_else(|| WireError::Malformed(format!("mode {}", self.mode)))?,
             leader_hops: self.leader_hops,
@@ -437,6 +451,8 @@ mod tests {
             vel: Vec2::new(0.1, 0.2),
             dev: Vec2::new(-25.0, 50.0),
             dev_rate: Vec2::new(0.0, -2.5),
+            psi: -1.25,
+            r: 0.0625,
             mode: Mode::Hold,
             leader_hops: crate::ship::NO_PATH,
         }
@@ -458,9 +474,11 @@ mod tests {
         assert_eq!(&bytes[16..24], &42u64.to_le_bytes());
         assert_eq!(&bytes[24..32], &2.1f64.to_le_bytes());
         assert_eq!(&bytes[32..40], &1.5f64.to_le_bytes());
-        assert_eq!(bytes[96], 2, "mode hold");
-        assert_eq!(bytes[97], 255, "no leader path");
-        assert_eq!(bytes.len(), 32 + 8 * 8 + 2);
+        assert_eq!(&bytes[96..104], &(-1.25f64).to_le_bytes(), "heading");
+        assert_eq!(&bytes[104..112], &0.0625f64.to_le_bytes(), "yaw rate");
+        assert_eq!(bytes[112], 2, "mode hold");
+        assert_eq!(bytes[113], 255, "no leader path");
+        assert_eq!(bytes.len(), 32 + 10 * 8 + 2);
         let ctl = encode("ab", COORDINATOR, 0, 0.0, ControlMsg::Stop { at_step: 7 });
         // After the 32-byte header with a 2-byte run id: u32 variant index 1, then u64.
         assert_eq!(&ctl[32..36], &1u32.to_le_bytes());

@@ -66,9 +66,32 @@ impl World {
             max_speed: s.fastest_ship(),
             ..LinkPolicy::from(&s.comms)
         };
-        if id == s.leader_id() {
-            return Ship::leader(id, path, s.dt, policy);
+        let ship = if id == s.leader_id() {
+            Ship::leader(id, path, s.dt, policy)
+        } else {
+            self.follower(s, id, path, policy)
+        };
+        if s.dynamics.model.is_point() {
+            return ship;
         }
+        // A kinetic ship starts at rest pointing along the leader's first leg.
+        let timed = &self.path.timed;
+        let first = timed.position(s.dt.max(1.0)) - timed.position(0.0);
+        let heading = if first.norm() > 0.0 {
+            first.y.atan2(first.x)
+        } else {
+            0.0
+        };
+        ship.with_dynamics(Arc::new(s.dynamics.clone()), s.environment, heading)
+    }
+
+    fn follower(
+        &self,
+        s: &Scenario,
+        id: ShipId,
+        path: Arc<crate::planner::TimedPath>,
+        policy: LinkPolicy,
+    ) -> Ship {
         let setup = FollowerSetup {
             id,
             start: s.followers[id as usize - 1].start,

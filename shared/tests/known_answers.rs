@@ -32,6 +32,7 @@ fn run(
         adapt: AdaptParams::default(),
         gamma: 1.0,
         max_speed: 1e9,
+        frame: shared::formation::Frame::World,
     };
     // The leader publishes its reference with the backward-difference velocity.
     let leader = |k: u64| {
@@ -66,7 +67,7 @@ fn run(
                     .iter()
                     .map(|(j, a)| (*a, &states[*j as usize - 1]));
                 let own = &states[i as usize - 1];
-                follower_step(fields.repulsive_force(own.pos), &params(i), H, own, n)
+                follower_step(fields.repulsive_force(own.pos), 0.0, &params(i), H, own, n)
             })
             .chain([leader(k + 1)])
             .collect();

@@ -84,7 +84,7 @@ def main():
                     problem(f"{topic}: step {key[0]} is not in telemetry.csv")
                     continue
                 for name, text in row.items():
-                    want = float(text) if name in ("t", "x", "y", "vx", "vy", "dx", "dy", "ddx", "ddy") else int(text)
+                    want = float(text) if name in ("t", "x", "y", "vx", "vy", "dx", "dy", "ddx", "ddy", "psi", "r") else int(text)
                     if body.get(name) != want:
                         problem(f"{topic} step {key[0]}: {name} = {body.get(name)!r}, telemetry.csv says {text}")
                 if message.log_time != round(float(row["t"]) * 1e9):

@@ -30,7 +30,7 @@ def encode_state(run: str, sender: int, step: int, t: float, x: float, y: float)
     r = run.encode("utf-8")
     header = struct.pack("<HQ", watch.VERSION, len(r)) + r + struct.pack("<IQd", sender, step, t)
     # pos, vel, dev, dev_rate (8 f64), mode normal, leader hops 0.
-    return header + struct.pack("<8dBB", x, y, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
+    return header + struct.pack("<10dBB", x, y, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0)
 
 
 def main() -> int:

@@ -64,6 +64,27 @@ fn lockstep_run_with_client_agents_equals_simulate() {
     assert_same_telemetry(sim.path(), out.path());
 }
 
+/// A kinetic model changes nothing of the above: Otters in a current, one process each,
+/// give the simulator's telemetry (with its heading and yaw-rate columns) exactly.
+#[test]
+fn lockstep_run_of_otters_in_a_current_equals_simulate() {
+    let _serial = serial();
+    let scenario = fixture("short-otter.toml");
+    let sim = simulate(&scenario);
+    let header = std::fs::read_to_string(sim.path().join("telemetry.csv")).unwrap();
+    assert!(header.starts_with("step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops,psi,r\n"));
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let o = wait_with_deadline(
+        spawn_run(&scenario, out.path(), port, &[]),
+        "otter run",
+        180,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_telemetry(sim.path(), out.path());
+    assert_eq!(summary(out.path())["reached_goal"], true);
+}
+
 #[test]
 fn realtime_run_with_time_warp_reaches_the_goal_without_collision() {
     let _serial = serial();

@@ -54,6 +54,10 @@ pub struct StateJson {
     pub ddy: f64,
     pub mode: u8,
     pub leader_hops: u8,
+    /// Heading (rad, counter-clockwise from +x) and yaw rate (rad/s); 0 under the point
+    /// model.
+    pub psi: f64,
+    pub r: f64,
 }
 
 impl From<&ShipState> for StateJson {
@@ -72,6 +76,8 @@ impl From<&ShipState> for StateJson {
             ddy: s.dev_rate.y,
             mode: s.mode.code(),
             leader_hops: s.leader_hops,
+            psi: s.psi,
+            r: s.r,
         }
     }
 }
@@ -88,6 +94,8 @@ impl StateJson {
             dev_rate: Vec2::new(self.ddx, self.ddy),
             mode: Mode::from_code(self.mode).ok_or_else(|| anyhow!("bad mode {}", self.mode))?,
             leader_hops: self.leader_hops,
+            psi: self.psi,
+            r: self.r,
         })
     }
 }
@@ -420,6 +428,8 @@ mod tests {
             vel: Vec2::new(2.5, f64::MIN_POSITIVE),
             dev: Vec2::new(-25.0, 50.0),
             dev_rate: Vec2::new(0.1, 0.2),
+            psi: 3.0,
+            r: -0.25,
             mode: Mode::Hold,
             leader_hops: 255,
         };

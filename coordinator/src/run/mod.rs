@@ -71,7 +71,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let s = &setup.s;
     let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
     let mut sinks = Sinks {
-        rec: Records::new(&args.out),
+        rec: Records::new(&args.out, s.kinetic()),
         live,
         progress: Progress::new(expected, s.max_steps, s.ships()),
     };
@@ -308,15 +308,18 @@ async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
 /// run starts.
 struct Records {
     out: std::path::PathBuf,
+    /// Rows with `psi` and `r`.
+    kinetic: bool,
     files: Option<(Output, Output)>,
     buf: String,
     last_flush: Instant,
 }
 
 impl Records {
-    fn new(out: &Path) -> Self {
+    fn new(out: &Path, kinetic: bool) -> Self {
         Self {
             out: out.to_path_buf(),
+            kinetic,
             files: None,
             buf: String::with_capacity(1 << 16),
             last_flush: Instant::now(),
@@ -325,7 +328,7 @@ impl Records {
 
     fn open(&mut self) -> Result<()> {
         let mut csv = Output::create(self.out.join("telemetry.csv"))?;
-        csv.write(telemetry::HEADER)?;
+        csv.write(telemetry::header(self.kinetic))?;
         csv.write("\n")?;
         self.files = Some((csv, Output::create(self.out.join("events.jsonl"))?));
         Ok(())
@@ -371,9 +374,8 @@ async fn act(book: &mut Book, net: &Net, sinks: &mut Sinks) -> Result<()> {
             Action::Publish(msg) => net.control(msg).await?,
             Action::Started => rec.open()?,
             Action::Record(states) => {
-                states
-                    .iter()
-                    .for_each(|st| telemetry::push_row(&mut rec.buf, st));
+                let kinetic = rec.kinetic;
+                (states.iter()).for_each(|st| telemetry::push_row_as(&mut rec.buf, st, kinetic));
                 if let Some(live) = live {
                     live.record(&states);
                 }

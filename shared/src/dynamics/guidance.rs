@@ -32,11 +32,11 @@ impl Default for Gains {
     fn default() -> Self {
         Self {
             heading: 1.0,
-            yaw_rate: 3.0,
+            yaw_rate: 6.0,
             speed: 1.0,
             speed_integral: 0.3,
             max_yaw_rate: 0.3,
-            min_speed: 0.05,
+            min_speed: 0.2,
         }
     }
 }
@@ -74,12 +74,19 @@ impl Guidance {
             self.integral = Vec2::zeros();
             return (0.0, wrap(self.heading.unwrap_or(now.psi) - now.psi));
         };
-        let i = self.integral + (c - now.vel) * (g.speed_integral * dt);
-        self.integral = if i.norm() > max {
-            i * (max / i.norm())
-        } else {
-            i
-        };
+        // Conditional integration (anti-windup): only while the ship points roughly where
+        // it was asked to (in a turn the velocity lags the command by design), and within
+        // half the top speed.
+        let pointing = wrap(self.heading.unwrap_or(now.psi) - now.psi).abs() < 0.5;
+        if pointing {
+            let i = self.integral + (c - now.vel) * (g.speed_integral * dt);
+            let cap = 0.5 * max;
+            self.integral = if i.norm() > cap {
+                i * (cap / i.norm())
+            } else {
+                i
+            };
+        }
         let target = c + self.integral;
         let speed = target.norm();
         if speed > g.min_speed {
@@ -117,6 +124,11 @@ impl Guidance {
     ) -> HullCommand {
         let max_speed = h.steady_surge(h.props.n_max);
         let (want, e) = self.aim(g, now, cmd, max_speed, dt);
+        // A fast hull turning with sway meets a destabilising (Munk) moment that grows
+        // with u v and can outgrow what the propellers' difference holds: as the yaw rate
+        // nears the limit, the speed asked for falls to nothing at the limit.
+        let near = (now.r.abs() / g.max_yaw_rate - 0.8) / 0.2;
+        let want = want * (1.0 - near).clamp(0.0, 1.0);
         let r_d = (g.heading * e).clamp(-g.max_yaw_rate, g.max_yaw_rate);
         let (m, d) = (&h.m, &h.d);
         let tau_n = d[(2, 2)] * r_d

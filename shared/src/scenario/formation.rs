@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::formation::AdaptParams;
+use crate::formation::{AdaptParams, Frame};
 use crate::graph::{Graph, ShipId};
 use crate::map::Vec2;
 
@@ -24,6 +24,8 @@ pub struct FormationSpec {
     pub max_speed: f64,
     /// Followers have settled when their formation error and speed are below this (m, m/s).
     pub settle_tolerance: f64,
+    /// The frame the shapes are written in.
+    pub frame: Frame,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -82,6 +84,17 @@ impl FormationSpec {
             gamma: positive("formation.gamma", raw.gamma)?,
             max_speed: positive("formation.max_speed", raw.max_speed)?,
             settle_tolerance: positive("formation.settle_tolerance", raw.settle_tolerance)?,
+            frame: match raw.frame.as_str() {
+                "world" => Frame::World,
+                "path" => Frame::Path,
+                other => {
+                    return Err(invalid(
+                        "formation.frame",
+                        section,
+                        format!("{other:?}: one of \"world\", \"path\""),
+                    ))
+                }
+            },
         };
         if spec.gamma * dt >= 1.0 {
             return Err(invalid(

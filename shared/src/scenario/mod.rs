@@ -7,6 +7,7 @@
 //! [`MapSpec::build`]); paths in the file are returned as written.
 
 mod comms;
+mod dynamics;
 mod formation;
 mod leader;
 mod map;
@@ -14,11 +15,13 @@ mod raw;
 mod values;
 
 pub use comms::CommsSpec;
+pub use dynamics::DynamicsSpec;
 pub use formation::{FollowerSpec, FormationSpec};
 pub use leader::LeaderSpec;
 pub use map::MapSpec;
 pub use values::ScenarioError;
 
+use crate::dynamics::Environment;
 use crate::field::PotentialParams;
 use crate::graph::ShipId;
 use crate::map::{GridMap, Vec2};
@@ -45,6 +48,10 @@ pub struct Scenario {
     /// Ships closer than this (m) count as a ship collision.
     pub min_separation: f64,
     pub comms: CommsSpec,
+    /// How the ships move (`[dynamics]`, the thesis's point by default).
+    pub dynamics: DynamicsSpec,
+    /// Current and wind (`[environment]`), which no ship is told of.
+    pub environment: Environment,
     leader_lines: LeaderLines,
 }
 
@@ -78,6 +85,8 @@ impl Scenario {
             text,
         )?;
         let comms = CommsSpec::validate(raw.comms, raw.seed, &formation.graph)?;
+        let dynamics = DynamicsSpec::validate(raw.dynamics)?;
+        let environment = dynamics::environment(raw.environment, &dynamics.model)?;
         Ok(Self {
             name: raw.name,
             dt,
@@ -91,6 +100,8 @@ impl Scenario {
             followers,
             min_separation: positive("safety.min_separation", raw.safety.min_separation)?,
             comms,
+            dynamics,
+            environment,
             leader_lines,
         })
     }
@@ -111,15 +122,25 @@ impl Scenario {
         Ok(())
     }
 
+    /// Whether the ships move under a kinetic model (telemetry then has `psi` and `r`).
+    pub fn kinetic(&self) -> bool {
+        !self.dynamics.model.is_point()
+    }
+
     /// Number of ships, followers and leader.
     pub fn ships(&self) -> usize {
         self.followers.len() + 1
     }
 
     /// The fastest any ship of the scenario can move (m/s): a follower's input is
-    /// saturated per axis at `formation.max_speed`, the leader cruises at `leader.speed`.
+    /// saturated per axis at `formation.max_speed`, the leader cruises at `leader.speed`;
+    /// a kinetic model moves at most its own top speed plus the current's.
     pub fn fastest_ship(&self) -> f64 {
-        (self.formation.max_speed * std::f64::consts::SQRT_2).max(self.leader.speed)
+        let point = (self.formation.max_speed * std::f64::consts::SQRT_2).max(self.leader.speed);
+        match self.dynamics.fastest(&self.environment) {
+            None => point,
+            Some(kinetic) => kinetic.max(self.leader.speed),
+        }
     }
 
     /// The leader's id, n + 1.
@@ -136,6 +157,7 @@ impl Scenario {
             adapt: self.formation.adapt,
             gamma: self.formation.gamma,
             max_speed: self.formation.max_speed,
+            frame: self.formation.frame,
         }
     }
 

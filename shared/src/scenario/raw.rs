@@ -38,6 +38,10 @@ pub struct RawScenario {
     pub safety: RawSafety,
     #[serde(default)]
     pub comms: RawComms,
+    #[serde(default)]
+    pub dynamics: RawDynamics,
+    #[serde(default)]
+    pub environment: RawEnvironment,
 }
 
 #[derive(Debug, Deserialize)]
@@ -103,6 +107,8 @@ pub struct RawFormation {
     pub max_speed: f64,
     pub adaptive: bool,
     pub settle_tolerance: f64,
+    /// "world" (the thesis) or "path" (x along the leader's path, y to port).
+    pub frame: String,
 }
 
 impl Default for RawFormation {
@@ -118,6 +124,7 @@ impl Default for RawFormation {
             max_speed: 8.0,
             adaptive: adapt.adaptive,
             settle_tolerance: 0.1,
+            frame: "world".to_string(),
         }
     }
 }
@@ -210,4 +217,80 @@ pub struct RawOutage {
     pub link: Option<[ShipId; 2]>,
     pub from: f64,
     pub to: f64,
+}
+
+/// `[dynamics]`: the ships' motion model and its guidance. Which keys apply depends on
+/// `model`; a key of another model is an error.
+#[derive(Debug, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RawDynamics {
+    /// "point" (the thesis), "unicycle", "otter" or "fossen3dof".
+    pub model: String,
+    /// unicycle: surge speed through the water (m/s), acceleration (m/s²), yaw rate
+    /// (rad/s) limits.
+    pub max_speed: Option<f64>,
+    pub max_accel: Option<f64>,
+    pub max_yaw_rate: Option<f64>,
+    /// fossen3dof: inertia (rigid body plus added mass) and linear damping, rows of
+    /// surge, sway, yaw; nonlinear yaw damping `N = -yaw_quadratic |r| r`.
+    pub inertia: Option<[[f64; 3]; 3]>,
+    pub damping: Option<[[f64; 3]; 3]>,
+    pub yaw_quadratic: Option<f64>,
+    /// fossen3dof: the two propellers (lateral arm in m, thrust coefficients forwards
+    /// and astern in N/(rad/s)², shaft speed limits in rad/s, time constant in s).
+    pub propeller_arm: Option<f64>,
+    pub k_forward: Option<f64>,
+    pub k_astern: Option<f64>,
+    pub n_max: Option<f64>,
+    pub n_min: Option<f64>,
+    pub propeller_time_constant: Option<f64>,
+    /// Guidance, every model but the point: desired yaw rate per radian of heading error
+    /// (1/s), yaw-rate and speed loop bandwidths (1/s), integral gain on the velocity
+    /// error (1/s), the yaw rate asked of a hull at most (rad/s).
+    pub heading_gain: Option<f64>,
+    pub yaw_rate_gain: Option<f64>,
+    pub speed_gain: Option<f64>,
+    pub velocity_integral: Option<f64>,
+    pub turn_rate: Option<f64>,
+    /// The leader's gain on its distance from its timed path (1/s), kinetic models only.
+    pub path_gain: Option<f64>,
+}
+
+impl Default for RawDynamics {
+    fn default() -> Self {
+        Self {
+            model: "point".to_string(),
+            max_speed: None,
+            max_accel: None,
+            max_yaw_rate: None,
+            inertia: None,
+            damping: None,
+            yaw_quadratic: None,
+            propeller_arm: None,
+            k_forward: None,
+            k_astern: None,
+            n_max: None,
+            n_min: None,
+            propeller_time_constant: None,
+            heading_gain: None,
+            yaw_rate_gain: None,
+            speed_gain: None,
+            velocity_integral: None,
+            turn_rate: None,
+            path_gain: None,
+        }
+    }
+}
+
+/// `[environment]`: what disturbs every ship, unknown to their controllers.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RawEnvironment {
+    /// Uniform current over ground, world frame (m/s).
+    pub current: Option<[f64; 2]>,
+    /// Wind velocity over ground, world frame (m/s), and the hull above water.
+    pub wind: Option<[f64; 2]>,
+    pub wind_frontal_area: Option<f64>,
+    pub wind_lateral_area: Option<f64>,
+    pub wind_drag: Option<f64>,
 }

@@ -237,3 +237,107 @@ fn an_influence_wider_than_the_fields_can_hold_is_refused_with_its_size() {
     let s = Scenario::parse(SMALL).unwrap();
     s.check_map(&s.build_map(None).unwrap()).unwrap();
 }
+
+#[test]
+fn dynamics_default_to_the_point_model_and_take_each_models_keys() {
+    let s = Scenario::parse(SMALL).unwrap();
+    assert!(s.dynamics.model.is_point() && !s.kinetic());
+    assert_eq!(s.environment, crate::dynamics::Environment::default());
+    let otter = format!(
+        "{SMALL}\n[dynamics]\nmodel = \"otter\"\nturn_rate = 0.25\n\
+         [environment]\ncurrent = [0.0, 0.3]\n"
+    );
+    let s = Scenario::parse(&otter).unwrap();
+    assert!(s.kinetic() && s.dynamics.gains.max_yaw_rate == 0.25);
+    assert_eq!(s.environment.current, Vec2::new(0.0, 0.3));
+    // The Otter's top speed plus the current, with room for a gust or a turn.
+    assert!(s.fastest_ship() > 3.0864 + 0.3);
+    let uni = format!(
+        "{SMALL}\n[dynamics]\nmodel = \"unicycle\"\nmax_speed = 2.0\nmax_accel = 0.5\n\
+         max_yaw_rate = 0.4\n"
+    );
+    let s = Scenario::parse(&uni).unwrap();
+    assert_eq!(s.dynamics.model.max_speed(), Some(2.0));
+    let hull = format!(
+        "{SMALL}\n[dynamics]\nmodel = \"fossen3dof\"\n\
+         inertia = [[85.5, 0, 0], [0, 162.5, 12.25], [0, 12.25, 42.65]]\n\
+         damping = [[77.55, 0, 0], [0, 162.5, 0], [0, 0, 42.65]]\n\
+         propeller_arm = 0.395\nk_forward = 0.01108\nk_astern = 0.006445\n\
+         n_max = 103.9\nn_min = -101.7\npropeller_time_constant = 0.1\n"
+    );
+    let s = Scenario::parse(&hull).unwrap();
+    let top = s.dynamics.model.max_speed().unwrap();
+    assert!((top - 3.086).abs() < 0.01, "{top}");
+}
+
+#[test]
+fn dynamics_errors_name_the_key() {
+    let err = |extra: &str| {
+        Scenario::parse(&format!("{SMALL}\n{extra}"))
+            .unwrap_err()
+            .to_string()
+    };
+    let e = err("[dynamics]\nmodel = \"boat\"\n");
+    assert!(
+        e.contains("dynamics.model") && e.contains("\"otter\""),
+        "{e}"
+    );
+    let e = err("[dynamics]\nmodel = \"otter\"\nmax_accel = 1.0\n");
+    assert!(
+        e.contains("dynamics.max_accel") && e.contains("does not apply"),
+        "{e}"
+    );
+    let e = err("[dynamics]\nmodel = \"unicycle\"\nmax_speed = 2.0\nmax_accel = 0.5\n");
+    assert!(e.contains("dynamics.max_yaw_rate"), "{e}");
+    let e = err(
+        "[dynamics]\nmodel = \"unicycle\"\nmax_speed = -2.0\nmax_accel = 0.5\nmax_yaw_rate = 1\n",
+    );
+    assert!(e.contains("dynamics.max_speed"), "{e}");
+    let e = err(
+        "[dynamics]\nmodel = \"fossen3dof\"\ninertia = [[1, 2, 0], [0, 1, 0], [0, 0, 1]]\n\
+         damping = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n",
+    );
+    assert!(
+        e.contains("dynamics.inertia") && e.contains("symmetric"),
+        "{e}"
+    );
+    let e = err("[environment]\ncurrent = [0.0, 0.3]\n");
+    assert!(
+        e.contains("environment") && e.contains("point model"),
+        "{e}"
+    );
+    let e = err(
+        "[dynamics]\nmodel = \"unicycle\"\nmax_speed = 2.0\nmax_accel = 0.5\nmax_yaw_rate = 1\n\
+         [environment]\nwind = [5.0, 0.0]\nwind_frontal_area = 1\nwind_lateral_area = 2\n",
+    );
+    assert!(
+        e.contains("environment.wind") && e.contains("unicycle"),
+        "{e}"
+    );
+    let e = err("[dynamics]\nmodel = \"otter\"\n[environment]\nwind = [5.0, 0.0]\n");
+    assert!(e.contains("environment.wind_frontal_area"), "{e}");
+    let e = err("[dynamics]\nmodel = \"otter\"\n[environment]\nwind_drag = 1.0\n");
+    assert!(
+        e.contains("environment.wind_drag") && e.contains("needs"),
+        "{e}"
+    );
+    let e = err("[dynamics]\nmodel = \"otter\"\nmass = 3\n");
+    assert!(e.contains("mass"), "{e}");
+}
+
+#[test]
+fn the_formation_frame_is_world_by_default_and_must_be_world_or_path() {
+    use crate::formation::Frame;
+    assert_eq!(
+        Scenario::parse(SMALL).unwrap().formation.frame,
+        Frame::World
+    );
+    let path = SMALL.replace("safe = \"S2\"", "safe = \"S2\"\nframe = \"path\"");
+    assert_eq!(Scenario::parse(&path).unwrap().formation.frame, Frame::Path);
+    let bad = SMALL.replace("safe = \"S2\"", "safe = \"S2\"\nframe = \"body\"");
+    let e = Scenario::parse(&bad).unwrap_err().to_string();
+    assert!(
+        e.contains("formation.frame") && e.contains("\"path\""),
+        "{e}"
+    );
+}

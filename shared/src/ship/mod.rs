@@ -20,6 +20,7 @@
 //! live links). A follower whose live neighbours no longer reach the leader holds its
 //! place on the planned reference for `hold_time`, then stops. Each change is an event.
 
+mod kinetic;
 mod link;
 mod state;
 
@@ -27,17 +28,20 @@ use std::sync::Arc;
 
 pub use link::{plausible_move, plausible_time, LinkStats, Receipt};
 pub use state::{
-    follower_step, leader_state, leader_state_after, EventAt, FollowerParams, Mode, ShipEvent,
-    ShipState, NO_PATH,
+    follower_command, follower_step, leader_state, leader_state_after, Command, EventAt,
+    FollowerParams, Mode, ShipEvent, ShipState, NO_PATH,
 };
 
+use crate::dynamics::Environment;
 use crate::faults::{FaultCommand, FaultPlan, LiveFaults};
 use crate::field::Fields;
+use crate::formation::Frame;
 use crate::graph::ShipId;
 use crate::map::{Corners, Vec2};
 use crate::planner::TimedPath;
-use crate::scenario::CommsSpec;
+use crate::scenario::{CommsSpec, DynamicsSpec};
 
+use kinetic::Kinetic;
 use link::{Judge, Link};
 
 /// How a ship treats its in-links (from the scenario's `[comms]`).
@@ -121,6 +125,8 @@ pub struct Ship {
     force_cache: Corners<Vec2>,
     /// The leader's last step computed from its path, and the path's position there.
     path_at: Option<(u64, Vec2)>,
+    /// A kinetic model in place of the point model, when the scenario has one.
+    kinetic: Option<Box<Kinetic>>,
 }
 
 impl Ship {
@@ -138,6 +144,7 @@ impl Ship {
             scratch: Vec::new(),
             force_cache: Corners::default(),
             path_at: None,
+            kinetic: None,
         }
     }
 
@@ -212,12 +219,23 @@ impl Ship {
         self.live_faults.apply(cmd);
     }
 
+    /// Move under a kinetic model instead of the point model, starting at rest with
+    /// heading `psi` (rad, counter-clockwise from +x).
+    pub fn with_dynamics(mut self, spec: Arc<DynamicsSpec>, env: Environment, psi: f64) -> Self {
+        self.kinetic = Some(Box::new(Kinetic::new(spec, env)));
+        self.state.psi = psi;
+        self
+    }
+
     /// Continue from a known state (a restarted ship rejoining a realtime run).
     pub fn resume(&mut self, state: ShipState) {
         self.state = ShipState {
             ship: self.id(),
             ..state
         };
+        if let Some(k) = &mut self.kinetic {
+            k.resume(&self.state);
+        }
         self.links.iter_mut().for_each(Link::reset);
     }
 
@@ -298,8 +316,15 @@ impl Ship {
             Role::Leader { path } => {
                 // The path's position of step k is known when step k came from the path.
                 let before = self.path_at.filter(|&(at, _)| at == k).map(|(_, p)| p);
-                self.state = leader_state_after(self.state.ship, path, self.dt, k + 1, before);
-                self.path_at = Some((k + 1, self.state.pos));
+                let target = leader_state_after(self.state.ship, path, self.dt, k + 1, before);
+                self.path_at = Some((k + 1, target.pos));
+                self.state = match &mut self.kinetic {
+                    None => target,
+                    Some(kin) => {
+                        let at_k = before.unwrap_or_else(|| path.position(k as f64 * self.dt));
+                        kin.lead(&self.state, &target, at_k, self.dt)
+                    }
+                };
                 return self.state;
             }
             Role::Follower {
@@ -338,7 +363,20 @@ impl Ship {
         }
         let neighbours = views.iter().map(|(w, s)| (*w, s));
         let force = fields.repulsive_force_near(self.state.pos, &mut self.force_cache);
-        let mut next = follower_step(force, params, self.dt, &self.state, neighbours);
+        // The path frame comes from the leader's plan, which every ship holds: no message
+        // is needed for it, so it survives any lost link.
+        let heading = match params.frame {
+            Frame::World => 0.0,
+            Frame::Path => reference.heading((k + 1) as f64 * self.dt),
+        };
+        let (dt, own) = (self.dt, &self.state);
+        let mut next = match &mut self.kinetic {
+            None => follower_step(force, heading, params, dt, own, neighbours),
+            Some(kin) => {
+                let c = follower_command(force, heading, params, dt, own, neighbours);
+                kin.follow(own, c, dt)
+            }
+        };
         self.scratch = views;
         next.mode = mode;
         next.leader_hops = leader_hops;

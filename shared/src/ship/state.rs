@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::consensus::{saturate, tracking_input, NeighbourState};
 #[cfg(doc)]
 use crate::field::Fields;
-use crate::formation::{rate_limited, target_deviation, AdaptParams};
+use crate::formation::{from_world, rate_limited, target_deviation, to_world, AdaptParams, Frame};
 use crate::graph::ShipId;
 use crate::map::Vec2;
 use crate::planner::TimedPath;
@@ -46,6 +46,10 @@ pub struct ShipState {
     pub vel: Vec2,
     pub dev: Vec2,
     pub dev_rate: Vec2,
+    /// Heading (rad, counter-clockwise from +x) and yaw rate (rad/s) of a kinetic model;
+    /// both stay 0 under the point model, which has no heading.
+    pub psi: f64,
+    pub r: f64,
     pub mode: Mode,
     /// Hops from the leader over live links as this ship knows them: 0 for the leader,
     /// 1 + the smallest of its live in-neighbours' hops otherwise, [`NO_PATH`] when that
@@ -67,6 +71,8 @@ impl ShipState {
             vel: Vec2::zeros(),
             dev,
             dev_rate: Vec2::zeros(),
+            psi: 0.0,
+            r: 0.0,
             mode: Mode::Normal,
             leader_hops: 0,
         }
@@ -91,6 +97,11 @@ impl ShipState {
         Self {
             pos: self.pos + self.vel * dt,
             dev: self.dev + self.dev_rate * dt,
+            psi: if self.r == 0.0 {
+                self.psi
+            } else {
+                crate::dynamics::wrap(self.psi + self.r * dt)
+            },
             t,
             ..*self
         }
@@ -109,20 +120,46 @@ pub struct FollowerParams {
     pub gamma: f64,
     /// Per-axis input saturation in m/s.
     pub max_speed: f64,
+    /// The frame `normal` and `safe` are written in.
+    pub frame: Frame,
 }
 
-/// Follower step k -> k+1 from the given in-neighbour states (eq. 3.10 over exactly these
-/// links, so η is the sum of their weights) and `force`, the repulsive force at its own
-/// position ([`Fields::repulsive_force`]). With no neighbour at all the follower keeps
-/// its deviation and stops (u = 0).
-pub fn follower_step<'a>(
+/// What the law asks of a follower for step k -> k+1: its velocity over ground (eq. 3.10
+/// saturated per axis; `None` with no neighbour at all, to stop) and its new deviation
+/// and deviation rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    pub u: Option<Vec2>,
+    pub dev: Vec2,
+    pub dev_rate: Vec2,
+}
+
+/// The law for step k -> k+1 from the given in-neighbour states (eq. 3.10 over exactly
+/// these links, so η is the sum of their weights) and `force`, the repulsive force at its
+/// own position ([`Fields::repulsive_force`]). With no neighbour at all the follower keeps
+/// its deviation and stops. Under [`Frame::Path`] the shapes and the adaptation are in
+/// the frame of the leader's path at heading `path_heading` (its planned heading at step
+/// k+1), and the deviation (always in world axes on the wire) is rate-limited towards the
+/// target turned into world axes, so a turning frame turns the deviation at most at
+/// `max_deviation_rate`.
+pub fn follower_command<'a>(
     force: Vec2,
+    path_heading: f64,
     p: &FollowerParams,
     dt: f64,
     own: &ShipState,
     neighbours: impl IntoIterator<Item = (f64, &'a ShipState)>,
-) -> ShipState {
-    let target = target_deviation(p.normal, p.safe, force, &p.adapt);
+) -> Command {
+    let target = match p.frame {
+        Frame::World => target_deviation(p.normal, p.safe, force, &p.adapt),
+        Frame::Path => {
+            let along = from_world(force, path_heading);
+            to_world(
+                target_deviation(p.normal, p.safe, along, &p.adapt),
+                path_heading,
+            )
+        }
+    };
     let (dev, dev_rate) = rate_limited(own.dev, target, p.adapt.max_rate, dt);
     let u = tracking_input(
         own.pos,
@@ -131,17 +168,39 @@ pub fn follower_step<'a>(
         p.gamma,
         neighbours.into_iter().map(|(w, s)| s.as_neighbour(w)),
     );
-    let (vel, dev, dev_rate) = match u {
-        Some(u) => (saturate(u, p.max_speed), dev, dev_rate),
-        None => (Vec2::zeros(), own.dev, Vec2::zeros()),
-    };
+    match u {
+        Some(u) => Command {
+            u: Some(saturate(u, p.max_speed)),
+            dev,
+            dev_rate,
+        },
+        None => Command {
+            u: None,
+            dev: own.dev,
+            dev_rate: Vec2::zeros(),
+        },
+    }
+}
+
+/// Follower step k -> k+1 of the thesis's point model (u = ẋ): [`follower_command`], then
+/// one Euler step at the commanded velocity (u = 0 without neighbours).
+pub fn follower_step<'a>(
+    force: Vec2,
+    path_heading: f64,
+    p: &FollowerParams,
+    dt: f64,
+    own: &ShipState,
+    neighbours: impl IntoIterator<Item = (f64, &'a ShipState)>,
+) -> ShipState {
+    let c = follower_command(force, path_heading, p, dt, own, neighbours);
+    let vel = c.u.unwrap_or_else(Vec2::zeros);
     ShipState {
         step: own.step + 1,
         t: (own.step + 1) as f64 * dt,
         pos: own.pos + vel * dt,
         vel,
-        dev,
-        dev_rate,
+        dev: c.dev,
+        dev_rate: c.dev_rate,
         ..*own
     }
 }

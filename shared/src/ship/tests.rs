@@ -18,6 +18,7 @@ fn params(normal: Vec2) -> FollowerParams {
         adapt: AdaptParams::default(),
         gamma: 1.0,
         max_speed: 8.0,
+        frame: crate::formation::Frame::World,
     }
 }
 
@@ -86,6 +87,7 @@ fn follower_in_place_behind_a_steady_leader_stays_in_formation() {
     };
     let next = follower_step(
         fields.repulsive_force(own.pos),
+        0.0,
         &p,
         0.1,
         &own,
@@ -132,6 +134,7 @@ fn realtime_step_uses_only_fresh_neighbours_and_recomputes_eta() {
     };
     let only_2 = follower_step(
         fields.repulsive_force(before.pos),
+        0.0,
         &params,
         0.1,
         &before,

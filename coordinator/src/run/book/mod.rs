@@ -245,7 +245,7 @@ impl Book {
             fetching: 0,
         };
         Self {
-            monitor: Monitor::new(&s),
+            monitor: Monitor::new(&s, &world.path.timed),
             assembler: Assembler::new(n),
             ships: vec![ship; n],
             phase: Phase::Ready {

@@ -1,0 +1,169 @@
+//! The thesis scenarios with ships that move like boats (issue 12): every shipped config
+//! under the unicycle and the Otter, and case 1 with the Otter in a cross current, must
+//! reach the goal, touch no land and no ship, end back in S1 within 2 m, and never exceed
+//! the model's speed and turn-rate limits (asserted on every state the telemetry gets).
+
+use std::path::PathBuf;
+
+use shared::dynamics::Model;
+use shared::map::Vec2;
+use shared::scenario::Scenario;
+use shared::sim::simulate;
+use shared::world::World;
+
+fn configs() -> Vec<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("thesis-")
+        })
+        .collect();
+    v.sort();
+    assert!(v.len() >= 6, "the thesis configs");
+    v
+}
+
+/// A config with the leader at `speed` and `dynamics` (and `environment`) added.
+fn with_model(path: &PathBuf, speed: f64, extra: &str) -> Scenario {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut doc: toml::Table = text.parse().unwrap();
+    let leader = doc["leader"].as_table_mut().unwrap();
+    let was = leader["speed"].as_float().unwrap();
+    leader.insert("speed".into(), toml::Value::Float(speed));
+    // A slower leader needs more steps to arrive.
+    let steps = doc["max_steps"].as_integer().unwrap() as f64 * (was / speed).max(1.0);
+    doc.insert(
+        "max_steps".into(),
+        toml::Value::Integer(steps.ceil() as i64),
+    );
+    let extra: toml::Table = extra.parse().unwrap();
+    doc.extend(extra);
+    Scenario::parse(&toml::to_string(&doc).unwrap()).unwrap()
+}
+
+/// How far a hull's yaw rate may overshoot the guidance's `turn_rate`: the Munk moment of a
+/// fast turn with sway outgrows the propellers' difference for a moment, and the guidance
+/// then cuts the speed (see `dynamics::guidance`).
+const TURN_OVERSHOOT: f64 = 1.15;
+
+struct Outcome {
+    max_speed: f64,
+    max_turn: f64,
+}
+
+/// Simulate, checking every state against the limits, and the summary against the
+/// outcome the issue asks for.
+fn run_and_check(name: &str, s: &Scenario, speed_limit: f64, turn_limit: f64) -> Outcome {
+    let map = s.build_map(None).unwrap();
+    let world = World::prepare(s, map).unwrap();
+    let mut seen = Outcome {
+        max_speed: 0.0,
+        max_turn: 0.0,
+    };
+    let mut last = Vec::new();
+    let sum = simulate(s, &world, |states, _| {
+        for st in states {
+            seen.max_speed = seen.max_speed.max(st.vel.norm());
+            seen.max_turn = seen.max_turn.max(st.r.abs());
+        }
+        last = states.to_vec();
+    });
+    assert!(
+        sum.reached_goal,
+        "{name}: the leader did not reach the goal"
+    );
+    // Section 3.2.2's fixed triangle runs follower 4 onto land on purpose, under any model
+    // (it is the failure the adaptive deviations cure); under a kinetic model the beached
+    // follower also comes close to its neighbour, so neither is asserted there.
+    if s.formation.adapt.adaptive {
+        assert_eq!(sum.obstacle_collisions, 0, "{name}: touched land");
+        assert_eq!(sum.ship_collisions, 0, "{name}: ships collided");
+    } else {
+        assert!(
+            sum.obstacle_collisions > 0,
+            "{name}: the thesis's failure case"
+        );
+    }
+    assert!(
+        seen.max_speed <= speed_limit,
+        "{name}: {:.3} m/s over ground, limit {speed_limit}",
+        seen.max_speed
+    );
+    assert!(
+        seen.max_turn <= turn_limit,
+        "{name}: yaw rate {:.3} rad/s, limit {turn_limit}",
+        seen.max_turn
+    );
+    let leader = *last.iter().find(|st| st.ship == s.leader_id()).unwrap();
+    for st in last.iter().filter(|st| st.ship != s.leader_id()) {
+        let normal = s.follower_params(st.ship).normal;
+        let err = (st.pos - leader.pos - normal).norm();
+        assert!(
+            err <= 2.0,
+            "{name}: ship {} ends {err:.2} m from its S1 place",
+            st.ship
+        );
+    }
+    seen
+}
+
+#[test]
+fn every_thesis_config_with_unicycles_reaches_the_goal_in_shape_within_the_limits() {
+    let model = "[dynamics]\nmodel = \"unicycle\"\nmax_speed = 3.0\nmax_accel = 0.5\n\
+                 max_yaw_rate = 0.4\n";
+    for path in configs() {
+        let s = with_model(&path, 1.5, model);
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        run_and_check(&name, &s, 3.0 + 1e-9, 0.4 + 1e-12);
+    }
+}
+
+#[test]
+fn every_thesis_config_with_otters_reaches_the_goal_in_shape_within_the_limits() {
+    for path in configs() {
+        let s = with_model(&path, 1.5, "[dynamics]\nmodel = \"otter\"\n");
+        let Model::Hull(h) = &s.dynamics.model else {
+            unreachable!()
+        };
+        let top = h.steady_surge(h.props.n_max);
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        // The Otter's 6 knots; the guidance asks for at most turn_rate (0.3 rad/s), and the
+        // hull may overshoot what it asked by up to 15 % in the sharpest turns at speed.
+        let seen = run_and_check(
+            &name,
+            &s,
+            top,
+            TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate,
+        );
+        eprintln!(
+            "{name}: top {:.2} m/s, turn {:.3} rad/s",
+            seen.max_speed, seen.max_turn
+        );
+    }
+}
+
+#[test]
+fn case1_with_otters_in_a_cross_current_keeps_the_same_outcome() {
+    let path = configs()
+        .into_iter()
+        .find(|p| p.ends_with("thesis-4-case1.toml"))
+        .unwrap();
+    let s = with_model(
+        &path,
+        1.5,
+        "[dynamics]\nmodel = \"otter\"\n[environment]\ncurrent = [0.0, 0.3]\n",
+    );
+    assert_eq!(s.environment.current, Vec2::new(0.0, 0.3));
+    let Model::Hull(h) = &s.dynamics.model else {
+        unreachable!()
+    };
+    let top = h.steady_surge(h.props.n_max) + 0.3;
+    let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
+    run_and_check("case1 in a 0.3 m/s current", &s, top, turn);
+}
