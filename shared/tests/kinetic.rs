@@ -167,3 +167,32 @@ fn case1_with_otters_in_a_cross_current_keeps_the_same_outcome() {
     let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
     run_and_check("case1 in a 0.3 m/s current", &s, top, turn);
 }
+
+#[test]
+fn case1_with_otters_in_a_beam_wind_keeps_the_same_outcome() {
+    let path = configs()
+        .into_iter()
+        .find(|p| p.ends_with("thesis-4-case1.toml"))
+        .unwrap();
+    // 6 m/s from the south on an Otter's 0.4 m² front and 0.8 m² side. The thesis starts
+    // its followers on the map's western edge, where the first gust's drift of 1e-13 m
+    // backwards would leave the map (which counts as land): they start 5 m in.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let moved = text.replace("start = [0, ", "start = [5, ");
+    assert_ne!(moved, text, "case 1 starts followers at x = 0");
+    let tmp = std::env::temp_dir().join(format!("case1-wind-{}.toml", std::process::id()));
+    std::fs::write(&tmp, moved).unwrap();
+    let s = with_model(
+        &tmp,
+        1.5,
+        "[dynamics]\nmodel = \"otter\"\n[environment]\nwind = [0.0, 6.0]\n\
+         wind_frontal_area = 0.4\nwind_lateral_area = 0.8\n",
+    );
+    std::fs::remove_file(&tmp).unwrap();
+    let Model::Hull(h) = &s.dynamics.model else {
+        unreachable!()
+    };
+    let top = h.steady_surge(h.props.n_max);
+    let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
+    run_and_check("case1 in a 6 m/s beam wind", &s, top, turn);
+}

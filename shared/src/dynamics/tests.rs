@@ -112,6 +112,49 @@ fn a_current_carries_a_drifting_otter_at_its_speed() {
     assert!((m.vel - env.current).norm() < 1e-3, "{:?}", m.vel);
 }
 
+/// Wind on a drifting Otter pushes it downwind, to the speed where the wind's drag meets
+/// the hull's, and a following wind speeds it up at full thrust.
+#[test]
+fn wind_pushes_an_otter_downwind() {
+    let wind = |velocity| Environment {
+        current: Vec2::zeros(),
+        wind: Some(Wind {
+            velocity,
+            frontal_area: 0.4,
+            lateral_area: 0.8,
+            cd: 1.0,
+        }),
+    };
+    let ahead = otter_run([0.0, 0.0], 120.0, &wind(Vec2::new(10.0, 0.0)));
+    let abeam = otter_run([0.0, 0.0], 120.0, &wind(Vec2::new(0.0, 10.0)));
+    let (a, b) = (ahead.last().unwrap().0.vel, abeam.last().unwrap().0.vel);
+    assert!(a.x > 0.0 && a.y.abs() < 1e-9, "{a:?}");
+    // Abeam, the sway-yaw coupling of the hull's centre of gravity turns it a little.
+    assert!(b.y > 0.0 && b.x.abs() < 0.05 * b.y, "{b:?}");
+    // Still water and no thrust: the drift is where the wind's drag balances the hull's.
+    let h = Hull::otter();
+    let drag = 0.5 * RHO_AIR * 0.4 * (10.0 - a.x).powi(2);
+    assert!(
+        (drag - h.d[(0, 0)] * a.x).abs() < 1e-3 * drag,
+        "{drag} {}",
+        a.x
+    );
+    let n = [h.props.n_max; 2];
+    let calm = otter_run(n, 60.0, &Environment::default())
+        .last()
+        .unwrap()
+        .0
+        .vel
+        .x;
+    let pushed = otter_run(n, 60.0, &wind(Vec2::new(10.0, 0.0)))
+        .last()
+        .unwrap()
+        .0
+        .vel
+        .x;
+    assert!(pushed > calm, "{pushed} <= {calm}");
+}
+
 #[test]
 fn allocation_keeps_the_turn_and_respects_the_shaft_limits() {
     let h = Hull::otter();
