@@ -3,7 +3,7 @@
 //! until the run ends, and leave its record behind.
 
 use std::future::Future;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
@@ -30,6 +30,16 @@ fn load(args: &Args) -> Result<(Scenario, String)> {
         .with_context(|| format!("cannot read scenario file {}", args.scenario.display()))?;
     let mut scenario = Scenario::parse(&text)
         .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+    // Every process reads the current grid from beside its own scenario file, as it
+    // reads the scenario itself.
+    if let Some(rel) = scenario.current_file.clone() {
+        let full = args.scenario.parent().unwrap_or(Path::new(".")).join(rel);
+        let csv = std::fs::read_to_string(&full)
+            .with_context(|| format!("environment.current_file: cannot read {}", full.display()))?;
+        scenario
+            .set_current_csv(&csv)
+            .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+    }
     if let Some(seed) = args.seed {
         scenario.set_seed(seed);
     }
@@ -159,6 +169,13 @@ fn open_logbook(
     };
     let kinetic = scenario.kinetic();
     let book = Logbook::create(&dir, meta, text, &world.map, args.rejoin, kinetic)?;
+    // The record keeps the current grid beside its scenario, as the run used it.
+    if let Some(rel) = &scenario.current_file {
+        let from = args.scenario.parent().unwrap_or(Path::new(".")).join(rel);
+        let to = dir.join("current.csv");
+        std::fs::copy(&from, &to)
+            .with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
+    }
     Ok((book, dir))
 }
 

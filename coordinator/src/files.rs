@@ -20,8 +20,9 @@ pub struct Loaded {
 pub fn load(path: &Path) -> Result<Loaded> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
-    let scenario =
+    let mut scenario =
         Scenario::parse(&text).with_context(|| format!("invalid scenario {}", path.display()))?;
+    load_current(path, &mut scenario)?;
     let image = match &scenario.map {
         MapSpec::Image { path: rel, .. } => {
             let full = resolve(path, rel);
@@ -39,6 +40,24 @@ pub fn load(path: &Path) -> Result<Loaded> {
         .build_map(image.as_deref())
         .with_context(|| format!("invalid scenario {}", path.display()))?;
     Ok(Loaded { scenario, map })
+}
+
+/// Read `[environment] current_file`, next to the scenario file, into the scenario.
+pub fn load_current(path: &Path, scenario: &mut Scenario) -> Result<()> {
+    let Some(rel) = scenario.current_file.clone() else {
+        return Ok(());
+    };
+    let full = resolve(path, &rel);
+    let text = fs::read_to_string(&full).with_context(|| {
+        format!(
+            "invalid scenario {}: environment.current_file: cannot read {}",
+            path.display(),
+            full.display()
+        )
+    })?;
+    scenario
+        .set_current_csv(&text)
+        .with_context(|| format!("invalid scenario {} ({})", path.display(), full.display()))
 }
 
 /// A path in the scenario file, relative to the file's directory.

@@ -193,8 +193,15 @@ fn scenario_of(first: &Path, explicit: Option<&Path>) -> Result<(Scenario, World
             let path = first.join("scenario.toml");
             let text = std::fs::read_to_string(&path)
                 .with_context(|| format!("cannot read {} (or give --scenario)", path.display()))?;
-            let s = Scenario::parse(&text)
+            let mut s = Scenario::parse(&text)
                 .with_context(|| format!("invalid scenario {}", path.display()))?;
+            if s.current_file.is_some() {
+                let csv_path = first.join("current.csv");
+                let csv = std::fs::read_to_string(&csv_path)
+                    .with_context(|| format!("cannot read {}", csv_path.display()))?;
+                s.set_current_csv(&csv)
+                    .with_context(|| format!("invalid {}", csv_path.display()))?;
+            }
             let image = match &s.map {
                 MapSpec::Image { .. } => {
                     let png = first.join("map.png");

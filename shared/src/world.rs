@@ -41,6 +41,13 @@ impl World {
     /// follows it, followers hold on it when they lose their path to the leader.
     pub fn prepare(s: &Scenario, map: GridMap) -> Result<Self, SetupError> {
         s.check_map(&map)?;
+        if s.current_file.is_some() && s.environment.grid.is_none() {
+            return Err(SetupError::Scenario(ScenarioError::Invalid {
+                key: "environment.current_file".into(),
+                line: None,
+                message: "the file was not read (Scenario::set_current_csv)".into(),
+            }));
+        }
         let fields = Fields::new(&map, s.potential);
         let path = plan(&map, &fields, &s.leader, &s.planner)?;
         Ok(Self {
@@ -82,7 +89,7 @@ impl World {
         } else {
             0.0
         };
-        ship.with_dynamics(Arc::new(s.dynamics.clone()), s.environment, heading)
+        ship.with_dynamics(Arc::new(s.dynamics.clone()), s.environment.clone(), heading)
     }
 
     fn follower(

@@ -196,3 +196,32 @@ fn case1_with_otters_in_a_beam_wind_keeps_the_same_outcome() {
     let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
     run_and_check("case1 in a 6 m/s beam wind", &s, top, turn);
 }
+
+#[test]
+fn case1_with_otters_in_a_current_that_varies_over_the_map_keeps_the_same_outcome() {
+    let path = configs()
+        .into_iter()
+        .find(|p| p.ends_with("thesis-4-case1.toml"))
+        .unwrap();
+    let mut s = with_model(
+        &path,
+        1.5,
+        "[dynamics]\nmodel = \"otter\"\n[environment]\ncurrent_file = \"grid.csv\"\n",
+    );
+    // Northwards, strongest (0.3 m/s) mid-map and slack at both ends, a grid of 13 x 4.
+    let mut csv = String::from("x,y,vx,vy\n");
+    for y in [0, 150, 300, 450] {
+        for x in (0..=1200).step_by(100) {
+            let vy = 0.3 * (std::f64::consts::PI * x as f64 / 1200.0).sin();
+            csv.push_str(&format!("{x},{y},0,{vy}\n"));
+        }
+    }
+    s.set_current_csv(&csv).unwrap();
+    assert!((s.environment.current_at(Vec2::new(600.0, 200.0)).y - 0.3).abs() < 1e-12);
+    let Model::Hull(h) = &s.dynamics.model else {
+        unreachable!()
+    };
+    let top = h.steady_surge(h.props.n_max) + 0.3;
+    let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
+    run_and_check("case1 in a current grid", &s, top, turn);
+}

@@ -85,6 +85,30 @@ fn lockstep_run_of_otters_in_a_current_equals_simulate() {
     assert_eq!(summary(out.path())["reached_goal"], true);
 }
 
+/// A current read from a file: each agent reads it beside its own scenario file, keeps a
+/// copy in its record, and the run still equals `simulate`.
+#[test]
+fn lockstep_run_of_otters_in_a_current_from_a_file_equals_simulate() {
+    let _serial = serial();
+    let scenario = fixture("short-otter-grid.toml");
+    let sim = simulate(&scenario);
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let o = wait_with_deadline(
+        spawn_run(&scenario, out.path(), port, &[]),
+        "otter grid run",
+        180,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_telemetry(sim.path(), out.path());
+    let copy = out.path().join("ships/ship-1/current.csv");
+    let original = workspace_root().join("tests/fixtures/currents-short.csv");
+    assert_eq!(
+        std::fs::read(&copy).unwrap(),
+        std::fs::read(original).unwrap()
+    );
+}
+
 #[test]
 fn realtime_run_with_time_warp_reaches_the_goal_without_collision() {
     let _serial = serial();

@@ -45,3 +45,39 @@ fn every_shipped_scenario_runs_to_its_thesis_outcome() {
         }
     }
 }
+
+/// A current file that is missing, or wrong on a line, stops `simulate` with a message
+/// naming the key, the file and the line.
+#[test]
+fn a_bad_current_file_is_named_with_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(shoal_tests::fixture("short-otter-grid.toml")).unwrap();
+    let scenario = dir.path().join("s.toml");
+    std::fs::write(&scenario, &text).unwrap();
+    let run = || {
+        let out = dir.path().join("out");
+        coordinator(&[
+            "simulate",
+            scenario.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--no-plots",
+        ])
+    };
+    let o = run();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("environment.current_file") && err.contains("currents-short.csv"),
+        "{err}"
+    );
+    std::fs::write(
+        dir.path().join("currents-short.csv"),
+        "x,y,vx,vy\n0,0,0,0\n100,0,0,fast\n",
+    )
+    .unwrap();
+    let o = run();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("line 3") && err.contains("field 4"), "{err}");
+}

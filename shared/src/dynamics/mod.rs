@@ -5,8 +5,11 @@
 //! model accepts; the model then moves the ship through the current and the wind, which
 //! neither the law nor the guidance is told.
 
+pub mod current;
 pub mod guidance;
 pub mod hull;
+
+use std::sync::Arc;
 
 use nalgebra::Vector3;
 
@@ -68,11 +71,31 @@ impl Wind {
 }
 
 /// What disturbs every ship alike, unknown to their controllers.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Environment {
-    /// Uniform current over ground (m/s), world frame.
+    /// Uniform current over ground (m/s), world frame (zero when `grid` is given).
     pub current: Vec2,
+    /// A current that varies over the map, in place of the uniform one.
+    pub grid: Option<Arc<current::CurrentGrid>>,
     pub wind: Option<Wind>,
+}
+
+impl Environment {
+    /// The current at `p` (m/s, world frame).
+    pub fn current_at(&self, p: Vec2) -> Vec2 {
+        match &self.grid {
+            Some(g) => g.at(p),
+            None => self.current,
+        }
+    }
+
+    /// The fastest current anywhere (m/s).
+    pub fn max_current(&self) -> f64 {
+        match &self.grid {
+            Some(g) => g.max_speed(),
+            None => self.current.norm(),
+        }
+    }
 }
 
 /// The part of a ship's motion the wire does not need: body velocities, shaft speeds
@@ -164,7 +187,7 @@ fn unicycle_step(
     let r = yaw_rate.clamp(-m.max_yaw_rate, m.max_yaw_rate);
     let psi = wrap(now.psi + r * dt);
     let heading = Vec2::new(psi.cos(), psi.sin());
-    let vel = heading * body.u + env.current;
+    let vel = heading * body.u + env.current_at(now.pos);
     Motion {
         pos: now.pos + vel * dt,
         vel,
@@ -189,10 +212,12 @@ fn hull_step(
     let mut x = [
         now.pos.x, now.pos.y, now.psi, body.u, body.v, now.r, body.n[0], body.n[1],
     ];
+    // The current where the step starts, held over it (the relative-velocity model
+    // takes it as constant and irrotational).
+    let cur = env.current_at(now.pos);
     let rate = |x: &[f64; 8]| -> [f64; 8] {
         let (psi, u, v, r) = (x[2], x[3], x[4], x[5]);
         let (c_, s_) = (psi.cos(), psi.sin());
-        let cur = env.current;
         let current_body = (c_ * cur.x + s_ * cur.y, -s_ * cur.x + c_ * cur.y);
         let wind = env.wind.map_or(Vector3::zeros(), |w| {
             let (fx, fy) = w.force(psi, u, v);

@@ -105,7 +105,7 @@ fn the_otters_turning_circle_agrees_with_fossens_simulator() {
 fn a_current_carries_a_drifting_otter_at_its_speed() {
     let env = Environment {
         current: Vec2::new(0.0, 0.3),
-        wind: None,
+        ..Environment::default()
     };
     let run = otter_run([0.0, 0.0], 60.0, &env);
     let (m, _) = run.last().unwrap();
@@ -118,6 +118,7 @@ fn a_current_carries_a_drifting_otter_at_its_speed() {
 fn wind_pushes_an_otter_downwind() {
     let wind = |velocity| Environment {
         current: Vec2::zeros(),
+        grid: None,
         wind: Some(Wind {
             velocity,
             frontal_area: 0.4,
@@ -205,9 +206,17 @@ fn guidance_brings_each_model_to_the_commanded_velocity_within_its_limits() {
         ("otter", Model::Hull(Box::new(Hull::otter())), 0.35),
     ] {
         for current in [Vec2::zeros(), Vec2::new(0.0, -0.3)] {
+            // A steady wind across the course, on the hull only.
+            let wind = matches!(model, Model::Hull(_)).then_some(Wind {
+                velocity: Vec2::new(6.0, 6.0),
+                frontal_area: 0.4,
+                lateral_area: 0.8,
+                cd: 1.0,
+            });
             let env = Environment {
                 current,
-                wind: None,
+                grid: None,
+                wind,
             };
             let run = track(&model, cmd, &env, 120.0);
             let end = run.last().unwrap();

@@ -144,7 +144,7 @@ impl DynamicsSpec {
     pub fn fastest(&self, env: &Environment) -> Option<f64> {
         // A hull may outrun its steady speed a little in a following wind or a turn.
         let wind = env.wind.map_or(0.0, |w| w.velocity.norm());
-        (self.model.max_speed()).map(|m| 1.25 * m + env.current.norm() + 0.1 * wind)
+        (self.model.max_speed()).map(|m| 1.25 * m + env.max_current() + 0.1 * wind)
     }
 }
 
@@ -205,7 +205,7 @@ fn hull(raw: &RawDynamics) -> Result<Hull> {
 }
 
 /// `[environment]` for ships of `model`.
-pub fn environment(raw: RawEnvironment, model: &Model) -> Result<Environment> {
+pub fn environment(raw: &RawEnvironment, model: &Model) -> Result<Environment> {
     let vec = |key: &str, v: Option<[f64; 2]>| -> Result<Option<Vec2>> {
         match v {
             Some([x, y]) if x.is_finite() && y.is_finite() => Ok(Some(Vec2::new(x, y))),
@@ -218,6 +218,13 @@ pub fn environment(raw: RawEnvironment, model: &Model) -> Result<Environment> {
         }
     };
     let current = vec("current", raw.current)?;
+    if current.is_some() && raw.current_file.is_some() {
+        return Err(invalid(
+            "environment.current_file",
+            None,
+            "give a uniform current or a current file, not both",
+        ));
+    }
     let wind = vec("wind", raw.wind)?;
     let area_keys = [
         ("wind_frontal_area", raw.wind_frontal_area),
@@ -233,7 +240,7 @@ pub fn environment(raw: RawEnvironment, model: &Model) -> Result<Environment> {
             ));
         }
     }
-    if model.is_point() && (current.is_some() || wind.is_some()) {
+    if model.is_point() && (current.is_some() || raw.current_file.is_some() || wind.is_some()) {
         return Err(invalid(
             "environment",
             None,
@@ -267,6 +274,7 @@ pub fn environment(raw: RawEnvironment, model: &Model) -> Result<Environment> {
     };
     Ok(Environment {
         current: current.unwrap_or_else(Vec2::zeros),
+        grid: None,
         wind,
     })
 }

@@ -52,6 +52,9 @@ pub struct Scenario {
     pub dynamics: DynamicsSpec,
     /// Current and wind (`[environment]`), which no ship is told of.
     pub environment: Environment,
+    /// `[environment] current_file` as written (relative to the scenario file); the
+    /// caller reads it and gives the grid to [`Scenario::set_current_grid`].
+    pub current_file: Option<String>,
     leader_lines: LeaderLines,
 }
 
@@ -86,7 +89,7 @@ impl Scenario {
         )?;
         let comms = CommsSpec::validate(raw.comms, raw.seed, &formation.graph)?;
         let dynamics = DynamicsSpec::validate(raw.dynamics)?;
-        let environment = dynamics::environment(raw.environment, &dynamics.model)?;
+        let environment = dynamics::environment(&raw.environment, &dynamics.model)?;
         Ok(Self {
             name: raw.name,
             dt,
@@ -101,6 +104,7 @@ impl Scenario {
             min_separation: positive("safety.min_separation", raw.safety.min_separation)?,
             comms,
             dynamics,
+            current_file: raw.environment.current_file.clone(),
             environment,
             leader_lines,
         })
@@ -119,6 +123,15 @@ impl Scenario {
         for (_, l) in &mut self.comms.faults.links {
             l.drop = d;
         }
+        Ok(())
+    }
+
+    /// The current grid of `current_file` from the file's text, read by the caller (no
+    /// file is read here); its errors name the key, and the line in the file.
+    pub fn set_current_csv(&mut self, text: &str) -> Result<()> {
+        let grid = crate::dynamics::current::CurrentGrid::from_csv(text)
+            .map_err(|e| invalid("environment.current_file", None, e.to_string()))?;
+        self.environment.grid = Some(std::sync::Arc::new(grid));
         Ok(())
     }
 

@@ -288,6 +288,8 @@ impl Default for RawDynamics {
 pub struct RawEnvironment {
     /// Uniform current over ground, world frame (m/s).
     pub current: Option<[f64; 2]>,
+    /// Or a CSV file of `x,y,vx,vy` on a regular lattice, relative to the scenario file.
+    pub current_file: Option<String>,
     /// Wind velocity over ground, world frame (m/s), and the hull above water.
     pub wind: Option<[f64; 2]>,
     pub wind_frontal_area: Option<f64>,

@@ -341,3 +341,34 @@ fn the_formation_frame_is_world_by_default_and_must_be_world_or_path() {
         "{e}"
     );
 }
+
+#[test]
+fn a_current_file_is_kept_for_the_caller_and_excludes_a_uniform_current() {
+    let otter = format!("{SMALL}\n[dynamics]\nmodel = \"otter\"\n");
+    let grid = format!("{otter}[environment]\ncurrent_file = \"c.csv\"\n");
+    let mut s = Scenario::parse(&grid).unwrap();
+    assert_eq!(s.current_file.as_deref(), Some("c.csv"));
+    assert!(s.environment.grid.is_none());
+    let e = s
+        .set_current_csv("x,y,vx,vy\n0,0,0,0\n")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("environment.current_file") && e.contains("two distinct"),
+        "{e}"
+    );
+    s.set_current_csv("x,y,vx,vy\n0,0,0,0\n10,0,0,0\n0,10,0.5,0\n10,10,0.5,0\n")
+        .unwrap();
+    assert_eq!(
+        s.environment.current_at(Vec2::new(5.0, 5.0)),
+        Vec2::new(0.25, 0.0)
+    );
+    let both = format!("{otter}[environment]\ncurrent_file = \"c.csv\"\ncurrent = [0, 1]\n");
+    let e = Scenario::parse(&both).unwrap_err().to_string();
+    assert!(e.contains("not both"), "{e}");
+    let point = format!("{SMALL}\n[environment]\ncurrent_file = \"c.csv\"\n");
+    assert!(Scenario::parse(&point)
+        .unwrap_err()
+        .to_string()
+        .contains("point model"));
+}
