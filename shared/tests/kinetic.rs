@@ -47,11 +47,6 @@ fn with_model(path: &PathBuf, speed: f64, extra: &str) -> Scenario {
     Scenario::parse(&toml::to_string(&doc).unwrap()).unwrap()
 }
 
-/// How far a hull's yaw rate may overshoot the guidance's `turn_rate`: the Munk moment of a
-/// fast turn with sway outgrows the propellers' difference for a moment, and the guidance
-/// then cuts the speed (see `dynamics::guidance`).
-const TURN_OVERSHOOT: f64 = 1.15;
-
 struct Outcome {
     max_speed: f64,
     max_turn: f64,
@@ -133,14 +128,10 @@ fn every_thesis_config_with_otters_reaches_the_goal_in_shape_within_the_limits()
         };
         let top = h.steady_surge(h.props.n_max);
         let name = path.file_stem().unwrap().to_string_lossy().to_string();
-        // The Otter's 6 knots; the guidance asks for at most turn_rate (0.3 rad/s), and the
-        // hull may overshoot what it asked by up to 15 % in the sharpest turns at speed.
-        let seen = run_and_check(
-            &name,
-            &s,
-            top,
-            TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate,
-        );
+        // The Otter's 6 knots and its fastest turn (the guidance asks for at most
+        // turn_rate, 0.3 rad/s; a fast turn with sway overshoots that a little).
+        let turn = s.dynamics.model.max_yaw_rate().unwrap();
+        let seen = run_and_check(&name, &s, top, turn);
         eprintln!(
             "{name}: top {:.2} m/s, turn {:.3} rad/s",
             seen.max_speed, seen.max_turn
@@ -164,7 +155,7 @@ fn case1_with_otters_in_a_cross_current_keeps_the_same_outcome() {
         unreachable!()
     };
     let top = h.steady_surge(h.props.n_max) + 0.3;
-    let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
+    let turn = s.dynamics.model.max_yaw_rate().unwrap();
     run_and_check("case1 in a 0.3 m/s current", &s, top, turn);
 }
 
@@ -193,7 +184,7 @@ fn case1_with_otters_in_a_beam_wind_keeps_the_same_outcome() {
         unreachable!()
     };
     let top = h.steady_surge(h.props.n_max);
-    let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
+    let turn = s.dynamics.model.max_yaw_rate().unwrap();
     run_and_check("case1 in a 6 m/s beam wind", &s, top, turn);
 }
 
@@ -222,6 +213,6 @@ fn case1_with_otters_in_a_current_that_varies_over_the_map_keeps_the_same_outcom
         unreachable!()
     };
     let top = h.steady_surge(h.props.n_max) + 0.3;
-    let turn = TURN_OVERSHOOT * s.dynamics.gains.max_yaw_rate;
+    let turn = s.dynamics.model.max_yaw_rate().unwrap();
     run_and_check("case1 in a current grid", &s, top, turn);
 }

@@ -140,6 +140,36 @@ impl Model {
         }
     }
 
+    /// The fastest the ship turns (rad/s), `None` for the point model: a unicycle's
+    /// limit; a hull's fastest turn, spinning from rest with its propellers on full
+    /// opposite thrust (port astern, starboard ahead) for 60 s — no pair of constant shaft
+    /// speeds turns the Otter faster (tested).
+    pub fn max_yaw_rate(&self) -> Option<f64> {
+        match self {
+            Model::Point => None,
+            Model::Unicycle(u) => Some(u.max_yaw_rate),
+            Model::Hull(h) => {
+                let mut now = Motion {
+                    pos: Vec2::zeros(),
+                    vel: Vec2::zeros(),
+                    psi: 0.0,
+                    r: 0.0,
+                };
+                let mut body = Body::default();
+                let spin = HullCommand {
+                    n: [h.props.n_min, h.props.n_max],
+                };
+                let env = Environment::default();
+                let mut fastest: f64 = 0.0;
+                for _ in 0..1200 {
+                    now = hull_step(h, now, &mut body, spin, &env, 0.05);
+                    fastest = fastest.max(now.r.abs());
+                }
+                Some(fastest)
+            }
+        }
+    }
+
     /// Move a ship that is at `now` for `dt` seconds towards the commanded velocity over
     /// ground `cmd` (the law's output; `None` to stop), in `env`.
     pub fn step(

@@ -201,10 +201,11 @@ fn guidance_brings_each_model_to_the_commanded_velocity_within_its_limits() {
         max_yaw_rate: 0.4,
     };
     let cmd = Vec2::new(-1.0, 1.0); // north-west, behind the ship's initial heading
-    for (name, model, max_r) in [
-        ("unicycle", Model::Unicycle(uni), 0.4),
-        ("otter", Model::Hull(Box::new(Hull::otter())), 0.35),
+    for (name, model) in [
+        ("unicycle", Model::Unicycle(uni)),
+        ("otter", Model::Hull(Box::new(Hull::otter()))),
     ] {
+        let max_r = model.max_yaw_rate().unwrap();
         for current in [Vec2::zeros(), Vec2::new(0.0, -0.3)] {
             // A steady wind across the course, on the hull only.
             let wind = matches!(model, Model::Hull(_)).then_some(Wind {
@@ -267,5 +268,24 @@ fn angles_wrap_into_the_half_open_circle() {
         (2.5 * PI, 0.5 * PI),
     ] {
         assert!((wrap(a) - w).abs() < 1e-12, "{a} -> {}", wrap(a));
+    }
+}
+
+/// The Otter's turn-rate limit is its fastest turn: no pair of constant shaft speeds (an
+/// 11 x 11 grid over both ranges, from rest) turns it faster than the spin on full
+/// opposite thrust, 0.349 rad/s (20 degrees/s).
+#[test]
+fn the_otters_fastest_turn_is_the_spin_on_full_opposite_thrust() {
+    let h = Hull::otter();
+    let limit = Model::Hull(Box::new(h.clone())).max_yaw_rate().unwrap();
+    assert!((limit - 0.3487).abs() < 1e-3, "{limit}");
+    let span = h.props.n_max - h.props.n_min;
+    for i in 0..=10 {
+        for j in 0..=10 {
+            let n = [i, j].map(|k| h.props.n_min + span * k as f64 / 10.0);
+            let run = otter_run(n, 60.0, &Environment::default());
+            let r = run.iter().map(|(m, _)| m.r.abs()).fold(0.0, f64::max);
+            assert!(r <= limit + 1e-9, "{n:?}: {r} over {limit}");
+        }
     }
 }
