@@ -216,3 +216,30 @@ fn case1_with_otters_in_a_current_that_varies_over_the_map_keeps_the_same_outcom
     let turn = s.dynamics.model.max_yaw_rate().unwrap();
     run_and_check("case1 in a current grid", &s, top, turn);
 }
+
+/// `fossen3dof` with a hull given in the file (here the Otter's matrices and propellers
+/// without its cross-flow drag) drives the same law.
+#[test]
+fn case1_with_a_hull_from_the_file_keeps_the_same_outcome() {
+    let path = configs()
+        .into_iter()
+        .find(|p| p.ends_with("thesis-4-case1.toml"))
+        .unwrap();
+    let s = with_model(
+        &path,
+        1.5,
+        "[dynamics]\nmodel = \"fossen3dof\"\n\
+         inertia = [[85.5, 0, 0], [0, 162.5, 12.25], [0, 12.25, 42.65]]\n\
+         damping = [[77.55, 0, 0], [0, 162.5, 0], [0, 0, 42.65]]\n\
+         yaw_quadratic = 426.5\npropeller_arm = 0.395\nk_forward = 0.01108\n\
+         k_astern = 0.006445\nn_max = 103.9\nn_min = -101.7\n\
+         propeller_time_constant = 0.1\n",
+    );
+    let Model::Hull(h) = &s.dynamics.model else {
+        unreachable!()
+    };
+    assert!(h.cross_flow.is_none());
+    let top = h.steady_surge(h.props.n_max);
+    let turn = s.dynamics.model.max_yaw_rate().unwrap();
+    run_and_check("case1 with a fossen3dof hull", &s, top, turn);
+}
