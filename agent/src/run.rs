@@ -36,9 +36,13 @@ fn load(args: &Args) -> Result<(Scenario, String)> {
         let full = args.scenario.parent().unwrap_or(Path::new(".")).join(rel);
         let csv = std::fs::read_to_string(&full)
             .with_context(|| format!("environment.current_file: cannot read {}", full.display()))?;
-        scenario
-            .set_current_csv(&csv)
-            .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+        scenario.set_current_csv(&csv).with_context(|| {
+            format!(
+                "invalid scenario {} ({})",
+                args.scenario.display(),
+                full.display()
+            )
+        })?;
     }
     if let Some(seed) = args.seed {
         scenario.set_seed(seed);

@@ -374,6 +374,8 @@ impl Core {
         state.t = step as f64 * dt;
         state.vel = shared::Vec2::zeros();
         state.dev_rate = shared::Vec2::zeros();
+        // At rest: not turning either (a kinetic ship restarts its body from this).
+        state.r = 0.0;
         self.ship.resume(state);
         self.shore = Shore::Up;
         self.say(format!("rejoining the run at step {step}"));

@@ -55,8 +55,10 @@ pub struct StateJson {
     pub mode: u8,
     pub leader_hops: u8,
     /// Heading (rad, counter-clockwise from +x) and yaw rate (rad/s); 0 under the point
-    /// model.
+    /// model, and in recordings made before they were recorded.
+    #[serde(default)]
     pub psi: f64,
+    #[serde(default)]
     pub r: f64,
 }
 

@@ -144,8 +144,11 @@ impl Guidance {
 pub fn allocate(h: &Hull, tau_x: f64, tau_n: f64) -> HullCommand {
     let p = &h.props;
     let (t_max, t_min) = p.thrust_range();
-    // Half the thrust difference makes the moment: T_stbd - T_port = tau_n / y.
-    let half_diff = (tau_n / (2.0 * p.y)).clamp(-(t_max.min(-t_min)), t_max.min(-t_min));
+    // Half the thrust difference makes the moment: T_stbd - T_port = tau_n / y, kept
+    // within the smaller of the two directions' thrust, so that a turn either way has the
+    // same authority and leaves room for surge.
+    let most = t_max.min(-t_min);
+    let half_diff = (tau_n / (2.0 * p.y)).clamp(-most, most);
     let lo = t_min + half_diff.abs();
     let hi = t_max - half_diff.abs();
     let half_sum = (tau_x / 2.0).clamp(lo.min(hi), hi.max(lo));

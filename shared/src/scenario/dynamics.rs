@@ -43,6 +43,8 @@ const HULL_KEYS: &[&str] = &[
     "n_min",
     "propeller_time_constant",
 ];
+/// A unicycle's guidance has no yaw-rate or speed loop (it takes the rates it is given).
+const UNICYCLE_GUIDANCE_KEYS: &[&str] = &["heading_gain", "velocity_integral", "path_gain"];
 const GUIDANCE_KEYS: &[&str] = &[
     "heading_gain",
     "yaw_rate_gain",
@@ -87,7 +89,7 @@ impl DynamicsSpec {
     pub fn validate(raw: RawDynamics) -> Result<Self> {
         let allowed: Vec<&str> = match raw.model.as_str() {
             "point" => vec![],
-            "unicycle" => [UNICYCLE_KEYS, GUIDANCE_KEYS].concat(),
+            "unicycle" => [UNICYCLE_KEYS, UNICYCLE_GUIDANCE_KEYS].concat(),
             "otter" => GUIDANCE_KEYS.to_vec(),
             "fossen3dof" => [HULL_KEYS, GUIDANCE_KEYS].concat(),
             other => {
@@ -172,6 +174,13 @@ fn hull(raw: &RawDynamics) -> Result<Hull> {
             "must be symmetric positive definite (rigid body plus added mass)",
         ));
     }
+    let m_inv = m.try_inverse().ok_or_else(|| {
+        invalid(
+            "dynamics.inertia",
+            None,
+            "cannot be inverted (its determinant is 0)",
+        )
+    })?;
     let d = matrix("damping", raw.damping)?;
     if (0..3).any(|i| d[(i, i)] <= 0.0) {
         return Err(invalid(
@@ -181,8 +190,13 @@ fn hull(raw: &RawDynamics) -> Result<Hull> {
         ));
     }
     let n_min = required("dynamics.n_min", None, raw.n_min)?;
-    if !(n_min.is_finite() && n_min <= 0.0) {
-        return Err(invalid("dynamics.n_min", None, "must be zero or negative"));
+    if !(n_min.is_finite() && n_min < 0.0) {
+        return Err(invalid(
+            "dynamics.n_min",
+            None,
+            "must be negative: the guidance turns the hull by running one propeller astern \
+             as far as the other runs ahead",
+        ));
     }
     let props = Propellers {
         y: positive_key("propeller_arm", raw.propeller_arm)?,
@@ -194,7 +208,7 @@ fn hull(raw: &RawDynamics) -> Result<Hull> {
     };
     Ok(Hull {
         m,
-        m_inv: m.try_inverse().expect("positive definite"),
+        m_inv,
         d,
         yaw_quadratic: raw
             .yaw_quadratic

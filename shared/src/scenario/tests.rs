@@ -321,6 +321,18 @@ fn dynamics_errors_name_the_key() {
         e.contains("environment.wind_drag") && e.contains("needs"),
         "{e}"
     );
+    let e = err(
+        "[dynamics]\nmodel = \"unicycle\"\nmax_speed = 2.0\nmax_accel = 0.5\nmax_yaw_rate = 1\n\
+         turn_rate = 0.2\n",
+    );
+    assert!(
+        e.contains("dynamics.turn_rate") && e.contains("unicycle"),
+        "{e}"
+    );
+    let e = err("[dynamics]\nmodel = \"fossen3dof\"\n\
+         inertia = [[1e-110, 0, 0], [0, 1e-110, 0], [0, 0, 1e-110]]\n\
+         damping = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n");
+    assert!(e.contains("dynamics.inertia"), "{e}");
     let e = err("[dynamics]\nmodel = \"otter\"\nmass = 3\n");
     assert!(e.contains("mass"), "{e}");
 }

@@ -158,9 +158,14 @@ impl Ship {
     /// the leader (the graph has a spanning tree rooted there).
     pub fn follower(f: FollowerSetup, dt: f64, policy: LinkPolicy) -> Self {
         let links = f.links.iter().map(|&(j, w)| Link::new(j, w)).collect();
+        // Shapes in the path frame start turned by the plan's heading at step 0.
+        let dev = match f.params.frame {
+            Frame::World => f.params.normal,
+            Frame::Path => crate::formation::to_world(f.params.normal, f.reference.heading(0.0)),
+        };
         let state = ShipState {
             leader_hops: 1,
-            ..ShipState::at_rest(f.id, f.start, f.params.normal)
+            ..ShipState::at_rest(f.id, f.start, dev)
         };
         let role = Role::Follower {
             fields: f.fields,
