@@ -29,6 +29,14 @@ fn configs() -> Vec<PathBuf> {
     v
 }
 
+/// The thesis's case 1 (section 4.2.1).
+fn case1() -> PathBuf {
+    configs()
+        .into_iter()
+        .find(|p| p.ends_with("thesis-4-case1.toml"))
+        .unwrap()
+}
+
 /// A config with the leader at `speed` and `dynamics` (and `environment`) added.
 fn with_model(path: &PathBuf, speed: f64, extra: &str) -> Scenario {
     let text = std::fs::read_to_string(path).unwrap();
@@ -141,10 +149,7 @@ fn every_thesis_config_with_otters_reaches_the_goal_in_shape_within_the_limits()
 
 #[test]
 fn case1_with_otters_in_a_cross_current_keeps_the_same_outcome() {
-    let path = configs()
-        .into_iter()
-        .find(|p| p.ends_with("thesis-4-case1.toml"))
-        .unwrap();
+    let path = case1();
     let s = with_model(
         &path,
         1.5,
@@ -161,10 +166,7 @@ fn case1_with_otters_in_a_cross_current_keeps_the_same_outcome() {
 
 #[test]
 fn case1_with_otters_in_a_beam_wind_keeps_the_same_outcome() {
-    let path = configs()
-        .into_iter()
-        .find(|p| p.ends_with("thesis-4-case1.toml"))
-        .unwrap();
+    let path = case1();
     // 6 m/s from the south on an Otter's 0.4 m² front and 0.8 m² side. The thesis starts
     // its followers on the map's western edge, where the first gust's drift of 1e-13 m
     // backwards would leave the map (which counts as land): they start 5 m in.
@@ -190,10 +192,7 @@ fn case1_with_otters_in_a_beam_wind_keeps_the_same_outcome() {
 
 #[test]
 fn case1_with_otters_in_a_current_that_varies_over_the_map_keeps_the_same_outcome() {
-    let path = configs()
-        .into_iter()
-        .find(|p| p.ends_with("thesis-4-case1.toml"))
-        .unwrap();
+    let path = case1();
     let mut s = with_model(
         &path,
         1.5,
@@ -221,10 +220,7 @@ fn case1_with_otters_in_a_current_that_varies_over_the_map_keeps_the_same_outcom
 /// without its cross-flow drag) drives the same law.
 #[test]
 fn case1_with_a_hull_from_the_file_keeps_the_same_outcome() {
-    let path = configs()
-        .into_iter()
-        .find(|p| p.ends_with("thesis-4-case1.toml"))
-        .unwrap();
+    let path = case1();
     let s = with_model(
         &path,
         1.5,

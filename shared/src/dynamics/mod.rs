@@ -120,6 +120,18 @@ pub struct Motion {
     pub r: f64,
 }
 
+impl Motion {
+    /// At rest at the origin, heading east.
+    pub fn at_rest() -> Self {
+        Self {
+            pos: Vec2::zeros(),
+            vel: Vec2::zeros(),
+            psi: 0.0,
+            r: 0.0,
+        }
+    }
+}
+
 /// Longest integration step inside one control step (s): the Otter's propellers have a
 /// 0.1 s time constant and its yaw damping grows with the rate.
 pub const MAX_SUBSTEP: f64 = 0.01;
@@ -149,12 +161,7 @@ impl Model {
             Model::Point => None,
             Model::Unicycle(u) => Some(u.max_yaw_rate),
             Model::Hull(h) => {
-                let mut now = Motion {
-                    pos: Vec2::zeros(),
-                    vel: Vec2::zeros(),
-                    psi: 0.0,
-                    r: 0.0,
-                };
+                let mut now = Motion::at_rest();
                 let mut body = Body::default();
                 let spin = HullCommand {
                     n: [h.props.n_min, h.props.n_max],

@@ -7,12 +7,7 @@ use super::*;
 fn otter_run(n: [f64; 2], seconds: f64, env: &Environment) -> Vec<(Motion, Body)> {
     let h = Hull::otter();
     let dt = 0.05;
-    let mut now = Motion {
-        pos: Vec2::zeros(),
-        vel: Vec2::zeros(),
-        psi: 0.0,
-        r: 0.0,
-    };
+    let mut now = Motion::at_rest();
     let mut body = Body::default();
     let mut out = Vec::new();
     for _ in 0..(seconds / dt).round() as usize {
@@ -178,12 +173,7 @@ fn allocation_keeps_the_turn_and_respects_the_shaft_limits() {
 fn track(model: &Model, cmd: Vec2, env: &Environment, seconds: f64) -> Vec<Motion> {
     let g = Gains::default();
     let dt = 0.05;
-    let mut now = Motion {
-        pos: Vec2::zeros(),
-        vel: Vec2::zeros(),
-        psi: 0.0,
-        r: 0.0,
-    };
+    let mut now = Motion::at_rest();
     let mut body = Body::default();
     (0..(seconds / dt) as usize)
         .map(|_| {
