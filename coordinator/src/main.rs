@@ -16,6 +16,7 @@ mod offline;
 mod products;
 mod run;
 mod secure;
+mod sink;
 mod web;
 
 use std::process::ExitCode;

@@ -6,19 +6,16 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use shared::events::Record;
 use shared::graph::ShipId;
-use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
 use shared::scenario::{MapSpec, Scenario};
-use shared::ship::{EventAt, ShipState};
-use shared::sim::{simulate_observed, Observer};
-use shared::telemetry;
+use shared::sim::simulate_observed;
 use shared::world::World;
 
 use crate::products;
+use crate::sink::Sink;
 
 use crate::cli::{Command, FaultArgs};
-use crate::files::{self, Output};
+use crate::files;
 
 pub fn run(command: Command) -> Result<()> {
     match command {
@@ -148,69 +145,24 @@ fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
     Ok((loaded.scenario, world))
 }
 
-/// Where `simulate` writes as it goes: telemetry rows (flushed in blocks), events, link
-/// counters.
-struct Writer {
-    csv: Output,
-    /// Rows with `psi` and `r`.
-    kinetic: bool,
-    buf: String,
-    events: String,
-    links: String,
-    failure: Option<anyhow::Error>,
-}
-
-impl Observer for Writer {
-    fn step(&mut self, states: &[ShipState], events: &[EventAt]) {
-        for st in states {
-            telemetry::push_row_as(&mut self.buf, st, self.kinetic);
-        }
-        for e in events {
-            self.events.push_str(&Record::from(*e).to_json());
-            self.events.push('\n');
-        }
-        if self.buf.len() > 1 << 15 && self.failure.is_none() {
-            if let Err(e) = self.csv.write(&self.buf) {
-                self.failure = Some(e);
-            }
-            self.buf.clear();
-        }
-    }
-
-    fn links(&mut self, ship: ShipId, sample: &LinkSample) {
-        push_link_rows(&mut self.links, ship, sample);
-    }
-}
-
 fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Result<()> {
     let started = Instant::now();
     let (s, world) = prepare(path, faults)?;
     files::out_dir(out)?;
     write_path_csv(out, &s, &world)?;
-    let mut csv = Output::create(out.join("telemetry.csv"))?;
-    csv.write(telemetry::header(s.kinetic()))?;
-    csv.write("\n")?;
-    let mut w = Writer {
-        csv,
-        kinetic: s.kinetic(),
-        buf: String::with_capacity(1 << 16),
-        events: String::new(),
-        links: format!("{LINKS_HEADER}\n"),
-        failure: None,
-    };
-    let mut summary = simulate_observed(&s, &world, &mut w);
-    if let Some(e) = w.failure {
-        return Err(e);
-    }
-    w.csv.write(&w.buf)?;
-    w.csv.flush()?;
-    for (name, text) in [("events.jsonl", &w.events), ("links.csv", &w.links)] {
+    let mut sink = Sink::start(out, &s, &world)?;
+    let mut summary = simulate_observed(&s, &world, &mut sink);
+    let (data, events, links, mcap) = sink.finish()?;
+    for (name, text) in [("events.jsonl", &events), ("links.csv", &links)] {
         let p = out.join(name);
         std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
     }
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
-    let written = products::write(out, &s, &world, plots)?;
+    let mut written = vec![mcap];
+    if plots {
+        written.extend(products::plots::write_all(out, &s, &world, &data)?);
+    }
     for line in products::table::summary(&s.name, &summary, None, out, &written).lines() {
         shoal_io::logging::say(line);
     }

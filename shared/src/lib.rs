@@ -7,6 +7,7 @@
 
 pub mod assemble;
 pub mod consensus;
+pub mod decimal;
 pub mod dynamics;
 pub mod edt;
 pub mod events;

@@ -1,10 +1,10 @@
 //! Telemetry rows (`telemetry.csv`): one line per ship per step, formatted the same way by
 //! the simulator and the coordinator so their files compare byte for byte.
 //!
-//! Floats use Rust's shortest round-trip form (`{:?}`), so a parsed value is the exact f64.
+//! Floats use Rust's shortest round-trip form (`{:?}`, printed fast by [`crate::decimal`]),
+//! so a parsed value is the exact f64.
 
-use std::fmt::Write;
-
+use crate::decimal::{push_f64, push_u64};
 use crate::map::Vec2;
 use crate::ship::{Mode, ShipState};
 
@@ -32,19 +32,22 @@ pub fn push_row_as(out: &mut String, s: &ShipState, kinetic: bool) {
     push_row(out, s);
     if kinetic {
         out.pop();
-        let _ = writeln!(out, ",{:?},{:?}", s.psi, s.r);
+        for v in [s.psi, s.r] {
+            out.push(',');
+            push_f64(out, v);
+        }
+        out.push('\n');
     }
 }
 
 /// Append one row (with newline) for a state, point-model columns.
 pub fn push_row(out: &mut String, s: &ShipState) {
-    // Writing into a String cannot fail.
-    let _ = writeln!(
-        out,
-        "{},{:?},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{}",
-        s.step,
-        s.t,
-        s.ship,
+    push_u64(out, s.step);
+    out.push(',');
+    push_f64(out, s.t);
+    out.push(',');
+    push_u64(out, u64::from(s.ship));
+    for v in [
         s.pos.x,
         s.pos.y,
         s.vel.x,
@@ -53,9 +56,15 @@ pub fn push_row(out: &mut String, s: &ShipState) {
         s.dev.y,
         s.dev_rate.x,
         s.dev_rate.y,
-        s.mode.code(),
-        s.leader_hops
-    );
+    ] {
+        out.push(',');
+        push_f64(out, v);
+    }
+    out.push(',');
+    push_u64(out, u64::from(s.mode.code()));
+    out.push(',');
+    push_u64(out, u64::from(s.leader_hops));
+    out.push('\n');
 }
 
 /// Read a row back (without its newline): the exact state [`push_row`] wrote.

@@ -7,7 +7,6 @@
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
-use std::iter::Peekable;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -143,78 +142,166 @@ impl<W: Write + Seek> Log<W> {
     }
 }
 
-/// Write `telemetry.mcap` in `out` from the run's files there.
+/// Write `telemetry.mcap` in `out` from the run's files there (its telemetry rows) and
+/// `data` (its events and link samples).
 pub fn write(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<PathBuf> {
-    let path = out.join(FILE);
-    let file = std::fs::File::create(&path)
-        .with_context(|| format!("cannot create {}", path.display()))?;
-    let w = mcap::WriteOptions::new()
-        .profile("")
-        .create(BufWriter::new(file))
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    let mut log = Log {
-        w,
-        seq: BTreeMap::new(),
+    let mut log = Stream::create(out, s, world)?;
+    let mut samples: Vec<(ShipId, &LinkSample)> = (data.links.iter())
+        .flat_map(|(to, v)| v.iter().map(move |sm| (*to, sm)))
+        .collect();
+    samples.sort_by_key(|(to, sm)| (sm.step, *to));
+    let mut samples = samples.into_iter().peekable();
+    let mut events = data.events.iter().peekable();
+    let mut catch_up = |log: &mut Stream, step: u64| -> Result<()> {
+        while let Some(e) = events.next_if(|e| e.step <= step) {
+            log.event(e)?;
+        }
+        while let Some((to, sm)) = samples.next_if(|(_, sm)| sm.step <= step) {
+            log.sample(to, sm)?;
+        }
+        Ok(())
     };
-    fill(&mut log, out, s, world, data)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    log.w
-        .finish()
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(path)
-}
-
-/// The attachments, the channels and every message of the run, in log time order.
-fn fill<W: Write + Seek>(
-    log: &mut Log<W>,
-    out: &Path,
-    s: &Scenario,
-    world: &World,
-    data: &RunData,
-) -> Result<()> {
-    let overview = Overview::new(s, world);
-    attach(
-        log,
-        "overview.json",
-        "application/json",
-        serde_json::to_vec(&overview)?,
-    )?;
-    attach(log, "map.png", "image/png", map_png(&world.map))?;
-    let channels = Channels::declare(log, s.ships())?;
-    log.put(
-        channels.scene,
-        0.0,
-        &scene::background(&world.map, &overview),
-    )?;
-    let mut replay = Replay::new(s, world, data, &channels);
-    let mut last: Option<(u64, f64)> = None;
     for row in read_rows(&out.join("telemetry.csv"))? {
         let st = row?;
-        if let Some((step, t)) = last.filter(|(step, _)| *step != st.step) {
-            if step % replay.scene_every == 0 {
-                replay.frame(log, t)?;
-            }
+        if log.begin(st.step)? {
+            catch_up(&mut log, st.step)?;
         }
-        if last.is_none_or(|(step, _)| step != st.step) {
-            replay.catch_up(log, st.step)?;
-        }
-        let Some(&ch) = channels.ships.get(&st.ship) else {
-            bail!(
-                "telemetry.csv has ship {}, the scenario has {}",
-                st.ship,
-                s.ships()
-            );
-        };
-        replay.board.state(&st);
-        log.put(ch, st.t, &StateJson::from(&st))?;
-        last = Some((st.step, st.t));
+        log.state(&st)?;
     }
     // What came after the last row (events of the end, the last samples) is kept too.
-    replay.catch_up(log, u64::MAX)?;
-    if let Some((_, t)) = last {
-        replay.frame(log, t)?;
+    catch_up(&mut log, u64::MAX)?;
+    log.finish()
+}
+
+/// `telemetry.mcap` being written, a step at a time: for each step [`Stream::begin`],
+/// then its events and link samples, then its states. The run is replayed on a [`Board`]
+/// as it is logged, and the scene frames are drawn from the board.
+pub struct Stream {
+    log: Log<BufWriter<std::fs::File>>,
+    path: PathBuf,
+    channels: Channels,
+    board: Board,
+    /// Steps between two scene frames.
+    scene_every: u64,
+    ship_size: f64,
+    leader: ShipId,
+    ships: usize,
+    /// The step and time of the last state logged.
+    last: Option<(u64, f64)>,
+}
+
+impl Stream {
+    /// Create `telemetry.mcap` in `out`: its attachments, channels and the scene's
+    /// background.
+    pub fn create(out: &Path, s: &Scenario, world: &World) -> Result<Self> {
+        let path = out.join(FILE);
+        let file = std::fs::File::create(&path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let w = mcap::WriteOptions::new()
+            .profile("")
+            .create(BufWriter::with_capacity(1 << 16, file))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        let mut log = Log {
+            w,
+            seq: BTreeMap::new(),
+        };
+        let (width, height) = world.map.size();
+        let overview = Overview::new(s, world);
+        let start = (|| {
+            attach(
+                &mut log,
+                "overview.json",
+                "application/json",
+                serde_json::to_vec(&overview)?,
+            )?;
+            attach(&mut log, "map.png", "image/png", map_png(&world.map))?;
+            let channels = Channels::declare(&mut log, s.ships())?;
+            let background = scene::background(&world.map, &overview);
+            log.put(channels.scene, 0.0, &background)?;
+            Ok::<_, anyhow::Error>(channels)
+        })();
+        let channels = start.with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(Self {
+            log,
+            path,
+            channels,
+            board: Board::new(s),
+            scene_every: ((SCENE_EVERY_S / s.dt).round() as u64).max(1),
+            ship_size: (width.max(height) / 120.0).max(1.0),
+            leader: s.leader_id(),
+            ships: s.ships(),
+            last: None,
+        })
     }
-    Ok(())
+
+    fn context<T>(&self, r: Result<T>) -> Result<T> {
+        r.with_context(|| format!("cannot write {}", self.path.display()))
+    }
+
+    /// Start step `step` (again, if it is the last state's: then nothing happens and it
+    /// says false): the scene frame of the step before, if one is due.
+    pub fn begin(&mut self, step: u64) -> Result<bool> {
+        match self.last {
+            Some((last, _)) if last == step => Ok(false),
+            Some((last, t)) if last % self.scene_every == 0 => {
+                let r = self.frame(t);
+                self.context(r).map(|_| true)
+            }
+            _ => Ok(true),
+        }
+    }
+
+    /// Log an event (and show it on the board).
+    pub fn event(&mut self, e: &Record) -> Result<()> {
+        self.board.event(e);
+        let r = self.log.put(self.channels.events, e.t, e);
+        self.context(r)
+    }
+
+    /// Log a receiving ship's link sample (and show it on the board).
+    pub fn sample(&mut self, to: ShipId, sm: &LinkSample) -> Result<()> {
+        self.board.sample(to, sm);
+        let json = LinksJson {
+            step: sm.step,
+            t: sm.t,
+            to,
+            links: sm.links.clone(),
+        };
+        let r = self.log.put(self.channels.links, sm.t, &json);
+        self.context(r)
+    }
+
+    /// Log a ship's state of the step begun.
+    pub fn state(&mut self, st: &ShipState) -> Result<()> {
+        let Some(&ch) = self.channels.ships.get(&st.ship) else {
+            bail!(
+                "telemetry has ship {}, the scenario has {}",
+                st.ship,
+                self.ships
+            );
+        };
+        self.board.state(st);
+        let r = self.log.put(ch, st.t, &StateJson::from(st));
+        self.last = Some((st.step, st.t));
+        self.context(r)
+    }
+
+    /// The last scene frame, then the summary and the end of the file.
+    pub fn finish(mut self) -> Result<PathBuf> {
+        if let Some((_, t)) = self.last {
+            let r = self.frame(t);
+            self.context(r)?;
+        }
+        let r = self.log.w.finish().map_err(anyhow::Error::from);
+        self.context(r)?;
+        Ok(self.path)
+    }
+
+    /// Log a scene frame of the board at `t`.
+    fn frame(&mut self, t: f64) -> Result<()> {
+        let frame = scene::frame(&self.board.frame(None), ns(t), self.leader, self.ship_size);
+        self.log.put(self.channels.scene, t, &frame)
+    }
 }
 
 /// Attach a file named `name` to the log, at time 0.
@@ -273,71 +360,6 @@ impl Channels {
             links,
             ships: by_ship,
         })
-    }
-}
-
-/// The run replayed on a [`Board`] as the rows are logged: the events and link samples
-/// are logged as their steps come, and the scene frames drawn from the board.
-struct Replay<'a> {
-    board: Board,
-    events: Peekable<std::slice::Iter<'a, Record>>,
-    /// (receiving ship, sample), in step order.
-    samples: Peekable<std::vec::IntoIter<(ShipId, &'a LinkSample)>>,
-    /// Steps between two scene frames.
-    scene_every: u64,
-    ship_size: f64,
-    leader: ShipId,
-    scene_ch: u16,
-    events_ch: u16,
-    links_ch: u16,
-}
-
-impl<'a> Replay<'a> {
-    fn new(s: &Scenario, world: &World, data: &'a RunData, channels: &Channels) -> Self {
-        let mut samples: Vec<(ShipId, &LinkSample)> = (data.links.iter())
-            .flat_map(|(to, v)| v.iter().map(move |sm| (*to, sm)))
-            .collect();
-        samples.sort_by_key(|(to, sm)| (sm.step, *to));
-        let (width, height) = world.map.size();
-        Self {
-            board: Board::new(s),
-            events: data.events.iter().peekable(),
-            samples: samples.into_iter().peekable(),
-            scene_every: ((SCENE_EVERY_S / s.dt).round() as u64).max(1),
-            ship_size: (width.max(height) / 120.0).max(1.0),
-            leader: s.leader_id(),
-            scene_ch: channels.scene,
-            events_ch: channels.events,
-            links_ch: channels.links,
-        }
-    }
-
-    /// Log a scene frame of the board at `t`.
-    fn frame<W: Write + Seek>(&self, log: &mut Log<W>, t: f64) -> Result<()> {
-        log.put(
-            self.scene_ch,
-            t,
-            &scene::frame(&self.board.frame(None), ns(t), self.leader, self.ship_size),
-        )
-    }
-
-    /// Log (and show on the board) the events and samples up to `step`.
-    fn catch_up<W: Write + Seek>(&mut self, log: &mut Log<W>, step: u64) -> Result<()> {
-        while let Some(e) = self.events.next_if(|e| e.step <= step) {
-            self.board.event(e);
-            log.put(self.events_ch, e.t, e)?;
-        }
-        while let Some((to, sm)) = self.samples.next_if(|(_, sm)| sm.step <= step) {
-            self.board.sample(to, sm);
-            let json = LinksJson {
-                step: sm.step,
-                t: sm.t,
-                to,
-                links: sm.links.clone(),
-            };
-            log.put(self.links_ch, sm.t, &json)?;
-        }
-        Ok(())
     }
 }
 

@@ -1,0 +1,162 @@
+//! Fast text for the telemetry's numbers: exactly what `{:?}` prints for an `f64` (and
+//! `{}` for an integer), several times faster, so a run's CSV is not bound by formatting.
+//!
+//! Both `{:?}` and [`zmij`] print the shortest decimal that reads back as the same `f64`,
+//! and of the shortest ones the nearest. They differ in two ways only, and this module
+//! takes `{:?}`'s side in both: the exponent form (`{:?}` uses it below 1e-4 and from
+//! 1e16, without a `+`), and an exact tie between two nearest shortest decimals (the two
+//! round it differently). A tie needs the value to be exactly halfway between them, which
+//! fixes its lowest set bit; a value whose lowest bit is anywhere else takes `zmij`'s text,
+//! and the rare rest (and anything outside `zmij`'s plain range) takes `{:?}`'s.
+
+use std::fmt::Write;
+
+/// Append `v` as `{:?}` prints it.
+pub fn push_f64(out: &mut String, v: f64) {
+    let a = v.abs();
+    if a == 0.0 || (1e-4..1e16).contains(&a) {
+        let mut buf = zmij::Buffer::new();
+        let text = buf.format_finite(v);
+        if !text.contains('e') && !may_tie(v, text) {
+            out.push_str(text);
+            return;
+        }
+    }
+    // Writing into a String cannot fail.
+    let _ = write!(out, "{v:?}");
+}
+
+/// Append `v` as `{}` prints it.
+pub fn push_u64(out: &mut String, mut v: u64) {
+    let mut buf = [0u8; 20];
+    let mut i = buf.len();
+    loop {
+        i -= 1;
+        buf[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    // Only ASCII digits were written.
+    out.push_str(std::str::from_utf8(&buf[i..]).unwrap_or_default());
+}
+
+/// Whether `v` could be exactly halfway between two shortest decimals, given `text`, its
+/// shortest decimal in plain form (`-12.5`, `0.00123`, `1200.0`): a tie between two
+/// decimals whose last digit is worth `10^e` is `(2d + 1) * 10^e / 2`, whose lowest set
+/// bit is `2^(e - 1)` (`(2d + 1) * 5^e` is odd, and for `e < 0` it must be divisible by
+/// `5^-e` to be a binary number at all).
+fn may_tie(v: f64, text: &str) -> bool {
+    if v == 0.0 {
+        return false;
+    }
+    let digits = text.trim_start_matches('-');
+    let (int, frac) = digits.split_once('.').unwrap_or((digits, ""));
+    let frac = frac.trim_end_matches('0');
+    // The position of the last significant digit.
+    let e = if frac.is_empty() {
+        let trimmed = int.trim_end_matches('0');
+        (int.len() - trimmed.len()) as i32
+    } else {
+        -(frac.len() as i32)
+    };
+    lowest_bit(v) == e - 1
+}
+
+/// The exponent of `v`'s lowest set bit (`v != 0`, finite): `v = odd * 2^lowest_bit`.
+fn lowest_bit(v: f64) -> i32 {
+    let bits = v.to_bits();
+    let exp = ((bits >> 52) & 0x7ff) as i32;
+    let frac = bits & ((1 << 52) - 1);
+    let (mantissa, scale) = if exp == 0 {
+        (frac, -1074)
+    } else {
+        (frac | (1 << 52), exp - 1075)
+    };
+    scale + mantissa.trailing_zeros() as i32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn same_as_debug(v: f64) {
+        let mut out = String::new();
+        push_f64(&mut out, v);
+        assert_eq!(out, format!("{v:?}"), "bits {:#x}", v.to_bits());
+    }
+
+    #[test]
+    fn floats_print_as_debug_prints_them() {
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            0.1,
+            1e-4,
+            9.999e-5,
+            1e-7,
+            1e15,
+            1e16,
+            9.999999999999998e15,
+            717707784895.15625,
+            581340081208420.25,
+            5e-324,
+            f64::MIN_POSITIVE,
+            f64::MAX,
+            0.35000000000000003,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        special.into_iter().for_each(same_as_debug);
+        // xorshift: any bit pattern, positions on a map, 1/20 steps, every magnitude.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for _ in 0..300_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            same_as_debug(f64::from_bits(x));
+            let w = (x >> 11) as f64 / (1u64 << 53) as f64 * 2000.0 - 1000.0;
+            same_as_debug(w);
+            same_as_debug((w * 20.0).round() / 20.0);
+            same_as_debug(w * 10f64.powi((x % 40) as i32 - 20));
+        }
+    }
+
+    #[test]
+    fn exact_ties_print_as_debug_prints_them() {
+        // Values exactly halfway between two 16- or 17-digit decimals, at every magnitude
+        // where a double has them: odd multiples of 2^k for a range of k.
+        let mut x: u64 = 12345;
+        let mut ties = 0;
+        for k in -60..40 {
+            for _ in 0..2_000 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let odd = ((x >> 12) | 1) as f64;
+                let v = odd * 2f64.powi(k);
+                let mut out = String::new();
+                push_f64(&mut out, v);
+                let debug = format!("{v:?}");
+                assert_eq!(out, debug, "bits {:#x}", v.to_bits());
+                let zmij = zmij::Buffer::new().format_finite(v).to_string();
+                ties += usize::from(zmij != debug && !debug.contains('e'));
+            }
+        }
+        // The test exercises the tie rule: zmij alone would have printed some differently.
+        assert!(ties > 0);
+    }
+
+    #[test]
+    fn integers_print_as_display_prints_them() {
+        for v in [0, 1, 9, 10, 255, 1_000_000, u64::MAX] {
+            let mut out = String::new();
+            push_u64(&mut out, v);
+            assert_eq!(out, v.to_string());
+        }
+    }
+}
