@@ -152,17 +152,20 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Res
     write_path_csv(out, &s, &world)?;
     let mut sink = Sink::start(out, &s, &world)?;
     let mut summary = simulate_observed(&s, &world, &mut sink);
-    let (data, events, links, mcap) = sink.finish()?;
+    // The plots are drawn while the writers finish.
+    let (data, events, links, writers) = sink.close();
     for (name, text) in [("events.jsonl", &events), ("links.csv", &links)] {
         let p = out.join(name);
         std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
     }
+    let plotted = match plots {
+        true => products::plots::write_all(out, &s, &world, &data)?,
+        false => Vec::new(),
+    };
+    let mut written = vec![writers.wait()?];
+    written.extend(plotted);
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
-    let mut written = vec![mcap];
-    if plots {
-        written.extend(products::plots::write_all(out, &s, &world, &data)?);
-    }
     for line in products::table::summary(&s.name, &summary, None, out, &written).lines() {
         shoal_io::logging::say(line);
     }

@@ -21,8 +21,8 @@ use crate::files::Output;
 use crate::products::data::{Point, RunData};
 use crate::products::mcap::Stream;
 
-/// What the run produced, in the order the log takes it: for each step, its beginning,
-/// its events and link samples, then its states.
+/// What the run produced, in the order the log takes it: for each step, its states and
+/// link samples, then its events (see [`Stream`]).
 enum Item {
     Begin(u64),
     Event(Record),
@@ -43,9 +43,8 @@ const IN_FLIGHT: usize = 8;
 /// The simulator's observer: it feeds the two writers and keeps what the plots need.
 pub struct Sink {
     block: Vec<Item>,
-    /// The last step's states, held until its link samples have come (the log takes
-    /// them first, as when it is written from the run's files).
-    pending: Vec<ShipState>,
+    /// Events labelled with the step being logged or later: they go after its states.
+    held: Vec<Record>,
     csv: (SyncSender<Block>, JoinHandle<Result<()>>),
     mcap: (SyncSender<Block>, JoinHandle<Result<PathBuf>>),
     data: RunData,
@@ -67,7 +66,7 @@ impl Sink {
         let mcap = std::thread::spawn(move || write_mcap(stream, mcap_rx));
         Ok(Self {
             block: Vec::with_capacity(BLOCK),
-            pending: Vec::new(),
+            held: Vec::new(),
             csv: (csv_tx, csv),
             mcap: (mcap_tx, mcap),
             data: RunData {
@@ -97,17 +96,12 @@ impl Sink {
         let _ = self.mcap.0.send(block);
     }
 
-    fn flush_pending(&mut self) {
-        let pending = std::mem::take(&mut self.pending);
-        for st in pending {
-            self.push(Item::State(st));
+    /// The run has ended: send what is left to the writers and hand over the run's data
+    /// for the plots, its `events.jsonl` and its `links.csv` text, while they finish.
+    pub fn close(mut self) -> (RunData, String, String, Writers) {
+        for e in std::mem::take(&mut self.held) {
+            self.push(Item::Event(e));
         }
-    }
-
-    /// Wait for both writers; the run's data for the plots, its `events.jsonl` and its
-    /// `links.csv` text, and the MCAP file's path.
-    pub fn finish(mut self) -> Result<(RunData, String, String, PathBuf)> {
-        self.flush_pending();
         self.send();
         let Self {
             csv: (csv_tx, csv),
@@ -118,10 +112,23 @@ impl Sink {
             ..
         } = self;
         drop((csv_tx, mcap_tx));
-        let csv = join(csv);
-        let path = join(mcap)?;
+        (data, events, links, Writers { csv, mcap })
+    }
+}
+
+/// The two writers, finishing what they were sent.
+pub struct Writers {
+    csv: JoinHandle<Result<()>>,
+    mcap: JoinHandle<Result<PathBuf>>,
+}
+
+impl Writers {
+    /// Wait for both; the MCAP file's path.
+    pub fn wait(self) -> Result<PathBuf> {
+        let csv = join(self.csv);
+        let path = join(self.mcap)?;
         csv?;
-        Ok((data, events, links, path))
+        Ok(path)
     }
 }
 
@@ -133,17 +140,23 @@ fn join<T>(handle: JoinHandle<Result<T>>) -> Result<T> {
 
 impl Observer for Sink {
     fn step(&mut self, states: &[ShipState], events: &[EventAt]) {
-        self.flush_pending();
-        if let Some(first) = states.first() {
-            self.push(Item::Begin(first.step));
-        }
+        let step = states.first().map_or(0, |s| s.step);
         for e in events {
             let record = Record::from(*e);
             self.events.push_str(&record.to_json());
             self.events.push('\n');
             self.data.events.push(record);
-            self.push(Item::Event(record));
+            self.held.push(record);
         }
+        // The events of the steps before, in the order they came.
+        let (before, later): (Vec<Record>, Vec<Record>) = std::mem::take(&mut self.held)
+            .into_iter()
+            .partition(|e| e.step < step);
+        self.held = later;
+        for e in before {
+            self.push(Item::Event(e));
+        }
+        self.push(Item::Begin(step));
         for st in states {
             if let Some(track) = (st.ship as usize)
                 .checked_sub(1)
@@ -151,8 +164,8 @@ impl Observer for Sink {
             {
                 track.push(Point::from(st));
             }
+            self.push(Item::State(*st));
         }
-        self.pending.extend_from_slice(states);
     }
 
     fn links(&mut self, ship: ShipId, sample: &LinkSample) {
@@ -186,9 +199,7 @@ fn write_mcap(mut log: Stream, rx: Receiver<Block>) -> Result<PathBuf> {
     for block in rx {
         for item in block.iter() {
             match item {
-                Item::Begin(step) => {
-                    log.begin(*step)?;
-                }
+                Item::Begin(step) => log.begin(*step)?,
                 Item::Event(e) => log.event(e)?,
                 Item::Sample(to, sm) => log.sample(*to, sm)?,
                 Item::State(st) => log.state(st)?,
@@ -196,4 +207,67 @@ fn write_mcap(mut log: Stream, rx: Receiver<Block>) -> Result<PathBuf> {
         }
     }
     log.finish().context("finishing the MCAP log")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::products::mcap;
+    use shared::sim::simulate_observed;
+
+    /// Every message of a log, in file order: topic, sequence, log time, bytes.
+    fn messages(path: &Path) -> Vec<(String, u32, u64, Vec<u8>)> {
+        let buf = std::fs::read(path).unwrap();
+        (::mcap::MessageStream::new(&buf).unwrap())
+            .map(|m| {
+                let m = m.unwrap();
+                let topic = m.channel.topic.clone();
+                (topic, m.sequence, m.log_time, m.data.into_owned())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_log_streamed_by_simulate_is_the_one_written_from_its_files() {
+        // Faults: events, lost messages and link samples that change the scene.
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tests/fixtures/case1-faults.toml"
+        );
+        let loaded = crate::files::load(Path::new(path)).unwrap();
+        let world = World::prepare(&loaded.scenario, loaded.map).unwrap();
+        let s = loaded.scenario;
+        let streamed = tempfile::tempdir().unwrap();
+        let mut sink = Sink::start(streamed.path(), &s, &world).unwrap();
+        simulate_observed(&s, &world, &mut sink);
+        let (data, events, links, writers) = sink.close();
+        writers.wait().unwrap();
+        assert!(!data.events.is_empty() && data.any_loss());
+        let from_files = tempfile::tempdir().unwrap();
+        for (name, text) in [("events.jsonl", &events), ("links.csv", &links)] {
+            std::fs::write(from_files.path().join(name), text).unwrap();
+        }
+        std::fs::copy(
+            streamed.path().join("telemetry.csv"),
+            from_files.path().join("telemetry.csv"),
+        )
+        .unwrap();
+        let loaded = RunData::load(from_files.path(), s.ships()).unwrap();
+        assert_eq!(loaded.tracks, data.tracks);
+        mcap::write(from_files.path(), &s, &world, &loaded).unwrap();
+        let (a, b) = (
+            messages(&streamed.path().join(mcap::FILE)),
+            messages(&from_files.path().join(mcap::FILE)),
+        );
+        assert!(a.len() > 45_000, "{}", a.len());
+        let first = a.iter().zip(&b).position(|(x, y)| x != y);
+        assert!(
+            a == b,
+            "the two logs differ ({} and {} messages), first at {first:?}: {:?} / {:?}",
+            a.len(),
+            b.len(),
+            first.map(|i| (&a[i].0, a[i].1, a[i].2)),
+            first.map(|i| (&b[i].0, b[i].1, b[i].2)),
+        );
+    }
 }

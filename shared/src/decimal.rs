@@ -17,7 +17,9 @@ pub fn push_f64(out: &mut String, v: f64) {
     if a == 0.0 || (1e-4..1e16).contains(&a) {
         let mut buf = zmij::Buffer::new();
         let text = buf.format_finite(v);
-        if !text.contains('e') && !may_tie(v, text) {
+        // In this range zmij writes the plain form (its decimal exponents -5..=15).
+        if v == 0.0 || !tie_possible(v) || last_digit(text).is_some_and(|e| lowest_bit(v) != e - 1)
+        {
             out.push_str(text);
             return;
         }
@@ -38,30 +40,45 @@ pub fn push_u64(out: &mut String, mut v: u64) {
             break;
         }
     }
-    // Only ASCII digits were written.
-    out.push_str(std::str::from_utf8(&buf[i..]).unwrap_or_default());
+    out.extend(buf[i..].iter().map(|&b| char::from(b)));
 }
 
-/// Whether `v` could be exactly halfway between two shortest decimals, given `text`, its
-/// shortest decimal in plain form (`-12.5`, `0.00123`, `1200.0`): a tie between two
-/// decimals whose last digit is worth `10^e` is `(2d + 1) * 10^e / 2`, whose lowest set
-/// bit is `2^(e - 1)` (`(2d + 1) * 5^e` is odd, and for `e < 0` it must be divisible by
-/// `5^-e` to be a binary number at all).
-fn may_tie(v: f64, text: &str) -> bool {
-    if v == 0.0 {
-        return false;
+/// In a shortest decimal in plain form (`-12.5`, `0.00123`, `1200.0`), the power of ten
+/// its last significant digit is worth; none for the exponent form.
+///
+/// A value exactly halfway between two shortest decimals whose last digit is worth `10^e`
+/// is `(2d + 1) * 10^e / 2`, whose lowest set bit is `2^(e - 1)` (`(2d + 1) * 5^e` is odd,
+/// and for `e < 0` it must be divisible by `5^-e` to be a binary number at all): a value
+/// whose lowest bit is anywhere else is no tie.
+fn last_digit(text: &str) -> Option<i32> {
+    let (mut point, mut last_nonzero, mut len) = (None, 0, 0);
+    for (i, b) in text.bytes().enumerate() {
+        match b {
+            b'.' => point = Some(i),
+            b'e' => return None,
+            b'1'..=b'9' => last_nonzero = i,
+            _ => {}
+        }
+        len = i + 1;
     }
-    let digits = text.trim_start_matches('-');
-    let (int, frac) = digits.split_once('.').unwrap_or((digits, ""));
-    let frac = frac.trim_end_matches('0');
-    // The position of the last significant digit.
-    let e = if frac.is_empty() {
-        let trimmed = int.trim_end_matches('0');
-        (int.len() - trimmed.len()) as i32
+    let point = point.unwrap_or(len);
+    Some(if last_nonzero > point {
+        point as i32 - last_nonzero as i32
     } else {
-        -(frac.len() as i32)
-    };
-    lowest_bit(v) == e - 1
+        (point - last_nonzero - 1) as i32
+    })
+}
+
+/// Whether `v` (finite, not 0) has a lowest set bit high enough for a tie: a shortest
+/// decimal has at most 17 significant digits, so its last digit is worth at least
+/// `10^(p - 16)` for `v`'s decimal exponent `p`, and a tie's lowest bit is at least
+/// `2^(p - 17)`. Most values, with their 53 bits all used, are far from that and need no
+/// look at their digits.
+fn tie_possible(v: f64) -> bool {
+    let binary_exp = ((v.to_bits() >> 52) & 0x7ff) as i32 - 1023;
+    // floor(binary_exp * log10 2), one less to stay on the safe side.
+    let p = ((binary_exp * 78_913) >> 18) - 1;
+    lowest_bit(v) >= p - 17
 }
 
 /// The exponent of `v`'s lowest set bit (`v != 0`, finite): `v = odd * 2^lowest_bit`.
@@ -101,8 +118,8 @@ mod tests {
             1e15,
             1e16,
             9.999999999999998e15,
-            717707784895.15625,
-            581340081208420.25,
+            717_707_784_895.0 + 0.15625,
+            581_340_081_208_420.0 + 0.25,
             5e-324,
             f64::MIN_POSITIVE,
             f64::MAX,

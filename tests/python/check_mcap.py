@@ -6,8 +6,9 @@ RUN_DIR holds telemetry.csv, events.jsonl and telemetry.mcap; SCENE_SCHEMA.json 
 official foxglove.SceneUpdate JSON schema (from the @foxglove/schemas npm package).
 Reads the MCAP file with the `mcap` package from PyPI and validates with `jsonschema`:
 
-- every telemetry.csv row is on /ship/<ship>/state exactly once, with the same values,
-  log time = its simulated time, and valid against the file's shoal.ShipState schema;
+- every telemetry.csv row is on /ship/<ship>/state exactly once, with the same values and
+  log time = its simulated time, decoded from CDR with the file's own ROS 2 schema
+  (shoal_msgs/msg/ShipState, ros2msg) by `mcap-ros2-support`'s decoder;
 - every /fleet/scene message is valid against the official foxglove.SceneUpdate schema,
   and the frames show every ship;
 - /fleet/events holds exactly the lines of events.jsonl.
@@ -22,6 +23,7 @@ from collections import Counter
 
 import jsonschema
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 
 
 def main():
@@ -50,7 +52,8 @@ def main():
         events = [json.loads(line) for line in f if line.strip()]
 
     seen = Counter()
-    state_validators = {}
+    state_decoders = {}
+    ros2 = DecoderFactory()
     scenes = 0
     scene_ships = set()
     scene_entities = Counter()
@@ -60,21 +63,23 @@ def main():
         for schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
             topic = channel.topic
             topics[topic] += 1
-            if channel.message_encoding != "json":
-                problem(f"{topic}: message encoding {channel.message_encoding!r}, not json")
-                continue
-            body = json.loads(message.data)
             if topic.startswith("/ship/") and topic.endswith("/state"):
-                if schema is None or schema.name != "shoal.ShipState":
-                    problem(f"{topic}: schema {schema and schema.name!r}")
+                if schema is None or schema.name != "shoal_msgs/msg/ShipState" or schema.encoding != "ros2msg":
+                    problem(f"{topic}: schema {schema and (schema.name, schema.encoding)!r}")
                     continue
-                v = state_validators.get(schema.id)
-                if v is None:
-                    s = json.loads(schema.data)
-                    v = jsonschema.validators.validator_for(s)(s)
-                    state_validators[schema.id] = v
-                for e in v.iter_errors(body):
-                    problem(f"{topic} step {body.get('step')}: {e.message}")
+                if channel.message_encoding != "cdr":
+                    problem(f"{topic}: message encoding {channel.message_encoding!r}, not cdr")
+                    continue
+                decode = state_decoders.get(schema.id)
+                if decode is None:
+                    decode = ros2.decoder_for("cdr", schema)
+                    state_decoders[schema.id] = decode
+                try:
+                    msg = decode(message.data)
+                    body = {k: getattr(msg, k) for k in msg.__slots__}
+                except Exception as e:  # the decoder's own error, whatever its type
+                    problem(f"{topic} message {message.sequence}: not a ShipState ({e})")
+                    continue
                 key = (body["step"], body["ship"])
                 if topic != f"/ship/{body['ship']}/state":
                     problem(f"ship {body['ship']}'s state on {topic}")
@@ -89,7 +94,12 @@ def main():
                         problem(f"{topic} step {key[0]}: {name} = {body.get(name)!r}, telemetry.csv says {text}")
                 if message.log_time != round(float(row["t"]) * 1e9):
                     problem(f"{topic} step {key[0]}: log time {message.log_time} ns, t = {row['t']} s")
-            elif topic == "/fleet/scene":
+                continue
+            if channel.message_encoding != "json":
+                problem(f"{topic}: message encoding {channel.message_encoding!r}, not json")
+                continue
+            body = json.loads(message.data)
+            if topic == "/fleet/scene":
                 if schema is None or schema.name != "foxglove.SceneUpdate":
                     problem(f"{topic}: schema {schema and schema.name!r}")
                 scenes += 1

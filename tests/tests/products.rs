@@ -3,7 +3,7 @@
 //! live web view and the replay in a real headless Chromium, and `--log-format json`.
 //!
 //! The browser and MCAP checks need node with `tests/web/node_modules` (`npm ci` there),
-//! Chromium and Python's `mcap` and `jsonschema`; without them they say so and pass,
+//! Chromium and Python's `mcap`, `mcap-ros2-support` and `jsonschema`; without them they say so and pass,
 //! unless `SHOAL_WEB=require` (as in CI), where a missing tool fails them.
 
 use std::io::{BufRead, BufReader, Read, Write};
@@ -32,11 +32,11 @@ fn web_tools() -> bool {
         missing.push(format!("Chromium at {chromium}"));
     }
     let python = Command::new("python3")
-        .args(["-c", "import mcap, jsonschema"])
+        .args(["-c", "import mcap, mcap_ros2, jsonschema"])
         .stderr(Stdio::null())
         .status();
     if !python.is_ok_and(|s| s.success()) {
-        missing.push("Python's mcap and jsonschema (pip install mcap jsonschema)".into());
+        missing.push("Python's mcap, mcap-ros2-support and jsonschema (pip install mcap mcap-ros2-support jsonschema)".into());
     }
     if missing.is_empty() {
         return true;

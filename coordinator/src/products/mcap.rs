@@ -1,8 +1,8 @@
 //! `telemetry.mcap`: one log of the whole run for Foxglove or Lichtblick, log time = the
-//! run's simulated time. Channels (all JSON, each with its JSON schema):
-//! `/ship/<id>/state` (every telemetry row), `/fleet/scene` (`foxglove.SceneUpdate`, about
-//! twice per simulated second), `/fleet/events` and `/fleet/links` (the ships' link
-//! counters). Attachments `overview.json` and `map.png` make the file enough for
+//! run's simulated time. Channels: `/ship/<id>/state` (every telemetry row, CDR with the
+//! ROS 2 schema of [`cdr`]), and in JSON with their JSON schemas `/fleet/scene`
+//! (`foxglove.SceneUpdate`, about twice per simulated second), `/fleet/events` and
+//! `/fleet/links` (the ships' link counters). Attachments `overview.json` and `map.png` make the file enough for
 //! `coordinator view`, which reads it back with [`read`].
 
 use std::collections::BTreeMap;
@@ -21,6 +21,7 @@ use shared::ship::{LinkStats, Mode, ShipState};
 use shared::world::World;
 
 use super::board::Board;
+use super::cdr;
 use super::data::RunData;
 use super::overview::{map_png, Overview};
 use super::scene;
@@ -28,7 +29,6 @@ use crate::merge::read_rows;
 
 pub const FILE: &str = "telemetry.mcap";
 
-const STATE_SCHEMA: &str = include_str!("../../assets/schemas/shoal.ShipState.json");
 const EVENT_SCHEMA: &str = include_str!("../../assets/schemas/shoal.Event.json");
 const LINKS_SCHEMA: &str = include_str!("../../assets/schemas/shoal.LinkSample.json");
 const SCENE_SCHEMA: &str = include_str!("../../assets/schemas/foxglove.SceneUpdate.json");
@@ -36,7 +36,8 @@ const SCENE_SCHEMA: &str = include_str!("../../assets/schemas/foxglove.SceneUpda
 /// Simulated seconds between two scene frames.
 const SCENE_EVERY_S: f64 = 0.5;
 
-/// A telemetry row as JSON: the columns of `telemetry.csv`, in its order.
+/// A telemetry row as JSON, as the state channels carried it before they were CDR (still
+/// read).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StateJson {
@@ -118,19 +119,30 @@ fn ns(t: f64) -> u64 {
 
 struct Log<W: Write + Seek> {
     w: mcap::Writer<W>,
-    seq: BTreeMap<u16, u32>,
+    /// The last sequence number of each channel, by channel id.
+    seq: Vec<u32>,
+    /// The bytes of the message being written.
+    buf: Vec<u8>,
 }
 
 impl<W: Write + Seek> Log<W> {
-    fn channel(&mut self, topic: &str, schema: u16) -> Result<u16> {
+    fn channel(&mut self, topic: &str, schema: u16, encoding: &str) -> Result<u16> {
         Ok(self
             .w
-            .add_channel(schema, topic, "json", &BTreeMap::new())?)
+            .add_channel(schema, topic, encoding, &BTreeMap::new())?)
     }
 
     fn put(&mut self, channel: u16, t: f64, json: &impl Serialize) -> Result<()> {
         let data = serde_json::to_vec(json)?;
-        let seq = self.seq.entry(channel).or_insert(0);
+        self.put_bytes(channel, t, &data)
+    }
+
+    fn put_bytes(&mut self, channel: u16, t: f64, data: &[u8]) -> Result<()> {
+        let i = usize::from(channel);
+        if i >= self.seq.len() {
+            self.seq.resize(i + 1, 0);
+        }
+        let seq = &mut self.seq[i];
         *seq += 1;
         let header = MessageHeader {
             channel_id: channel,
@@ -138,7 +150,7 @@ impl<W: Write + Seek> Log<W> {
             log_time: ns(t),
             publish_time: ns(t),
         };
-        Ok(self.w.write_to_known_channel(&header, &data)?)
+        Ok(self.w.write_to_known_channel(&header, data)?)
     }
 }
 
@@ -152,29 +164,33 @@ pub fn write(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<
     samples.sort_by_key(|(to, sm)| (sm.step, *to));
     let mut samples = samples.into_iter().peekable();
     let mut events = data.events.iter().peekable();
-    let mut catch_up = |log: &mut Stream, step: u64| -> Result<()> {
-        while let Some(e) = events.next_if(|e| e.step <= step) {
-            log.event(e)?;
-        }
-        while let Some((to, sm)) = samples.next_if(|(_, sm)| sm.step <= step) {
-            log.sample(to, sm)?;
-        }
-        Ok(())
-    };
     for row in read_rows(&out.join("telemetry.csv"))? {
         let st = row?;
-        if log.begin(st.step)? {
-            catch_up(&mut log, st.step)?;
+        if log.is_new(st.step) {
+            // The samples and events of the steps before, then this step.
+            while let Some((to, sm)) = samples.next_if(|(_, sm)| sm.step < st.step) {
+                log.sample(to, sm)?;
+            }
+            while let Some(e) = events.next_if(|e| e.step < st.step) {
+                log.event(e)?;
+            }
+            log.begin(st.step)?;
         }
         log.state(&st)?;
     }
-    // What came after the last row (events of the end, the last samples) is kept too.
-    catch_up(&mut log, u64::MAX)?;
+    // What came after the last row (the last samples, events of the end) is kept too.
+    for (to, sm) in samples {
+        log.sample(to, sm)?;
+    }
+    for e in events {
+        log.event(e)?;
+    }
     log.finish()
 }
 
-/// `telemetry.mcap` being written, a step at a time: for each step [`Stream::begin`],
-/// then its events and link samples, then its states. The run is replayed on a [`Board`]
+/// `telemetry.mcap` being written, a step at a time: for each step its states and its
+/// link samples, then the events of the step (labelled with it, they come with the states
+/// of the next one), then [`Stream::begin`] of the next step. The run is replayed on a [`Board`]
 /// as it is logged, and the scene frames are drawn from the board.
 pub struct Stream {
     log: Log<BufWriter<std::fs::File>>,
@@ -197,13 +213,17 @@ impl Stream {
         let path = out.join(FILE);
         let file = std::fs::File::create(&path)
             .with_context(|| format!("cannot create {}", path.display()))?;
+        // Each chunk has its CRC; one more over the whole data section would only read
+        // every byte again.
         let w = mcap::WriteOptions::new()
             .profile("")
+            .calculate_data_section_crc(false)
             .create(BufWriter::with_capacity(1 << 16, file))
             .with_context(|| format!("cannot write {}", path.display()))?;
         let mut log = Log {
             w,
-            seq: BTreeMap::new(),
+            seq: Vec::new(),
+            buf: Vec::with_capacity(cdr::LEN),
         };
         let (width, height) = world.map.size();
         let overview = Overview::new(s, world);
@@ -227,7 +247,8 @@ impl Stream {
             channels,
             board: Board::new(s),
             scene_every: ((SCENE_EVERY_S / s.dt).round() as u64).max(1),
-            ship_size: (width.max(height) / 120.0).max(1.0),
+            // Whole metres: the size is drawn in every frame.
+            ship_size: (width.max(height) / 120.0).round().max(1.0),
             leader: s.leader_id(),
             ships: s.ships(),
             last: None,
@@ -238,16 +259,19 @@ impl Stream {
         r.with_context(|| format!("cannot write {}", self.path.display()))
     }
 
-    /// Start step `step` (again, if it is the last state's: then nothing happens and it
-    /// says false): the scene frame of the step before, if one is due.
-    pub fn begin(&mut self, step: u64) -> Result<bool> {
+    /// Whether `step` is not the last state's.
+    pub fn is_new(&self, step: u64) -> bool {
+        self.last.is_none_or(|(last, _)| last != step)
+    }
+
+    /// Start step `step`: the scene frame of the step before, if one is due.
+    pub fn begin(&mut self, step: u64) -> Result<()> {
         match self.last {
-            Some((last, _)) if last == step => Ok(false),
-            Some((last, t)) if last % self.scene_every == 0 => {
+            Some((last, t)) if last != step && last % self.scene_every == 0 => {
                 let r = self.frame(t);
-                self.context(r).map(|_| true)
+                self.context(r)
             }
-            _ => Ok(true),
+            _ => Ok(()),
         }
     }
 
@@ -281,7 +305,10 @@ impl Stream {
             );
         };
         self.board.state(st);
-        let r = self.log.put(ch, st.t, &StateJson::from(st));
+        let mut buf = std::mem::take(&mut self.log.buf);
+        cdr::encode(st, &mut buf);
+        let r = self.log.put_bytes(ch, st.t, &buf);
+        self.log.buf = buf;
         self.last = Some((st.step, st.t));
         self.context(r)
     }
@@ -333,9 +360,9 @@ struct Channels {
 impl Channels {
     /// Add the schemas, then the channels of the fleet and of each of its `ships` ships.
     fn declare<W: Write + Seek>(log: &mut Log<W>, ships: usize) -> Result<Self> {
-        let state_schema =
-            log.w
-                .add_schema("shoal.ShipState", "jsonschema", STATE_SCHEMA.as_bytes())?;
+        let state_schema = log
+            .w
+            .add_schema(cdr::NAME, "ros2msg", cdr::SCHEMA.as_bytes())?;
         let scene_schema = log.w.add_schema(
             "foxglove.SceneUpdate",
             "jsonschema",
@@ -347,12 +374,13 @@ impl Channels {
         let links_schema =
             log.w
                 .add_schema("shoal.LinkSample", "jsonschema", LINKS_SCHEMA.as_bytes())?;
-        let scene = log.channel("/fleet/scene", scene_schema)?;
-        let events = log.channel("/fleet/events", event_schema)?;
-        let links = log.channel("/fleet/links", links_schema)?;
+        let scene = log.channel("/fleet/scene", scene_schema, "json")?;
+        let events = log.channel("/fleet/events", event_schema, "json")?;
+        let links = log.channel("/fleet/links", links_schema, "json")?;
         let mut by_ship = BTreeMap::new();
         for id in 1..=ships as ShipId {
-            by_ship.insert(id, log.channel(&format!("/ship/{id}/state"), state_schema)?);
+            let topic = format!("/ship/{id}/state");
+            by_ship.insert(id, log.channel(&topic, state_schema, "cdr")?);
         }
         Ok(Self {
             scene,
@@ -410,8 +438,15 @@ pub fn read(path: &Path) -> Result<Recording> {
         let what =
             |e: &dyn std::fmt::Display| bad(format!("message {} on {topic}: {e}", msg.sequence));
         if topic.starts_with("/ship/") && topic.ends_with("/state") {
-            let j: StateJson = serde_json::from_slice(&msg.data).map_err(|e| what(&e))?;
-            states.push(j.state().map_err(|e| what(&e))?);
+            let state = match msg.channel.message_encoding.as_str() {
+                "cdr" => cdr::decode(&msg.data).map_err(|e| what(&e))?,
+                "json" => (serde_json::from_slice::<StateJson>(&msg.data))
+                    .map_err(|e| what(&e))?
+                    .state()
+                    .map_err(|e| what(&e))?,
+                other => return Err(what(&format!("message encoding {other:?}"))),
+            };
+            states.push(state);
         } else if topic == "/fleet/events" {
             events.push(serde_json::from_slice::<Record>(&msg.data).map_err(|e| what(&e))?);
         } else if topic == "/fleet/links" {

@@ -3,6 +3,7 @@
 //! it ended (the same for `simulate`, `run` and `merge`).
 
 pub mod board;
+pub mod cdr;
 pub mod data;
 pub mod mcap;
 pub mod overview;

@@ -28,10 +28,26 @@ impl Time {
     const ZERO: Time = Time { sec: 0, nsec: 0 };
 }
 
+/// A scene is drawn, not measured: its lengths go to the millimetre and its colour
+/// channels to 1/1000 (a byte is 1/255; the exact states are on the state channels), and
+/// a whole number is written as one (`0`, `1`): a frame's JSON is about half as long and
+/// much quicker to write.
+fn three_places<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    let r = (v * 1000.0).round() / 1000.0;
+    if r.fract() == 0.0 && r.abs() < 1e15 {
+        s.serialize_i64(r as i64)
+    } else {
+        s.serialize_f64(r)
+    }
+}
+
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Vector3 {
+    #[serde(serialize_with = "three_places")]
     pub x: f64,
+    #[serde(serialize_with = "three_places")]
     pub y: f64,
+    #[serde(serialize_with = "three_places")]
     pub z: f64,
 }
 
@@ -65,9 +81,13 @@ impl Pose {
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Color {
+    #[serde(serialize_with = "three_places")]
     pub r: f64,
+    #[serde(serialize_with = "three_places")]
     pub g: f64,
+    #[serde(serialize_with = "three_places")]
     pub b: f64,
+    #[serde(serialize_with = "three_places")]
     pub a: f64,
 }
 
@@ -82,8 +102,11 @@ const fn rgb(r: u8, g: u8, b: u8) -> Color {
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Point3 {
+    #[serde(serialize_with = "three_places")]
     pub x: f64,
+    #[serde(serialize_with = "three_places")]
     pub y: f64,
+    #[serde(serialize_with = "three_places")]
     pub z: f64,
 }
 
@@ -268,22 +291,23 @@ pub fn frame(f: &Frame, at_ns: u64, leader: shared::graph::ShipId, ship_size: f6
         key: "step".into(),
         value: f.step.to_string(),
     });
+    // One line list per link state, in its colour.
     let mut links = SceneEntity::new("links", at);
-    let mut segments = line(2, Vec::new(), 1.5, LIVE);
     let pos = |id| f.ships.iter().find(|s| s.ship == id).map(|s| p(s.x, s.y));
-    for l in &f.links {
-        let (Some(a), Some(b)) = (pos(l.from), pos(l.to)) else {
-            continue;
-        };
-        let colour = match l.state {
-            LinkState::Live => LIVE,
-            LinkState::Lossy => LOSSY,
-            LinkState::Cut => CUT,
-        };
-        segments.points.extend([a, b]);
-        segments.colors.extend([colour, colour]);
+    for (state, colour) in [
+        (LinkState::Live, LIVE),
+        (LinkState::Lossy, LOSSY),
+        (LinkState::Cut, CUT),
+    ] {
+        let points: Vec<Point3> = (f.links.iter())
+            .filter(|l| l.state == state)
+            .filter_map(|l| Some([pos(l.from)?, pos(l.to)?]))
+            .flatten()
+            .collect();
+        if !points.is_empty() {
+            links.lines.push(line(2, points, 1.5, colour));
+        }
     }
-    links.lines.push(segments);
     SceneUpdate {
         deletions: Vec::new(),
         entities: vec![ships, links],
