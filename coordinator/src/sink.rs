@@ -260,6 +260,13 @@ mod tests {
             messages(&from_files.path().join(mcap::FILE)),
         );
         assert!(a.len() > 45_000, "{}", a.len());
+        // Its states read back are the rows, exactly.
+        let rows: Vec<ShipState> = crate::merge::read_rows(&streamed.path().join("telemetry.csv"))
+            .unwrap()
+            .map(|r| r.unwrap())
+            .collect();
+        let recording = mcap::read(&streamed.path().join(mcap::FILE)).unwrap();
+        assert_eq!(recording.states, rows);
         let first = a.iter().zip(&b).position(|(x, y)| x != y);
         assert!(
             a == b,

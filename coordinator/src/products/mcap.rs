@@ -497,3 +497,56 @@ mod tests {
         assert_eq!(back.state().unwrap(), s);
     }
 }
+
+#[cfg(test)]
+mod recordings {
+    use super::*;
+
+    /// A log as the state channels were before they were CDR: JSON states.
+    fn json_log(path: &Path, s: &Scenario, world: &World, states: &[ShipState]) {
+        let file = std::fs::File::create(path).unwrap();
+        let w = mcap::WriteOptions::new()
+            .create(BufWriter::new(file))
+            .unwrap();
+        let mut log = Log {
+            w,
+            seq: Vec::new(),
+            buf: Vec::new(),
+        };
+        let overview = serde_json::to_vec(&Overview::new(s, world)).unwrap();
+        attach(&mut log, "overview.json", "application/json", overview).unwrap();
+        attach(&mut log, "map.png", "image/png", map_png(&world.map)).unwrap();
+        let schema = log
+            .w
+            .add_schema("shoal.ShipState", "jsonschema", b"{}")
+            .unwrap();
+        let ch = log.channel("/ship/1/state", schema, "json").unwrap();
+        for st in states {
+            log.put(ch, st.t, &StateJson::from(st)).unwrap();
+        }
+        log.w.finish().unwrap();
+    }
+
+    #[test]
+    fn a_recording_with_json_states_still_reads() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/thesis-4-case1.toml"
+        ))
+        .unwrap();
+        let s = Scenario::parse(&text).unwrap();
+        let map = s.build_map(None).unwrap();
+        let world = World::prepare(&s, map).unwrap();
+        let states: Vec<ShipState> = (0..3)
+            .map(|k| ShipState {
+                step: k,
+                t: k as f64 * 0.05,
+                ..ShipState::at_rest(1, Vec2::new(1.0 / 3.0, 2.0), Vec2::new(-50.0, 0.1))
+            })
+            .collect();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(FILE);
+        json_log(&path, &s, &world, &states);
+        assert_eq!(read(&path).unwrap().states, states);
+    }
+}
