@@ -53,9 +53,13 @@ pub struct Vector3 {
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Quaternion {
+    #[serde(serialize_with = "three_places")]
     pub x: f64,
+    #[serde(serialize_with = "three_places")]
     pub y: f64,
+    #[serde(serialize_with = "three_places")]
     pub z: f64,
+    #[serde(serialize_with = "three_places")]
     pub w: f64,
 }
 
@@ -140,6 +144,7 @@ pub struct LinePrimitive {
 pub struct TextPrimitive {
     pub pose: Pose,
     pub billboard: bool,
+    #[serde(serialize_with = "three_places")]
     pub font_size: f64,
     pub scale_invariant: bool,
     pub color: Color,

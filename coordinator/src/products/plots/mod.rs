@@ -120,9 +120,9 @@ pub fn render(fig: &impl Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
     Ok(())
 }
 
-/// Every plot of a run in `out`; the files written.
+/// Every plot of a run in `out`; the files written. The trajectories, the largest, are
+/// drawn on a thread of their own while the others are drawn here.
 pub fn write_all(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<Vec<PathBuf>> {
-    let mut written = Vec::new();
     let both = |name: &str| {
         (
             out.join(format!("{name}.png")),
@@ -130,21 +130,31 @@ pub fn write_all(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Res
         )
     };
     let (png, svg) = both("trajectories");
-    render(&Trajectories::new(s, world, data), &png, Some(&svg))?;
-    written.extend([png, svg]);
-    if s.ships() > 1 {
-        let (png, svg) = both("deviations");
-        render(&Deviations::new(s, data), &png, Some(&svg))?;
-        written.extend([png, svg]);
-    }
-    let field = out.join("field.png");
-    render(&Field::new(s, world), &field, None)?;
-    written.push(field);
-    if data.any_loss() || data.events.iter().any(|e| e.ship.is_some()) {
-        let comms = out.join("comms.png");
-        render(&Comms::new(s, data), &comms, None)?;
-        written.push(comms);
-    }
+    let mut written = vec![png.clone(), svg.clone()];
+    std::thread::scope(|scope| {
+        let trajectories =
+            scope.spawn(|| render(&Trajectories::new(s, world, data), &png, Some(&svg)));
+        let others = (|| {
+            if s.ships() > 1 {
+                let (png, svg) = both("deviations");
+                render(&Deviations::new(s, data), &png, Some(&svg))?;
+                written.extend([png, svg]);
+            }
+            let field = out.join("field.png");
+            render(&Field::new(s, world), &field, None)?;
+            written.push(field);
+            if data.any_loss() || data.events.iter().any(|e| e.ship.is_some()) {
+                let comms = out.join("comms.png");
+                render(&Comms::new(s, data), &comms, None)?;
+                written.push(comms);
+            }
+            Ok::<_, anyhow::Error>(())
+        })();
+        let trajectories = trajectories
+            .join()
+            .map_err(|_| anyhow!("drawing the trajectories panicked"))?;
+        trajectories.and(others)
+    })?;
     Ok(written)
 }
 
