@@ -8,6 +8,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use shared::graph::ShipId;
 use shared::keys::Keys;
 use shared::map::GridMap;
+use shared::planner::PlannedPath;
 use shared::ship::ShipState;
 use shared::wire::{
     self, Clock, ControlMsg, Envelope, EventMsg, RecordMsg, RecordQuery, StatusMsg, WireError,
@@ -189,15 +190,18 @@ impl Net {
         }
     }
 
-    /// Ask the coordinator for the map until it answers.
-    pub async fn fetch_map(&self) -> Result<GridMap> {
+    /// Ask the coordinator for the map, with the leader's plan made on it, until it
+    /// answers.
+    pub async fn fetch_map(&self) -> Result<(GridMap, PlannedPath)> {
         let key = self.keys.map();
         let mut last_log = tokio::time::Instant::now();
         loop {
             if let Some(bytes) = self.ask(&key, "map").await? {
                 let env =
                     wire::decode_map(&bytes, &self.run).context("the coordinator's map reply")?;
-                return env.body.to_map().context("the coordinator's map");
+                let map = env.body.to_map().context("the coordinator's map")?;
+                let plan = (env.body.plan.to_path(&map)).context("the coordinator's plan")?;
+                return Ok((map, plan));
             }
             if last_log.elapsed() > Duration::from_secs(5) {
                 tracing::info!("waiting for the coordinator's map on {key}");

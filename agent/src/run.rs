@@ -113,13 +113,15 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
     };
     tracing::info!(ship = id, run = %run_id, "joined; fetching the map");
     let result = async {
-        let map = tokio::select! {
+        let (map, path) = tokio::select! {
             m = net.fetch_map() => m?,
             _ = &mut shutdown => return Ok(Outcome::Interrupted),
             _ = &mut wait => bail!("the coordinator did not serve the map within {} s", args.wait_s),
         };
-        let world = World::prepare(&scenario, map)
+        tracing::debug!(ship = id, "map received");
+        let world = World::with_plan(&scenario, map, path)
             .context("the scenario does not fit the coordinator's map")?;
+        tracing::debug!(ship = id, "world ready");
         if let Some(why) = &world.path.fallback {
             tracing::info!(ship = id, "planned with the wavefront: the potential field could not ({why})");
         }
@@ -328,6 +330,7 @@ impl Hands<'_> {
     async fn ready(&mut self, core: &Core) -> Result<()> {
         let (up, peers) = (self.net.direct_peers().await, self.peers);
         if up >= peers {
+            tracing::debug!(ship = core.ship().id(), "mesh up: ready");
             self.net.publish_event(0, 0.0, EventMsg::Ready).await?;
         } else if self.mesh_logged.elapsed() > Duration::from_secs(5) {
             tracing::info!(

@@ -8,10 +8,10 @@ use anyhow::{anyhow, Result};
 use shared::faults::FaultCommand;
 use shared::graph::ShipId;
 use shared::keys::Keys;
-use shared::map::GridMap;
 use shared::wire::{
     self, ControlMsg, EventMsg, MapMsg, RecordMsg, RecordQuery, StatusMsg, WireError, COORDINATOR,
 };
+use shared::world::World;
 use shoal_io::session;
 use shoal_io::{Mode, ZenohOpts};
 use tokio::sync::{mpsc, oneshot};
@@ -68,14 +68,14 @@ fn refused(key: &str, error: WireError) -> Heard {
 }
 
 impl Net {
-    /// Open the session, serve `map`, answer status queries through the run, and
+    /// Open the session, serve the map with the plan, answer status queries through the run, and
     /// subscribe to every ship's state, the events, the control key and the liveliness
     /// tokens of this run.
     pub async fn open(
         config: Config,
         keys: Keys,
         run: String,
-        map: &GridMap,
+        world: &World,
         ships: ShipId,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
         let session = session::open(config).await?;
@@ -83,7 +83,7 @@ impl Net {
         let subscribers = subscriptions(&session, &keys, &run, ships, &tx).await?;
         let me = tx.clone();
         let tasks = vec![
-            serve_map(&session, &keys, &run, map).await?,
+            serve_map(&session, &keys, &run, world).await?,
             serve_status(&session, &keys, &run, tx).await?,
         ];
         // Agents watch this token.
@@ -264,14 +264,15 @@ async fn ask_record(
     None
 }
 
-/// Answer every map query with the map.
+/// Answer every map query with the map and the plan made on it.
 async fn serve_map(
     session: &zenoh::Session,
     keys: &Keys,
     run: &str,
-    map: &GridMap,
+    world: &World,
 ) -> Result<tokio::task::JoinHandle<()>> {
-    let reply = wire::encode(run, COORDINATOR, 0, 0.0, MapMsg::from_map(map));
+    let msg = MapMsg::new(&world.map, &world.path);
+    let reply = wire::encode(run, COORDINATOR, 0, 0.0, msg);
     let queryable = session
         .declare_queryable(keys.map())
         .await

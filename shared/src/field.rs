@@ -9,6 +9,8 @@
 //!   Its gradient is taken by central differences on the grid (MATLAB `gradient`) and
 //!   sampled bilinearly.
 
+use std::sync::{Arc, OnceLock};
+
 use crate::edt;
 use crate::map::{bilinear_cached, Corners, GridMap, Lattice, Vec2};
 use crate::tiled::{Block, Tiled, TILE};
@@ -77,11 +79,17 @@ const WHOLE_MAP_EDT_CELLS: usize = 1 << 22;
 /// Side, in tiles, of the group of tiles one distance-transform window covers.
 const WINDOW_TILES: usize = 8;
 
+/// Side, in cells, of a chunk: the fields are stored, and computed on demand, a chunk at a
+/// time.
+const SPAN: usize = WINDOW_TILES * TILE;
+
 /// Squared distance stored for a cell at least the band away from land.
 const FAR: u32 = u32::MAX;
 
 /// Fields precomputed for one map: distance to land and the repulsive force, stored in
-/// tiles (`tiled`) that are uniform away from the shore.
+/// tiles (`tiled`) that are uniform away from the shore, a chunk of `SPAN x SPAN` cells at
+/// a time: all at once ([`Fields::new`]), or each the first time it is read
+/// ([`Fields::lazy`], for a ship that feels only the water it sails through).
 ///
 /// Only what a ship can feel is kept exactly: distances below `band` (twice the influence
 /// distance plus two cells), bit for bit the exact transform's; at or beyond it the
@@ -94,24 +102,68 @@ pub struct Fields {
     cols: usize,
     resolution: f64,
     band: f64,
-    /// Squared distance to land in cells, `FAR` from the band on.
-    squared: Tiled<u32>,
-    /// Repulsive potential `U_rep` per cell (its force is taken from it where sampled).
-    repulsive: Tiled<f64>,
+    /// The largest squared distance (in cells) kept; larger ones are `FAR`.
+    limit: f64,
+    /// Chunks row-major, `across` to a row of chunks.
+    across: usize,
+    chunks: Vec<OnceLock<Chunk>>,
+    /// The map the chunks not yet computed are computed from (lazy fields only).
+    source: Option<Arc<GridMap>>,
     /// The grid's shape for sampling.
     lattice: Lattice,
 }
 
+/// One chunk's fields, in chunk coordinates.
+#[derive(Debug, Clone)]
+struct Chunk {
+    /// Squared distance to land in cells, `FAR` from the band on.
+    squared: Tiled<u32>,
+    /// Repulsive potential `U_rep` per cell (its force is taken from it where sampled).
+    repulsive: Tiled<f64>,
+}
+
 impl Fields {
-    /// Distance transform of the map, then the repulsive potential's force.
+    /// Distance transform of the map, then the repulsive potential, all computed now.
     pub fn new(map: &GridMap, params: PotentialParams) -> Self {
         let windowed = map.rows() * map.cols() > WHOLE_MAP_EDT_CELLS;
         Self::build(map, params, windowed.then_some(WINDOW_TILES))
     }
 
+    /// The same fields, each chunk computed the first time a value of it is read (from a
+    /// distance-transform window around it): a ship pays for the water it sails through,
+    /// not for the map.
+    pub fn lazy(map: Arc<GridMap>, params: PotentialParams) -> Self {
+        let mut f = Self::empty(&map, params);
+        f.source = Some(map);
+        f
+    }
+
     /// As `new`, with the distance transform in windows of `window` x `window` tiles
-    /// when given, in one piece otherwise.
+    /// (1, 2, 4 or 8) when given, in one piece otherwise.
     pub fn build(map: &GridMap, params: PotentialParams, window: Option<usize>) -> Self {
+        let f = Self::empty(map, params);
+        let (rows, cols) = (map.rows(), map.cols());
+        let whole = match window {
+            None => Some(edt::squared_edt(&map.land().to_bools(), rows, cols)),
+            Some(_) => None,
+        };
+        let mut w = Window::default();
+        for (i, cell) in f.chunks.iter().enumerate() {
+            let chunk = match &whole {
+                Some(sq) => f.chunk_from(i, |b, out| copy_block(sq, cols, b, out, |v| f.keep(v))),
+                None => {
+                    let group = window.unwrap_or(WINDOW_TILES).clamp(1, WINDOW_TILES);
+                    let halo = f.halo();
+                    f.chunk_from(i, |b, out| w.fill(map, group, halo, b, out, |v| f.keep(v)))
+                }
+            };
+            let _ = cell.set(chunk);
+        }
+        f
+    }
+
+    /// No chunk computed yet.
+    fn empty(map: &GridMap, params: PotentialParams) -> Self {
         let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
         let band = 2.0 * params.influence_distance().max(0.0) + 2.0 * res;
         // A squared distance is kept when its distance is inside the band. The transform's
@@ -125,48 +177,95 @@ impl Fields {
         while inside(limit + 1.0) {
             limit += 1.0;
         }
-        let keep = |sq: f64| if sq <= limit { sq as u32 } else { FAR };
-        let squared = match window {
-            None => {
-                let sq = edt::squared_edt(&map.land().to_bools(), rows, cols);
-                Tiled::build(
-                    rows,
-                    cols,
-                    1,
-                    |b, out| copy_block(&sq, cols, b, out, keep),
-                    0,
-                )
-            }
-            Some(group) => {
-                let halo = (band / res).ceil() as usize + 1;
-                let mut window = Window::default();
-                Tiled::build(
-                    rows,
-                    cols,
-                    group,
-                    |b, out| window.fill(map, group, halo, b, out, keep),
-                    0,
-                )
-            }
-        };
-        let repulsive = squared.map(0.0, |sq| params.repulsive(metres(sq, res, band)));
+        let (across, down) = (cols.div_ceil(SPAN), rows.div_ceil(SPAN));
         Self {
             params,
             rows,
             cols,
             resolution: res,
             band,
-            squared,
-            repulsive,
+            limit,
+            across,
+            chunks: (0..across * down).map(|_| OnceLock::new()).collect(),
+            source: None,
             lattice: Lattice::new(rows, cols, res),
         }
+    }
+
+    fn keep(&self, sq: f64) -> u32 {
+        if sq <= self.limit {
+            sq as u32
+        } else {
+            FAR
+        }
+    }
+
+    /// Cells of halo a window needs around its group for every distance below the band.
+    fn halo(&self) -> usize {
+        (self.band / self.resolution).ceil() as usize + 1
+    }
+
+    /// Chunk `i` from `fill(block, out)`, which writes a block's squared distances (in map
+    /// coordinates) as `Tiled::build` asks.
+    fn chunk_from(&self, i: usize, mut fill: impl FnMut(Block, &mut [u32])) -> Chunk {
+        let (r0, c0) = ((i / self.across) * SPAN, (i % self.across) * SPAN);
+        let (rows, cols) = ((self.rows - r0).min(SPAN), (self.cols - c0).min(SPAN));
+        let shifted = |b: Block| Block {
+            r0: b.r0 + r0,
+            r1: b.r1 + r0,
+            c0: b.c0 + c0,
+            c1: b.c1 + c0,
+        };
+        let squared = Tiled::build(rows, cols, WINDOW_TILES, |b, out| fill(shifted(b), out), 0);
+        let (p, res, band) = (self.params, self.resolution, self.band);
+        let repulsive = squared.map(0.0, |sq| p.repulsive(metres(sq, res, band)));
+        Chunk { squared, repulsive }
+    }
+
+    /// The chunk holding cell (`row`, `col`), computed now if it was not yet.
+    fn chunk(&self, row: usize, col: usize) -> &Chunk {
+        let i = (row / SPAN) * self.across + col / SPAN;
+        let cell = &self.chunks[i];
+        if let Some(c) = cell.get() {
+            return c;
+        }
+        cell.get_or_init(|| {
+            let map = (self.source.as_deref())
+                .expect("fields built up front have every chunk; lazy ones keep their map");
+            let mut w = Window::default();
+            let halo = self.halo();
+            self.chunk_from(i, |b, out| {
+                w.fill(map, WINDOW_TILES, halo, b, out, |v| self.keep(v))
+            })
+        })
+    }
+
+    fn squared_at(&self, row: usize, col: usize) -> u32 {
+        self.chunk(row, col).squared.get(row % SPAN, col % SPAN)
+    }
+
+    fn repulsive_at(&self, row: usize, col: usize) -> f64 {
+        self.chunk(row, col).repulsive.get(row % SPAN, col % SPAN)
+    }
+
+    /// How many chunks have been computed, of how many.
+    pub fn chunks_computed(&self) -> (usize, usize) {
+        let done = self.chunks.iter().filter(|c| c.get().is_some()).count();
+        (done, self.chunks.len())
+    }
+
+    /// How many tiles of the squared distances are dense, of how many (computed chunks).
+    pub fn dense_tiles(&self) -> (usize, usize) {
+        (self.chunks.iter().filter_map(|c| c.get()))
+            .map(|c| c.squared.dense_tiles())
+            .fold((0, 0), |(d, n), (a, b)| (d + a, n + b))
     }
 
     /// `-grad U_rep` at cell (`row`, `col`), by central differences as MATLAB's
     /// `gradient` divided by the resolution, one-sided at the map's borders.
     pub fn force_at(&self, row: usize, col: usize) -> Vec2 {
         let (rows, cols, res) = (self.rows, self.cols, self.resolution);
-        let rep = |r: usize, c: usize| self.repulsive.get(r, c);
+        let rep = |r: usize, c: usize| self.repulsive_at(r, c);
         let (cl, ch) = (col.saturating_sub(1), (col + 1).min(cols - 1));
         let gx = if ch > cl {
             (rep(row, ch) - rep(row, cl)) / ((ch - cl) as f64 * res)
@@ -199,7 +298,7 @@ impl Fields {
     /// Distance in metres from cell (`row`, `col`) to the nearest land cell (0 on land),
     /// exact below `band`, `band` from there on.
     pub fn distance_at(&self, row: usize, col: usize) -> f64 {
-        metres(self.squared.get(row, col), self.resolution, self.band)
+        metres(self.squared_at(row, col), self.resolution, self.band)
     }
 
     /// Repulsive force vector at a world position (bilinear).
@@ -215,8 +314,13 @@ impl Fields {
         let (c, r) = (c as usize, r as usize);
         let (r0, c0) = (r.saturating_sub(2), c.saturating_sub(2));
         let (r1, c1) = ((r + 2).min(rows - 1), (c + 2).min(cols - 1));
-        if self.repulsive.uniform_over(r0, r1, c0, c1).is_some() {
-            return Vec2::zeros();
+        // A tile never crosses a chunk's edge: a block across one is no one tile.
+        if r0 / SPAN == r1 / SPAN && c0 / SPAN == c1 / SPAN {
+            let (rr, cc) = ((r0 / SPAN) * SPAN, (c0 / SPAN) * SPAN);
+            let tiles = &self.chunk(r0, c0).repulsive;
+            if (tiles.uniform_over(r0 - rr, r1 - rr, c0 - cc, c1 - cc)).is_some() {
+                return Vec2::zeros();
+            }
         }
         self.repulsive_force_near(q, &mut Corners::default())
     }
@@ -247,12 +351,15 @@ impl Fields {
 
     /// Total potential (attractive + repulsive) of cell (`row`, `col`) towards `goal`.
     pub fn potential_at(&self, map: &GridMap, goal: Vec2, row: usize, col: usize) -> f64 {
-        self.repulsive.get(row, col) + self.params.attractive(map.centre(row, col), goal)
+        self.repulsive_at(row, col) + self.params.attractive(map.centre(row, col), goal)
     }
 
-    /// Bytes the fields hold on the heap.
+    /// Bytes the fields hold on the heap (the chunks computed).
     pub fn heap_bytes(&self) -> usize {
-        self.squared.heap_bytes() + self.repulsive.heap_bytes()
+        (self.chunks.iter().filter_map(|c| c.get()))
+            .map(|c| c.squared.heap_bytes() + c.repulsive.heap_bytes())
+            .sum::<usize>()
+            + self.chunks.len() * std::mem::size_of::<OnceLock<Chunk>>()
     }
 }
 
@@ -558,6 +665,49 @@ mod tests {
         }
     }
 
+    /// Lazy fields over a map of several chunks: each chunk is computed only once read,
+    /// and every value is the one computed up front.
+    #[test]
+    fn lazy_fields_compute_only_the_chunks_read_and_equal_the_fields_built_up_front() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x1a27);
+        let map = Arc::new(random_map(&mut rng, 1100, 1300, 1.0));
+        let p = PotentialParams::default();
+        let lazy = Fields::lazy(map.clone(), p);
+        assert_eq!(lazy.chunks_computed(), (0, 9));
+        // A ship in the middle of the top-left chunk reads that chunk only.
+        let q = Vec2::new(250.0, 1100.0 - 250.0);
+        let f = Fields::build(&map, p, None);
+        assert_eq!(lazy.repulsive_force(q), f.repulsive_force(q));
+        assert_eq!(lazy.clearance(q), f.clearance(q));
+        assert_eq!(lazy.chunks_computed(), (1, 9));
+        let bits = |v: Vec2| (v.x.to_bits(), v.y.to_bits());
+        let mut felt = 0;
+        for r in (0..map.rows()).step_by(3) {
+            for c in 0..map.cols() {
+                felt += usize::from(f.force_at(r, c) != Vec2::zeros());
+                let at = format!("({r}, {c})");
+                assert_eq!(
+                    lazy.distance_at(r, c).to_bits(),
+                    f.distance_at(r, c).to_bits(),
+                    "{at}"
+                );
+                assert_eq!(bits(lazy.force_at(r, c)), bits(f.force_at(r, c)), "{at}");
+            }
+        }
+        assert_eq!(lazy.chunks_computed(), (9, 9));
+        // The map has a shore to feel, in several chunks.
+        assert!(felt > 10_000, "{felt}");
+        for _ in 0..2000 {
+            let q = Vec2::new(rng.gen_range(-5.0..1305.0), rng.gen_range(-5.0..1105.0));
+            assert_eq!(
+                bits(lazy.repulsive_force(q)),
+                bits(f.repulsive_force(q)),
+                "{q:?}"
+            );
+        }
+        assert_eq!(lazy.heap_bytes(), f.heap_bytes());
+    }
+
     #[test]
     fn open_water_and_inland_cost_no_cells_only_the_shore_does() {
         // 1280 x 640 m at 1 m: land on the left quarter, open water elsewhere.
@@ -574,7 +724,7 @@ mod tests {
         let f = Fields::new(&map, PotentialParams::default());
         // The shore's band (102 m for the distance, 51 m for the force) touches at most
         // three of the 20 columns of tiles.
-        let (dense, all) = f.squared.dense_tiles();
+        let (dense, all) = f.dense_tiles();
         assert_eq!(all, 200);
         assert!(dense <= 30, "{dense} dense distance tiles");
         let full = 3 * 8 * map.rows() * map.cols();

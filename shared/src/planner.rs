@@ -92,6 +92,8 @@ pub enum PlanError {
     SmoothingHitsLand { x: f64, y: f64, spacing: f64 },
     #[error("the wavefront planner: {0}")]
     Unreachable(NavError),
+    #[error("the plan received is not a path on this map: {0}")]
+    Received(String),
 }
 
 /// A planned leader path: the raw descent, the waypoints, and the smoothed timed curve.
@@ -108,6 +110,46 @@ pub struct PlannedPath {
 }
 
 impl PlannedPath {
+    /// The path another process planned, from its waypoints and cruise speed: the same
+    /// PCHIP and timing as [`plan`]'s, so the same samples bit for bit (without the raw
+    /// descent, which only the planner's outputs show). Refused unless it is a path of
+    /// finite waypoints whose smoothed curve stays on this map's water.
+    pub fn from_waypoints(
+        map: &GridMap,
+        waypoints: Vec<Vec2>,
+        speed: f64,
+        method: PlanMethod,
+        fallback: Option<String>,
+    ) -> Result<Self, PlanError> {
+        let bad = |m: String| Err(PlanError::Received(m));
+        if waypoints.len() < 2 {
+            return bad(format!("{} waypoints", waypoints.len()));
+        }
+        if let Some(w) = waypoints
+            .iter()
+            .find(|w| !(w.x.is_finite() && w.y.is_finite()))
+        {
+            return bad(format!("waypoint ({}, {}) is not finite", w.x, w.y));
+        }
+        if !(speed.is_finite() && speed > 0.0) {
+            return bad(format!("cruise speed {speed} m/s"));
+        }
+        let timed = TimedPath::smooth(&waypoints, speed, map.resolution().min(1.0) / 2.0);
+        if let Some(p) = timed.samples.iter().find(|p| !map.is_water(**p)) {
+            return bad(format!(
+                "it crosses land or leaves the map at ({:.2}, {:.2})",
+                p.x, p.y
+            ));
+        }
+        Ok(Self {
+            raw: Vec::new(),
+            waypoints,
+            timed: Arc::new(timed),
+            method,
+            fallback,
+        })
+    }
+
     /// What `summary.json` says about the plan.
     pub fn report(&self) -> PlanReport {
         PlanReport {
@@ -323,6 +365,11 @@ impl TimedPath {
             }
         };
         Self::from_polyline(samples, speed)
+    }
+
+    /// The cruise speed, m/s.
+    pub fn speed(&self) -> f64 {
+        self.speed
     }
 
     /// Time a polyline at constant speed.

@@ -12,13 +12,15 @@ use serde::{de::DeserializeOwned, Deserialize, Serialize};
 use crate::faults::FaultCommand;
 use crate::graph::ShipId;
 use crate::map::{GridMap, MapError, Vec2};
+use crate::planner::{PlanError, PlanMethod, PlannedPath};
 use crate::ship::{LinkStats, Mode, ShipEvent, ShipState};
 
 /// Protocol version carried by every envelope (2: `FaultCommand::Drop` carries an
 /// `Option`; `EventMsg::Arrived` and `Finished` are gone, the final counters come with the
 /// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]; 4: [`ShipCounters`]
-/// carry the realtime tick lateness).
-pub const VERSION: u16 = 5;
+/// carry the realtime tick lateness; 5: states carry heading and yaw rate; 6: the map
+/// carries the coordinator's plan, [`PlanMsg`]).
+pub const VERSION: u16 = 6;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;
@@ -80,6 +82,46 @@ pub struct MapMsg {
     pub cols: u32,
     pub resolution: f64,
     pub runs: Vec<u32>,
+    /// The leader's path the coordinator planned on this map: every ship sails by this
+    /// one instead of planning it again.
+    pub plan: PlanMsg,
+}
+
+/// A planned path as its waypoints and cruise speed: [`PlannedPath::from_waypoints`]
+/// rebuilds the very same timed curve from them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanMsg {
+    pub waypoints: Vec<[f64; 2]>,
+    pub speed: f64,
+    pub method: PlanMethod,
+    pub fallback: Option<String>,
+}
+
+impl PlanMsg {
+    pub fn new(path: &PlannedPath) -> Self {
+        Self {
+            waypoints: path.waypoints.iter().map(|w| [w.x, w.y]).collect(),
+            speed: path.timed.speed(),
+            method: path.method,
+            fallback: path.fallback.clone(),
+        }
+    }
+
+    /// The path on `map`, or why it is not one.
+    pub fn to_path(&self, map: &GridMap) -> Result<PlannedPath, PlanError> {
+        let waypoints = self
+            .waypoints
+            .iter()
+            .map(|w| Vec2::new(w[0], w[1]))
+            .collect();
+        PlannedPath::from_waypoints(
+            map,
+            waypoints,
+            self.speed,
+            self.method,
+            self.fallback.clone(),
+        )
+    }
 }
 
 /// Which clock a run uses.
@@ -388,6 +430,14 @@ pub fn decode_state(bytes: &[u8], run: &str, ship: ShipId) -> Result<ShipState, 
 }
 
 impl MapMsg {
+    /// The map as runs, with the plan made on it.
+    pub fn new(map: &GridMap, plan: &PlannedPath) -> Self {
+        let mut msg = Self::from_map(map);
+        msg.plan = PlanMsg::new(plan);
+        msg
+    }
+
+    /// The map as runs, with no plan (a plan of no waypoints, which no ship accepts).
     pub fn from_map(map: &GridMap) -> Self {
         let mut runs = Vec::new();
         let (mut current, mut len) = (false, 0u32);
@@ -404,6 +454,12 @@ impl MapMsg {
             cols: map.cols() as u32,
             resolution: map.resolution(),
             runs,
+            plan: PlanMsg {
+                waypoints: Vec::new(),
+                speed: 0.0,
+                method: PlanMethod::default(),
+                fallback: None,
+            },
         }
     }
 

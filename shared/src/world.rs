@@ -27,6 +27,19 @@ impl From<PlanError> for SetupError {
     }
 }
 
+/// The scenario's positions against the map, and its current file read.
+fn check(s: &Scenario, map: &GridMap) -> Result<(), SetupError> {
+    s.check_map(map)?;
+    if s.current_file.is_some() && s.environment.grid.is_none() {
+        return Err(SetupError::Scenario(ScenarioError::Invalid {
+            key: "environment.current_file".into(),
+            line: None,
+            message: "the file was not read (Scenario::set_current_csv)".into(),
+        }));
+    }
+    Ok(())
+}
+
 /// Everything computed once per run from the map: fields and the leader's path.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -37,22 +50,30 @@ pub struct World {
 
 impl World {
     /// Check the scenario's positions against the map (the one place this is done), build
-    /// the fields, plan the leader's path. Every ship plans the same path: the leader
-    /// follows it, followers hold on it when they lose their path to the leader.
+    /// the fields, plan the leader's path. The coordinator and the simulator plan; ships
+    /// take the coordinator's plan ([`World::with_plan`]): the leader follows it, followers
+    /// hold on it when they lose their path to the leader.
     pub fn prepare(s: &Scenario, map: GridMap) -> Result<Self, SetupError> {
-        s.check_map(&map)?;
-        if s.current_file.is_some() && s.environment.grid.is_none() {
-            return Err(SetupError::Scenario(ScenarioError::Invalid {
-                key: "environment.current_file".into(),
-                line: None,
-                message: "the file was not read (Scenario::set_current_csv)".into(),
-            }));
-        }
+        check(s, &map)?;
         let fields = Fields::new(&map, s.potential);
         let path = plan(&map, &fields, &s.leader, &s.planner)?;
         Ok(Self {
             map: Arc::new(map),
             fields: Arc::new(fields),
+            path: Arc::new(path),
+        })
+    }
+
+    /// A ship's world from the map and the plan the coordinator made on it: the scenario's
+    /// positions checked as in [`World::prepare`], the plan taken as it is (no ship plans
+    /// again), and the fields computed as the ship reads them ([`Fields::lazy`]), so that
+    /// a ship pays at start-up for no more than the water around it.
+    pub fn with_plan(s: &Scenario, map: GridMap, path: PlannedPath) -> Result<Self, SetupError> {
+        check(s, &map)?;
+        let map = Arc::new(map);
+        Ok(Self {
+            fields: Arc::new(Fields::lazy(map.clone(), s.potential)),
+            map,
             path: Arc::new(path),
         })
     }

@@ -135,7 +135,7 @@ async fn open_net(setup: &Setup, args: &RunArgs) -> Result<(Net, UnboundedReceiv
         config,
         setup.keys.clone(),
         run_id.clone(),
-        &setup.world.map,
+        &setup.world,
         s.ships() as ShipId,
     )
     .await?;
