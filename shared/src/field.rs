@@ -223,13 +223,20 @@ impl Fields {
     }
 
     /// The chunk holding cell (`row`, `col`), computed now if it was not yet.
+    #[inline]
     fn chunk(&self, row: usize, col: usize) -> &Chunk {
         let i = (row / SPAN) * self.across + col / SPAN;
         let cell = &self.chunks[i];
         if let Some(c) = cell.get() {
             return c;
         }
-        cell.get_or_init(|| {
+        self.compute(i)
+    }
+
+    /// Chunk `i` of lazy fields, computed now (once, whichever thread asks first).
+    #[cold]
+    fn compute(&self, i: usize) -> &Chunk {
+        self.chunks[i].get_or_init(|| {
             let map = (self.source.as_deref())
                 .expect("fields built up front have every chunk; lazy ones keep their map");
             let mut w = Window::default();
@@ -240,10 +247,12 @@ impl Fields {
         })
     }
 
+    #[inline]
     fn squared_at(&self, row: usize, col: usize) -> u32 {
         self.chunk(row, col).squared.get(row % SPAN, col % SPAN)
     }
 
+    #[inline]
     fn repulsive_at(&self, row: usize, col: usize) -> f64 {
         self.chunk(row, col).repulsive.get(row % SPAN, col % SPAN)
     }
