@@ -7,6 +7,7 @@ mod core;
 mod identity;
 mod lateness;
 mod logbook;
+mod lookahead;
 mod net;
 mod run;
 

@@ -21,6 +21,7 @@ use crate::cli::Args;
 use crate::core::{Core, Effect, Measured, Outcome, Plan};
 use crate::lateness::Lateness;
 use crate::logbook::{Logbook, Meta};
+use crate::lookahead::Lookahead;
 use crate::net::{self, Heard, Net};
 
 /// The scenario as this ship runs it, parsed with the command line's overrides, and its
@@ -121,6 +122,7 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
         tracing::debug!(ship = id, "map received");
         let world = World::with_plan(&scenario, map, path)
             .context("the scenario does not fit the coordinator's map")?;
+        let ahead = Lookahead::start(&world, &scenario, id);
         tracing::debug!(ship = id, "world ready");
         if let Some(why) = &world.path.fallback {
             tracing::info!(ship = id, "planned with the wavefront: the potential field could not ({why})");
@@ -135,7 +137,8 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             core.rejoin(&status, unix_ns()).map_err(anyhow::Error::msg)?;
         }
         let mut late = Lateness::default();
-        let outcome = drive(&mut core, &mut net, &mut rx, &mut book, &mut shutdown, args.peers, &mut late).await;
+        let hands = Hands::new(&mut net, &mut book, args.peers, &ahead);
+        let outcome = drive(&mut core, hands, &mut rx, &mut shutdown, &mut late).await;
         finish(book, &core, &late, &outcome)?;
         tracing::info!(ship = id, record = %dir.display(), "record written");
         outcome
@@ -220,20 +223,11 @@ fn ticks(t0_unix_ns: u64, period: Duration, step: u64) -> Interval {
 /// Feed the core until it is done, and carry out what it asks.
 async fn drive(
     core: &mut Core,
-    net: &mut Net,
+    mut hands: Hands<'_>,
     rx: &mut UnboundedReceiver<Heard>,
-    book: &mut Logbook,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
-    peers: usize,
     late: &mut Lateness,
 ) -> Result<Outcome> {
-    let mut hands = Hands {
-        net,
-        book,
-        clock: None,
-        peers,
-        mesh_logged: Instant::now(),
-    };
     loop {
         let deadline = core.deadline();
         let clock = &mut hands.clock;
@@ -289,9 +283,22 @@ struct Hands<'a> {
     peers: usize,
     /// When the wait for them was last logged.
     mesh_logged: Instant,
+    /// The fields computed ahead of the ship, told where it is.
+    ahead: &'a Lookahead,
 }
 
-impl Hands<'_> {
+impl<'a> Hands<'a> {
+    fn new(net: &'a mut Net, book: &'a mut Logbook, peers: usize, ahead: &'a Lookahead) -> Self {
+        Self {
+            net,
+            book,
+            clock: None,
+            peers,
+            mesh_logged: Instant::now(),
+            ahead,
+        }
+    }
+
     /// Carry out one of the core's effects.
     async fn carry_out(&mut self, core: &Core, effect: Effect) -> Result<()> {
         let (net, book) = (&mut *self.net, &mut *self.book);
@@ -299,6 +306,7 @@ impl Hands<'_> {
             Effect::State(s) => {
                 net.publish_state(&s).await?;
                 book.state(&s)?;
+                self.ahead.at(s.pos);
             }
             Effect::Event(e) => {
                 net.publish_event(e.step, e.t, EventMsg::Ship(e.event))

@@ -257,6 +257,44 @@ impl Fields {
         self.chunk(row, col).repulsive.get(row % SPAN, col % SPAN)
     }
 
+    /// The chunks with a cell within `reach` metres of one of `points` (world metres),
+    /// the one nearest `from` first: what a ship sailing near those points may read.
+    pub fn chunks_near(&self, points: &[Vec2], reach: f64, from: Vec2) -> Vec<usize> {
+        let res = self.resolution;
+        let height = self.rows as f64 * res;
+        // Chunk i's rectangle in world metres, and a point's distance to it.
+        let rect = |i: usize| {
+            let (r0, c0) = ((i / self.across) * SPAN, (i % self.across) * SPAN);
+            let (r1, c1) = ((r0 + SPAN).min(self.rows), (c0 + SPAN).min(self.cols));
+            (
+                c0 as f64 * res,
+                c1 as f64 * res,
+                height - r1 as f64 * res,
+                height - r0 as f64 * res,
+            )
+        };
+        let distance = |i: usize, q: Vec2| {
+            let (x0, x1, y0, y1) = rect(i);
+            let dx = (x0 - q.x).max(q.x - x1).max(0.0);
+            let dy = (y0 - q.y).max(q.y - y1).max(0.0);
+            dx.hypot(dy)
+        };
+        let mut near: Vec<(f64, usize)> = (0..self.chunks.len())
+            .filter(|&i| points.iter().any(|&q| distance(i, q) <= reach))
+            .map(|i| (distance(i, from), i))
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        near.into_iter().map(|(_, i)| i).collect()
+    }
+
+    /// Compute chunk `i` now unless it is already (lazy fields; a prefetch: the values are
+    /// the same whoever computes them first).
+    pub fn ensure(&self, i: usize) {
+        if self.chunks.get(i).is_some_and(|c| c.get().is_none()) {
+            self.compute(i);
+        }
+    }
+
     /// How many chunks have been computed, of how many.
     pub fn chunks_computed(&self) -> (usize, usize) {
         let done = self.chunks.iter().filter(|c| c.get().is_some()).count();
@@ -715,6 +753,26 @@ mod tests {
             );
         }
         assert_eq!(lazy.heap_bytes(), f.heap_bytes());
+    }
+
+    #[test]
+    fn the_chunks_near_a_path_come_nearest_the_start_first() {
+        // 1300 x 1100 m at 1 m: chunks of 512 m, three across and three down.
+        let map = GridMap::from_cells(1100, 1300, 1.0, vec![false; 1100 * 1300]).unwrap();
+        let f = Fields::lazy(Arc::new(map), PotentialParams::default());
+        // y grows upwards: the top row of chunks is y from 588 to 1100.
+        let top_left = Vec2::new(10.0, 1090.0);
+        assert_eq!(f.chunks_near(&[top_left], 5.0, top_left), vec![0]);
+        // Along the top edge, from the east: the east chunk first.
+        let east = Vec2::new(1290.0, 1090.0);
+        assert_eq!(f.chunks_near(&[top_left, east], 5.0, east), vec![2, 0]);
+        // A reach across a chunk's edge takes its neighbour.
+        let edge = Vec2::new(500.0, 1090.0);
+        assert_eq!(f.chunks_near(&[edge], 20.0, edge), vec![0, 1]);
+        assert_eq!(f.chunks_computed().0, 0, "finding chunks computes none");
+        f.ensure(4);
+        f.ensure(99);
+        assert_eq!(f.chunks_computed(), (1, 9));
     }
 
     #[test]
