@@ -26,7 +26,7 @@ import time
 
 import zenoh
 
-VERSION = 5
+VERSION = 6
 COORDINATOR = 0
 # ControlMsg variant indices (u32): Start, Stop, Frontier, Release.
 STOP = 1

@@ -117,11 +117,19 @@ mod tests {
         let wanted = f.chunks_near(&[far], f.band(), far);
         let around = f.chunks_near(&[start], f.band() + AHEAD_M, start);
         assert!(!around.contains(&wanted[0]));
-        // The thread keeps to the water around the ship: the far end waits.
+        // The thread keeps to the water around the ship: once that is done, the far end
+        // still waits.
+        let waited = std::time::Instant::now();
+        while f.chunks_computed().0 < around.len() {
+            assert!(
+                waited.elapsed() < Duration::from_secs(30),
+                "the thread did not start"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
         std::thread::sleep(LOOK_EVERY * 5);
         assert_eq!(f.chunks_computed().0, around.len());
         ahead.at(far);
-        let waited = std::time::Instant::now();
         while f.chunks_computed().0 < f.chunks_computed().1 {
             assert!(
                 waited.elapsed() < Duration::from_secs(30),

@@ -152,18 +152,22 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Res
     write_path_csv(out, &s, &world)?;
     let mut sink = Sink::start(out, &s, &world)?;
     let mut summary = simulate_observed(&s, &world, &mut sink);
-    // The plots are drawn while the writers finish.
+    // The plots are drawn while the writers finish; the writers are waited for whatever
+    // happens here (their files are complete or their error is told).
     let (data, events, links, writers) = sink.close();
-    for (name, text) in [("events.jsonl", &events), ("links.csv", &links)] {
-        let p = out.join(name);
-        std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
-    }
-    let plotted = match plots {
-        true => products::plots::write_all(out, &s, &world, &data)?,
-        false => Vec::new(),
-    };
-    let mut written = vec![writers.wait()?];
-    written.extend(plotted);
+    let rest = (|| {
+        for (name, text) in [("events.jsonl", &events), ("links.csv", &links)] {
+            let p = out.join(name);
+            std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
+        }
+        match plots {
+            true => products::plots::write_all(out, &s, &world, &data),
+            false => Ok(Vec::new()),
+        }
+    })();
+    let mcap = writers.wait();
+    let mut written = vec![mcap?];
+    written.extend(rest?);
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
     for line in products::table::summary(&s.name, &summary, None, out, &written).lines() {

@@ -60,10 +60,10 @@ impl Sink {
         csv.write("\n")?;
         let kinetic = s.kinetic();
         let (csv_tx, csv_rx) = sync_channel::<Block>(IN_FLIGHT);
-        let csv = std::thread::spawn(move || write_csv(csv, kinetic, csv_rx));
+        let csv = spawn("csv writer", move || write_csv(csv, kinetic, csv_rx))?;
         let stream = Stream::create(out, s, world)?;
         let (mcap_tx, mcap_rx) = sync_channel::<Block>(IN_FLIGHT);
-        let mcap = std::thread::spawn(move || write_mcap(stream, mcap_rx));
+        let mcap = spawn("mcap writer", move || write_mcap(stream, mcap_rx))?;
         Ok(Self {
             block: Vec::with_capacity(BLOCK),
             held: Vec::new(),
@@ -86,7 +86,7 @@ impl Sink {
     }
 
     /// Send the block to both writers (a writer that has stopped has failed: its error
-    /// comes out of [`Sink::finish`]).
+    /// comes out of [`Writers::wait`]).
     fn send(&mut self) {
         let block: Block = Arc::new(std::mem::replace(
             &mut self.block,
@@ -123,19 +123,29 @@ pub struct Writers {
 }
 
 impl Writers {
-    /// Wait for both; the MCAP file's path.
+    /// Wait for both; the MCAP file's path, or what went wrong (both, if both failed).
     pub fn wait(self) -> Result<PathBuf> {
-        let csv = join(self.csv);
-        let path = join(self.mcap)?;
-        csv?;
-        Ok(path)
+        let csv = join(self.csv, "telemetry.csv");
+        let mcap = join(self.mcap, "telemetry.mcap");
+        match (csv, mcap) {
+            (Ok(()), mcap) => mcap,
+            (Err(e), Ok(_)) => Err(e),
+            (Err(csv), Err(mcap)) => Err(csv.context(format!("and {mcap:#}"))),
+        }
     }
 }
 
-fn join<T>(handle: JoinHandle<Result<T>>) -> Result<T> {
-    handle
-        .join()
-        .map_err(|_| anyhow!("a telemetry writer thread panicked"))?
+fn spawn<T: Send + 'static>(
+    name: &str,
+    f: impl FnOnce() -> Result<T> + Send + 'static,
+) -> Result<JoinHandle<Result<T>>> {
+    (std::thread::Builder::new().name(name.into()))
+        .spawn(f)
+        .with_context(|| format!("cannot start the {name}"))
+}
+
+fn join<T>(handle: JoinHandle<Result<T>>, file: &str) -> Result<T> {
+    (handle.join()).map_err(|_| anyhow!("the writer of {file} panicked"))?
 }
 
 impl Observer for Sink {
@@ -254,6 +264,8 @@ mod tests {
         .unwrap();
         let loaded = RunData::load(from_files.path(), s.ships()).unwrap();
         assert_eq!(loaded.tracks, data.tracks);
+        assert_eq!(loaded.events, data.events);
+        assert_eq!(loaded.links, data.links);
         mcap::write(from_files.path(), &s, &world, &loaded).unwrap();
         let (a, b) = (
             messages(&streamed.path().join(mcap::FILE)),

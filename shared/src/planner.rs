@@ -96,6 +96,11 @@ pub enum PlanError {
     Received(String),
 }
 
+/// A received plan's longest path, in half perimeters of its map (the descent's own
+/// budget is fifty), and its most waypoints.
+const MAX_PATH_PERIMETERS: f64 = 50.0;
+const MAX_WAYPOINTS: usize = 1 << 20;
+
 /// A planned leader path: the raw descent, the waypoints, and the smoothed timed curve.
 #[derive(Debug, Clone)]
 pub struct PlannedPath {
@@ -133,6 +138,20 @@ impl PlannedPath {
         }
         if !(speed.is_finite() && speed > 0.0) {
             return bad(format!("cruise speed {speed} m/s"));
+        }
+        // Checked before smoothing, which samples every half cell of the curve: a plan
+        // can hold no more than a map-sized path.
+        if let Some(w) = waypoints.iter().find(|w| !map.is_water(**w)) {
+            return bad(format!("waypoint ({:.2}, {:.2}) is not on water", w.x, w.y));
+        }
+        let (width, height) = map.size();
+        let longest = MAX_PATH_PERIMETERS * (width + height);
+        let length: f64 = waypoints.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        if waypoints.len() > MAX_WAYPOINTS || length > longest {
+            return bad(format!(
+                "{} waypoints, {length:.0} m: more than this map's paths ({MAX_WAYPOINTS}, {longest:.0} m)",
+                waypoints.len()
+            ));
         }
         let timed = TimedPath::smooth(&waypoints, speed, map.resolution().min(1.0) / 2.0);
         if let Some(p) = timed.samples.iter().find(|p| !map.is_water(**p)) {

@@ -70,6 +70,16 @@ impl World {
     /// a ship pays at start-up for no more than the water around it.
     pub fn with_plan(s: &Scenario, map: GridMap, path: PlannedPath) -> Result<Self, SetupError> {
         check(s, &map)?;
+        // The plan must be this scenario's leader's: from its start, at its speed.
+        let start = path.waypoints.first().copied().unwrap_or(s.leader.start);
+        let (away, speed) = ((start - s.leader.start).norm(), path.timed.speed());
+        if away > map.resolution() || speed != s.leader.speed {
+            return Err(SetupError::Plan(PlanError::Received(format!(
+                "it starts at ({:.2}, {:.2}) at {speed} m/s; this scenario's leader starts at \
+                 ({:.2}, {:.2}) at {} m/s (the coordinator runs another scenario?)",
+                start.x, start.y, s.leader.start.x, s.leader.start.y, s.leader.speed
+            ))));
+        }
         let map = Arc::new(map);
         Ok(Self {
             fields: Arc::new(Fields::lazy(map.clone(), s.potential)),

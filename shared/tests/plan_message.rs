@@ -106,7 +106,32 @@ fn a_plan_that_is_no_path_on_the_map_is_refused_with_the_reason() {
     let start = good.waypoints[0];
     let goal = good.waypoints[good.waypoints.len() - 1];
     let msg = refused(&|p| p.waypoints = vec![start, [land.x, land.y], goal]);
+    assert!(msg.contains("not on water"), "{msg}");
+    // Between two waypoints on water, across land.
+    let across = (0..400)
+        .flat_map(|i| (0..400).map(move |j| Vec2::new(w * i as f64 / 400.0, h * j as f64 / 400.0)))
+        .filter(|q| !map.is_water(*q))
+        .flat_map(|q| {
+            [30.0, 60.0, 120.0, 240.0]
+                .into_iter()
+                .flat_map(move |r| [Vec2::new(0.0, r), Vec2::new(r, 0.0)].map(|d| (q - d, q + d)))
+        })
+        .find(|(a, b)| map.is_water(*a) && map.is_water(*b))
+        .unwrap();
+    let msg = refused(&|p| p.waypoints = vec![[across.0.x, across.0.y], [across.1.x, across.1.y]]);
     assert!(msg.contains("crosses land"), "{msg}");
+    // Far longer than any path on the map: refused before it is smoothed.
+    let msg = refused(&|p| {
+        p.waypoints = (0..200_000)
+            .map(|i| if i % 2 == 0 { start } else { goal })
+            .collect()
+    });
+    assert!(msg.contains("more than this map's paths"), "{msg}");
+    // Another scenario's leader: refused by the ship.
+    let mut other = s.clone();
+    other.leader.speed *= 2.0;
+    let e = World::with_plan(&other, map.clone(), good.to_path(&map).unwrap()).unwrap_err();
+    assert!(e.to_string().contains("another scenario"), "{e}");
     // The map message without a plan (as `MapMsg::from_map` makes it) is refused too.
     assert!(MapMsg::from_map(&map).plan.to_path(&map).is_err());
 }

@@ -63,3 +63,17 @@ fn watch_py_prints_live_states_and_stops_the_fleet() {
     let sum = summary(out.path());
     assert_eq!(sum["end"], "stopped_externally", "{sum}");
 }
+
+/// The Python client speaks the wire format's version (it refuses any other).
+#[test]
+fn watch_py_has_the_wire_formats_version() {
+    let text = std::fs::read_to_string(workspace_root().join("examples/watch.py")).unwrap();
+    let line = (text.lines())
+        .find(|l| l.starts_with("VERSION = "))
+        .expect("watch.py declares VERSION");
+    assert_eq!(
+        line.trim_start_matches("VERSION = ").trim(),
+        shared::wire::VERSION.to_string(),
+        "bump examples/watch.py with shared::wire::VERSION"
+    );
+}

@@ -1,6 +1,7 @@
 //! What a run leaves besides its telemetry, events and summary: plots, one MCAP log, and
-//! the fleet picture the live and replay views share; made from the run's directory after
-//! it ended (the same for `simulate`, `run` and `merge`).
+//! the fleet picture the live and replay views share. `run` and `merge` make them from the
+//! run's directory after it ended ([`write`]); `simulate` streams the same log as it goes
+//! and draws the same plots from the rows it kept (`crate::sink`).
 
 pub mod board;
 pub mod cdr;
