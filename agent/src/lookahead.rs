@@ -18,7 +18,8 @@ const AHEAD_M: f64 = 150.0;
 /// How often the thread looks where the ship is.
 const LOOK_EVERY: Duration = Duration::from_millis(20);
 
-/// Where the ship is, for the thread; it stops when this is dropped.
+/// Where the ship is, for the thread, and whether it should stop (the [`Lookahead`] was
+/// dropped).
 struct Shared {
     x: AtomicU64,
     y: AtomicU64,
@@ -59,7 +60,8 @@ impl Lookahead {
                     for i in fields.chunks_near(&[q], reach, q) {
                         fields.ensure(i);
                     }
-                    if fields.chunks_computed().0 == fields.chunks_computed().1 {
+                    let (done, all) = fields.chunks_computed();
+                    if done == all {
                         return;
                     }
                     std::thread::sleep(LOOK_EVERY);

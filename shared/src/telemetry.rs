@@ -40,14 +40,9 @@ pub fn push_row_as(out: &mut String, s: &ShipState, kinetic: bool) {
     }
 }
 
-/// Append one row (with newline) for a state, point-model columns.
-pub fn push_row(out: &mut String, s: &ShipState) {
-    push_u64(out, s.step);
-    out.push(',');
-    push_f64(out, s.t);
-    out.push(',');
-    push_u64(out, u64::from(s.ship));
-    for v in [
+/// A state's eight motion columns in the header's order: `x, y, vx, vy, dx, dy, ddx, ddy`.
+pub fn motion_columns(s: &ShipState) -> [f64; 8] {
+    [
         s.pos.x,
         s.pos.y,
         s.vel.x,
@@ -56,7 +51,17 @@ pub fn push_row(out: &mut String, s: &ShipState) {
         s.dev.y,
         s.dev_rate.x,
         s.dev_rate.y,
-    ] {
+    ]
+}
+
+/// Append one row (with newline) for a state, point-model columns.
+pub fn push_row(out: &mut String, s: &ShipState) {
+    push_u64(out, s.step);
+    out.push(',');
+    push_f64(out, s.t);
+    out.push(',');
+    push_u64(out, u64::from(s.ship));
+    for v in motion_columns(s) {
         out.push(',');
         push_f64(out, v);
     }

@@ -47,16 +47,7 @@ pub fn encode(s: &ShipState, out: &mut Vec<u8>) {
     w.u64(s.step);
     w.f64(s.t);
     w.u32(s.ship);
-    for v in [
-        s.pos.x,
-        s.pos.y,
-        s.vel.x,
-        s.vel.y,
-        s.dev.x,
-        s.dev.y,
-        s.dev_rate.x,
-        s.dev_rate.y,
-    ] {
+    for v in shared::telemetry::motion_columns(s) {
         w.f64(v);
     }
     w.0.extend_from_slice(&[s.mode.code(), s.leader_hops]);

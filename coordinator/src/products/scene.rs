@@ -30,7 +30,7 @@ impl Time {
 
 /// A scene is drawn, not measured: its lengths go to the millimetre and its colour
 /// channels to 1/1000 (a byte is 1/255; the exact states are on the state channels), and
-/// a whole number is written as one (`0`, `1`): a frame's JSON is about half as long and
+/// a whole number is written as one (`0`, `1`): a frame's JSON is about 40 % shorter and
 /// much quicker to write.
 fn three_places<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     let r = (v * 1000.0).round() / 1000.0;
