@@ -13,7 +13,7 @@ use std::sync::{Arc, OnceLock};
 
 use crate::edt;
 use crate::map::{bilinear_cached, Corners, GridMap, Lattice, Vec2};
-use crate::tiled::{Block, Tiled, TILE};
+use crate::tiled::{Block, Cell, Tiled, TILE};
 
 /// Potential-field parameters; `Default` gives the thesis values (appendix E-2).
 ///
@@ -361,13 +361,11 @@ impl Fields {
         let (c, r) = (c as usize, r as usize);
         let (r0, c0) = (r.saturating_sub(2), c.saturating_sub(2));
         let (r1, c1) = ((r + 2).min(rows - 1), (c + 2).min(cols - 1));
-        // A tile never crosses a chunk's edge: a block across one is no one tile.
-        if r0 / SPAN == r1 / SPAN && c0 / SPAN == c1 / SPAN {
-            let (rr, cc) = ((r0 / SPAN) * SPAN, (c0 / SPAN) * SPAN);
-            let tiles = &self.chunk(r0, c0).repulsive;
-            if (tiles.uniform_over(r0 - rr, r1 - rr, c0 - cc, c1 - cc)).is_some() {
-                return Vec2::zeros();
-            }
+        if self
+            .uniform_over(|c| &c.repulsive, (r0, r1), (c0, c1))
+            .is_some()
+        {
+            return Vec2::zeros();
         }
         self.repulsive_force_near(q, &mut Corners::default())
     }
@@ -376,7 +374,34 @@ impl Fields {
     /// `cache` for the next one. The same value, bit for bit: over a uniform tile the
     /// corner forces are all `-0.0`, and their weighted sum `+0.0` as the quick answer.
     pub fn repulsive_force_near(&self, q: Vec2, cache: &mut Corners<Vec2>) -> Vec2 {
-        bilinear_cached(&self.lattice, q, cache, |r, c| self.force_at(r, c))
+        let uniform = |cells: [(usize, usize); 4]| {
+            // The corners' differences read one cell around the four.
+            let [(r0, c0), .., (r1, c1)] = cells;
+            let (rows, cols) = (self.rows, self.cols);
+            let (ra, rb) = (r0.saturating_sub(1), (r1 + 1).min(rows - 1));
+            let (ca, cb) = (c0.saturating_sub(1), (c1 + 1).min(cols - 1));
+            // A uniform (finite) potential has differences +0.0, so forces -0.0.
+            (self.uniform_over(|c| &c.repulsive, (ra, rb), (ca, cb)))
+                .filter(|v| v.is_finite())
+                .map(|_| Vec2::new(-0.0, -0.0))
+        };
+        bilinear_cached(&self.lattice, q, cache, uniform, |r, c| self.force_at(r, c))
+    }
+
+    /// The one value of every cell of rows `r0..=r1`, columns `c0..=c1` of a chunk's
+    /// grid, when they lie in one uniform tile.
+    fn uniform_over<T: Cell>(
+        &self,
+        grid: fn(&Chunk) -> &Tiled<T>,
+        (r0, r1): (usize, usize),
+        (c0, c1): (usize, usize),
+    ) -> Option<T> {
+        // A tile never crosses a chunk's edge: a block across one is no one tile.
+        if r0 / SPAN != r1 / SPAN || c0 / SPAN != c1 / SPAN {
+            return None;
+        }
+        let (rr, cc) = ((r0 / SPAN) * SPAN, (c0 / SPAN) * SPAN);
+        grid(self.chunk(r0, c0)).uniform_over(r0 - rr, r1 - rr, c0 - cc, c1 - cc)
     }
 
     /// Total force (attractive + repulsive) at a world position.
@@ -393,7 +418,13 @@ impl Fields {
     /// [`Fields::clearance`], keeping the corner distances of the last sample in `cache`
     /// for the next one (the same value, bit for bit).
     pub fn clearance_near(&self, q: Vec2, cache: &mut Corners<f64>) -> f64 {
-        bilinear_cached(&self.lattice, q, cache, |r, c| self.distance_at(r, c))
+        let uniform = |[(r0, c0), .., (r1, c1)]: [(usize, usize); 4]| {
+            (self.uniform_over(|c| &c.squared, (r0, r1), (c0, c1)))
+                .map(|sq| metres(sq, self.resolution, self.band))
+        };
+        bilinear_cached(&self.lattice, q, cache, uniform, |r, c| {
+            self.distance_at(r, c)
+        })
     }
 
     /// Total potential (attractive + repulsive) of cell (`row`, `col`) towards `goal`.
@@ -581,30 +612,36 @@ mod tests {
     }
 
     /// A ship's cached samples, along a walk that crosses open water, the shore and land,
-    /// read what the uncached ones read, bit for bit.
+    /// read what plain bilinear sampling of every cell reads, bit for bit (whether
+    /// answered by a uniform tile, by corners kept from the last cells, or read afresh),
+    /// at resolutions that divide exactly (1, 0.5 m) and that do not (0.3 m).
     #[test]
     fn cached_samples_along_a_walk_equal_fresh_samples() {
+        use crate::map::bilinear;
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let map = random_map(&mut rng, 230, 250, 1.0);
-        let f = Fields::new(&map, PotentialParams::default());
-        let (mut force, mut clear) = (Corners::default(), Corners::default());
-        let mut q = Vec2::new(-3.0, 120.0);
-        for i in 0..20_000 {
-            let step = Vec2::new(rng.gen_range(-0.2..0.45), rng.gen_range(-0.3..0.3));
-            q += if i % 997 == 0 { step * 40.0 } else { step };
-            // Back in from beyond the right border, and bounced off the others.
-            if q.x > 255.0 {
-                q.x = -3.0;
+        for res in [1.0, 0.5, 0.3] {
+            let map = random_map(&mut rng, 230, 250, res);
+            let f = Fields::new(&map, PotentialParams::default());
+            let (rows, cols) = (f.rows(), f.cols());
+            let (mut force, mut clear) = (Corners::default(), Corners::default());
+            let mut q = Vec2::new(-3.0, 120.0) * res;
+            for i in 0..20_000 {
+                let step = Vec2::new(rng.gen_range(-0.2..0.45), rng.gen_range(-0.3..0.3));
+                q += if i % 997 == 0 { step * 40.0 } else { step } * res;
+                // Back in from beyond the right border, and bounced off the others.
+                if q.x > 255.0 * res {
+                    q.x = -3.0 * res;
+                }
+                q.y = q.y.clamp(-4.0 * res, 234.0 * res);
+                let a = bilinear(rows, cols, res, q, |r, c| f.force_at(r, c));
+                for b in [f.repulsive_force_near(q, &mut force), f.repulsive_force(q)] {
+                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "{q:?}");
+                }
+                let a = bilinear(rows, cols, res, q, |r, c| f.distance_at(r, c));
+                for b in [f.clearance_near(q, &mut clear), f.clearance(q)] {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{q:?}");
+                }
             }
-            q.y = q.y.clamp(-4.0, 234.0);
-            let (a, b) = (f.repulsive_force(q), f.repulsive_force_near(q, &mut force));
-            assert_eq!(
-                (a.x.to_bits(), a.y.to_bits()),
-                (b.x.to_bits(), b.y.to_bits()),
-                "{q:?}"
-            );
-            let (a, b) = (f.clearance(q), f.clearance_near(q, &mut clear));
-            assert_eq!(a.to_bits(), b.to_bits(), "{q:?}");
         }
     }
 

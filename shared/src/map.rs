@@ -131,6 +131,8 @@ pub struct GridMap {
     rows: usize,
     cols: usize,
     resolution: f64,
+    /// Division by `resolution`.
+    per_cell: Divisor,
     land: LandMask,
 }
 
@@ -175,6 +177,7 @@ impl GridMap {
             rows,
             cols,
             resolution,
+            per_cell: Divisor::new(resolution),
             land,
         })
     }
@@ -300,8 +303,8 @@ impl GridMap {
         if !self.contains(p) {
             return None;
         }
-        let c = ((p.x / self.resolution) as usize).min(self.cols - 1);
-        let from_bottom = ((p.y / self.resolution) as usize).min(self.rows - 1);
+        let c = (self.per_cell.quotient(p.x) as usize).min(self.cols - 1);
+        let from_bottom = (self.per_cell.quotient(p.y) as usize).min(self.rows - 1);
         Some((self.rows - 1 - from_bottom, c))
     }
 
@@ -389,12 +392,46 @@ impl<T: Sampled> Default for Corners<T> {
     }
 }
 
+/// Division by a fixed `d`, as a multiplication by `1 / d` when that gives the same
+/// value, bit for bit: when `d` is a power of two, whose reciprocal is exact, so both are
+/// the correctly rounded `x * 2^-k` (a division takes several times a multiplication's
+/// latency, and grid resolutions of 1, 0.5 or 2 m are the usual ones).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Divisor {
+    d: f64,
+    /// `1 / d` when exact.
+    inverse: Option<f64>,
+}
+
+impl Divisor {
+    pub fn new(d: f64) -> Self {
+        const EXPONENT: u64 = 0x7ff << 52;
+        let bits = d.to_bits();
+        let exponent = bits & EXPONENT;
+        // A normal positive number with an empty mantissa: 2^k.
+        let power_of_two =
+            d > 0.0 && exponent != 0 && exponent != EXPONENT && bits & ((1 << 52) - 1) == 0;
+        Self {
+            d,
+            inverse: power_of_two.then(|| 1.0 / d),
+        }
+    }
+
+    #[inline]
+    pub fn quotient(self, x: f64) -> f64 {
+        match self.inverse {
+            Some(inv) => x * inv,
+            None => x / self.d,
+        }
+    }
+}
+
 /// A grid's shape as [`bilinear`] uses it, the conversions to floats done once.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lattice {
     rows: usize,
     cols: usize,
-    res: f64,
+    per_cell: Divisor,
     rows_f: f64,
     last_col: f64,
     last_row: f64,
@@ -405,7 +442,7 @@ impl Lattice {
         Self {
             rows,
             cols,
-            res,
+            per_cell: Divisor::new(res),
             rows_f: rows as f64,
             last_col: (cols - 1) as f64,
             last_row: (rows - 1) as f64,
@@ -425,8 +462,11 @@ impl Lattice {
                 v
             }
         };
-        let fc = clamp(p.x / self.res - 0.5, self.last_col);
-        let fr = clamp(self.rows_f - p.y / self.res - 0.5, self.last_row);
+        let fc = clamp(self.per_cell.quotient(p.x) - 0.5, self.last_col);
+        let fr = clamp(
+            self.rows_f - self.per_cell.quotient(p.y) - 0.5,
+            self.last_row,
+        );
         // Both are clamped to 0..=cols-1 and 0..=rows-1 (or NaN, which casts to 0 as its
         // floor does), so the cast truncates to the floor without a libm call; through
         // u32, which holds any index of a map of at most MAX_CELLS cells, as it takes
@@ -444,11 +484,15 @@ impl Lattice {
 }
 
 /// [`bilinear`], reading the four cells through `cache` (the same value, bit for bit, when
-/// `at` is a function of the cell; the cells are the same whatever the weights).
+/// `at` gives a cell's value; the cells are the same whatever the weights). On a new set
+/// of cells, `uniform` may answer for all four at once (`Some(v)`: every one is `v`);
+/// otherwise the cells shared with the previous set (a ship moving on by one cell keeps
+/// two of them) are taken from the cache and only the others read.
 pub fn bilinear_cached<T>(
     lattice: &Lattice,
     p: Vec2,
     cache: &mut Corners<T>,
+    uniform: impl FnOnce([(usize, usize); 4]) -> Option<T>,
     at: impl Fn(usize, usize) -> T,
 ) -> T
 where
@@ -457,7 +501,19 @@ where
     let (key, weights) = lattice.corners(p);
     if cache.key != Some(key) {
         let cells = corner_cells(lattice.rows, lattice.cols, key);
-        cache.values = cells.map(|(r, c)| at(r, c));
+        cache.values = match uniform(cells) {
+            Some(v) => [v; 4],
+            None => {
+                let before = cache
+                    .key
+                    .map(|k| corner_cells(lattice.rows, lattice.cols, k));
+                let kept = |cell| before.and_then(|b| b.iter().position(|&c| c == cell));
+                cells.map(|cell| match kept(cell) {
+                    Some(i) => cache.values[i],
+                    None => at(cell.0, cell.1),
+                })
+            }
+        };
         cache.key = Some(key);
     }
     let [v0, v1, v2, v3] = cache.values;
@@ -530,6 +586,51 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Division by a power of two taken as a multiplication gives the division's bits
+    /// (a spread of magnitudes, signs, zeros, subnormals and infinities), and other
+    /// divisors are divided.
+    #[test]
+    fn a_divisor_gives_the_quotient_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let powers = [
+            1.0,
+            0.5,
+            2.0,
+            0.25,
+            1024.0,
+            2f64.powi(-1000),
+            2f64.powi(1000),
+        ];
+        let others = [0.3, 0.1, 3.0, 0.05, f64::MIN_POSITIVE / 2.0];
+        for d in powers {
+            assert!(Divisor::new(d).inverse.is_some(), "{d}");
+        }
+        for d in others {
+            assert!(Divisor::new(d).inverse.is_none(), "{d}");
+        }
+        let special = [
+            0.0,
+            -0.0,
+            1e-310,
+            -1e-310,
+            f64::INFINITY,
+            f64::MAX,
+            1.0,
+            -7.5,
+        ];
+        for d in powers.into_iter().chain(others) {
+            let div = Divisor::new(d);
+            let random = (0..20_000).map(|_| {
+                let x: f64 = rng.gen_range(-1.0..1.0);
+                x * 10f64.powi(rng.gen_range(-300..300))
+            });
+            for x in special.into_iter().chain(random) {
+                assert_eq!(div.quotient(x).to_bits(), (x / d).to_bits(), "{x} / {d}");
+            }
+        }
+    }
 
     #[test]
     fn png_round_trips_the_map() {
