@@ -69,7 +69,10 @@ fn main() {
 
     let world = World::prepare(&s, map).expect("world");
     let mut steps = 0u64;
-    let runs = 5;
+    // A run takes a few ms: many of them, after a few to warm up, so that the median is
+    // the loop's speed and not the host's noise.
+    let runs = 31;
+    time(3, || simulate(&s, &world, |_, _| {}));
     let sim_t = time(runs, || {
         let sum = simulate(&s, &world, |_, _| {});
         steps = sum.steps + 1;

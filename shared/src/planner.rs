@@ -446,8 +446,23 @@ impl TimedPath {
 
     /// Position at time `t` (clamped to the ends).
     pub fn position(&self, t: f64) -> Vec2 {
+        self.position_from(t, &mut 0)
+    }
+
+    /// [`TimedPath::position`] (the same value), searching first just after `cursor`, the
+    /// sample the caller's previous call ended at, and leaving it at this one's: a ship
+    /// steps a sample or two along the path, so most calls do not search at all.
+    pub fn position_from(&self, t: f64, cursor: &mut usize) -> Vec2 {
         let s = (t * self.speed).clamp(0.0, self.length());
-        let i = self.arclen.partition_point(|&a| a <= s);
+        let a = &self.arclen;
+        // The first sample beyond s, as partition_point finds it: i such that every
+        // sample before it is at or before s and it (if any) is beyond.
+        let first_beyond = |i: usize| (i == 0 || a[i - 1] <= s) && (i == a.len() || a[i] > s);
+        let from = (*cursor).min(a.len());
+        let i = (from..(from + 4).min(a.len() + 1))
+            .find(|&i| first_beyond(i))
+            .unwrap_or_else(|| a.partition_point(|&x| x <= s));
+        *cursor = i;
         if i == 0 {
             return self.samples[0];
         }
@@ -465,6 +480,40 @@ mod tests {
     use super::*;
     use crate::field::PotentialParams;
     use crate::map::Obstacle;
+
+    /// A cursor kept along the path, moved forwards, backwards and by jumps, finds the
+    /// position a fresh search finds, bit for bit.
+    #[test]
+    fn positions_from_a_cursor_equal_fresh_positions() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // Uneven samples, some repeated (zero-length spans).
+        let mut p = Vec2::zeros();
+        let pts: Vec<Vec2> = (0..500)
+            .map(|i| {
+                if i % 50 != 7 {
+                    p += Vec2::new(rng.gen_range(0.0..2.0), rng.gen_range(-1.0..1.0));
+                }
+                p
+            })
+            .collect();
+        let path = TimedPath::from_polyline(pts, 1.5);
+        let mut cursor = 0;
+        let mut t = -1.0;
+        for i in 0..20_000 {
+            t += match i % 1000 {
+                0 => rng.gen_range(-200.0..200.0),
+                1..=100 => -0.03,
+                _ => rng.gen_range(0.0..0.4),
+            };
+            let (a, b) = (path.position(t), path.position_from(t, &mut cursor));
+            assert_eq!(
+                (a.x.to_bits(), a.y.to_bits()),
+                (b.x.to_bits(), b.y.to_bits()),
+                "{t}"
+            );
+        }
+    }
 
     #[test]
     fn the_path_heading_follows_its_legs_and_holds_beyond_the_ends() {

@@ -46,12 +46,15 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
     let mut events = Vec::new();
     let mut monitor = Monitor::new(s, &world.path.timed);
     let sample_every = link_sample_every(s.dt);
+    // Steps until the next link sample (a countdown, not a division every step).
+    let mut to_sample = 0;
     loop {
         monitor.record(&world.map, &world.fields, &states);
         observer.step(&states, &events);
         events.clear();
         let k = states[0].step;
-        if k.is_multiple_of(sample_every) {
+        if to_sample == 0 {
+            to_sample = sample_every;
             for ship in ships.iter().filter(|sh| sh.in_degree() > 0) {
                 let links = ship.link_stats();
                 observer.links(
@@ -64,6 +67,7 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
                 );
             }
         }
+        to_sample -= 1;
         if monitor.finished() {
             break;
         }
@@ -73,10 +77,13 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
                 ship.receive(states[j as usize - 1]);
             }
         }
-        for (ship, slot) in ships.iter_mut().zip(states.iter_mut()) {
+        for ship in ships.iter_mut() {
             // The bus has just delivered every in-neighbour's state of this step.
-            *slot = ship.step().expect("every in-neighbour state was delivered");
+            assert!(ship.try_step(), "every in-neighbour state was delivered");
             events.extend(ship.take_events());
+        }
+        for (ship, slot) in ships.iter().zip(states.iter_mut()) {
+            *slot = *ship.state();
         }
     }
     let mut summary = monitor.summary(0.0);

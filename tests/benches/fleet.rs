@@ -133,7 +133,9 @@ fn core(t: &mut Table, case1: &Path, fifty: &Path) {
         let s = load(path);
         let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
         let mut steps = 0;
-        let d = time(5, || steps = simulate(&s, &world, |_, _| {}).steps + 1);
+        // Runs of a few ms to a tenth of a second: after warming up, the median of many.
+        time(3, || simulate(&s, &world, |_, _| {}));
+        let d = time(31, || steps = simulate(&s, &world, |_, _| {}).steps + 1);
         let rate = (steps * s.ships() as u64) as f64 / d.as_secs_f64();
         t.row(
             &format!("simulator loop, {name} (metrics included)"),

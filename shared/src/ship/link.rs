@@ -11,6 +11,7 @@ use crate::graph::ShipId;
 use crate::map::Vec2;
 
 use super::state::ShipState;
+use super::LinkPolicy;
 
 /// What happened to a state handed to [`super::Ship::receive`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,21 +79,23 @@ pub(super) struct Judge<'a> {
 }
 
 impl<'a> Judge<'a> {
+    /// `plan_quiet`: the policy's fault plan drops nothing (its
+    /// [`FaultPlan::drops_nothing`], judged once per ship).
     pub fn new(
-        faults: &'a FaultPlan,
+        policy: &'a LinkPolicy,
         live: &'a LiveFaults,
         own: &ShipState,
-        max_speed: f64,
         dt: f64,
+        plan_quiet: bool,
     ) -> Self {
         Self {
-            faults,
+            faults: &policy.faults,
             live,
             to: own.ship,
             receiver: own.pos,
-            max_speed,
+            max_speed: policy.max_speed,
             dt,
-            quiet: live.is_empty() && faults.drops_nothing(),
+            quiet: plan_quiet && live.is_empty(),
         }
     }
 }
@@ -122,6 +125,9 @@ pub(super) struct Link {
     /// The last state delivered (step, position): what the next one must be reachable
     /// from. Forgotten when the neighbour's liveliness goes (it may come back anywhere).
     reference: Option<(u64, Vec2)>,
+    /// The step of a held state already found reachable from `reference` as it still is
+    /// (forgotten when `reference` changes): delivering it needs no second check.
+    checked: Option<u64>,
 }
 
 impl Link {
@@ -143,6 +149,7 @@ impl Link {
             },
             live: true,
             reference: None,
+            checked: None,
         }
     }
 
@@ -158,13 +165,23 @@ impl Link {
             self.stats.implausible += 1;
             return Receipt::Implausible;
         }
+        // In order (the common case): after everything held.
+        if self.inbox.back().is_none_or(|held| held.step < s.step) {
+            self.inbox.push_back(s);
+            return self.accepted(s.step);
+        }
         match self.inbox.iter().position(|held| held.step >= s.step) {
             Some(i) if self.inbox[i].step == s.step => return Receipt::Duplicate,
             Some(i) => self.inbox.insert(i, s),
             None => self.inbox.push_back(s),
         }
+        self.accepted(s.step)
+    }
+
+    fn accepted(&mut self, step: u64) -> Receipt {
+        self.checked = self.reference.map(|_| step);
         self.stats.received += 1;
-        self.heard = self.heard.max(Some(s.step));
+        self.heard = self.heard.max(Some(step));
         self.down = false;
         Receipt::Accepted
     }
@@ -175,6 +192,7 @@ impl Link {
         if !alive {
             self.down_gap = true;
             self.reference = None;
+            self.checked = None;
         }
     }
 
@@ -184,6 +202,7 @@ impl Link {
         self.used = None;
         self.given_up = None;
         self.reference = None;
+        self.checked = None;
     }
 
     pub fn holds(&self, k: u64) -> bool {
@@ -208,7 +227,7 @@ impl Link {
     fn deliver(&mut self, s: ShipState, j: &Judge) {
         // Checked again against the state delivered just before it: a forgery far ahead
         // (whose step gap made it look reachable when it came) never enters the law.
-        if let Some(r) = self.reference {
+        if let Some(r) = self.reference.filter(|_| self.checked != Some(s.step)) {
             if !plausible_move(r, (s.step, s.pos), j.max_speed, j.dt) {
                 self.stats.implausible += 1;
                 return;
@@ -233,6 +252,7 @@ impl Link {
             None => {
                 self.last = Some(s);
                 self.reference = Some((s.step, s.pos));
+                self.checked = None;
             }
             Some(_) => self.stats.dropped += 1,
         }
@@ -243,7 +263,10 @@ impl Link {
         while self.inbox.front().is_some_and(|s| s.step < k) {
             self.inbox.pop_front();
         }
-        if let Some(s) = self.inbox.front().copied().filter(|s| s.step == k) {
+        if self.inbox.front().is_some_and(|s| s.step == k) {
+            // Copied out of the queue as it is (taking it as an Option moves its mode
+            // byte, the Option's niche, on its own: a stall when it is read back whole).
+            let s = self.inbox[0];
             self.inbox.pop_front();
             self.used = Some(k);
             self.deliver(s, j);

@@ -115,6 +115,10 @@ pub struct Ship {
     state: ShipState,
     links: Vec<Link>,
     policy: LinkPolicy,
+    /// `policy.max_age` in whole steps.
+    max_age_steps: u64,
+    /// The fault plan drops nothing (judged once: the plan never changes).
+    plan_quiet: bool,
     live_faults: LiveFaults,
     hold_since: Option<f64>,
     degraded_steps: u64,
@@ -125,6 +129,8 @@ pub struct Ship {
     force_cache: Corners<Vec2>,
     /// The leader's last step computed from its path, and the path's position there.
     path_at: Option<(u64, Vec2)>,
+    /// The leader's cursor along its path (where its last position was found).
+    path_cursor: usize,
     /// A kinetic model in place of the point model, when the scenario has one.
     kinetic: Option<Box<Kinetic>>,
 }
@@ -136,6 +142,8 @@ impl Ship {
             dt,
             state,
             links,
+            max_age_steps: (policy.max_age / dt).floor() as u64,
+            plan_quiet: policy.faults.drops_nothing(),
             policy,
             live_faults: LiveFaults::default(),
             hold_since: None,
@@ -144,6 +152,7 @@ impl Ship {
             scratch: Vec::new(),
             force_cache: Corners::default(),
             path_at: None,
+            path_cursor: 0,
             kinetic: None,
         }
     }
@@ -260,13 +269,9 @@ impl Ship {
         }
     }
 
-    fn max_age_steps(&self) -> u64 {
-        (self.policy.max_age / self.dt).floor() as u64
-    }
-
     /// Lockstep: whether every awaited in-neighbour's state for the current step is held.
     pub fn ready(&self) -> bool {
-        let (k, max_age) = (self.state.step, self.max_age_steps());
+        let (k, max_age) = (self.state.step, self.max_age_steps);
         self.links
             .iter()
             .all(|l| l.holds(k) || !l.awaits(k, max_age))
@@ -281,19 +286,27 @@ impl Ship {
 
     /// Lockstep: compute step k+1 if every awaited in-neighbour's step-k state is held.
     pub fn step(&mut self) -> Option<ShipState> {
+        self.try_step().then_some(self.state)
+    }
+
+    /// [`Ship::step`] in place: whether it stepped; the new state is [`Ship::state`].
+    /// (Its fields are written one by one; a caller that reads it whole a little later,
+    /// after stepping other ships, does not wait for those writes to land.)
+    pub fn try_step(&mut self) -> bool {
         if !self.ready() {
-            return None;
+            return false;
         }
         let k = self.state.step;
         let judge = Judge::new(
-            &self.policy.faults,
+            &self.policy,
             &self.live_faults,
             &self.state,
-            self.policy.max_speed,
             self.dt,
+            self.plan_quiet,
         );
         self.links.iter_mut().for_each(|l| l.use_step(k, &judge));
-        Some(self.advance())
+        self.advance();
+        true
     }
 
     /// Realtime: compute step k+1 from the latest delivered state of each in-neighbour
@@ -301,27 +314,35 @@ impl Ship {
     /// states older than `max_age` leave the law. Returns the new state.
     pub fn step_latest(&mut self) -> ShipState {
         let judge = Judge::new(
-            &self.policy.faults,
+            &self.policy,
             &self.live_faults,
             &self.state,
-            self.policy.max_speed,
             self.dt,
+            self.plan_quiet,
         );
         let now = self.state.t;
         self.links
             .iter_mut()
             .for_each(|l| l.use_arrived(now, &judge));
-        self.advance()
+        self.advance();
+        self.state
     }
 
     /// Build the neighbour view at the current step, update the mode, and step.
-    fn advance(&mut self) -> ShipState {
+    fn advance(&mut self) {
         let k = self.state.step;
         let (fields, params, reference, leader) = match &self.role {
             Role::Leader { path } => {
                 // The path's position of step k is known when step k came from the path.
                 let before = self.path_at.filter(|&(at, _)| at == k).map(|(_, p)| p);
-                let target = leader_state_after(self.state.ship, path, self.dt, k + 1, before);
+                let target = leader_state_after(
+                    self.state.ship,
+                    path,
+                    self.dt,
+                    k + 1,
+                    before,
+                    &mut self.path_cursor,
+                );
                 self.path_at = Some((k + 1, target.pos));
                 self.state = match &mut self.kinetic {
                     None => target,
@@ -330,7 +351,7 @@ impl Ship {
                         kin.lead(&self.state, &target, at_k, self.dt)
                     }
                 };
-                return self.state;
+                return;
             }
             Role::Follower {
                 fields,
@@ -375,7 +396,7 @@ impl Ship {
             Frame::Path => reference.heading((k + 1) as f64 * self.dt),
         };
         let (dt, own) = (self.dt, &self.state);
-        let mut next = match &mut self.kinetic {
+        let next = match &mut self.kinetic {
             None => follower_step(force, heading, params, dt, own, neighbours),
             Some(kin) => {
                 let c = follower_command(force, heading, params, dt, own, neighbours);
@@ -383,13 +404,14 @@ impl Ship {
             }
         };
         self.scratch = views;
-        next.mode = mode;
-        next.leader_hops = leader_hops;
         if mode != Mode::Normal {
             self.degraded_steps += 1;
         }
-        self.state = next;
-        next
+        self.state = ShipState {
+            mode,
+            leader_hops,
+            ..next
+        };
     }
 }
 

@@ -142,6 +142,7 @@ pub struct Command {
 /// k+1), and the deviation (always in world axes on the wire) is rate-limited towards the
 /// target turned into world axes, so a turning frame turns the deviation at most at
 /// `max_deviation_rate`.
+#[inline]
 pub fn follower_command<'a>(
     force: Vec2,
     path_heading: f64,
@@ -184,6 +185,7 @@ pub fn follower_command<'a>(
 
 /// Follower step k -> k+1 of the thesis's point model (u = ẋ): [`follower_command`], then
 /// one Euler step at the commanded velocity (u = 0 without neighbours).
+#[inline]
 pub fn follower_step<'a>(
     force: Vec2,
     path_heading: f64,
@@ -207,26 +209,26 @@ pub fn follower_step<'a>(
 
 /// Leader state at step k on its timed path.
 pub fn leader_state(ship: ShipId, path: &TimedPath, dt: f64, step: u64) -> ShipState {
-    leader_state_after(ship, path, dt, step, None)
+    leader_state_after(ship, path, dt, step, None, &mut 0)
 }
 
 /// [`leader_state`], given the path's position at step k - 1 when the caller has it
-/// (`path.position((k - 1) dt)`, so the result is the same).
+/// (`path.position((k - 1) dt)`, so the result is the same), and the caller's cursor
+/// along the path ([`TimedPath::position_from`]).
 pub fn leader_state_after(
     ship: ShipId,
     path: &TimedPath,
     dt: f64,
     step: u64,
     before: Option<Vec2>,
+    cursor: &mut usize,
 ) -> ShipState {
     let t = step as f64 * dt;
-    let pos = path.position(t);
-    let vel = if step == 0 {
-        Vec2::zeros()
-    } else {
-        let before = before.unwrap_or_else(|| path.position((step - 1) as f64 * dt));
-        (pos - before) / dt
-    };
+    // The step before first, so the cursor only moves forward.
+    let before = (step > 0)
+        .then(|| before.unwrap_or_else(|| path.position_from((step - 1) as f64 * dt, cursor)));
+    let pos = path.position_from(t, cursor);
+    let vel = before.map_or_else(Vec2::zeros, |b| (pos - b) / dt);
     ShipState {
         vel,
         t,
