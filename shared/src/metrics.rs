@@ -131,6 +131,49 @@ impl Summary {
     }
 }
 
+/// The smallest squared distance between two of `states` and the number of pairs closer
+/// than `min_separation`: what the loop over all pairs finds, bit for bit, from a sweep
+/// along x that compares a ship only with those within the distance that can still
+/// matter (the nearest so far, or the separation). `order` is the last call's order by x,
+/// which a ship rarely leaves from one step to the next: sorting it again is nearly free.
+/// Squared distances, the root taken only where it can matter: the square root is
+/// monotonic, so the nearest pair's root is the smallest distance, and a square well above
+/// the separation's cannot have a root below it.
+fn nearest_pairs(states: &[ShipState], order: &mut Vec<usize>, min_separation: f64) -> (f64, u64) {
+    let near = min_separation * min_separation * (1.0 + 1e-9);
+    if order.len() != states.len() {
+        *order = (0..states.len()).collect();
+    }
+    let x = |i: usize| states[i].pos.x;
+    for k in 1..order.len() {
+        let mut j = k;
+        while j > 0 && x(order[j - 1]).total_cmp(&x(order[j])).is_gt() {
+            order.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    let (mut nearest, mut collisions) = (f64::INFINITY, 0);
+    for (k, &i) in order.iter().enumerate() {
+        let a = states[i].pos;
+        for &j in &order[k + 1..] {
+            let b = states[j].pos;
+            // x only grows along the order, so neither does the gap (NaN never stops it):
+            // every pair beyond is at least this far apart.
+            let dx = b.x - a.x;
+            if dx * dx > nearest.max(near) {
+                break;
+            }
+            // (a - b) and (b - a) square to the same bits.
+            let d2 = (a - b).norm_squared();
+            nearest = nearest.min(d2);
+            if d2 <= near && d2.sqrt() < min_separation {
+                collisions += 1;
+            }
+        }
+    }
+    (nearest, collisions)
+}
+
 /// Accumulates metrics step by step.
 #[derive(Debug, Clone)]
 pub struct Monitor {
@@ -155,6 +198,8 @@ pub struct Monitor {
     present: Vec<bool>,
     /// Each ship's last clearance sample's corners.
     clearance: Vec<Corners<f64>>,
+    /// The last step's states in order of x (indices), where the next sort starts.
+    by_x: Vec<usize>,
     /// The leader's plan, when the shapes are in its path frame (the end's S1 turns with
     /// it).
     path_frame: Option<Arc<TimedPath>>,
@@ -207,6 +252,7 @@ impl Monitor {
             all_stopped: false,
             present: vec![false; n],
             clearance: vec![Corners::default(); n],
+            by_x: Vec::new(),
             path_frame: (s.formation.frame == Frame::Path).then(|| path.clone()),
         }
     }
@@ -237,20 +283,8 @@ impl Monitor {
             self.last[i] = Some(*s);
             self.present[i] = true;
         }
-        // Squared distances, the root taken only where it can matter: the square root is
-        // monotonic, so the nearest pair's root is the smallest distance, and a square
-        // well above the separation's cannot have a root below it.
-        let near = self.min_separation * self.min_separation * (1.0 + 1e-9);
-        let mut nearest = f64::INFINITY;
-        for (i, a) in states.iter().enumerate() {
-            for b in &states[i + 1..] {
-                let d2 = (a.pos - b.pos).norm_squared();
-                nearest = nearest.min(d2);
-                if d2 <= near && d2.sqrt() < self.min_separation {
-                    self.ship_collisions += 1;
-                }
-            }
-        }
+        let (nearest, collisions) = nearest_pairs(states, &mut self.by_x, self.min_separation);
+        self.ship_collisions += collisions;
         self.min_sep = self.min_sep.min(nearest.sqrt());
         if let Some(l) = leader {
             if self.arrival.is_none() && (l.pos - self.goal).norm() <= self.goal_tolerance {
@@ -338,6 +372,62 @@ impl Monitor {
             ships,
             links: Vec::new(),
             planner: Default::default(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The sweep finds the all-pairs minimum and collision count, bit for bit, step after
+    /// step of a fleet that moves, crosses, piles up on one spot, and has ships at
+    /// infinity or NaN, with the fleet's size changing.
+    #[test]
+    fn the_sweep_finds_what_all_pairs_find() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let mut order = Vec::new();
+        let mut states: Vec<ShipState> = Vec::new();
+        for step in 0..3000 {
+            if step % 300 == 0 {
+                let n = rng.gen_range(0..40);
+                states = (0..n)
+                    .map(|i| {
+                        let p = Vec2::new(rng.gen_range(0.0..300.0), rng.gen_range(0.0..60.0));
+                        ShipState::at_rest(i + 1, p, Vec2::zeros())
+                    })
+                    .collect();
+            }
+            for s in &mut states {
+                s.pos += Vec2::new(rng.gen_range(-3.0..3.0), rng.gen_range(-1.0..1.0));
+                match rng.gen_range(0..400) {
+                    0 => s.pos = Vec2::new(100.0, 30.0),
+                    1 => s.pos.x = f64::NAN,
+                    2 => s.pos.x = -f64::NAN,
+                    3 => s.pos.x = f64::INFINITY,
+                    4 => s.pos.y = f64::NAN,
+                    _ => {}
+                }
+            }
+            let min_separation = 5.0;
+            let near = min_separation * min_separation * (1.0 + 1e-9);
+            let (mut nearest, mut collisions) = (f64::INFINITY, 0);
+            for (i, a) in states.iter().enumerate() {
+                for b in &states[i + 1..] {
+                    let d2 = (a.pos - b.pos).norm_squared();
+                    nearest = nearest.min(d2);
+                    if d2 <= near && d2.sqrt() < min_separation {
+                        collisions += 1;
+                    }
+                }
+            }
+            let (got, count) = nearest_pairs(&states, &mut order, min_separation);
+            assert_eq!(
+                (got.to_bits(), count),
+                (nearest.to_bits(), collisions),
+                "step {step}"
+            );
         }
     }
 }
