@@ -97,6 +97,12 @@ pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
 
 /// Draw `fig` as a PNG at `png`, and as an SVG at `svg` when given.
 pub fn render(fig: &impl Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
+    render_png(fig, png)?;
+    svg.map_or(Ok(()), |svg| render_svg(fig, svg))
+}
+
+/// Draw `fig` as a PNG at `png`.
+pub fn render_png(fig: &impl Figure, png: &Path) -> Result<()> {
     register_font();
     let (w, h) = fig.size();
     let mut buf = vec![255u8; (w * h * 3) as usize];
@@ -109,53 +115,82 @@ pub fn render(fig: &impl Figure, png: &Path, svg: Option<&Path>) -> Result<()> {
     }
     let img = image::RgbImage::from_raw(w, h, buf).ok_or_else(|| anyhow!("bad image buffer"))?;
     img.save_with_format(png, image::ImageFormat::Png)
-        .with_context(|| format!("cannot write {}", png.display()))?;
-    if let Some(svg) = svg {
-        let root = SVGBackend::new(svg, (w, h)).into_drawing_area();
-        fig.draw(&root)
-            .map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
-        root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e:?}", svg.display()))?;
-    }
-    Ok(())
+        .with_context(|| format!("cannot write {}", png.display()))
 }
 
-/// Every plot of a run in `out`; the files written. The trajectories, the largest, are
-/// drawn on a thread of their own while the others are drawn here.
+/// Draw `fig` as an SVG at `svg`.
+pub fn render_svg(fig: &impl Figure, svg: &Path) -> Result<()> {
+    register_font();
+    let root = SVGBackend::new(svg, fig.size()).into_drawing_area();
+    fig.draw(&root)
+        .map_err(|e| anyhow!("drawing {}: {e}", svg.display()))?;
+    root.present()
+        .map_err(|e| anyhow!("cannot write {}: {e:?}", svg.display()))
+}
+
+/// A file of a figure being drawn on a thread of its own.
+type Drawing<'scope> = (PathBuf, std::thread::ScopedJoinHandle<'scope, Result<()>>);
+
+/// Start drawing `fig` as a PNG at `out/name.png` and, with `svg`, as an SVG beside it:
+/// each file on a thread of its own (the two are as slow as each other, and the
+/// deviations' alone took as long as every other plot together).
+fn draw_files<'scope, 'env, F: Figure + Sync>(
+    scope: &'scope std::thread::Scope<'scope, 'env>,
+    fig: &'env F,
+    out: &Path,
+    name: &str,
+    svg: bool,
+    drawings: &mut Vec<Drawing<'scope>>,
+) {
+    let png = out.join(format!("{name}.png"));
+    let at = png.clone();
+    drawings.push((png, scope.spawn(move || render_png(fig, &at))));
+    if svg {
+        let svg = out.join(format!("{name}.svg"));
+        let at = svg.clone();
+        drawings.push((svg, scope.spawn(move || render_svg(fig, &at))));
+    }
+}
+
+/// Every plot of a run in `out`; the files written. Every file is drawn on a thread of
+/// its own; the first error is told once all have finished.
 pub fn write_all(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<Vec<PathBuf>> {
-    let both = |name: &str| {
-        (
-            out.join(format!("{name}.png")),
-            out.join(format!("{name}.svg")),
-        )
-    };
-    let (png, svg) = both("trajectories");
-    let mut written = vec![png.clone(), svg.clone()];
+    let trajectories = Trajectories::new(s, world, data);
+    let deviations = (s.ships() > 1).then(|| Deviations::new(s, data));
+    let field = Field::new(s, world);
+    let comms = (data.any_loss() || data.events.iter().any(|e| e.ship.is_some()))
+        .then(|| Comms::new(s, data));
     std::thread::scope(|scope| {
-        let trajectories =
-            scope.spawn(|| render(&Trajectories::new(s, world, data), &png, Some(&svg)));
-        let others = (|| {
-            if s.ships() > 1 {
-                let (png, svg) = both("deviations");
-                render(&Deviations::new(s, data), &png, Some(&svg))?;
-                written.extend([png, svg]);
+        let mut drawings = Vec::new();
+        draw_files(
+            scope,
+            &trajectories,
+            out,
+            "trajectories",
+            true,
+            &mut drawings,
+        );
+        if let Some(d) = &deviations {
+            draw_files(scope, d, out, "deviations", true, &mut drawings);
+        }
+        draw_files(scope, &field, out, "field", false, &mut drawings);
+        if let Some(c) = &comms {
+            draw_files(scope, c, out, "comms", false, &mut drawings);
+        }
+        let mut written = Vec::new();
+        let mut first_error = None;
+        for (path, drawing) in drawings {
+            let done = (drawing.join())
+                .unwrap_or_else(|_| Err(anyhow!("drawing {} panicked", path.display())));
+            match done {
+                Ok(()) => written.push(path),
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
             }
-            let field = out.join("field.png");
-            render(&Field::new(s, world), &field, None)?;
-            written.push(field);
-            if data.any_loss() || data.events.iter().any(|e| e.ship.is_some()) {
-                let comms = out.join("comms.png");
-                render(&Comms::new(s, data), &comms, None)?;
-                written.push(comms);
-            }
-            Ok::<_, anyhow::Error>(())
-        })();
-        let trajectories = trajectories
-            .join()
-            .map_err(|_| anyhow!("drawing the trajectories panicked"))?;
-        trajectories.and(others)
-    })?;
-    Ok(written)
+        }
+        first_error.map_or(Ok(written), Err)
+    })
 }
 
 /// Colours of ships: a qualitative palette for small fleets, a ramp by id for large ones
