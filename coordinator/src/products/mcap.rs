@@ -24,7 +24,7 @@ use super::board::Board;
 use super::cdr;
 use super::data::RunData;
 use super::overview::{map_png, Overview};
-use super::scene;
+use super::{scene, scene_json};
 use crate::merge::read_rows;
 
 pub const FILE: &str = "telemetry.mcap";
@@ -123,6 +123,8 @@ struct Log<W: Write + Seek> {
     seq: Vec<u32>,
     /// The bytes of the message being written.
     buf: Vec<u8>,
+    /// The text of the scene update being written.
+    scene: String,
 }
 
 impl<W: Write + Seek> Log<W> {
@@ -135,6 +137,15 @@ impl<W: Write + Seek> Log<W> {
     fn put(&mut self, channel: u16, t: f64, json: &impl Serialize) -> Result<()> {
         let data = serde_json::to_vec(json)?;
         self.put_bytes(channel, t, &data)
+    }
+
+    fn put_scene(&mut self, channel: u16, t: f64, update: &scene::SceneUpdate) -> Result<()> {
+        let mut json = std::mem::take(&mut self.scene);
+        json.clear();
+        scene_json::push_update(&mut json, update);
+        let r = self.put_bytes(channel, t, json.as_bytes());
+        self.scene = json;
+        r
     }
 
     fn put_bytes(&mut self, channel: u16, t: f64, data: &[u8]) -> Result<()> {
@@ -224,6 +235,7 @@ impl Stream {
             w,
             seq: Vec::new(),
             buf: Vec::with_capacity(cdr::LEN),
+            scene: String::new(),
         };
         let (width, height) = world.map.size();
         let overview = Overview::new(s, world);
@@ -237,7 +249,7 @@ impl Stream {
             attach(&mut log, "map.png", "image/png", map_png(&world.map))?;
             let channels = Channels::declare(&mut log, s.ships())?;
             let background = scene::background(&world.map, &overview);
-            log.put(channels.scene, 0.0, &background)?;
+            log.put_scene(channels.scene, 0.0, &background)?;
             Ok::<_, anyhow::Error>(channels)
         })();
         let channels = start.with_context(|| format!("cannot write {}", path.display()))?;
@@ -327,7 +339,7 @@ impl Stream {
     /// Log a scene frame of the board at `t`.
     fn frame(&mut self, t: f64) -> Result<()> {
         let frame = scene::frame(&self.board.frame(None), ns(t), self.leader, self.ship_size);
-        self.log.put(self.channels.scene, t, &frame)
+        self.log.put_scene(self.channels.scene, t, &frame)
     }
 }
 
@@ -513,6 +525,7 @@ mod recordings {
             w,
             seq: Vec::new(),
             buf: Vec::new(),
+            scene: String::new(),
         };
         let overview = serde_json::to_vec(&Overview::new(s, world)).unwrap();
         attach(&mut log, "overview.json", "application/json", overview).unwrap();

@@ -10,6 +10,7 @@ pub mod mcap;
 pub mod overview;
 pub mod plots;
 pub mod scene;
+pub mod scene_json;
 pub mod table;
 
 use std::path::{Path, PathBuf};

@@ -31,8 +31,9 @@ impl Time {
 /// A scene is drawn, not measured: its lengths go to the millimetre and its colour
 /// channels to 1/1000 (a byte is 1/255; the exact states are on the state channels), and
 /// a whole number is written as one (`0`, `1`): a frame's JSON is about 40 % shorter and
-/// much quicker to write.
-fn three_places<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+/// much quicker to write. The scenes are written by [`super::scene_json`]; this is the
+/// reference it is tested against.
+pub(crate) fn three_places_serde<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     let r = (v * 1000.0).round() / 1000.0;
     if r.fract() == 0.0 && r.abs() < 1e15 {
         s.serialize_i64(r as i64)
@@ -43,23 +44,23 @@ fn three_places<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> 
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Vector3 {
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub x: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub y: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub z: f64,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Quaternion {
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub x: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub y: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub z: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub w: f64,
 }
 
@@ -85,13 +86,13 @@ impl Pose {
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Color {
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub r: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub g: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub b: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub a: f64,
 }
 
@@ -106,15 +107,15 @@ const fn rgb(r: u8, g: u8, b: u8) -> Color {
 
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Point3 {
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub x: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub y: f64,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub z: f64,
 }
 
-fn p(x: f64, y: f64) -> Point3 {
+pub fn p(x: f64, y: f64) -> Point3 {
     Point3 { x, y, z: 0.0 }
 }
 
@@ -144,7 +145,7 @@ pub struct LinePrimitive {
 pub struct TextPrimitive {
     pub pose: Pose,
     pub billboard: bool,
-    #[serde(serialize_with = "three_places")]
+    #[serde(serialize_with = "three_places_serde")]
     pub font_size: f64,
     pub scale_invariant: bool,
     pub color: Color,
