@@ -180,13 +180,23 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
     let timed = &world.path.timed;
     let mut text = String::from("t,x,y,vx,vy\n");
     let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
+    // One cursor along the path for every step, each position kept for the next step's
+    // velocity: the same states as `leader_state` at each step on its own.
+    let (mut cursor, mut before) = (0, None);
     for k in 0..=steps {
-        let st = shared::ship::leader_state(s.leader_id(), timed, s.dt, k);
-        let _ = writeln!(
-            text,
-            "{:?},{:?},{:?},{:?},{:?}",
-            st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y
-        );
+        let st =
+            shared::ship::leader_state_after(s.leader_id(), timed, s.dt, k, before, &mut cursor);
+        before = Some(st.pos);
+        for (i, v) in [st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y]
+            .into_iter()
+            .enumerate()
+        {
+            if i > 0 {
+                text.push(',');
+            }
+            shared::decimal::push_f64(&mut text, v);
+        }
+        text.push('\n');
     }
     std::fs::write(out.join("path.csv"), text)
         .with_context(|| format!("cannot write {}", out.join("path.csv").display()))

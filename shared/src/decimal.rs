@@ -7,17 +7,19 @@
 //! 1e16, without a `+`), and an exact tie between two nearest shortest decimals (the two
 //! round it differently). A tie needs the value to be exactly halfway between them, which
 //! fixes its lowest set bit; a value whose lowest bit is anywhere else takes `zmij`'s text,
-//! and the rare rest (and anything outside `zmij`'s plain range) takes `{:?}`'s.
+//! and the rare rest (and 1e-5..1e-4, and from 1e16, where the forms differ) takes `{:?}`'s.
 
 use std::fmt::Write;
 
 /// Append `v` as `{:?}` prints it.
 pub fn push_f64(out: &mut String, v: f64) {
     let a = v.abs();
-    if a == 0.0 || (1e-4..1e16).contains(&a) {
+    // zmij writes the plain form for decimal exponents -5..=15 and the exponent form below
+    // them as `{:?}` does (`1.25e-7`): only 1e-5..1e-4, plain for one and not the other,
+    // and from 1e16, where zmij writes `e+16`, are left to `{:?}`.
+    if a < 1e-5 || (1e-4..1e16).contains(&a) {
         let mut buf = zmij::Buffer::new();
         let text = buf.format_finite(v);
-        // In this range zmij writes the plain form (its decimal exponents -5..=15).
         if v == 0.0 || !tie_possible(v) || last_digit(text).is_some_and(|e| lowest_bit(v) != e - 1)
         {
             out.push_str(text);
@@ -129,6 +131,14 @@ mod tests {
             f64::NEG_INFINITY,
         ];
         special.into_iter().for_each(same_as_debug);
+        // Around the edges of the two forms, a thousand doubles either side.
+        for edge in [1e-5, 1e-4, 1e16, 1e-300, f64::MIN_POSITIVE] {
+            for d in -1000i64..=1000 {
+                let v = f64::from_bits(edge.to_bits().wrapping_add_signed(d));
+                same_as_debug(v);
+                same_as_debug(-v);
+            }
+        }
         // xorshift: any bit pattern, positions on a map, 1/20 steps, every magnitude.
         let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
         for _ in 0..300_000 {
@@ -140,6 +150,8 @@ mod tests {
             same_as_debug(w);
             same_as_debug((w * 20.0).round() / 20.0);
             same_as_debug(w * 10f64.powi((x % 40) as i32 - 20));
+            // The tiny residuals of a run (a velocity of 1e-14 m/s), every exponent form.
+            same_as_debug(w * 10f64.powi(-((x % 320) as i32) - 6));
         }
     }
 
