@@ -89,7 +89,9 @@ type Counts = (f64, u64, u64);
 #[derive(Debug, Clone)]
 pub struct Board {
     links: Vec<(ShipId, ShipId)>,
-    states: BTreeMap<ShipId, ShipState>,
+    /// Each ship's latest state, by ship id (index 0 unused): looked up for every state
+    /// logged.
+    states: Vec<Option<ShipState>>,
     status: BTreeMap<ShipId, Status>,
     /// Links whose receiver reported them lost and not yet restored.
     cut: BTreeSet<(ShipId, ShipId)>,
@@ -120,7 +122,7 @@ impl Board {
     fn with_links(ships: usize, links: Vec<(ShipId, ShipId)>) -> Self {
         Self {
             links,
-            states: BTreeMap::new(),
+            states: Vec::new(),
             status: (1..=ships as ShipId).map(|i| (i, Status::Alive)).collect(),
             cut: BTreeSet::new(),
             lossy: BTreeSet::new(),
@@ -141,12 +143,13 @@ impl Board {
         if st.step >= self.step {
             (self.step, self.t) = (st.step, st.t);
         }
-        let newer = self
-            .states
-            .get(&st.ship)
-            .is_none_or(|old| old.step <= st.step);
-        if newer {
-            self.states.insert(st.ship, *st);
+        let i = st.ship as usize;
+        if i >= self.states.len() {
+            self.states.resize(i + 1, None);
+        }
+        let slot = &mut self.states[i];
+        if slot.is_none_or(|old| old.step <= st.step) {
+            *slot = Some(*st);
         }
     }
 
@@ -219,7 +222,7 @@ impl Board {
     }
 
     pub fn frame(&self, ended: Option<String>) -> Frame {
-        let ships = (self.states.values())
+        let ships = (self.states.iter().flatten())
             .map(|st| ShipView {
                 ship: st.ship,
                 x: st.pos.x,

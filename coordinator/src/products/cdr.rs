@@ -16,43 +16,27 @@ const HEADER: [u8; 4] = [0, 1, 0, 0];
 /// Bytes of an encoded state.
 pub const LEN: usize = 116;
 
-/// CDR aligns each primitive to its size, counted from the end of the header.
-struct Writer<'a>(&'a mut Vec<u8>);
-
-impl Writer<'_> {
-    fn align(&mut self, n: usize) {
-        while !(self.0.len() - HEADER.len()).is_multiple_of(n) {
-            self.0.push(0);
-        }
-    }
-    fn f64(&mut self, v: f64) {
-        self.align(8);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn u64(&mut self, v: u64) {
-        self.align(8);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-    fn u32(&mut self, v: u32) {
-        self.align(4);
-        self.0.extend_from_slice(&v.to_le_bytes());
-    }
-}
-
-/// Replace `out` with the state's message.
+/// Replace `out` with the state's message. CDR aligns each primitive to its size,
+/// counted from the end of the header; with the schema's fields in order that puts them
+/// at these fixed offsets (the tests check the layout against the schema).
 pub fn encode(s: &ShipState, out: &mut Vec<u8>) {
-    out.clear();
-    out.extend_from_slice(&HEADER);
-    let mut w = Writer(out);
-    w.u64(s.step);
-    w.f64(s.t);
-    w.u32(s.ship);
-    for v in shared::telemetry::motion_columns(s) {
-        w.f64(v);
+    let mut m = [0u8; LEN];
+    m[..4].copy_from_slice(&HEADER);
+    let body = &mut m[HEADER.len()..];
+    body[0..8].copy_from_slice(&s.step.to_le_bytes());
+    body[8..16].copy_from_slice(&s.t.to_le_bytes());
+    body[16..20].copy_from_slice(&s.ship.to_le_bytes());
+    // 4 bytes of padding, then the eight motion columns.
+    for (i, v) in shared::telemetry::motion_columns(s).into_iter().enumerate() {
+        body[24 + 8 * i..32 + 8 * i].copy_from_slice(&v.to_le_bytes());
     }
-    w.0.extend_from_slice(&[s.mode.code(), s.leader_hops]);
-    w.f64(s.psi);
-    w.f64(s.r);
+    body[88] = s.mode.code();
+    body[89] = s.leader_hops;
+    // 6 bytes of padding to the next f64.
+    body[96..104].copy_from_slice(&s.psi.to_le_bytes());
+    body[104..112].copy_from_slice(&s.r.to_le_bytes());
+    out.clear();
+    out.extend_from_slice(&m);
 }
 
 /// Read a message back: the state [`encode`] wrote, or what is wrong with it.
@@ -119,21 +103,65 @@ mod tests {
 
     #[test]
     fn the_layout_is_the_schemas_in_order_with_cdr_alignment() {
+        // Each field of the schema, placed by the CDR rule (aligned to its size from the
+        // end of the header), holds the state's value there; the rest is zero padding.
+        let st = state();
         let mut buf = Vec::new();
-        encode(&state(), &mut buf);
-        let body = &buf[4..];
+        encode(&st, &mut buf);
         assert_eq!(&buf[..4], &[0, 1, 0, 0]);
-        assert_eq!(&body[0..8], &7u64.to_le_bytes()); // step
-        assert_eq!(&body[16..20], &3u32.to_le_bytes()); // ship, then 4 bytes of padding
-        assert_eq!(&body[20..24], &[0; 4]);
-        assert_eq!(&body[24..32], &(1.0f64 / 3.0).to_le_bytes()); // x
-        assert_eq!(&body[88..90], &[2, 255]); // mode, leader_hops, then padding to 8
-        assert_eq!(&body[96..104], &3.0f64.to_le_bytes()); // psi
-                                                           // The field order is the schema's.
-        let fields: Vec<&str> = (SCHEMA.lines())
+        let body = &buf[4..];
+        let value = |name: &str| -> Vec<u8> {
+            let f = |v: f64| v.to_le_bytes().to_vec();
+            match name {
+                "step" => st.step.to_le_bytes().to_vec(),
+                "t" => f(st.t),
+                "ship" => st.ship.to_le_bytes().to_vec(),
+                "x" => f(st.pos.x),
+                "y" => f(st.pos.y),
+                "vx" => f(st.vel.x),
+                "vy" => f(st.vel.y),
+                "dx" => f(st.dev.x),
+                "dy" => f(st.dev.y),
+                "ddx" => f(st.dev_rate.x),
+                "ddy" => f(st.dev_rate.y),
+                "mode" => vec![st.mode.code()],
+                "leader_hops" => vec![st.leader_hops],
+                "psi" => f(st.psi),
+                "r" => f(st.r),
+                other => panic!("field {other} not in the test"),
+            }
+        };
+        let (mut at, mut fields, mut used) = (0usize, Vec::new(), vec![false; body.len()]);
+        for line in SCHEMA
+            .lines()
             .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-            .filter_map(|l| l.split_whitespace().nth(1))
-            .collect();
+        {
+            let mut words = line.split_whitespace();
+            let (kind, name) = (words.next().unwrap(), words.next().unwrap());
+            let size = match kind {
+                "uint64" | "float64" => 8,
+                "uint32" => 4,
+                "uint8" => 1,
+                other => panic!("type {other} not in the test"),
+            };
+            at = at.next_multiple_of(size);
+            assert_eq!(
+                &body[at..at + size],
+                value(name).as_slice(),
+                "{name} at {at}"
+            );
+            used[at..at + size].iter_mut().for_each(|u| *u = true);
+            fields.push(name);
+            at += size;
+        }
+        assert_eq!(
+            at.next_multiple_of(8),
+            body.len(),
+            "no bytes after the last field"
+        );
+        for (i, b) in body.iter().enumerate().filter(|(i, _)| !used[*i]) {
+            assert_eq!(*b, 0, "padding at {i}");
+        }
         assert_eq!(
             fields,
             shared::telemetry::KINETIC_HEADER

@@ -309,7 +309,10 @@ impl Stream {
 
     /// Log a ship's state of the step begun.
     pub fn state(&mut self, st: &ShipState) -> Result<()> {
-        let Some(&ch) = self.channels.ships.get(&st.ship) else {
+        let Some(&ch) = (st.ship as usize)
+            .checked_sub(1)
+            .and_then(|i| self.channels.ships.get(i))
+        else {
             bail!(
                 "telemetry has ship {}, the scenario has {}",
                 st.ship,
@@ -365,8 +368,8 @@ struct Channels {
     scene: u16,
     events: u16,
     links: u16,
-    /// Each ship's state channel, by ship id.
-    ships: BTreeMap<ShipId, u16>,
+    /// Each ship's state channel, at its id - 1.
+    ships: Vec<u16>,
 }
 
 impl Channels {
@@ -389,16 +392,14 @@ impl Channels {
         let scene = log.channel("/fleet/scene", scene_schema, "json")?;
         let events = log.channel("/fleet/events", event_schema, "json")?;
         let links = log.channel("/fleet/links", links_schema, "json")?;
-        let mut by_ship = BTreeMap::new();
-        for id in 1..=ships as ShipId {
-            let topic = format!("/ship/{id}/state");
-            by_ship.insert(id, log.channel(&topic, state_schema, "cdr")?);
-        }
+        let ships = (1..=ships as ShipId)
+            .map(|id| log.channel(&format!("/ship/{id}/state"), state_schema, "cdr"))
+            .collect::<Result<_>>()?;
         Ok(Self {
             scene,
             events,
             links,
-            ships: by_ship,
+            ships,
         })
     }
 }
