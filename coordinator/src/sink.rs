@@ -37,8 +37,12 @@ type Block = Arc<Vec<Item>>;
 /// that the writers start early and the blocks in flight stay a few MB.
 const BLOCK: usize = 4096;
 
-/// Blocks in flight per writer before the simulator waits for it.
-const IN_FLIGHT: usize = 8;
+/// Blocks in flight per writer before the simulator waits for it (the two share them):
+/// at most about 30 MB (an item is 120 bytes). The writers are slower than the simulator;
+/// with 8 it waited for them all along, with 64 it ends earlier and the plots are drawn
+/// while the writers finish (50 ships x 16,000 steps: 0.48 -> 0.44 s, peak RSS 89 ->
+/// 113 MB).
+const IN_FLIGHT: usize = 64;
 
 /// The simulator's observer: it feeds the two writers and keeps what the plots need.
 pub struct Sink {
@@ -223,6 +227,12 @@ fn write_mcap(mut log: Stream, rx: Receiver<Block>) -> Result<PathBuf> {
 mod tests {
     use super::*;
     use crate::products::mcap;
+
+    #[test]
+    fn the_blocks_in_flight_stay_within_their_memory_bound() {
+        assert!(std::mem::size_of::<Item>() <= 120);
+        assert!(std::mem::size_of::<Item>() * BLOCK * IN_FLIGHT <= 32 << 20);
+    }
     use shared::sim::simulate_observed;
 
     /// Every message of a log, in file order: topic, sequence, log time, bytes.

@@ -42,6 +42,7 @@ pub fn push_u64(out: &mut String, mut v: u64) {
             break;
         }
     }
+    // For the short numbers of a row (ids, modes, steps) this beats one `push_str`.
     out.extend(buf[i..].iter().map(|&b| char::from(b)));
 }
 
@@ -182,10 +183,16 @@ mod tests {
 
     #[test]
     fn integers_print_as_display_prints_them() {
-        for v in [0, 1, 9, 10, 255, 1_000_000, u64::MAX] {
-            let mut out = String::new();
+        let powers = (0..20).flat_map(|k| {
+            let p = 10u64.pow(k);
+            [p - 1, p, p + 1]
+        });
+        let mut out = String::from("x");
+        let mut expected = out.clone();
+        for v in powers.chain([255, 1_000_000, u64::MAX - 1, u64::MAX]) {
             push_u64(&mut out, v);
-            assert_eq!(out, v.to_string());
+            expected.push_str(&v.to_string());
+            assert_eq!(out, expected);
         }
     }
 }

@@ -224,10 +224,15 @@ impl Stream {
         let path = out.join(FILE);
         let file = std::fs::File::create(&path)
             .with_context(|| format!("cannot create {}", path.display()))?;
-        // Each chunk has its CRC; one more over the whole data section would only read
-        // every byte again.
+        // No CRC of the chunks or of the data section (zero: "not computed", which every
+        // reader accepts). The crate writes a state as seven small writes, each through
+        // two CRCs (of the chunk as written and as stored, the same bytes without
+        // compression): a fifth of this thread, the slowest of `simulate`; measured
+        // A/B, six runs each, 0.47-0.50 s with them and 0.43-0.45 s without for 50 ships
+        // x 16,000 steps. The summary section and the attachments keep theirs.
         let w = mcap::WriteOptions::new()
             .profile("")
+            .calculate_chunk_crcs(false)
             .calculate_data_section_crc(false)
             .create(BufWriter::with_capacity(1 << 16, file))
             .with_context(|| format!("cannot write {}", path.display()))?;
