@@ -382,10 +382,13 @@ fn whole_simulate(t: &mut Table, dir: &Path, fifty: &Path) {
         .join("\n");
     let path = dir.join("fifty-16k.toml");
     std::fs::write(&path, cut + "\n").unwrap();
-    let mut best = f64::INFINITY;
+    // Each run writes into a fresh directory, after the dirty pages of the run before
+    // are on disk (otherwise their writeback lands in the next run's time).
+    let mut times = Vec::new();
     let mut steps = 0;
-    for _ in 0..3 {
+    for _ in 0..7 {
         let out = tempfile::tempdir().unwrap();
+        let _ = Command::new("sync").status();
         let started = Instant::now();
         let o = Command::new(release_bin("coordinator"))
             .arg("simulate")
@@ -394,15 +397,19 @@ fn whole_simulate(t: &mut Table, dir: &Path, fifty: &Path) {
             .arg(out.path())
             .output()
             .unwrap();
-        best = best.min(started.elapsed().as_secs_f64());
+        times.push(started.elapsed().as_secs_f64());
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         steps = shoal_tests::summary(out.path())["steps"]
             .as_u64()
             .unwrap_or(0);
     }
+    let (lo, hi) = (
+        times.iter().copied().fold(f64::INFINITY, f64::min),
+        times.iter().copied().fold(0.0, f64::max),
+    );
     t.row(
-        &format!("`coordinator simulate`, 50 ships x {steps} steps, every output (best of 3)"),
-        format!("{best:.2} s"),
+        &format!("`coordinator simulate`, 50 ships x {steps} steps, every output"),
+        format!("{:.2} s (median of 7; {lo:.2}-{hi:.2} s)", median(times)),
         "< 0.5 s",
     );
 }
