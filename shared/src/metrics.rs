@@ -198,6 +198,8 @@ pub struct Monitor {
     present: Vec<bool>,
     /// Each ship's last clearance sample's corners.
     clearance: Vec<Corners<f64>>,
+    /// Each ship's last clearance sample: where, and its value.
+    sampled: Vec<Option<(Vec2, f64)>>,
     /// The last step's states in order of x (indices), where the next sort starts.
     by_x: Vec<usize>,
     /// The leader's plan, when the shapes are in its path frame (the end's S1 turns with
@@ -252,6 +254,7 @@ impl Monitor {
             all_stopped: false,
             present: vec![false; n],
             clearance: vec![Corners::default(); n],
+            sampled: vec![None; n],
             by_x: Vec::new(),
             path_frame: (s.formation.frame == Frame::Path).then(|| path.clone()),
         }
@@ -268,14 +271,15 @@ impl Monitor {
                 continue;
             };
             let on_water = map.is_water(s.pos);
-            let clearance = if on_water {
-                fields.clearance_near(s.pos, &mut self.clearance[i])
-            } else {
-                0.0
-            };
-            sum.min_clearance_m = sum.min_clearance_m.min(clearance);
             if !on_water {
+                sum.min_clearance_m = sum.min_clearance_m.min(0.0);
                 sum.obstacle_collisions += 1;
+            } else if !(self.sampled[i])
+                .is_some_and(|(at, c)| stays_above(at, c, s.pos, sum.min_clearance_m))
+            {
+                let c = fields.clearance_near(s.pos, &mut self.clearance[i]);
+                self.sampled[i] = Some((s.pos, c));
+                sum.min_clearance_m = sum.min_clearance_m.min(c);
             }
             if let Some(prev) = self.last[i] {
                 sum.path_length_m += (s.pos - prev.pos).norm();
@@ -376,10 +380,99 @@ impl Monitor {
     }
 }
 
+/// Whether the clearance at `p` is certainly above `min`, from its value `c` at `at`: the
+/// clearance is the bilinear of cell distances (capped at the band) that differ by at most
+/// one cell between neighbours, so each partial derivative is at most 1 and it changes
+/// by at most `sqrt 2` times the distance moved (1.5 here, and a micrometre, for the
+/// rounding). A sample that cannot lower the minimum is not taken: the minimum is the
+/// same, bit for bit, and a ship away from its closest approach samples far less often.
+fn stays_above(at: Vec2, c: f64, p: Vec2, min: f64) -> bool {
+    const SLOPE: f64 = 1.5;
+    const ROOM: f64 = 1e-6;
+    let slack = c - min - ROOM;
+    slack > 0.0 && SLOPE * SLOPE * (p - at).norm_squared() < slack * slack
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
+
+    /// Every ship's minimum clearance is the minimum of a sample at every step, bit for
+    /// bit: ships on straight runs over open water that pass land at every distance
+    /// (turning back before they would touch it), that stop, jump, go missing for a step
+    /// or run aground, on maps at 1 and 0.5 m.
+    #[test]
+    fn the_minimum_clearance_is_the_minimum_of_every_sample() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../configs/thesis-4-case1.toml"
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut positive = 0;
+        for resolution in ["1.0", "0.5"] {
+            let text = text.replace("resolution = 1.0", &format!("resolution = {resolution}"));
+            let s = Scenario::parse(&text).unwrap();
+            let world = crate::world::World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+            let (map, fields) = (&world.map, &world.fields);
+            let (w, h) = map.size();
+            let n = s.ships();
+            let water = |rng: &mut rand_chacha::ChaCha8Rng| loop {
+                let p = Vec2::new(rng.gen_range(0.0..w), rng.gen_range(0.0..h));
+                if map.is_water(p) {
+                    return p;
+                }
+            };
+            for _ in 0..150 {
+                let mut monitor = Monitor::new(&s, &world.path.timed);
+                let mut pos: Vec<Vec2> = (0..n).map(|_| water(&mut rng)).collect();
+                let mut vel: Vec<Vec2> = (0..n)
+                    .map(|_| Vec2::new(rng.gen_range(-3.0..3.0), rng.gen_range(-3.0..3.0)))
+                    .collect();
+                let aground = rng.gen_range(0..10) == 0;
+                let mut expected = vec![f64::INFINITY; n];
+                for step in 0..400u64 {
+                    let mut states = Vec::new();
+                    for i in 0..n {
+                        let next = match rng.gen_range(0..500) {
+                            0 => water(&mut rng),
+                            1..=20 => pos[i],
+                            _ => pos[i] + vel[i],
+                        };
+                        if map.is_water(next) || aground {
+                            pos[i] = next;
+                        } else {
+                            vel[i] = -vel[i];
+                        }
+                        if rng.gen_range(0..50) == 0 {
+                            continue; // missing this step
+                        }
+                        let p = pos[i];
+                        let c = if map.is_water(p) {
+                            fields.clearance(p)
+                        } else {
+                            0.0
+                        };
+                        expected[i] = expected[i].min(c);
+                        states.push(ShipState {
+                            step,
+                            ..ShipState::at_rest(i as ShipId + 1, p, Vec2::zeros())
+                        });
+                    }
+                    monitor.record(map, fields, &states);
+                }
+                let got: Vec<u64> = (monitor.ships.iter())
+                    .map(|s| s.min_clearance_m.to_bits())
+                    .collect();
+                let want: Vec<u64> = expected.iter().map(|c| c.to_bits()).collect();
+                assert_eq!(got, want, "resolution {resolution}: {expected:?}");
+                positive += expected.iter().filter(|c| **c > 0.0).count();
+            }
+        }
+        // Most runs end above zero: the minimum is one the skipping could have missed.
+        assert!(positive > 1000, "{positive}");
+    }
 
     /// The sweep finds the all-pairs minimum and collision count, bit for bit, step after
     /// step of a fleet that moves, crosses, piles up on one spot, and has ships at
