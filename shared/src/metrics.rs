@@ -153,6 +153,9 @@ fn nearest_pairs(states: &[ShipState], order: &mut Vec<usize>, min_separation: f
         }
     }
     let (mut nearest, mut collisions) = (f64::INFINITY, 0);
+    // `nearest` is never NaN and a sum of squares never -0: plain comparisons give what
+    // `f64::min` and `max` give, without their NaN handling on the loop's critical path.
+    let mut reach = f64::INFINITY;
     for (k, &i) in order.iter().enumerate() {
         let a = states[i].pos;
         for &j in &order[k + 1..] {
@@ -160,12 +163,15 @@ fn nearest_pairs(states: &[ShipState], order: &mut Vec<usize>, min_separation: f
             // x only grows along the order, so neither does the gap (NaN never stops it):
             // every pair beyond is at least this far apart.
             let dx = b.x - a.x;
-            if dx * dx > nearest.max(near) {
+            if dx * dx > reach {
                 break;
             }
             // (a - b) and (b - a) square to the same bits.
             let d2 = (a - b).norm_squared();
-            nearest = nearest.min(d2);
+            if d2 < nearest {
+                nearest = d2;
+                reach = if nearest > near { nearest } else { near };
+            }
             if d2 <= near && d2.sqrt() < min_separation {
                 collisions += 1;
             }
