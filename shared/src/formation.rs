@@ -54,15 +54,40 @@ impl Default for AdaptParams {
 /// eqs. 3.12-3.13 with φ the angle of F), bounded between the two shapes (3.14-3.15).
 /// A force pointing away from S2 leaves the follower in S1.
 pub fn target_deviation(normal: Vec2, safe: Vec2, force: Vec2, p: &AdaptParams) -> Vec2 {
-    if !p.adaptive {
-        return normal;
+    target_deviation_by(normal, Shift::between(normal, safe), force, p)
+}
+
+/// The way from S1 to S2 of one follower: the unit direction and the length of
+/// `safe - normal`, the same at every step (a square root and a division the law need
+/// not repeat). `None` when the two shapes coincide.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shift {
+    dir: Vec2,
+    len: f64,
+}
+
+impl Shift {
+    pub fn between(normal: Vec2, safe: Vec2) -> Option<Self> {
+        let f = safe - normal;
+        let len = f.norm();
+        if len < 1e-12 {
+            return None;
+        }
+        Some(Self { dir: f / len, len })
     }
-    let f = safe - normal;
-    let len = f.norm();
-    if len < 1e-12 {
+}
+
+/// [`target_deviation`] with the shapes' [`Shift`] computed once.
+#[inline]
+pub fn target_deviation_by(
+    normal: Vec2,
+    shift: Option<Shift>,
+    force: Vec2,
+    p: &AdaptParams,
+) -> Vec2 {
+    let Some(Shift { dir, len }) = shift.filter(|_| p.adaptive) else {
         return normal;
-    }
-    let dir = f / len;
+    };
     let along = (p.gain * force.dot(&dir)).clamp(0.0, len);
     normal + dir * along
 }

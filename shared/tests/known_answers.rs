@@ -26,13 +26,15 @@ fn run(
     .unwrap();
     let map = GridMap::from_obstacles(10.0, 10.0, 1.0, &[]).unwrap();
     let fields = Fields::new(&map, PotentialParams::default());
-    let params = |i: u32| FollowerParams {
-        normal: Vec2::new(dev(i), 0.0),
-        safe: Vec2::new(dev(i), 0.0),
-        adapt: AdaptParams::default(),
-        gamma: 1.0,
-        max_speed: 1e9,
-        frame: shared::formation::Frame::World,
+    let params = |i: u32| {
+        FollowerParams::new(
+            Vec2::new(dev(i), 0.0),
+            Vec2::new(dev(i), 0.0),
+            AdaptParams::default(),
+            1.0,
+            1e9,
+            shared::formation::Frame::World,
+        )
     };
     // The leader publishes its reference with the backward-difference velocity.
     let leader = |k: u64| {

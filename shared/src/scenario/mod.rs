@@ -164,14 +164,14 @@ impl Scenario {
     /// Control parameters of follower `id` (1-based).
     pub fn follower_params(&self, id: ShipId) -> FollowerParams {
         let f = &self.followers[id as usize - 1];
-        FollowerParams {
-            normal: f.shapes[&self.formation.normal],
-            safe: f.shapes[&self.formation.safe],
-            adapt: self.formation.adapt,
-            gamma: self.formation.gamma,
-            max_speed: self.formation.max_speed,
-            frame: self.formation.frame,
-        }
+        FollowerParams::new(
+            f.shapes[&self.formation.normal],
+            f.shapes[&self.formation.safe],
+            self.formation.adapt,
+            self.formation.gamma,
+            self.formation.max_speed,
+            self.formation.frame,
+        )
     }
 
     /// Build the map: from the image bytes for an image map (the caller reads the file),

@@ -39,7 +39,13 @@ pub fn plausible_move(from: (u64, Vec2), to: (u64, Vec2), max_speed: f64, dt: f6
     }
     let steps = to.0.abs_diff(from.0) as f64;
     let reach = max_speed * steps * dt * (1.0 + 1e-6) + 1e-6;
-    (to.1 - from.1).norm() <= reach
+    let squared = (to.1 - from.1).norm_squared();
+    // Well inside the reach (every state of a ship that keeps to its speed), the square
+    // root cannot change the answer: 1e-9 is far above the roundings of the comparison.
+    if reach > 0.0 && squared <= reach * reach * (1.0 - 1e-9) {
+        return true;
+    }
+    squared.sqrt() <= reach
 }
 
 /// Whether a state's time is its step's: every ship of a run computes `t = step * dt`, so

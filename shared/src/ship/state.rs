@@ -6,7 +6,9 @@ use serde::{Deserialize, Serialize};
 use crate::consensus::{saturate, tracking_input, NeighbourState};
 #[cfg(doc)]
 use crate::field::Fields;
-use crate::formation::{from_world, rate_limited, target_deviation, to_world, AdaptParams, Frame};
+use crate::formation::{
+    from_world, rate_limited, target_deviation_by, to_world, AdaptParams, Frame, Shift,
+};
 use crate::graph::ShipId;
 use crate::map::Vec2;
 use crate::planner::TimedPath;
@@ -122,6 +124,29 @@ pub struct FollowerParams {
     pub max_speed: f64,
     /// The frame `normal` and `safe` are written in.
     pub frame: Frame,
+    /// From `normal` to `safe`, computed with them.
+    shift: Option<Shift>,
+}
+
+impl FollowerParams {
+    pub fn new(
+        normal: Vec2,
+        safe: Vec2,
+        adapt: AdaptParams,
+        gamma: f64,
+        max_speed: f64,
+        frame: Frame,
+    ) -> Self {
+        Self {
+            normal,
+            safe,
+            adapt,
+            gamma,
+            max_speed,
+            frame,
+            shift: Shift::between(normal, safe),
+        }
+    }
 }
 
 /// What the law asks of a follower for step k -> k+1: its velocity over ground (eq. 3.10
@@ -152,11 +177,11 @@ pub fn follower_command<'a>(
     neighbours: impl IntoIterator<Item = (f64, &'a ShipState)>,
 ) -> Command {
     let target = match p.frame {
-        Frame::World => target_deviation(p.normal, p.safe, force, &p.adapt),
+        Frame::World => target_deviation_by(p.normal, p.shift, force, &p.adapt),
         Frame::Path => {
             let along = from_world(force, path_heading);
             to_world(
-                target_deviation(p.normal, p.safe, along, &p.adapt),
+                target_deviation_by(p.normal, p.shift, along, &p.adapt),
                 path_heading,
             )
         }

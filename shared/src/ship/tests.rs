@@ -12,14 +12,14 @@ fn open_fields() -> Arc<Fields> {
 }
 
 fn params(normal: Vec2) -> FollowerParams {
-    FollowerParams {
+    FollowerParams::new(
         normal,
-        safe: normal,
-        adapt: AdaptParams::default(),
-        gamma: 1.0,
-        max_speed: 8.0,
-        frame: crate::formation::Frame::World,
-    }
+        normal,
+        AdaptParams::default(),
+        1.0,
+        8.0,
+        crate::formation::Frame::World,
+    )
 }
 
 fn straight() -> Arc<TimedPath> {
@@ -306,4 +306,58 @@ fn a_neighbour_state_implying_a_jump_faster_than_any_ship_is_refused_and_counted
     // A neighbour whose liveliness went may come back anywhere (a restarted ship).
     f.set_neighbour_alive(3, false);
     assert_eq!(f.receive(at(3, 60, 90.0)), Receipt::Accepted);
+}
+
+/// The reach test without its square root where it cannot matter gives the plain test's
+/// answer: near the edge of the reach (along axes and diagonals, a few ulps either side),
+/// far inside and outside, with NaN, infinite and negative inputs.
+#[test]
+fn a_plausible_move_is_the_plain_distance_test() {
+    let plain = |from: (u64, Vec2), to: (u64, Vec2), max_speed: f64, dt: f64| {
+        if !max_speed.is_finite() {
+            return true;
+        }
+        let steps = to.0.abs_diff(from.0) as f64;
+        let reach = max_speed * steps * dt * (1.0 + 1e-6) + 1e-6;
+        (to.1 - from.1).norm() <= reach
+    };
+    let mut x: u64 = 0x1234_5678_9abc_def1;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut near_edge = 0;
+    for i in 0..300_000u64 {
+        let (max_speed, dt) = match i % 5 {
+            0 => (-1.0, 0.05),
+            1 => (f64::NAN, 0.05),
+            _ => (
+                (next() % 1000) as f64 / 100.0,
+                [0.05, 0.01, 0.1][(i % 3) as usize],
+            ),
+        };
+        let steps = next() % 4;
+        let reach = max_speed * steps as f64 * dt * (1.0 + 1e-6) + 1e-6;
+        let angle = (next() % 8) as f64 * std::f64::consts::FRAC_PI_4;
+        let r = match i % 4 {
+            0 => f64::from_bits(reach.to_bits().wrapping_add((next() % 9).wrapping_sub(4))),
+            1 => reach * (1.0 - 1e-9) * (1.0 + ((next() % 9) as f64 - 4.0) * 1e-16),
+            2 => (next() % 10_000) as f64 / 100.0,
+            _ => f64::from_bits(next()),
+        };
+        let from = (100 + next() % 5, Vec2::new(12.5, -3.0));
+        let to = (
+            from.0 + steps,
+            from.1 + Vec2::new(r * angle.cos(), r * angle.sin()),
+        );
+        near_edge += usize::from(i % 4 < 2);
+        assert_eq!(
+            plausible_move(from, to, max_speed, dt),
+            plain(from, to, max_speed, dt),
+            "{from:?} -> {to:?} at {max_speed} m/s"
+        );
+    }
+    assert!(near_edge > 100_000);
 }
