@@ -237,8 +237,10 @@ async fn drive(
                 take_all(core, rx, heard, late);
             }
             at = async { clock.as_mut().expect("guarded").tick().await }, if clock.is_some() => {
-                late.record(at.elapsed());
-                core.tick();
+                let behind = at.elapsed();
+                late.record(behind);
+                let period = hands.clock.as_ref().map_or(Duration::MAX, |c| c.period());
+                core.tick(behind.as_secs_f64() / period.as_secs_f64());
             }
             _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await }, if deadline.is_some() => {
                 core.timer(Instant::now());

@@ -383,6 +383,56 @@ fn a_frozen_ship_finds_its_way_back_by_itself() {
     );
 }
 
+/// A stall of the whole machine (a laptop's lid, a paused VM): every process of the run
+/// stopped together for 0.35 s, 3.5 s of simulated time at x10 (the fixture's `max_age`
+/// is 1.5 s), under the coordinator's silence limit (0.5 s). Thawed, each ship makes up its missed ticks allowing
+/// its neighbours the time it was behind itself: nobody failed, so no link is lost.
+#[test]
+fn a_whole_fleet_frozen_together_loses_no_link() {
+    let _serial = serial();
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let run = format!("machine-pause-{port}");
+    let realtime = ["--run", &run, "--clock", "realtime", "--time-warp", "10"];
+    let mut child = spawn_run(&fixture("case1-rt.toml"), out.path(), port, &realtime);
+    let mut lines = LineWatcher::stderr(&mut child);
+    lines
+        .wait_for("realtime clock", Duration::from_secs(30))
+        .expect("run started");
+    std::thread::sleep(Duration::from_secs(8));
+    let mut pids: Vec<String> = (1..=5)
+        .map(|id| agent_pid(&run, id).expect("agent").to_string())
+        .collect();
+    pids.push(child.id().to_string());
+    let kill = |sig: &str| {
+        let ok = (std::process::Command::new("kill"))
+            .arg(format!("-{sig}"))
+            .args(&pids)
+            .status();
+        assert!(ok.is_ok_and(|s| s.success()), "kill -{sig} {pids:?}");
+    };
+    kill("STOP");
+    std::thread::sleep(Duration::from_millis(350));
+    kill("CONT");
+    let o = wait_with_deadline(child, "realtime run", 240);
+    assert!(o.status.success(), "{}", lines.text());
+    let sum = summary(out.path());
+    let ev = events(out.path());
+    let lost: Vec<_> = (ev.iter())
+        .filter(|e| e["event"] == "link_lost" || e["event"] == "ship_silent")
+        .collect();
+    assert!(lost.is_empty(), "{lost:?}");
+    // The stall happened: every ship's worst tick was about 0.35 s late.
+    for a in sum["agents"].as_array().unwrap() {
+        let late = a["tick_late_max_us"].as_f64().unwrap_or(0.0);
+        assert!(late > 250_000.0, "{a}");
+        assert_eq!(a["exit"], "exit status: 0", "{a}");
+    }
+    assert_eq!(sum["reached_goal"], true, "{sum}");
+    assert_complete(out.path(), sum["steps"].as_u64().unwrap());
+    report("whole fleet frozen", &sum);
+}
+
 #[test]
 fn ships_finish_the_mission_when_the_coordinator_is_killed_and_merge_rebuilds_the_run() {
     let _serial = serial();

@@ -127,6 +127,9 @@ pub struct Core {
     waiting_since: Option<(u64, Instant)>,
     record: ShipRecord,
     out: VecDeque<Effect>,
+    /// Realtime: simulated seconds the ship allows its neighbours' states beyond
+    /// `max_age` while it catches its clock up ([`step::catch_up`]).
+    behind: f64,
 }
 
 mod step;
@@ -146,6 +149,7 @@ impl Core {
             waiting_since: None,
             record: ShipRecord::default(),
             out: VecDeque::new(),
+            behind: 0.0,
         }
     }
 

@@ -104,9 +104,10 @@ impl Core {
         }
     }
 
-    /// A realtime tick: the first publishes the starting state, each later one a step.
-    /// A ship whose coordinator is gone ends at the orphan end step.
-    pub fn tick(&mut self) {
+    /// A realtime tick, `late` periods after its time (0 when on time): the first publishes
+    /// the starting state, each later one a step. A ship whose coordinator is gone ends at
+    /// the orphan end step.
+    pub fn tick(&mut self, late: f64) {
         let Phase::Realtime { ticked } = self.phase else {
             return;
         };
@@ -123,8 +124,21 @@ impl Core {
             return self.done(Outcome::CompletedAlone);
         }
         if step < self.plan.max_steps {
-            self.ship.step_latest();
+            self.behind = catch_up(self.behind, late, self.plan.dt);
+            self.ship.step_latest_catching_up(self.behind);
             self.publish();
         }
+    }
+}
+
+/// Simulated seconds a ship catching its clock up allows its neighbours' states beyond
+/// `max_age`: the largest lateness of the current burst of late ticks (a tick a whole period behind or more), then a step less at each tick on
+/// time, so that the neighbours' own catch-up states have time to come after a stall of
+/// the whole machine. On time, nothing.
+pub fn catch_up(allowed: f64, late_ticks: f64, dt: f64) -> f64 {
+    if late_ticks >= 1.0 {
+        allowed.max(late_ticks * dt)
+    } else {
+        (allowed - dt).max(0.0)
     }
 }

@@ -204,14 +204,14 @@ fn realtime_sails_on_without_the_coordinator_to_the_orphan_end() {
         period: Duration::from_millis(10),
         step: 0
     }));
-    a.core.tick();
+    a.core.tick(0.0);
     a.take(Incoming::Coordinator(false), 100);
     for _ in 0..100 {
-        a.core.tick();
+        a.core.tick(0.0);
     }
     assert_eq!(a.core.ship().state().step, 100);
     assert!(a.core.outcome().is_none());
-    a.core.tick();
+    a.core.tick(0.0);
     assert_eq!(a.core.outcome(), Some(&Outcome::CompletedAlone));
     assert_eq!(
         a.core.record().states().len(),
@@ -225,7 +225,7 @@ fn realtime_with_its_coordinator_waits_for_the_stop_then_the_release() {
     let mut a = Agent::new(2);
     a.start(Clock::Realtime);
     for _ in 0..=150 {
-        a.core.tick();
+        a.core.tick(0.0);
     }
     assert_eq!(
         a.core.ship().state().step,
@@ -233,7 +233,7 @@ fn realtime_with_its_coordinator_waits_for_the_stop_then_the_release() {
         "past the orphan end: the coordinator is up"
     );
     a.take(Incoming::Control(ControlMsg::Stop { at_step: 120 }), 200);
-    a.core.tick();
+    a.core.tick(0.0);
     assert_eq!(a.core.ship().state().step, 150, "no step after the stop");
     let reply = a.core.answer(
         RecordQuery::Steps { from: 100, to: 120 },
@@ -276,4 +276,32 @@ fn a_stopped_agent_leaves_when_its_coordinator_goes_or_after_the_handover() {
     assert!(b.core.outcome().is_none());
     b.timer(1200);
     assert_eq!(b.core.outcome(), Some(&Outcome::Completed));
+}
+
+#[test]
+fn a_burst_of_late_ticks_allows_its_largest_lateness_then_winds_down_on_time() {
+    use super::step::catch_up;
+    let dt = 0.05;
+    // On time, nothing; half a period late is on time.
+    assert_eq!(catch_up(0.0, 0.0, dt), 0.0);
+    assert_eq!(catch_up(0.0, 0.5, dt), 0.0);
+    // A stall of 12 periods: its first late tick allows 12 steps, the burst's later
+    // (less late) ticks keep that.
+    let mut allowed = catch_up(0.0, 12.0, dt);
+    assert!((allowed - 0.6).abs() < 1e-12);
+    for late in (1..12).rev() {
+        allowed = catch_up(allowed, f64::from(late), dt);
+        assert!((allowed - 0.6).abs() < 1e-12);
+    }
+    // Then a step less per tick on time, down to nothing; NaN counts as on time.
+    for k in 1..=12 {
+        allowed = catch_up(allowed, if k % 2 == 0 { f64::NAN } else { 0.2 }, dt);
+        assert!(
+            (allowed - (0.6 - f64::from(k) * dt).max(0.0)).abs() < 1e-9,
+            "{k}"
+        );
+    }
+    // (0.6 less twelve 0.05s leaves a rounding's worth, gone at the next tick.)
+    assert!(allowed < 1e-12);
+    assert_eq!(catch_up(allowed, 0.0, dt), 0.0);
 }

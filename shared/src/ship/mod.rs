@@ -133,6 +133,9 @@ pub struct Ship {
     path_cursor: usize,
     /// A kinetic model in place of the point model, when the scenario has one.
     kinetic: Option<Box<Kinetic>>,
+    /// Realtime: simulated seconds a neighbour's state may be older than `max_age` for
+    /// this step, while the ship's own clock catches up ([`Ship::step_latest_catching_up`]).
+    catch_up: f64,
 }
 
 impl Ship {
@@ -154,6 +157,7 @@ impl Ship {
             path_at: None,
             path_cursor: 0,
             kinetic: None,
+            catch_up: 0.0,
         }
     }
 
@@ -313,6 +317,18 @@ impl Ship {
     /// (those whose delay has passed, judged as they become usable), extrapolated to now;
     /// states older than `max_age` leave the law. Returns the new state.
     pub fn step_latest(&mut self) -> ShipState {
+        self.step_latest_catching_up(0.0)
+    }
+
+    /// [`Ship::step_latest`] on a tick that came late: `behind` simulated seconds are
+    /// added to every neighbour's allowed age for this step. A ship whose own clock
+    /// stalled has not heard its neighbours while it stood still, and after a stall of
+    /// the whole machine (a laptop's lid, a paused VM) they have sent nothing either: what
+    /// it still holds is as old as the stall, through nobody's fault. Its neighbours, on
+    /// time, still judge it by `max_age` alone.
+    pub fn step_latest_catching_up(&mut self, behind: f64) -> ShipState {
+        // (NaN or negative: none.)
+        self.catch_up = if behind > 0.0 { behind } else { 0.0 };
         let judge = Judge::new(
             &self.policy,
             &self.live_faults,
@@ -325,6 +341,7 @@ impl Ship {
             .iter_mut()
             .for_each(|l| l.use_arrived(now, &judge));
         self.advance();
+        self.catch_up = 0.0;
         self.state
     }
 
@@ -369,7 +386,7 @@ impl Ship {
             &mut self.links,
             &mut views,
             &mut log,
-            self.policy.max_age,
+            self.policy.max_age + self.catch_up,
             leader,
         );
         let mode = mode(

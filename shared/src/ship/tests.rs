@@ -361,3 +361,44 @@ fn a_plausible_move_is_the_plain_distance_test() {
     }
     assert!(near_edge > 100_000);
 }
+
+/// A ship catching up on late ticks allows its neighbours' states the time it was behind,
+/// for that step only; on time, `max_age` alone.
+#[test]
+fn a_ship_catching_up_its_clock_keeps_the_neighbours_it_could_not_hear() {
+    let mut f = follower(&[(2, 1.0), (3, 1.0)], LinkPolicy::default());
+    f.receive(at(2, 0, 11.0));
+    f.receive(at(3, 0, -9.0));
+    f.step_latest();
+    for k in 1..6 {
+        f.receive(at(2, k, 11.0));
+        f.step_latest();
+    }
+    // Step 6: ship 3's state is 0.6 s old, 0.1 s over max_age (0.5 s).
+    f.receive(at(2, 6, 11.0));
+    let mut late = f.clone();
+    assert_eq!(late.step_latest_catching_up(0.15).mode, Mode::Normal);
+    assert!(
+        late.take_events().is_empty(),
+        "no link lost while catching up"
+    );
+    // NaN and negative lateness allow nothing more; the next step, on time, neither.
+    let mut nan = f.clone();
+    assert_eq!(nan.step_latest_catching_up(f64::NAN).mode, Mode::Degraded);
+    let mut negative = f.clone();
+    assert_eq!(negative.step_latest_catching_up(-1.0).mode, Mode::Degraded);
+    late.receive(at(2, 7, 11.0));
+    assert_eq!(late.step_latest().mode, Mode::Degraded);
+    // Exactly as much more as it was behind: 0.3 s keeps 3's state up to 0.8 s old (3's
+    // state is 0.6 s old at step 6, 0.8 s at 8).
+    let mut behind = f.clone();
+    for k in 6..9 {
+        assert_eq!(
+            behind.step_latest_catching_up(0.3).mode,
+            Mode::Normal,
+            "step {k}"
+        );
+        behind.receive(at(2, k + 1, 11.0));
+    }
+    assert_eq!(behind.step_latest_catching_up(0.3).mode, Mode::Degraded);
+}
