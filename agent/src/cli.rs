@@ -18,7 +18,7 @@ pub struct Args {
     pub scenario: PathBuf,
     /// This ship's id: followers 1..n, the leader n+1.
     #[arg(long)]
-    pub ship: shared::graph::ShipId,
+    pub ship: shared::control::graph::ShipId,
     /// Run id (default: the scenario's name).
     #[arg(long)]
     pub run: Option<String>,
@@ -26,7 +26,7 @@ pub struct Args {
     #[arg(long, default_value = "text")]
     pub log_format: shoal_io::logging::LogFormat,
     /// Key prefix of the fleet.
-    #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+    #[arg(long, default_value = shared::protocol::keys::DEFAULT_PREFIX)]
     pub prefix: String,
     /// Zenoh endpoint to connect to (repeatable). Default: tcp/127.0.0.1:7447.
     #[arg(long)]
@@ -73,7 +73,7 @@ pub struct Args {
     /// Lockstep: seconds to go on without the coordinator (whose flow control paces the
     /// run) before giving up. A realtime ship sails on without it and ends its run
     /// `comms.linger` after the leader's planned arrival.
-    #[arg(long, default_value_t = shared::wire::LOCKSTEP_ORPHAN_S)]
+    #[arg(long, default_value_t = shared::protocol::wire::LOCKSTEP_ORPHAN_S)]
     pub orphan_timeout_s: f64,
 }
 

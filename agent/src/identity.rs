@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, bail, Context, Result};
 use base64::Engine;
-use shared::graph::ShipId;
+use shared::control::graph::ShipId;
 
 /// Check the certificate a zenoh configuration file gives this ship, if it gives one
 /// (inline as `connect_certificate_base64`, or as a `connect_certificate` file). A file

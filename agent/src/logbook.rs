@@ -11,14 +11,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use shared::events::Record;
-use shared::map::GridMap;
-use shared::ship::{EventAt, ShipState};
-use shared::telemetry;
-use shared::wire::{Clock, ShipCounters};
+use shared::control::ship::{EventAt, ShipState};
+use shared::geometry::map::GridMap;
+use shared::protocol::events::Record;
+use shared::protocol::telemetry;
+use shared::protocol::wire::{Clock, ShipCounters};
 
-pub use shared::record::ShipMeta as Meta;
-use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
+pub use shared::protocol::record::ShipMeta as Meta;
+use shared::protocol::telemetry::{push_link_rows, LinkSample, LINKS_HEADER};
 
 /// A file being written, named in its errors.
 struct Out {

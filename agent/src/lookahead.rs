@@ -7,10 +7,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use shared::graph::ShipId;
-use shared::map::Vec2;
-use shared::scenario::Scenario;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::geometry::map::Vec2;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 /// Metres beyond the fields' band the thread keeps computed around the ship.
 const AHEAD_M: f64 = 150.0;
@@ -90,7 +90,7 @@ impl Drop for Lookahead {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::wire::MapMsg;
+    use shared::protocol::wire::MapMsg;
 
     fn world() -> (Scenario, World) {
         let path = concat!(

@@ -5,12 +5,12 @@
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
-use shared::graph::ShipId;
-use shared::keys::Keys;
-use shared::map::GridMap;
-use shared::planner::PlannedPath;
-use shared::ship::ShipState;
-use shared::wire::{
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::geometry::map::GridMap;
+use shared::planning::planner::PlannedPath;
+use shared::protocol::keys::Keys;
+use shared::protocol::wire::{
     self, Clock, ControlMsg, Envelope, EventMsg, RecordMsg, RecordQuery, StatusMsg, WireError,
     COORDINATOR,
 };

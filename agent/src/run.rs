@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use shared::graph::ShipId;
-use shared::keys::Keys;
-use shared::scenario::Scenario;
-use shared::wire::EventMsg;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::protocol::keys::Keys;
+use shared::protocol::wire::EventMsg;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 use shoal_io::clock::unix_ns;
 use shoal_io::process::peak_rss_kib;
 use tokio::sync::mpsc::UnboundedReceiver;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use shared::graph::ShipId;
+use shared::control::graph::ShipId;
 
 /// Coordinated path planning for a fleet of unmanned surface ships (potential-field leader
 /// path, consensus formation tracking with adaptive deviations).
@@ -101,7 +101,7 @@ pub enum Command {
         #[arg(long)]
         run: String,
         /// Key prefix of the fleet.
-        #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+        #[arg(long, default_value = shared::protocol::keys::DEFAULT_PREFIX)]
         prefix: String,
         /// Zenoh router of the fleet (tls/... for a secure run).
         #[arg(long, default_value = "tcp/127.0.0.1:7447")]
@@ -159,7 +159,7 @@ pub enum Command {
         #[arg(long)]
         run: Option<String>,
         /// Key prefix of the fleet.
-        #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+        #[arg(long, default_value = shared::protocol::keys::DEFAULT_PREFIX)]
         prefix: String,
     },
     /// Write a valid scenario for a fleet of any size: followers in a shape behind the
@@ -254,11 +254,11 @@ impl ClockArg {
     }
 }
 
-impl From<ClockArg> for shared::wire::Clock {
+impl From<ClockArg> for shared::protocol::wire::Clock {
     fn from(c: ClockArg) -> Self {
         match c {
-            ClockArg::Lockstep => shared::wire::Clock::Lockstep,
-            ClockArg::Realtime => shared::wire::Clock::Realtime,
+            ClockArg::Lockstep => shared::protocol::wire::Clock::Lockstep,
+            ClockArg::Realtime => shared::protocol::wire::Clock::Realtime,
         }
     }
 }
@@ -276,7 +276,7 @@ pub struct FaultArgs {
 
 impl FaultArgs {
     /// Apply the overrides to a scenario.
-    pub fn apply(&self, s: &mut shared::scenario::Scenario) -> anyhow::Result<()> {
+    pub fn apply(&self, s: &mut shared::run::scenario::Scenario) -> anyhow::Result<()> {
         if let Some(seed) = self.seed {
             s.set_seed(seed);
         }
@@ -317,7 +317,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub run: Option<String>,
     /// Key prefix of the fleet.
-    #[arg(long, default_value = shared::keys::DEFAULT_PREFIX)]
+    #[arg(long, default_value = shared::protocol::keys::DEFAULT_PREFIX)]
     pub prefix: String,
     /// Seconds to wait for every ship to be alive and have the map (default 30 plus one
     /// per ship, or 600 with --no-launch).
@@ -367,9 +367,9 @@ pub struct RunArgs {
 }
 
 /// Parse the words of `coordinator fault`.
-pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultCommand> {
+pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::control::faults::FaultCommand> {
     use anyhow::{anyhow, bail};
-    use shared::faults::FaultCommand;
+    use shared::control::faults::FaultCommand;
     let link = |w: Option<&String>| -> anyhow::Result<(ShipId, ShipId)> {
         let w = w.ok_or_else(|| anyhow!("expected a link like 5->3"))?;
         let (a, b) = w
@@ -430,7 +430,7 @@ pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::faults::FaultComm
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::faults::FaultCommand;
+    use shared::control::faults::FaultCommand;
 
     fn p(s: &str) -> anyhow::Result<FaultCommand> {
         parse_fault(&s.split_whitespace().map(String::from).collect::<Vec<_>>())

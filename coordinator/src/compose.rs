@@ -9,7 +9,7 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use clap::Parser;
-use shared::graph::ShipId;
+use shared::control::graph::ShipId;
 
 use crate::cli::{Cli, Command};
 use crate::run::setup::Setup;

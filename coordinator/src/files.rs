@@ -6,8 +6,8 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use shared::map::GridMap;
-use shared::scenario::{MapSpec, Scenario};
+use shared::geometry::map::GridMap;
+use shared::run::scenario::{MapSpec, Scenario};
 
 /// A scenario with its map, loaded from disk.
 pub struct Loaded {
@@ -137,7 +137,7 @@ pub fn write_npy(
 }
 
 /// Say when the leader's path was not planned by the potential field it asked for.
-pub fn say_plan(world: &shared::world::World) {
+pub fn say_plan(world: &shared::run::world::World) {
     if let Some(why) = &world.path.fallback {
         shoal_io::say!(
             "coordinator: the potential field could not plan the leader's path ({why}); \

@@ -184,9 +184,9 @@ pub fn generate(req: &Request) -> Result<String> {
     let obstacles = obstacles(req.map, &fleet, &area);
     let t = toml_text(req, &fleet, &area, &obstacles);
     // What is written must run: parse and plan it here.
-    let s = shared::scenario::Scenario::parse(&t).context("the generated scenario")?;
+    let s = shared::run::scenario::Scenario::parse(&t).context("the generated scenario")?;
     let map = s.build_map(None).context("the generated map")?;
-    shared::world::World::prepare(&s, map).context("the generated scenario")?;
+    shared::run::world::World::prepare(&s, map).context("the generated scenario")?;
     Ok(t)
 }
 

@@ -5,7 +5,7 @@ use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use shared::graph::ShipId;
+use shared::control::graph::ShipId;
 use tokio::process::{Child, Command};
 
 /// The agent binary: `--agent-bin`, else `agent` next to this executable.

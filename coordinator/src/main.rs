@@ -43,7 +43,7 @@ fn main() -> ExitCode {
             zenoh_config,
             command,
         } => cli::parse_fault(&command).and_then(|cmd| {
-            let keys = shared::keys::Keys::new(&prefix, &run)?;
+            let keys = shared::protocol::keys::Keys::new(&prefix, &run)?;
             on_runtime(|| async {
                 net::send_fault(&connect, &keys, &run, cmd, zenoh_config.as_deref()).await?;
                 shoal_io::say!("coordinator: sent {cmd:?} to run {run:?}");

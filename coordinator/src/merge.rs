@@ -11,14 +11,15 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
-use shared::graph::ShipId;
-use shared::metrics::{EndRule, Monitor, ShipNetwork, Summary};
-use shared::record::{LinkSample, ShipMeta};
-use shared::scenario::{MapSpec, Scenario};
-use shared::ship::ShipState;
-use shared::telemetry;
-use shared::wire::{Clock, ShipCounters};
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::record::ShipMeta;
+use shared::protocol::telemetry;
+use shared::protocol::telemetry::LinkSample;
+use shared::protocol::wire::{Clock, ShipCounters};
+use shared::run::metrics::{EndRule, Monitor, ShipNetwork, Summary};
+use shared::run::scenario::{MapSpec, Scenario};
+use shared::run::world::World;
 
 use crate::files::{self, Output};
 

@@ -5,13 +5,13 @@
 use std::time::Duration;
 
 use anyhow::{anyhow, Result};
-use shared::faults::FaultCommand;
-use shared::graph::ShipId;
-use shared::keys::Keys;
-use shared::wire::{
+use shared::control::faults::FaultCommand;
+use shared::control::graph::ShipId;
+use shared::protocol::keys::Keys;
+use shared::protocol::wire::{
     self, ControlMsg, EventMsg, MapMsg, RecordMsg, RecordQuery, StatusMsg, WireError, COORDINATOR,
 };
-use shared::world::World;
+use shared::run::world::World;
 use shoal_io::session;
 use shoal_io::{Mode, ZenohOpts};
 use tokio::sync::{mpsc, oneshot};

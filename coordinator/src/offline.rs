@@ -6,10 +6,10 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use shared::graph::ShipId;
-use shared::scenario::{MapSpec, Scenario};
-use shared::sim::simulate_observed;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::run::scenario::{MapSpec, Scenario};
+use shared::run::sim::simulate_observed;
+use shared::run::world::World;
 
 use crate::products;
 use crate::sink::Sink;
@@ -184,8 +184,14 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
     // velocity: the same states as `leader_state` at each step on its own.
     let (mut cursor, mut before) = (0, None);
     for k in 0..=steps {
-        let st =
-            shared::ship::leader_state_after(s.leader_id(), timed, s.dt, k, before, &mut cursor);
+        let st = shared::control::ship::leader_state_after(
+            s.leader_id(),
+            timed,
+            s.dt,
+            k,
+            before,
+            &mut cursor,
+        );
         before = Some(st.pos);
         for (i, v) in [st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y]
             .into_iter()
@@ -194,7 +200,7 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
             if i > 0 {
                 text.push(',');
             }
-            shared::decimal::push_f64(&mut text, v);
+            shared::protocol::decimal::push_f64(&mut text, v);
         }
         text.push('\n');
     }
@@ -347,7 +353,7 @@ fn secrets_cmd(
     let loaded = files::load(scenario)?;
     let s = loaded.scenario;
     let run = run.unwrap_or_else(|| s.name.clone());
-    let keys = shared::keys::Keys::new(prefix, &run)
+    let keys = shared::protocol::keys::Keys::new(prefix, &run)
         .context("--run / --prefix (the run id defaults to the scenario name)")?;
     for h in hosts {
         let valid = !h.is_empty()

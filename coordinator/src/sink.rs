@@ -8,14 +8,14 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use anyhow::{anyhow, Context, Result};
-use shared::events::Record;
-use shared::graph::ShipId;
-use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
-use shared::scenario::Scenario;
-use shared::ship::{EventAt, ShipState};
-use shared::sim::Observer;
-use shared::telemetry;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::control::ship::{EventAt, ShipState};
+use shared::protocol::events::Record;
+use shared::protocol::telemetry;
+use shared::protocol::telemetry::{push_link_rows, LinkSample, LINKS_HEADER};
+use shared::run::scenario::Scenario;
+use shared::run::sim::Observer;
+use shared::run::world::World;
 
 use crate::files::Output;
 use crate::products::data::{Point, RunData};
@@ -233,7 +233,7 @@ mod tests {
         assert!(std::mem::size_of::<Item>() <= 120);
         assert!(std::mem::size_of::<Item>() * BLOCK * IN_FLIGHT <= 32 << 20);
     }
-    use shared::sim::simulate_observed;
+    use shared::run::sim::simulate_observed;
 
     /// Every message of a log, in file order: topic, sequence, log time, bytes.
     fn messages(path: &Path) -> Vec<(String, u32, u64, Vec<u8>)> {

@@ -171,7 +171,7 @@ fn help_says_what_each_command_writes() {
     for (cmd, needle) in [
         ("simulate", "telemetry.csv"),
         ("simulate", "events.jsonl"),
-        ("simulate", shared::telemetry::HEADER),
+        ("simulate", shared::protocol::telemetry::HEADER),
         ("run", "events.jsonl"),
         ("plan", "distance.npy"),
         ("check", "Validate"),

@@ -4,12 +4,12 @@
 
 use std::time::{Duration, Instant};
 
-use shared::edt::distance_transform;
-use shared::field::Fields;
-use shared::planner::plan;
-use shared::scenario::Scenario;
-use shared::sim::simulate;
-use shared::world::World;
+use shared::geometry::edt::distance_transform;
+use shared::geometry::field::Fields;
+use shared::planning::planner::plan;
+use shared::run::scenario::Scenario;
+use shared::run::sim::simulate;
+use shared::run::world::World;
 
 fn median(mut v: Vec<Duration>) -> Duration {
     v.sort();

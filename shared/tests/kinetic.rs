@@ -5,11 +5,11 @@
 
 use std::path::PathBuf;
 
-use shared::dynamics::Model;
-use shared::map::Vec2;
-use shared::scenario::Scenario;
-use shared::sim::simulate;
-use shared::world::World;
+use shared::control::dynamics::Model;
+use shared::geometry::map::Vec2;
+use shared::run::scenario::Scenario;
+use shared::run::sim::simulate;
+use shared::run::world::World;
 
 fn configs() -> Vec<PathBuf> {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs");

@@ -1,8 +1,11 @@
 //! Known answers from the thesis for the consensus tracking law (appendix C, section 3.2.1).
 
-use shared::graph::Graph;
-use shared::ship::{follower_step, FollowerParams, ShipState};
-use shared::{field::Fields, field::PotentialParams, formation::AdaptParams, map::GridMap, Vec2};
+use shared::control::formation::AdaptParams;
+use shared::control::graph::Graph;
+use shared::control::ship::{follower_step, FollowerParams, ShipState};
+use shared::geometry::field::{Fields, PotentialParams};
+use shared::geometry::map::GridMap;
+use shared::Vec2;
 
 const H: f64 = 0.01;
 
@@ -33,7 +36,7 @@ fn run(
             AdaptParams::default(),
             1.0,
             1e9,
-            shared::formation::Frame::World,
+            shared::control::formation::Frame::World,
         )
     };
     // The leader publishes its reference with the backward-difference velocity.

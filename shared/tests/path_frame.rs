@@ -4,10 +4,10 @@
 
 use std::path::PathBuf;
 
-use shared::formation::from_world;
-use shared::scenario::Scenario;
-use shared::sim::simulate;
-use shared::world::World;
+use shared::control::formation::from_world;
+use shared::run::scenario::Scenario;
+use shared::run::sim::simulate;
+use shared::run::world::World;
 
 fn s_channel(frame: &str) -> Scenario {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../configs/s-channel.toml");
@@ -23,7 +23,7 @@ struct Run {
     land_steps: u64,
     ship_collisions: u64,
     min_clearance: f64,
-    summary: shared::metrics::Summary,
+    summary: shared::run::metrics::Summary,
 }
 
 fn run(frame: &str) -> Run {

@@ -4,11 +4,11 @@
 
 use std::path::PathBuf;
 
-use shared::map::Vec2;
-use shared::scenario::Scenario;
-use shared::sim::simulate;
-use shared::wire::{decode_map, encode, MapMsg, COORDINATOR};
-use shared::world::World;
+use shared::geometry::map::Vec2;
+use shared::protocol::wire::{decode_map, encode, MapMsg, COORDINATOR};
+use shared::run::scenario::Scenario;
+use shared::run::sim::simulate;
+use shared::run::world::World;
 
 fn scenario(path: &str) -> Scenario {
     let full = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -84,7 +84,7 @@ fn a_plan_that_is_no_path_on_the_map_is_refused_with_the_reason() {
     let map = s.build_map(None).unwrap();
     let world = World::prepare(&s, map.clone()).unwrap();
     let good = MapMsg::new(&world.map, &world.path).plan;
-    let refused = |edit: &dyn Fn(&mut shared::wire::PlanMsg)| {
+    let refused = |edit: &dyn Fn(&mut shared::protocol::wire::PlanMsg)| {
         let mut plan = good.clone();
         edit(&mut plan);
         match plan.to_path(&map) {

@@ -12,11 +12,11 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use shared::edt::squared_edt;
-use shared::field::Fields;
-use shared::scenario::Scenario;
-use shared::sim::simulate;
-use shared::world::World;
+use shared::geometry::edt::squared_edt;
+use shared::geometry::field::Fields;
+use shared::run::scenario::Scenario;
+use shared::run::sim::simulate;
+use shared::run::world::World;
 
 fn release_bin(name: &str) -> PathBuf {
     let p = shoal_tests::workspace_root()
@@ -122,7 +122,7 @@ fn core(t: &mut Table, case1: &Path, fifty: &Path) {
     );
     let fields = Fields::new(&map, s.potential);
     let plan = time(10, || {
-        shared::planner::plan(&map, &fields, &s.leader, &s.planner).unwrap()
+        shared::planning::planner::plan(&map, &fields, &s.leader, &s.planner).unwrap()
     });
     t.row(
         "plan, thesis-4-case1",

@@ -224,9 +224,12 @@ fn garbage_and_foreign_run_messages_are_counted_and_ignored() {
             tokio::time::sleep(Duration::from_millis(50)).await;
             token.undeclare().await.unwrap();
         }
-        let foreign_state =
-            shared::ship::ShipState::at_rest(1, shared::Vec2::new(1e6, 1e6), shared::Vec2::zeros());
-        let foreign = shared::wire::encode_state("another-run", &foreign_state);
+        let foreign_state = shared::control::ship::ShipState::at_rest(
+            1,
+            shared::Vec2::new(1e6, 1e6),
+            shared::Vec2::zeros(),
+        );
+        let foreign = shared::protocol::wire::encode_state("another-run", &foreign_state);
         let mut n = 0;
         let deadline = Instant::now() + Duration::from_secs(60);
         while child.try_wait().unwrap().is_none() && Instant::now() < deadline {

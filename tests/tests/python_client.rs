@@ -73,7 +73,7 @@ fn watch_py_has_the_wire_formats_version() {
         .expect("watch.py declares VERSION");
     assert_eq!(
         line.trim_start_matches("VERSION = ").trim(),
-        shared::wire::VERSION.to_string(),
-        "bump examples/watch.py with shared::wire::VERSION"
+        shared::protocol::wire::VERSION.to_string(),
+        "bump examples/watch.py with shared::protocol::wire::VERSION"
     );
 }

@@ -14,7 +14,7 @@ fn every_shipped_scenario_runs_to_its_thesis_outcome() {
     );
     for path in scenarios {
         let text = std::fs::read_to_string(&path).unwrap();
-        let s = shared::scenario::Scenario::parse(&text).unwrap();
+        let s = shared::run::scenario::Scenario::parse(&text).unwrap();
         let out = tempfile::tempdir().unwrap();
         let o = coordinator(&[
             "simulate",

@@ -7,10 +7,13 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use shared::graph::ShipId;
-use shared::record::{link_sample_every, LinkSample, ShipRecord};
-use shared::ship::{EventAt, Receipt, Ship, ShipState};
-use shared::wire::{Clock, ControlMsg, RecordMsg, RecordQuery, ShipCounters, StatusMsg, WINDOW};
+use shared::control::graph::ShipId;
+use shared::control::ship::{EventAt, Receipt, Ship, ShipState};
+use shared::protocol::record::ShipRecord;
+use shared::protocol::telemetry::{link_sample_every, LinkSample};
+use shared::protocol::wire::{
+    Clock, ControlMsg, RecordMsg, RecordQuery, ShipCounters, StatusMsg, WINDOW,
+};
 use tokio::time::Instant;
 
 use crate::net::Incoming;

@@ -3,8 +3,8 @@
 
 use std::time::Duration;
 
-use shared::record::LinkSample;
-use shared::wire::Clock;
+use shared::protocol::telemetry::LinkSample;
+use shared::protocol::wire::Clock;
 use tokio::time::Instant;
 
 use super::{Core, Effect, Outcome, Phase, Shore, Start, WINDOW};

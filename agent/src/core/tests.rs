@@ -2,11 +2,11 @@
 
 use std::time::Duration;
 
-use shared::graph::ShipId;
-use shared::scenario::Scenario;
-use shared::ship::ShipState;
-use shared::wire::{Clock, ControlMsg, RecordQuery};
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::wire::{Clock, ControlMsg, RecordQuery};
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 use tokio::time::Instant;
 
 use super::{Core, Effect, Measured, Outcome, Plan};

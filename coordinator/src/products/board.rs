@@ -6,11 +6,11 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use serde::Serialize;
-use shared::events::{Kind, Record};
-use shared::graph::ShipId;
-use shared::record::LinkSample;
-use shared::scenario::Scenario;
-use shared::ship::{Mode, ShipState};
+use shared::control::graph::ShipId;
+use shared::control::ship::{Mode, ShipState};
+use shared::protocol::events::{Kind, Record};
+use shared::protocol::telemetry::LinkSample;
+use shared::run::scenario::Scenario;
 
 use super::overview::Overview;
 
@@ -256,8 +256,8 @@ impl Board {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::map::Vec2;
-    use shared::ship::LinkStats;
+    use shared::control::ship::LinkStats;
+    use shared::geometry::map::Vec2;
 
     fn scenario() -> Scenario {
         let text = std::fs::read_to_string(concat!(

@@ -3,8 +3,8 @@
 //! Foxglove, Lichtblick and the ROS 2 tools decode from the schema alone. 116 bytes a
 //! state, where its JSON took about 215 and most of the time of writing the log.
 
-use shared::map::Vec2;
-use shared::ship::{Mode, ShipState};
+use shared::control::ship::{Mode, ShipState};
+use shared::geometry::map::Vec2;
 
 /// The schema's name and its text (`ros2msg` encoding).
 pub const NAME: &str = "shoal_msgs/msg/ShipState";
@@ -27,7 +27,10 @@ pub fn encode(s: &ShipState, out: &mut Vec<u8>) {
     body[8..16].copy_from_slice(&s.t.to_le_bytes());
     body[16..20].copy_from_slice(&s.ship.to_le_bytes());
     // 4 bytes of padding, then the eight motion columns.
-    for (i, v) in shared::telemetry::motion_columns(s).into_iter().enumerate() {
+    for (i, v) in shared::protocol::telemetry::motion_columns(s)
+        .into_iter()
+        .enumerate()
+    {
         body[24 + 8 * i..32 + 8 * i].copy_from_slice(&v.to_le_bytes());
     }
     body[88] = s.mode.code();
@@ -164,7 +167,7 @@ mod tests {
         }
         assert_eq!(
             fields,
-            shared::telemetry::KINETIC_HEADER
+            shared::protocol::telemetry::KINETIC_HEADER
                 .split(',')
                 .collect::<Vec<_>>()
         );

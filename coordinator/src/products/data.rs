@@ -6,11 +6,11 @@ use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use shared::events::Record;
-use shared::graph::ShipId;
-use shared::map::Vec2;
-use shared::record::{push_link_rows, LinkSample, LINKS_HEADER};
-use shared::ship::{LinkStats, ShipState};
+use shared::control::graph::ShipId;
+use shared::control::ship::{LinkStats, ShipState};
+use shared::geometry::map::Vec2;
+use shared::protocol::events::Record;
+use shared::protocol::telemetry::{push_link_rows, LinkSample, LINKS_HEADER};
 
 use crate::merge::read_rows;
 

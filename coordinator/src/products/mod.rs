@@ -16,8 +16,8 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use shared::scenario::Scenario;
-use shared::world::World;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use data::RunData;
 

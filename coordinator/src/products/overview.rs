@@ -6,10 +6,10 @@
 use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
-use shared::graph::ShipId;
-use shared::map::GridMap;
-use shared::scenario::Scenario;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::geometry::map::GridMap;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::plots::thin;
 

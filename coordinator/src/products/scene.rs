@@ -4,7 +4,7 @@
 //! ships (a sphere and an id each) and the formation links (coloured live, lossy, cut).
 
 use serde::Serialize;
-use shared::map::GridMap;
+use shared::geometry::map::GridMap;
 
 use super::board::{Frame, LinkState, Status};
 use super::overview::Overview;
@@ -260,7 +260,12 @@ fn mode_colour(mode: &str, leader: bool) -> Color {
 }
 
 /// The moving part at one frame: ships and links.
-pub fn frame(f: &Frame, at_ns: u64, leader: shared::graph::ShipId, ship_size: f64) -> SceneUpdate {
+pub fn frame(
+    f: &Frame,
+    at_ns: u64,
+    leader: shared::control::graph::ShipId,
+    ship_size: f64,
+) -> SceneUpdate {
     let at = Time::from_ns(at_ns);
     let mut ships = SceneEntity::new("ships", at);
     for s in &f.ships {

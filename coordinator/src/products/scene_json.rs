@@ -4,7 +4,7 @@
 //! `serde_json`, with each number rounded and then printed by the shortest-digits
 //! algorithm, they took a fifth of the MCAP writer's time.
 
-use shared::decimal::push_u64;
+use shared::protocol::decimal::push_u64;
 
 use super::scene::{
     Color, KeyValuePair, LinePrimitive, Point3, Pose, SceneEntity, SceneUpdate, SpherePrimitive,
@@ -316,8 +316,9 @@ mod tests {
             env!("CARGO_MANIFEST_DIR"),
             "/../configs/thesis-4-case1.toml"
         );
-        let s = shared::scenario::Scenario::parse(&std::fs::read_to_string(path).unwrap()).unwrap();
-        let world = shared::world::World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+        let s = shared::run::scenario::Scenario::parse(&std::fs::read_to_string(path).unwrap())
+            .unwrap();
+        let world = shared::run::world::World::prepare(&s, s.build_map(None).unwrap()).unwrap();
         let bg = background(&world.map, &Overview::new(&s, &world));
         assert!(bg.entities[0].lines[0].points.len() > 10);
         assert_eq!(json(&bg), serde_json::to_string(&bg).unwrap());

@@ -3,7 +3,7 @@
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-use shared::metrics::Summary;
+use shared::run::metrics::Summary;
 
 /// What a networked run adds to the table.
 pub struct RunFigures {

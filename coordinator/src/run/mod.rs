@@ -13,11 +13,11 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
-use shared::graph::ShipId;
-use shared::metrics::Summary;
-use shared::ship::ShipState;
-use shared::telemetry;
-use shared::wire::ControlMsg;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::telemetry;
+use shared::protocol::wire::ControlMsg;
+use shared::run::metrics::Summary;
 use shoal_io::clock::unix_ns;
 use tokio::sync::mpsc::UnboundedReceiver;
 
@@ -140,8 +140,8 @@ async fn open_net(setup: &Setup, args: &RunArgs) -> Result<(Net, UnboundedReceiv
     )
     .await?;
     let clock = match setup.settings.clock {
-        shared::wire::Clock::Lockstep => "lockstep",
-        shared::wire::Clock::Realtime => "realtime",
+        shared::protocol::wire::Clock::Lockstep => "lockstep",
+        shared::protocol::wire::Clock::Realtime => "realtime",
     };
     let role = if setup.connect.is_empty() {
         "router on"
@@ -274,7 +274,7 @@ async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
                 args.scenario.display(),
                 setup.run_id
             );
-            if args.prefix != shared::keys::DEFAULT_PREFIX {
+            if args.prefix != shared::protocol::keys::DEFAULT_PREFIX {
                 line.push_str(&format!(" --prefix {}", args.prefix));
             }
             if let Some(seed) = args.faults.seed {
@@ -507,14 +507,14 @@ fn complete_the_records(book: &Book, setup: &Setup, out: &Path) -> Result<Option
 
 /// Per-ship figures of the merged telemetry, with the time degraded the ships reported.
 fn merged_ships(
-    merged: Vec<shared::metrics::ShipSummary>,
-    reported: &[shared::metrics::ShipSummary],
-) -> Vec<shared::metrics::ShipSummary> {
+    merged: Vec<shared::run::metrics::ShipSummary>,
+    reported: &[shared::run::metrics::ShipSummary],
+) -> Vec<shared::run::metrics::ShipSummary> {
     (merged.into_iter())
         .map(|m| {
             let degraded_s =
                 (reported.iter().find(|r| r.ship == m.ship)).map_or(m.degraded_s, |r| r.degraded_s);
-            shared::metrics::ShipSummary { degraded_s, ..m }
+            shared::run::metrics::ShipSummary { degraded_s, ..m }
         })
         .collect()
 }

@@ -8,8 +8,8 @@ use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use shared::graph::ShipId;
-use shared::record::LinkSample;
+use shared::control::graph::ShipId;
+use shared::protocol::telemetry::LinkSample;
 use shoal_io::logging::{self, LogFormat};
 
 /// Wall time between two plain progress lines.

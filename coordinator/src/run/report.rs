@@ -2,9 +2,9 @@
 //! summary plus the network's figures and each agent's).
 
 use serde::Serialize;
-use shared::graph::ShipId;
-use shared::metrics::{EndRule, Summary};
-use shared::wire::{Clock, ShipCounters, WireError};
+use shared::control::graph::ShipId;
+use shared::protocol::wire::{Clock, ShipCounters, WireError};
+use shared::run::metrics::{EndRule, Summary};
 
 /// How a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -6,11 +6,11 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
-use shared::graph::{Graph, ShipId};
-use shared::keys::Keys;
-use shared::scenario::Scenario;
-use shared::wire::Clock;
-use shared::world::World;
+use shared::control::graph::{Graph, ShipId};
+use shared::protocol::keys::Keys;
+use shared::protocol::wire::Clock;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::book::Settings;
 use crate::cli::{AgentMode, RunArgs};
@@ -226,7 +226,7 @@ fn settings(args: &RunArgs, s: &Scenario) -> Result<Settings> {
         time_warp: warp,
         ready_timeout: Duration::from_secs_f64(ready),
         orphan_end: s.max_steps,
-        orphan_timeout: Duration::from_secs_f64(shared::wire::LOCKSTEP_ORPHAN_S),
+        orphan_timeout: Duration::from_secs_f64(shared::protocol::wire::LOCKSTEP_ORPHAN_S),
     })
 }
 

@@ -5,8 +5,8 @@
 //! The same rules go on the router and on every agent, so a peer mesh enforces them too.
 
 use serde_json::{json, Value};
-use shared::graph::{Graph, ShipId};
-use shared::keys::Keys;
+use shared::control::graph::{Graph, ShipId};
+use shared::protocol::keys::Keys;
 
 /// Common name of the coordinator's certificate.
 pub const COORDINATOR_CN: &str = "coordinator";

@@ -15,9 +15,9 @@ use rcgen::{
     KeyUsagePurpose,
 };
 use serde_json::{json, Value};
-use shared::graph::ShipId;
-use shared::keys::Keys;
-use shared::scenario::Scenario;
+use shared::control::graph::ShipId;
+use shared::protocol::keys::Keys;
+use shared::run::scenario::Scenario;
 
 pub use acl::{ship_cn, COORDINATOR_CN, OBSERVER_CN};
 

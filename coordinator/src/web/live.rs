@@ -7,12 +7,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use shared::events::Record;
-use shared::graph::ShipId;
-use shared::record::LinkSample;
-use shared::scenario::Scenario;
-use shared::ship::ShipState;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::events::Record;
+use shared::protocol::telemetry::LinkSample;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 use tokio::sync::watch;
 
 use super::trails::Trails;

@@ -9,10 +9,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Result};
-use shared::events::Record;
-use shared::graph::ShipId;
-use shared::record::LinkSample;
-use shared::ship::ShipState;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::events::Record;
+use shared::protocol::telemetry::LinkSample;
 use tokio::sync::{mpsc, watch};
 
 use super::trails::Trails;

@@ -6,8 +6,8 @@
 use std::collections::BTreeMap;
 
 use serde::Serialize;
-use shared::graph::ShipId;
-use shared::ship::ShipState;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
 
 pub const MAX_POINTS: usize = 4000;
 
@@ -55,7 +55,7 @@ impl Trails {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared::map::Vec2;
+    use shared::geometry::map::Vec2;
 
     #[test]
     fn a_trail_keeps_points_far_enough_apart_and_stays_bounded() {

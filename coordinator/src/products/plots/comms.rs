@@ -7,9 +7,9 @@
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use shared::events::Kind;
-use shared::graph::ShipId;
-use shared::scenario::Scenario;
+use shared::control::graph::ShipId;
+use shared::protocol::events::Kind;
+use shared::run::scenario::Scenario;
 
 use super::super::data::RunData;
 use super::{err, legend, Figure, FONT};

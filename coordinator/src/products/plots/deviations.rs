@@ -4,7 +4,7 @@
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use shared::scenario::Scenario;
+use shared::run::scenario::Scenario;
 
 use super::super::data::RunData;
 use super::trajectories::colour_bar;
@@ -29,7 +29,7 @@ impl<'a> Deviations<'a> {
     }
 
     /// Component `axis` (0 = x, 1 = y) of a vector.
-    fn pick(v: shared::map::Vec2, axis: usize) -> f64 {
+    fn pick(v: shared::geometry::map::Vec2, axis: usize) -> f64 {
         if axis == 0 {
             v.x
         } else {

@@ -4,8 +4,8 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use shared::scenario::Scenario;
-use shared::world::World;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::{err, legend, map_chart, ramp, thin, Figure};
 

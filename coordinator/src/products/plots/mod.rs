@@ -17,9 +17,9 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use shared::map::GridMap;
-use shared::scenario::Scenario;
-use shared::world::World;
+use shared::geometry::map::GridMap;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::data::RunData;
 

@@ -5,10 +5,10 @@
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use shared::graph::ShipId;
-use shared::map::Vec2;
-use shared::scenario::Scenario;
-use shared::world::World;
+use shared::control::graph::ShipId;
+use shared::geometry::map::Vec2;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::super::data::{Point, RunData};
 use super::{err, land_rects, legend, map_chart, ramp, thin, Figure, Palette, FONT, LAND};

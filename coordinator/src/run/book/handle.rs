@@ -4,11 +4,11 @@
 
 use std::time::{Duration, Instant};
 
-use shared::events::{Kind, Record};
-use shared::graph::ShipId;
-use shared::record::LinkSample;
-use shared::ship::{plausible_move, plausible_time, ShipState};
-use shared::wire::{Clock, ControlMsg, EventMsg, StateMsg, StatusMsg, WINDOW};
+use shared::control::graph::ShipId;
+use shared::control::ship::{plausible_move, plausible_time, ShipState};
+use shared::protocol::events::{Kind, Record};
+use shared::protocol::telemetry::LinkSample;
+use shared::protocol::wire::{Clock, ControlMsg, EventMsg, StateMsg, StatusMsg, WINDOW};
 
 use super::super::report::{Death, End};
 use super::{
@@ -281,7 +281,9 @@ impl Book {
         // its step's, a step far past the run's, or a teleport.
         let ahead = (2 * WINDOW).max((120.0 / dt).ceil() as u64);
         let too_far = step > next.saturating_add(ahead);
-        let moved = |r: (u64, shared::map::Vec2)| plausible_move(r, (step, st.pos), max_speed, dt);
+        let moved = |r: (u64, shared::geometry::map::Vec2)| {
+            plausible_move(r, (step, st.pos), max_speed, dt)
+        };
         if too_far || !plausible_time(step, st.t, dt) || b.reference.is_some_and(|r| !moved(r)) {
             self.counts.implausible += 1;
             if self.counts.implausible <= 3 {

@@ -4,12 +4,12 @@
 
 use std::time::{Duration, Instant};
 
-use shared::events::Record;
-use shared::graph::ShipId;
-use shared::metrics::ShipNetwork;
-use shared::record::LinkSample;
-use shared::ship::ShipState;
-use shared::wire::{ControlMsg, RecordMsg, RecordQuery, ShipCounters};
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::events::Record;
+use shared::protocol::telemetry::LinkSample;
+use shared::protocol::wire::{ControlMsg, RecordMsg, RecordQuery, ShipCounters};
+use shared::run::metrics::ShipNetwork;
 
 use super::super::report::{AgentReport, End, RunSummary};
 use super::{Action, Book, Handover, Phase, COLLECT};

@@ -13,16 +13,18 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use shared::assemble::{Assembler, Pushed};
-use shared::events::{Kind, Record};
-use shared::faults::FaultCommand;
-use shared::graph::ShipId;
-use shared::metrics::Monitor;
-use shared::record::LinkSample;
-use shared::scenario::Scenario;
-use shared::ship::ShipState;
-use shared::wire::{Clock, ControlMsg, EventMsg, RecordMsg, RecordQuery, ShipCounters, WireError};
-use shared::world::World;
+use shared::control::faults::FaultCommand;
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
+use shared::protocol::events::{Kind, Record};
+use shared::protocol::telemetry::LinkSample;
+use shared::protocol::wire::{
+    Clock, ControlMsg, EventMsg, RecordMsg, RecordQuery, ShipCounters, WireError,
+};
+use shared::run::assemble::{Assembler, Pushed};
+use shared::run::metrics::Monitor;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::report::{Counts, Death, End};
 
@@ -179,7 +181,7 @@ struct ShipBook {
     /// Its last recorded state.
     last: Option<ShipState>,
     /// Its newest state heard (step, position): the next must be reachable from it.
-    reference: Option<(u64, shared::map::Vec2)>,
+    reference: Option<(u64, shared::geometry::map::Vec2)>,
     /// Steps of this ship the telemetry has (recorded live or handed over).
     have: StepSet,
     /// Its events as heard live; replaced by its own list at the handover.

@@ -3,16 +3,16 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use shared::events::Kind;
-use shared::graph::ShipId;
-use shared::scenario::Scenario;
-use shared::ship::ShipEvent;
-use shared::ship::ShipState;
-use shared::wire::{
+use shared::control::graph::ShipId;
+use shared::control::ship::ShipEvent;
+use shared::control::ship::ShipState;
+use shared::protocol::events::Kind;
+use shared::protocol::wire::{
     Clock, ControlMsg, EventMsg, RecordMsg, RecordQuery, RecordedEvent, RecordedState,
     ShipCounters, StateMsg,
 };
-use shared::world::World;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 use super::super::report::End;
 use super::{Action, Book, Input, Now, Settings};
@@ -54,7 +54,7 @@ impl Run {
         let s = Scenario::parse(FLEET).unwrap();
         let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
         let mut steps = Vec::new();
-        shared::sim::simulate(&s, &world, |states, _| steps.push(states.to_vec()));
+        shared::run::sim::simulate(&s, &world, |states, _| steps.push(states.to_vec()));
         let settings = Settings {
             clock,
             time_warp: 10.0,
@@ -442,7 +442,7 @@ fn ship_events_wait_for_their_step_and_those_past_the_end_are_dropped() {
         ship: 1,
         step,
         t: step as f64 * 0.1,
-        msg: EventMsg::Ship(shared::ship::ShipEvent::LinkLost { from: 3 }),
+        msg: EventMsg::Ship(shared::control::ship::ShipEvent::LinkLost { from: 3 }),
     };
     assert!(events(&run.feed(lost(1), 50)).is_empty());
     run.feed(lost(5), 50);

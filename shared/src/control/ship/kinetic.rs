@@ -1,0 +1,85 @@
+//! A ship under a kinetic model: the law's command (or, for the leader, its timed path)
+//! through the guidance and the model, in place of the point model's Euler step.
+
+use std::sync::Arc;
+
+use crate::control::dynamics::{Body, DynamicsSpec, Environment, Motion};
+use crate::geometry::map::Vec2;
+
+use super::state::{Command, ShipState};
+
+/// The model, the disturbance it moves in, and the ship's part of the motion that is not
+/// on the wire.
+#[derive(Debug, Clone)]
+pub(super) struct Kinetic {
+    spec: Arc<DynamicsSpec>,
+    env: Environment,
+    body: Body,
+}
+
+fn motion(s: &ShipState) -> Motion {
+    Motion {
+        pos: s.pos,
+        vel: s.vel,
+        psi: s.psi,
+        r: s.r,
+    }
+}
+
+impl Kinetic {
+    pub fn new(spec: Arc<DynamicsSpec>, env: Environment) -> Self {
+        Self {
+            spec,
+            env,
+            body: Body::default(),
+        }
+    }
+
+    fn advance(&mut self, own: &ShipState, cmd: Option<Vec2>, dt: f64) -> Motion {
+        let s = &self.spec;
+        s.model
+            .step(&s.gains, motion(own), &mut self.body, cmd, &self.env, dt)
+    }
+
+    /// A follower's step k -> k+1 from its state at k and the law's command.
+    pub fn follow(&mut self, own: &ShipState, c: Command, dt: f64) -> ShipState {
+        let m = self.advance(own, c.u, dt);
+        ShipState {
+            step: own.step + 1,
+            t: (own.step + 1) as f64 * dt,
+            pos: m.pos,
+            vel: m.vel,
+            psi: m.psi,
+            r: m.r,
+            dev: c.dev,
+            dev_rate: c.dev_rate,
+            ..*own
+        }
+    }
+
+    /// The leader's step k -> k+1 towards its timed path: `target` is the path's state at
+    /// k+1, `at_k` the path's position at k. The command is the path's velocity plus
+    /// `path_gain` times the distance from the path's point of the moment.
+    pub fn lead(&mut self, own: &ShipState, target: &ShipState, at_k: Vec2, dt: f64) -> ShipState {
+        let cmd = target.vel + (at_k - own.pos) * self.spec.path_gain;
+        let m = self.advance(own, Some(cmd), dt);
+        ShipState {
+            pos: m.pos,
+            vel: m.vel,
+            psi: m.psi,
+            r: m.r,
+            ..*target
+        }
+    }
+
+    /// Continue from a state received from elsewhere: the body velocities from its
+    /// velocity over ground and heading, the shafts and the guidance started afresh.
+    pub fn resume(&mut self, s: &ShipState) {
+        let (c, sn) = (s.psi.cos(), s.psi.sin());
+        self.body = Body {
+            u: c * s.vel.x + sn * s.vel.y,
+            v: -sn * s.vel.x + c * s.vel.y,
+            ..Body::default()
+        };
+    }
+}
