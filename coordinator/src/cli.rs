@@ -222,7 +222,7 @@ pub enum Command {
         /// The run's output directory (or its telemetry.mcap).
         dir: PathBuf,
         /// Where to serve the page: open http://ADDRESS/ in a browser.
-        #[arg(long, value_name = "ADDRESS", default_value = crate::web::DEFAULT_ADDR, value_parser = crate::web::parse_addr)]
+        #[arg(long, value_name = "ADDRESS", default_value = shoal_view::web::DEFAULT_ADDR, value_parser = shoal_view::web::parse_addr)]
         serve: std::net::SocketAddr,
     },
     /// Validate a scenario (its file, its map, its positions against the map, and the
@@ -360,7 +360,7 @@ pub struct RunArgs {
     pub no_plots: bool,
     /// Serve the live view of the run at this address (default 127.0.0.1:8080 when given
     /// without one): open http://ADDRESS/ in a browser.
-    #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = crate::web::DEFAULT_ADDR, value_parser = crate::web::parse_addr)]
+    #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = shoal_view::web::DEFAULT_ADDR, value_parser = shoal_view::web::parse_addr)]
     pub serve: Option<std::net::SocketAddr>,
     #[command(flatten)]
     pub faults: FaultArgs,

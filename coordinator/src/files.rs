@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use shared::geometry::map::GridMap;
 use shared::run::scenario::{MapSpec, Scenario};
+use shared::run::world::World;
 
 /// A scenario with its map, loaded from disk.
 pub struct Loaded {
@@ -144,4 +145,37 @@ pub fn say_plan(world: &shared::run::world::World) {
              planned with the wavefront instead (planner.method = \"fm\", no local minima)"
         );
     }
+}
+
+/// `path.csv`: the leader's timed path at every step, `t,x,y,vx,vy`.
+pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
+    let timed = &world.path.timed;
+    let mut text = String::from("t,x,y,vx,vy\n");
+    let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
+    // One cursor along the path for every step, each position kept for the next step's
+    // velocity: the same states as `leader_state` at each step on its own.
+    let (mut cursor, mut before) = (0, None);
+    for k in 0..=steps {
+        let st = shared::control::ship::leader_state_after(
+            s.leader_id(),
+            timed,
+            s.dt,
+            k,
+            before,
+            &mut cursor,
+        );
+        before = Some(st.pos);
+        for (i, v) in [st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y]
+            .into_iter()
+            .enumerate()
+        {
+            if i > 0 {
+                text.push(',');
+            }
+            shared::protocol::decimal::push_f64(&mut text, v);
+        }
+        text.push('\n');
+    }
+    std::fs::write(out.join("path.csv"), text)
+        .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
 }

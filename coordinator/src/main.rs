@@ -13,11 +13,9 @@ mod launch;
 mod merge;
 mod net;
 mod offline;
-mod products;
 mod run;
 mod secure;
 mod sink;
-mod web;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -59,7 +57,7 @@ fn main() -> ExitCode {
             Ok(ExitCode::SUCCESS)
         }),
         cli::Command::View { dir, serve } => on_runtime(|| async {
-            web::replay::view(&dir, serve, shutdown_signal()).await?;
+            shoal_view::web::replay::view(&dir, serve, shutdown_signal()).await?;
             Ok(ExitCode::SUCCESS)
         }),
         command => offline::run(command).map(|()| ExitCode::SUCCESS),

@@ -5,8 +5,6 @@
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
-use std::fs::File;
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -21,28 +19,9 @@ use shared::run::metrics::{EndRule, Monitor, ShipNetwork, Summary};
 use shared::run::scenario::{MapSpec, Scenario};
 use shared::run::world::World;
 
+use shoal_view::data::{read_rows, Rows};
+
 use crate::files::{self, Output};
-
-/// A source of rows in (step, ship) order.
-pub type Rows = Box<dyn Iterator<Item = Result<ShipState>>>;
-
-/// The rows of a telemetry file, checked line by line (errors name the file and line).
-pub fn read_rows(path: &Path) -> Result<Rows> {
-    let f = File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let path = path.to_path_buf();
-    let mut lines = BufReader::new(f).lines().enumerate();
-    match lines.next() {
-        Some((_, Ok(h))) if h == telemetry::HEADER || h == telemetry::KINETIC_HEADER => {}
-        Some((_, Ok(h))) => bail!("{}: not a telemetry file (header {h:?})", path.display()),
-        Some((_, Err(e))) => bail!("cannot read {}: {e}", path.display()),
-        None => return Ok(Box::new(std::iter::empty())),
-    }
-    Ok(Box::new(lines.map(move |(i, line)| {
-        let line = line.with_context(|| format!("cannot read {}", path.display()))?;
-        telemetry::parse_row(&line)
-            .map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), i + 1))
-    })))
-}
 
 /// Rows of every source in (step, ship) order; a row given twice is kept once.
 pub fn merge_sorted(sources: Vec<Rows>) -> impl Iterator<Item = Result<ShipState>> {
@@ -175,7 +154,7 @@ pub fn final_of_record(dir: &Path) -> Result<Option<(ShipCounters, Vec<LinkSampl
     let Some(counters) = r.meta.counters else {
         return Ok(None);
     };
-    let mut links = crate::products::data::read_links(&dir.join("links.csv"))?;
+    let mut links = shoal_view::data::read_links(&dir.join("links.csv"))?;
     Ok(Some((
         counters,
         links.remove(&r.meta.ship).unwrap_or_default(),
@@ -281,7 +260,7 @@ fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<u
                 path.display()
             );
         }
-        events.extend(crate::products::data::read_events(&path)?);
+        events.extend(shoal_view::data::read_events(&path)?);
     }
     events.retain(|e| e.step <= last);
     events.sort_by_key(|e| (e.step, e.ship.unwrap_or(0)));
@@ -299,12 +278,12 @@ fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<u
 fn write_links(records: &[ShipRecordDir], last: u64, path: &Path) -> Result<()> {
     let mut samples = Vec::new();
     for r in records {
-        for (to, list) in crate::products::data::read_links(&r.dir.join("links.csv"))? {
+        for (to, list) in shoal_view::data::read_links(&r.dir.join("links.csv"))? {
             samples.extend(list.into_iter().filter(|s| s.step <= last).map(|s| (to, s)));
         }
     }
     samples.sort_by_key(|(to, s)| (s.step, *to));
-    crate::products::data::write_links(path, samples.iter().map(|(to, s)| (*to, s)))
+    shoal_view::data::write_links(path, samples.iter().map(|(to, s)| (*to, s)))
 }
 
 /// `coordinator merge`: rebuild a run from its ships' own records.
@@ -359,7 +338,7 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: b
             .collect(),
     };
     files::write_json(out.join("summary.json"), &summary)?;
-    crate::products::write(out, &s, &world, plots)?;
+    shoal_view::write(out, &s, &world, plots)?;
     let (run, steps) = (&summary.run, summary.base.steps + 1);
     shoal_io::say!(
         "{run}: merged {} ship records, {steps} steps ({}), {events} events -> {}",

@@ -7,6 +7,7 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use shared::control::faults::FaultCommand;
 use shared::control::graph::ShipId;
+use shared::control::ship::ShipState;
 use shared::protocol::keys::Keys;
 use shared::protocol::wire::{
     self, ControlMsg, EventMsg, MapMsg, RecordMsg, RecordQuery, StatusMsg, WireError, COORDINATOR,
@@ -18,13 +19,42 @@ use tokio::sync::{mpsc, oneshot};
 use zenoh::qos::CongestionControl;
 use zenoh::Config;
 
-use crate::run::book::Input;
-
-/// What the session hears, in arrival order.
+/// What the session hears, in arrival order, decoded: the run turns it into the book's
+/// inputs.
 #[derive(Debug)]
 pub enum Heard {
-    /// Something for the run's book.
-    Book(Input),
+    State(ShipState),
+    /// An event from a ship, with the step and time of its envelope.
+    Event {
+        ship: ShipId,
+        step: u64,
+        t: f64,
+        msg: EventMsg,
+    },
+    /// A ship's liveliness token appeared or went away.
+    Alive {
+        ship: ShipId,
+        up: bool,
+    },
+    /// A control message on this run's key (the coordinator's own, or someone else's).
+    Control(ControlMsg),
+    /// A refused message on a key of this run.
+    Refused {
+        key: String,
+        error: WireError,
+    },
+    /// A ship answered a query of its record (`bytes` long on the wire).
+    Record {
+        ship: ShipId,
+        query: RecordQuery,
+        msg: Box<RecordMsg>,
+        bytes: usize,
+    },
+    /// A ship did not answer a query of its record.
+    RecordFailed {
+        ship: ShipId,
+        query: RecordQuery,
+    },
     /// A rejoining ship asks for the run's clock and its last state.
     Status {
         ship: ShipId,
@@ -61,10 +91,10 @@ pub struct Net {
 }
 
 fn refused(key: &str, error: WireError) -> Heard {
-    Heard::Book(Input::Refused {
+    Heard::Refused {
         key: key.to_string(),
         error,
-    })
+    }
 }
 
 impl Net {
@@ -126,7 +156,7 @@ impl Net {
             let mut query = query;
             loop {
                 let Some((msg, bytes)) = ask_record(&session, &key, &run, ship, query).await else {
-                    let _ = tx.send(Heard::Book(Input::RecordFailed { ship, query }));
+                    let _ = tx.send(Heard::RecordFailed { ship, query });
                     return;
                 };
                 let next = match (query, msg.states.last()) {
@@ -138,12 +168,12 @@ impl Net {
                     }
                     _ => None,
                 };
-                let _ = tx.send(Heard::Book(Input::Record {
+                let _ = tx.send(Heard::Record {
                     ship,
                     query,
                     msg: Box::new(msg),
                     bytes,
-                }));
+                });
                 match next {
                     Some(q) => query = q,
                     None => return,
@@ -183,7 +213,7 @@ async fn subscriptions(
             }
             let bytes = sample.payload().to_bytes();
             Some(match wire::decode_state(&bytes, &r, id) {
-                Ok(s) => Heard::Book(Input::State(s)),
+                Ok(s) => Heard::State(s),
                 Err(error) => refused(key, error),
             })
         })
@@ -200,12 +230,12 @@ async fn subscriptions(
             let bytes = sample.payload().to_bytes();
             // The envelope's sender must be the ship whose key it came on.
             Some(match wire::decode::<EventMsg>(&bytes, &r, Some(id)) {
-                Ok(env) => Heard::Book(Input::Event {
+                Ok(env) => Heard::Event {
                     ship: env.sender,
                     step: env.step,
                     t: env.time,
                     msg: env.body,
-                }),
+                },
                 Err(error) => refused(key, error),
             })
         })
@@ -215,11 +245,9 @@ async fn subscriptions(
     subscribers.push(
         session::subscribe(session, keys.control(), tx.clone(), move |sample| {
             let bytes = sample.payload().to_bytes();
-            match wire::decode::<ControlMsg>(&bytes, &r, None).ok()?.body {
-                ControlMsg::Fault(cmd) => Some(Heard::Book(Input::Fault(cmd))),
-                ControlMsg::Stop { .. } => Some(Heard::Book(Input::Stop)),
-                _ => None,
-            }
+            let msg = wire::decode::<ControlMsg>(&bytes, &r, None).ok()?.body;
+            matches!(msg, ControlMsg::Fault(_) | ControlMsg::Stop { .. })
+                .then_some(Heard::Control(msg))
         })
         .await?,
     );
@@ -227,7 +255,7 @@ async fn subscriptions(
     subscribers.push(
         session::watch_liveliness(session, keys.all_alive(), tx.clone(), move |key, up| {
             let ship = k.ship_of(key, "alive").filter(|id| ours(*id))?;
-            Some(Heard::Book(Input::Alive { ship, up }))
+            Some(Heard::Alive { ship, up })
         })
         .await?,
     );

@@ -11,8 +11,8 @@ use shared::run::scenario::{MapSpec, Scenario};
 use shared::run::sim::simulate_observed;
 use shared::run::world::World;
 
-use crate::products;
 use crate::sink::Sink;
+use shoal_view as products;
 
 use crate::cli::{Command, FaultArgs};
 use crate::files;
@@ -149,7 +149,7 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Res
     let started = Instant::now();
     let (s, world) = prepare(path, faults)?;
     files::out_dir(out)?;
-    write_path_csv(out, &s, &world)?;
+    files::write_path_csv(out, &s, &world)?;
     let mut sink = Sink::start(out, &s, &world)?;
     let mut summary = simulate_observed(&s, &world, &mut sink);
     // The plots are drawn while the writers finish; the writers are waited for whatever
@@ -176,42 +176,10 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Res
     Ok(())
 }
 
-pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
-    let timed = &world.path.timed;
-    let mut text = String::from("t,x,y,vx,vy\n");
-    let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
-    // One cursor along the path for every step, each position kept for the next step's
-    // velocity: the same states as `leader_state` at each step on its own.
-    let (mut cursor, mut before) = (0, None);
-    for k in 0..=steps {
-        let st = shared::control::ship::leader_state_after(
-            s.leader_id(),
-            timed,
-            s.dt,
-            k,
-            before,
-            &mut cursor,
-        );
-        before = Some(st.pos);
-        for (i, v) in [st.t, st.pos.x, st.pos.y, st.vel.x, st.vel.y]
-            .into_iter()
-            .enumerate()
-        {
-            if i > 0 {
-                text.push(',');
-            }
-            shared::protocol::decimal::push_f64(&mut text, v);
-        }
-        text.push('\n');
-    }
-    std::fs::write(out.join("path.csv"), text)
-        .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
-}
-
 fn plan_cmd(path: &Path, out: &Path, plots: bool) -> Result<()> {
     let (s, world) = prepare(path, &FaultArgs::default())?;
     files::out_dir(out)?;
-    write_path_csv(out, &s, &world)?;
+    files::write_path_csv(out, &s, &world)?;
     for (name, pts) in [
         ("raw_path.csv", &world.path.raw),
         ("waypoints.csv", &world.path.waypoints),

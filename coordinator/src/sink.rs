@@ -18,8 +18,8 @@ use shared::run::sim::Observer;
 use shared::run::world::World;
 
 use crate::files::Output;
-use crate::products::data::{Point, RunData};
-use crate::products::mcap::Stream;
+use shoal_view::data::{Point, RunData};
+use shoal_view::mcap::Stream;
 
 /// What the run produced, in the order the log takes it: for each step, its states and
 /// link samples, then its events (see [`Stream`]).
@@ -226,7 +226,7 @@ fn write_mcap(mut log: Stream, rx: Receiver<Block>) -> Result<PathBuf> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::products::mcap;
+    use shoal_view::mcap;
 
     #[test]
     fn the_blocks_in_flight_stay_within_their_memory_bound() {
@@ -283,10 +283,11 @@ mod tests {
         );
         assert!(a.len() > 45_000, "{}", a.len());
         // Its states read back are the rows, exactly.
-        let rows: Vec<ShipState> = crate::merge::read_rows(&streamed.path().join("telemetry.csv"))
-            .unwrap()
-            .map(|r| r.unwrap())
-            .collect();
+        let rows: Vec<ShipState> =
+            shoal_view::data::read_rows(&streamed.path().join("telemetry.csv"))
+                .unwrap()
+                .map(|r| r.unwrap())
+                .collect();
         let recording = mcap::read(&streamed.path().join(mcap::FILE)).unwrap();
         assert_eq!(recording.states, rows);
         let first = a.iter().zip(&b).position(|(x, y)| x != y);

@@ -275,15 +275,17 @@ fn crate_sources() -> Vec<PathBuf> {
 fn no_crate_has_an_import_circle_between_sibling_modules() {
     let crates = crate_sources();
     assert!(crates.len() >= 5, "found only {crates:?}");
-    for src in crates {
-        if let Some(c) = circle(&edges(&src)) {
-            panic!(
-                "an import circle between sibling modules of {}:\n  {}",
-                src.display(),
-                c.join("\n  ")
-            );
-        }
-    }
+    let found: Vec<String> = crates
+        .iter()
+        .filter_map(|src| {
+            circle(&edges(src)).map(|c| format!("{}:\n  {}", src.display(), c.join("\n  ")))
+        })
+        .collect();
+    assert!(
+        found.is_empty(),
+        "import circles between sibling modules in\n{}",
+        found.join("\n")
+    );
 }
 
 #[test]
@@ -305,11 +307,17 @@ fn shared_uses_its_layers_only_from_the_ground_up() {
     let up: Vec<String> = edges(&src)
         .iter()
         .filter_map(|e| match (layer(&e.from), layer(&e.to)) {
-            (Some(a), Some(b)) if b > a => Some(format!("{} uses {}: {}", e.from[0], e.to[0], e.at)),
+            (Some(a), Some(b)) if b > a => {
+                Some(format!("{} uses {}: {}", e.from[0], e.to[0], e.at))
+            }
             _ => None,
         })
         .collect();
-    assert!(up.is_empty(), "edges back up the layers:\n  {}", up.join("\n  "));
+    assert!(
+        up.is_empty(),
+        "edges back up the layers:\n  {}",
+        up.join("\n  ")
+    );
 }
 
 #[test]

@@ -29,15 +29,12 @@ use crate::files::{self, Output};
 use crate::launch::{self, Launched};
 use crate::merge;
 use crate::net::{self, Heard, Net};
-use crate::products::{
-    self,
-    table::{self, RunFigures},
-};
-use crate::web::live::Live;
 use book::{Action, Book, Input, Now};
 use progress::Progress;
 use report::RunSummary;
 use setup::Setup;
+use shoal_view::table::{self, RunFigures};
+use shoal_view::web::live::Live;
 
 fn now() -> Now {
     Now {
@@ -51,7 +48,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     // Everything that can be wrong with the input is checked before any process starts.
     let mut setup = Setup::from_args(&args)?;
     files::out_dir(&args.out)?;
-    crate::offline::write_path_csv(&args.out, &setup.s, &setup.world)?;
+    files::write_path_csv(&args.out, &setup.s, &setup.world)?;
     // The page is served before any process starts, so that a taken port is an error
     // without a fleet to stop.
     let live = serve(&args, &setup).await?;
@@ -94,8 +91,8 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     report.coordinator_peak_rss_kib = shoal_io::process::peak_rss_kib();
     files::write_json(args.out.join("summary.json"), &report)?;
     let written = if book.started() {
-        products::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
-        products::write(&args.out, s, &setup.world, !args.no_plots)?
+        shoal_view::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
+        shoal_view::write(&args.out, s, &setup.world, !args.no_plots)?
     } else {
         Vec::new()
     };
@@ -400,6 +397,31 @@ async fn act(book: &mut Book, net: &Net, sinks: &mut Sinks) -> Result<()> {
     Ok(())
 }
 
+/// What the network heard as the book's input (`None`: nothing for the book).
+fn input(heard: Heard) -> Option<Input> {
+    Some(match heard {
+        Heard::State(s) => Input::State(s),
+        Heard::Event { ship, step, t, msg } => Input::Event { ship, step, t, msg },
+        Heard::Alive { ship, up } => Input::Alive { ship, up },
+        Heard::Control(ControlMsg::Fault(cmd)) => Input::Fault(cmd),
+        Heard::Control(ControlMsg::Stop { .. }) => Input::Stop,
+        Heard::Control(_) | Heard::Status { .. } => return None,
+        Heard::Refused { key, error } => Input::Refused { key, error },
+        Heard::Record {
+            ship,
+            query,
+            msg,
+            bytes,
+        } => Input::Record {
+            ship,
+            query,
+            msg,
+            bytes,
+        },
+        Heard::RecordFailed { ship, query } => Input::RecordFailed { ship, query },
+    })
+}
+
 /// Feed the book until the run is over.
 async fn drive(
     book: &mut Book,
@@ -410,7 +432,8 @@ async fn drive(
     sinks: &mut Sinks,
 ) -> Result<End> {
     // Frames for a live view go out at most 20 times per second.
-    let mut frame_tick = tokio::time::interval(Duration::from_secs_f64(1.0 / crate::web::MAX_HZ));
+    let mut frame_tick =
+        tokio::time::interval(Duration::from_secs_f64(1.0 / shoal_view::web::MAX_HZ));
     frame_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut tick = tokio::time::interval(Duration::from_millis(100));
     let mut interrupted = false;
@@ -419,10 +442,12 @@ async fn drive(
         let deadline = book.deadline().map(tokio::time::Instant::from_std);
         tokio::select! {
             heard = rx.recv() => match heard.ok_or_else(|| anyhow!("zenoh session ended"))? {
-                Heard::Book(input) => book.handle(input, now()),
                 Heard::Status { ship, reply } => {
                     let _ = reply.send(book.status(ship));
                 }
+                heard => if let Some(input) = input(heard) {
+                    book.handle(input, now());
+                },
             },
             _ = tick.tick() => {
                 exited(book, agents)?;
@@ -498,8 +523,8 @@ fn complete_the_records(book: &Book, setup: &Setup, out: &Path) -> Result<Option
         return Ok(None);
     }
     let path = out.join("telemetry.csv");
-    let live = merge::read_rows(&path)?;
-    let handed: merge::Rows = Box::new(backfill.into_iter().map(Ok));
+    let live = shoal_view::data::read_rows(&path)?;
+    let handed: shoal_view::data::Rows = Box::new(backfill.into_iter().map(Ok));
     let rows = merge::merge_sorted(vec![live, handed]);
     let (summary, _, _) = merge::write_telemetry(path, rows, &setup.s, &setup.world, false)?;
     Ok(Some(summary))

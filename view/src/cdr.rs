@@ -8,7 +8,7 @@ use shared::geometry::map::Vec2;
 
 /// The schema's name and its text (`ros2msg` encoding).
 pub const NAME: &str = "shoal_msgs/msg/ShipState";
-pub const SCHEMA: &str = include_str!("../../assets/schemas/ShipState.msg");
+pub const SCHEMA: &str = include_str!("../assets/schemas/ShipState.msg");
 
 /// The encapsulation header of plain CDR, little endian.
 const HEADER: [u8; 4] = [0, 1, 0, 0];

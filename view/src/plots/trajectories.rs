@@ -10,8 +10,8 @@ use shared::geometry::map::Vec2;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
 
-use super::super::data::{Point, RunData};
 use super::{err, land_rects, legend, map_chart, ramp, thin, Figure, Palette, FONT, LAND};
+use crate::data::{Point, RunData};
 
 /// Moments at which the formation is drawn.
 const MOMENTS: usize = 10;

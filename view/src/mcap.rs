@@ -20,18 +20,19 @@ use shared::protocol::telemetry::LinkSample;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
 
-use super::board::Board;
-use super::cdr;
-use super::data::RunData;
-use super::overview::{map_png, Overview};
-use super::{scene, scene_json};
-use crate::merge::read_rows;
+use crate::board::Board;
+use crate::cdr;
+use crate::data::read_rows;
+use crate::data::RunData;
+use crate::overview::{map_png, Overview};
+use crate::scene;
+use crate::scene::json as scene_json;
 
 pub const FILE: &str = "telemetry.mcap";
 
-const EVENT_SCHEMA: &str = include_str!("../../assets/schemas/shoal.Event.json");
-const LINKS_SCHEMA: &str = include_str!("../../assets/schemas/shoal.LinkSample.json");
-const SCENE_SCHEMA: &str = include_str!("../../assets/schemas/foxglove.SceneUpdate.json");
+const EVENT_SCHEMA: &str = include_str!("../assets/schemas/shoal.Event.json");
+const LINKS_SCHEMA: &str = include_str!("../assets/schemas/shoal.LinkSample.json");
+const SCENE_SCHEMA: &str = include_str!("../assets/schemas/foxglove.SceneUpdate.json");
 
 /// Simulated seconds between two scene frames.
 const SCENE_EVERY_S: f64 = 0.5;

@@ -17,8 +17,8 @@ use tokio::sync::watch;
 
 use super::trails::Trails;
 use super::{encode, Server, MAX_HZ};
-use crate::products::board::Board;
-use crate::products::overview::{map_png, Overview};
+use crate::board::Board;
+use crate::overview::{map_png, Overview};
 
 pub struct Live {
     board: Board,

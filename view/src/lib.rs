@@ -1,7 +1,9 @@
-//! What a run leaves besides its telemetry, events and summary: plots, one MCAP log, and
-//! the fleet picture the live and replay views share. `run` and `merge` make them from the
-//! run's directory after it ended ([`write`]); `simulate` streams the same log as it goes
-//! and draws the same plots from the rows it kept (`crate::sink`).
+//! What reads a run and shows it: the plots, the MCAP log for Foxglove, the scene, the
+//! fleet picture (the board) and the live and replay web views. `coordinator run` and
+//! `merge` make the products from the run's directory after it ended ([`write`]);
+//! `coordinator simulate` streams the same log as it goes ([`mcap::Stream`]) and draws the
+//! same plots from the rows it kept. The coordinator keeps the command line, the run and
+//! the network; nothing here opens a zenoh session.
 
 pub mod board;
 pub mod cdr;
@@ -10,8 +12,8 @@ pub mod mcap;
 pub mod overview;
 pub mod plots;
 pub mod scene;
-pub mod scene_json;
 pub mod table;
+pub mod web;
 
 use std::path::{Path, PathBuf};
 

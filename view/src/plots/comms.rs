@@ -11,8 +11,8 @@ use shared::control::graph::ShipId;
 use shared::protocol::events::Kind;
 use shared::run::scenario::Scenario;
 
-use super::super::data::RunData;
 use super::{err, legend, Figure, FONT};
+use crate::data::RunData;
 
 pub struct Comms<'a> {
     s: &'a Scenario,

@@ -2,7 +2,7 @@
 //! moments (figures 3.24, 4.5), each follower's deviations against time with its S1 and
 //! S2 values (4.6-4.10), the field with the planned path (4.2), and the links' delivered
 //! and lost messages when any was lost. PNG and SVG, drawn with plotters and a font
-//! shipped in the repository (`coordinator/assets/DejaVuSans.ttf`), so no system font is
+//! shipped in the repository (`view/assets/DejaVuSans.ttf`), so no system font is
 //! needed.
 
 mod comms;
@@ -21,7 +21,7 @@ use shared::geometry::map::GridMap;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
 
-use super::data::RunData;
+use crate::data::RunData;
 
 pub use comms::Comms;
 pub use deviations::Deviations;
@@ -30,7 +30,7 @@ pub use trajectories::Trajectories;
 
 /// The font every plot is drawn with.
 pub const FONT: &str = "sans-serif";
-static FONT_BYTES: &[u8] = include_bytes!("../../../assets/DejaVuSans.ttf");
+static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 fn register_font() {
     static ONCE: Once = Once::new();

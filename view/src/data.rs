@@ -2,6 +2,7 @@
 //! live views use: each ship's track, the events, the link counters.
 
 use std::collections::BTreeMap;
+use std::fs::File;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 
@@ -10,9 +11,28 @@ use shared::control::graph::ShipId;
 use shared::control::ship::{LinkStats, ShipState};
 use shared::geometry::map::Vec2;
 use shared::protocol::events::Record;
-use shared::protocol::telemetry::{push_link_rows, LinkSample, LINKS_HEADER};
+use shared::protocol::telemetry::{self, push_link_rows, LinkSample, LINKS_HEADER};
 
-use crate::merge::read_rows;
+/// A source of rows in (step, ship) order.
+pub type Rows = Box<dyn Iterator<Item = Result<ShipState>>>;
+
+/// The rows of a telemetry file, checked line by line (errors name the file and line).
+pub fn read_rows(path: &Path) -> Result<Rows> {
+    let f = File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let path = path.to_path_buf();
+    let mut lines = BufReader::new(f).lines().enumerate();
+    match lines.next() {
+        Some((_, Ok(h))) if h == telemetry::HEADER || h == telemetry::KINETIC_HEADER => {}
+        Some((_, Ok(h))) => bail!("{}: not a telemetry file (header {h:?})", path.display()),
+        Some((_, Err(e))) => bail!("cannot read {}: {e}", path.display()),
+        None => return Ok(Box::new(std::iter::empty())),
+    }
+    Ok(Box::new(lines.map(move |(i, line)| {
+        let line = line.with_context(|| format!("cannot read {}", path.display()))?;
+        telemetry::parse_row(&line)
+            .map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), i + 1))
+    })))
+}
 
 /// One row of a ship's track.
 #[derive(Debug, Clone, Copy, PartialEq)]

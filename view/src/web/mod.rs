@@ -24,8 +24,8 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 use tokio::sync::{mpsc, watch};
 
-use crate::products::board::Frame;
-use crate::products::overview::Overview;
+use crate::board::Frame;
+use crate::overview::Overview;
 use trails::Trails;
 
 /// The most frames per second a page is sent.

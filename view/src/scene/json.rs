@@ -6,7 +6,7 @@
 
 use shared::protocol::decimal::push_u64;
 
-use super::scene::{
+use super::{
     Color, KeyValuePair, LinePrimitive, Point3, Pose, SceneEntity, SceneUpdate, SpherePrimitive,
     TextPrimitive, Time, Vector3,
 };
@@ -236,7 +236,7 @@ mod tests {
     fn by_serde(v: f64) -> String {
         #[derive(serde::Serialize)]
         struct One {
-            #[serde(serialize_with = "crate::products::scene::three_places_serde")]
+            #[serde(serialize_with = "crate::scene::three_places_serde")]
             v: f64,
         }
         let s = serde_json::to_string(&One { v }).unwrap();
@@ -309,9 +309,9 @@ mod tests {
 
     #[test]
     fn a_frame_and_the_background_are_the_json_serde_writes() {
-        use crate::products::board::{Frame, LinkState, LinkView, ShipView, Status};
-        use crate::products::overview::Overview;
-        use crate::products::scene::{background, frame};
+        use crate::board::{Frame, LinkState, LinkView, ShipView, Status};
+        use crate::overview::Overview;
+        use crate::scene::{background, frame};
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../configs/thesis-4-case1.toml"

@@ -11,7 +11,7 @@ use shared::geometry::map::GridMap;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
 
-use super::plots::thin;
+use crate::plots::thin;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Overview {

@@ -12,7 +12,7 @@ use shared::protocol::events::{Kind, Record};
 use shared::protocol::telemetry::LinkSample;
 use shared::run::scenario::Scenario;
 
-use super::overview::Overview;
+use crate::overview::Overview;
 
 /// What the views know about a ship's process.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

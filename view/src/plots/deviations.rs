@@ -6,9 +6,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use shared::run::scenario::Scenario;
 
-use super::super::data::RunData;
 use super::trajectories::colour_bar;
 use super::{err, legend, thin, Figure, Palette, FONT};
+use crate::data::RunData;
 
 /// A panel's chart: time against deviation, in metres.
 type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;

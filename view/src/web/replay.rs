@@ -17,9 +17,9 @@ use tokio::sync::{mpsc, watch};
 
 use super::trails::Trails;
 use super::{encode, Control, ReplayInfo, Server, MAX_HZ};
-use crate::products::board::Board;
-use crate::products::mcap::{self, Recording};
-use crate::products::overview::Overview;
+use crate::board::Board;
+use crate::mcap::{self, Recording};
+use crate::overview::Overview;
 
 /// A playhead over a recording, and the fleet's picture at it.
 pub struct Player {

@@ -1,13 +1,15 @@
 //! `/fleet/scene` of `telemetry.mcap`: the fleet as a `foxglove.SceneUpdate` in JSON (the
-//! schema is `coordinator/assets/foxglove.SceneUpdate.json`, from `@foxglove/schemas`).
+//! schema is `view/assets/schemas/foxglove.SceneUpdate.json`, from `@foxglove/schemas`).
 //! The shoreline and the planned path are sent once and kept; every frame replaces the
 //! ships (a sphere and an id each) and the formation links (coloured live, lossy, cut).
 
 use serde::Serialize;
 use shared::geometry::map::GridMap;
 
-use super::board::{Frame, LinkState, Status};
-use super::overview::Overview;
+pub mod json;
+
+use crate::board::{Frame, LinkState, Status};
+use crate::overview::Overview;
 
 /// The frame every entity is drawn in (the map's metres, x east, y north).
 pub const FRAME_ID: &str = "map";
@@ -31,7 +33,7 @@ impl Time {
 /// A scene is drawn, not measured: its lengths go to the millimetre and its colour
 /// channels to 1/1000 (a byte is 1/255; the exact states are on the state channels), and
 /// a whole number is written as one (`0`, `1`): a frame's JSON is about 40 % shorter and
-/// much quicker to write. The scenes are written by [`super::scene_json`]; this is the
+/// much quicker to write. The scenes are written by [`json`]; this is the
 /// reference it is tested against.
 pub(crate) fn three_places_serde<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     let r = (v * 1000.0).round() / 1000.0;
