@@ -67,10 +67,11 @@ pub struct Logbook {
     telemetry: Out,
     events: Out,
     links: Out,
+    /// The telemetry row being written.
+    rows: telemetry::Writer,
+    /// The link rows being written.
     row: String,
     last_flush: Instant,
-    /// Rows with `psi` and `r`.
-    kinetic: bool,
 }
 
 impl Logbook {
@@ -95,8 +96,8 @@ impl Logbook {
         };
         write("scenario.toml", scenario_text.as_bytes())?;
         write("map.png", &map.to_png())?;
-        let header = telemetry::header(kinetic);
-        let telemetry = Out::open(dir.join("telemetry.csv"), resume, Some(header))?;
+        let rows = telemetry::Writer::with_capacity(kinetic, 256);
+        let telemetry = Out::open(dir.join("telemetry.csv"), resume, Some(rows.header()))?;
         let events = Out::open(dir.join("events.jsonl"), resume, None)?;
         let links = Out::open(dir.join("links.csv"), resume, Some(LINKS_HEADER))?;
         let book = Self {
@@ -105,9 +106,9 @@ impl Logbook {
             telemetry,
             events,
             links,
+            rows,
             row: String::with_capacity(256),
             last_flush: Instant::now(),
-            kinetic,
         };
         book.write_meta()?;
         Ok(book)
@@ -125,12 +126,10 @@ impl Logbook {
     }
 
     pub fn state(&mut self, s: &ShipState) -> Result<()> {
-        self.row.clear();
-        telemetry::push_row_as(&mut self.row, s, self.kinetic);
-        let row = std::mem::take(&mut self.row);
-        let r = self.telemetry.write(&row);
-        self.row = row;
-        r?;
+        self.rows.row(s);
+        let written = self.telemetry.write(self.rows.text());
+        self.rows.clear();
+        written?;
         self.flush_if_due()
     }
 

@@ -86,26 +86,23 @@ pub fn write_telemetry(
 ) -> Result<(Summary, Option<u64>, Option<EndRule>)> {
     let tmp = path.with_extension("csv.part");
     let mut out = Output::create(tmp.clone())?;
-    let kinetic = s.kinetic();
-    out.write(telemetry::header(kinetic))?;
-    out.write("\n")?;
+    let mut writer = telemetry::Writer::with_capacity(s.kinetic(), 1 << 16);
+    out.write(writer.header_line())?;
     let mut monitor = Monitor::new(s, &world.path.timed);
     let (mut step, mut last) = (Vec::new(), None);
-    let mut buf = String::with_capacity(1 << 16);
-    let mut flush_step =
-        |states: &mut Vec<ShipState>, out: &mut Output, buf: &mut String| -> Result<bool> {
-            monitor.record(&world.map, &world.fields, states);
-            (states.iter()).for_each(|st| telemetry::push_row_as(buf, st, kinetic));
-            states.clear();
-            out.write(buf)?;
-            buf.clear();
-            Ok(end_rule && monitor.finished())
-        };
+    let mut flush_step = |states: &mut Vec<ShipState>, out: &mut Output| -> Result<bool> {
+        monitor.record(&world.map, &world.fields, states);
+        writer.rows(states.iter());
+        states.clear();
+        out.write(writer.text())?;
+        writer.clear();
+        Ok(end_rule && monitor.finished())
+    };
     let mut ended = false;
     for row in rows {
         let row = row?;
         let new_step = step.first().is_some_and(|f: &ShipState| f.step != row.step);
-        if new_step && flush_step(&mut step, &mut out, &mut buf)? {
+        if new_step && flush_step(&mut step, &mut out)? {
             ended = true;
             break;
         }
@@ -113,7 +110,7 @@ pub fn write_telemetry(
         step.push(row);
     }
     if !ended && !step.is_empty() {
-        flush_step(&mut step, &mut out, &mut buf)?;
+        flush_step(&mut step, &mut out)?;
     }
     out.flush()?;
     drop(out);

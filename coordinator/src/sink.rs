@@ -60,11 +60,10 @@ impl Sink {
     /// Start writing `telemetry.csv` and `telemetry.mcap` in `out`.
     pub fn start(out: &Path, s: &Scenario, world: &World) -> Result<Self> {
         let mut csv = Output::create(out.join("telemetry.csv"))?;
-        csv.write(telemetry::header(s.kinetic()))?;
-        csv.write("\n")?;
-        let kinetic = s.kinetic();
+        let rows = telemetry::Writer::with_capacity(s.kinetic(), 1 << 17);
+        csv.write(rows.header_line())?;
         let (csv_tx, csv_rx) = sync_channel::<Block>(IN_FLIGHT);
-        let csv = spawn("csv writer", move || write_csv(csv, kinetic, csv_rx))?;
+        let csv = spawn("csv writer", move || write_csv(csv, rows, csv_rx))?;
         let stream = Stream::create(out, s, world)?;
         let (mcap_tx, mcap_rx) = sync_channel::<Block>(IN_FLIGHT);
         let mcap = spawn("mcap writer", move || write_mcap(stream, mcap_rx))?;
@@ -194,16 +193,15 @@ impl Observer for Sink {
 }
 
 /// The CSV writer: every state's row, in blocks.
-fn write_csv(mut csv: Output, kinetic: bool, rx: Receiver<Block>) -> Result<()> {
-    let mut text = String::with_capacity(1 << 17);
+fn write_csv(mut csv: Output, mut rows: telemetry::Writer, rx: Receiver<Block>) -> Result<()> {
     for block in rx {
         for item in block.iter() {
             if let Item::State(st) = item {
-                telemetry::push_row_as(&mut text, st, kinetic);
+                rows.row(st);
             }
         }
-        csv.write(&text)?;
-        text.clear();
+        csv.write(rows.text())?;
+        rows.clear();
     }
     csv.flush()
 }

@@ -305,10 +305,9 @@ async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
 /// run starts.
 struct Records {
     out: std::path::PathBuf,
-    /// Rows with `psi` and `r`.
-    kinetic: bool,
     files: Option<(Output, Output)>,
-    buf: String,
+    /// The rows since the last flush.
+    rows: telemetry::Writer,
     last_flush: Instant,
 }
 
@@ -316,17 +315,15 @@ impl Records {
     fn new(out: &Path, kinetic: bool) -> Self {
         Self {
             out: out.to_path_buf(),
-            kinetic,
             files: None,
-            buf: String::with_capacity(1 << 16),
+            rows: telemetry::Writer::with_capacity(kinetic, 1 << 16),
             last_flush: Instant::now(),
         }
     }
 
     fn open(&mut self) -> Result<()> {
         let mut csv = Output::create(self.out.join("telemetry.csv"))?;
-        csv.write(telemetry::header(self.kinetic))?;
-        csv.write("\n")?;
+        csv.write(self.rows.header_line())?;
         self.files = Some((csv, Output::create(self.out.join("events.jsonl"))?));
         Ok(())
     }
@@ -342,11 +339,11 @@ impl Records {
     /// Write what is buffered (every second while running, and at the end).
     fn flush(&mut self) -> Result<()> {
         if let Some((csv, events)) = &mut self.files {
-            csv.write(&self.buf)?;
+            csv.write(self.rows.text())?;
             csv.flush()?;
             events.flush()?;
         }
-        self.buf.clear();
+        self.rows.clear();
         self.last_flush = Instant::now();
         Ok(())
     }
@@ -371,8 +368,7 @@ async fn act(book: &mut Book, net: &Net, sinks: &mut Sinks) -> Result<()> {
             Action::Publish(msg) => net.control(msg).await?,
             Action::Started => rec.open()?,
             Action::Record(states) => {
-                let kinetic = rec.kinetic;
-                (states.iter()).for_each(|st| telemetry::push_row_as(&mut rec.buf, st, kinetic));
+                rec.rows.rows(states.iter());
                 if let Some(live) = live {
                     live.record(&states);
                 }

@@ -1,5 +1,6 @@
-//! Telemetry rows (`telemetry.csv`): one line per ship per step, formatted the same way by
-//! the simulator and the coordinator so their files compare byte for byte.
+//! Telemetry rows (`telemetry.csv`): one line per ship per step, written by one [`Writer`]
+//! wherever the file is made (a ship's logbook, `simulate`, a run's recorder, `merge`), so
+//! their files compare byte for byte.
 //!
 //! Floats use Rust's shortest round-trip form (`{:?}`, printed fast by [`crate::protocol::decimal`]),
 //! so a parsed value is the exact f64.
@@ -11,37 +12,22 @@ use serde::{Deserialize, Serialize};
 use crate::control::graph::ShipId;
 use crate::control::ship::{LinkStats, Mode, ShipState};
 
+/// The point model's columns, as one literal (for the header constants and lines).
+macro_rules! point_columns {
+    () => {
+        "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops"
+    };
+}
+
 /// The CSV header line (without newline).
 /// `mode` is 0 normal, 1 degraded, 2 hold, 3 stopped; `leader_hops` the ship's hops from
 /// the leader over live links (0 for the leader, 255 without a path).
-pub const HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops";
+pub const HEADER: &str = point_columns!();
 
 /// The header under a kinetic model: two more columns, `psi` the heading in radians
 /// counter-clockwise from +x, `r` the yaw rate in rad/s. The point model keeps [`HEADER`]
 /// (it has no heading, and its files stay as they were).
-pub const KINETIC_HEADER: &str = "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops,psi,r";
-
-/// The header of a run's telemetry: kinetic or not.
-pub fn header(kinetic: bool) -> &'static str {
-    if kinetic {
-        KINETIC_HEADER
-    } else {
-        HEADER
-    }
-}
-
-/// Append one row (with newline) for a state, with `psi` and `r` when `kinetic`.
-pub fn push_row_as(out: &mut String, s: &ShipState, kinetic: bool) {
-    push_row(out, s);
-    if kinetic {
-        out.pop();
-        for v in [s.psi, s.r] {
-            out.push(',');
-            push_f64(out, v);
-        }
-        out.push('\n');
-    }
-}
+pub const KINETIC_HEADER: &str = concat!(point_columns!(), ",psi,r");
 
 /// A state's eight motion columns in the header's order: `x, y, vx, vy, dx, dy, ddx, ddy`.
 pub fn motion_columns(s: &ShipState) -> [f64; 8] {
@@ -57,25 +43,102 @@ pub fn motion_columns(s: &ShipState) -> [f64; 8] {
     ]
 }
 
-/// Append one row (with newline) for a state, point-model columns.
-pub fn push_row(out: &mut String, s: &ShipState) {
-    push_u64(out, s.step);
-    out.push(',');
-    push_f64(out, s.t);
-    out.push(',');
-    push_u64(out, u64::from(s.ship));
-    for v in motion_columns(s) {
-        out.push(',');
-        push_f64(out, v);
-    }
-    out.push(',');
-    push_u64(out, u64::from(s.mode.code()));
-    out.push(',');
-    push_u64(out, u64::from(s.leader_hops));
-    out.push('\n');
+/// The one writer of `telemetry.csv`'s text, used by every side that writes the file (the
+/// ship's logbook, `simulate`, the run's recorder, `merge`): it knows the run's header,
+/// point or kinetic, and appends rows to its buffer, which the caller writes out and
+/// [clears](Writer::clear) as it likes (this crate does no I/O).
+#[derive(Debug, Clone, Default)]
+pub struct Writer {
+    /// Rows with `psi` and `r`.
+    kinetic: bool,
+    text: String,
 }
 
-/// Read a row back (without its newline): the exact state [`push_row`] wrote.
+impl Writer {
+    /// A writer of a run's rows, with `psi` and `r` when `kinetic`.
+    pub fn new(kinetic: bool) -> Self {
+        Self::with_capacity(kinetic, 0)
+    }
+
+    /// A writer whose buffer holds `bytes` before it grows.
+    pub fn with_capacity(kinetic: bool, bytes: usize) -> Self {
+        Self {
+            kinetic,
+            text: String::with_capacity(bytes),
+        }
+    }
+
+    /// Whether the rows carry `psi` and `r`.
+    pub fn kinetic(&self) -> bool {
+        self.kinetic
+    }
+
+    /// The header (without newline): [`KINETIC_HEADER`] or [`HEADER`].
+    pub fn header(&self) -> &'static str {
+        if self.kinetic {
+            KINETIC_HEADER
+        } else {
+            HEADER
+        }
+    }
+
+    /// The header as the file's first line, with its newline.
+    pub fn header_line(&self) -> &'static str {
+        if self.kinetic {
+            concat!(point_columns!(), ",psi,r\n")
+        } else {
+            concat!(point_columns!(), "\n")
+        }
+    }
+
+    /// Append one row, with its newline.
+    pub fn row(&mut self, s: &ShipState) {
+        let out = &mut self.text;
+        push_u64(out, s.step);
+        out.push(',');
+        push_f64(out, s.t);
+        out.push(',');
+        push_u64(out, u64::from(s.ship));
+        for v in motion_columns(s) {
+            out.push(',');
+            push_f64(out, v);
+        }
+        out.push(',');
+        push_u64(out, u64::from(s.mode.code()));
+        out.push(',');
+        push_u64(out, u64::from(s.leader_hops));
+        if self.kinetic {
+            out.push(',');
+            push_f64(out, s.psi);
+            out.push(',');
+            push_f64(out, s.r);
+        }
+        out.push('\n');
+    }
+
+    /// Append a row for each state, in order.
+    pub fn rows<'a>(&mut self, states: impl IntoIterator<Item = &'a ShipState>) {
+        for s in states {
+            self.row(s);
+        }
+    }
+
+    /// The rows appended since the last [`clear`](Writer::clear).
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.text.is_empty()
+    }
+
+    /// Forget the text written out (the buffer keeps its capacity).
+    pub fn clear(&mut self) {
+        self.text.clear();
+    }
+}
+
+/// Read a row back (without its newline): the exact state [`Writer::row`] wrote.
 pub fn parse_row(line: &str) -> Result<ShipState, String> {
     let f: Vec<&str> = line.split(',').collect();
     if f.len() != 13 && f.len() != 15 {
@@ -145,10 +208,11 @@ pub fn link_sample_every(dt: f64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::control::ship::NO_PATH;
+    use rand::{Rng, SeedableRng};
 
-    #[test]
-    fn rows_round_trip_exactly() {
-        let s = ShipState {
+    fn held() -> ShipState {
+        ShipState {
             ship: 3,
             step: 7,
             t: 0.35000000000000003,
@@ -158,11 +222,22 @@ mod tests {
             dev_rate: Vec2::zeros(),
             psi: 0.0,
             r: 0.0,
-            mode: crate::control::ship::Mode::Hold,
-            leader_hops: crate::control::ship::NO_PATH,
-        };
-        let mut out = String::new();
-        push_row(&mut out, &s);
+            mode: Mode::Hold,
+            leader_hops: NO_PATH,
+        }
+    }
+
+    fn row_of(w: &mut Writer, s: &ShipState) -> String {
+        w.clear();
+        w.row(s);
+        w.text().to_string()
+    }
+
+    #[test]
+    fn rows_round_trip_exactly() {
+        let s = held();
+        let mut point = Writer::new(false);
+        let out = row_of(&mut point, &s);
         let fields: Vec<&str> = out.trim_end().split(',').collect();
         assert_eq!(fields.len(), HEADER.split(',').count());
         assert_eq!(fields[1].parse::<f64>().unwrap(), s.t);
@@ -177,16 +252,109 @@ mod tests {
             r: 0.125,
             ..s
         };
-        let mut kinetic = String::new();
-        push_row_as(&mut kinetic, &turning, true);
+        let kinetic = row_of(&mut Writer::new(true), &turning);
         assert!(kinetic.ends_with(",2,255,-2.5,0.125\n"), "{kinetic}");
         assert_eq!(
             kinetic.trim_end().split(',').count(),
             KINETIC_HEADER.split(',').count()
         );
         assert_eq!(parse_row(kinetic.trim_end()), Ok(turning));
-        let mut point = String::new();
-        push_row_as(&mut point, &turning, false);
-        assert_eq!(point, out);
+        assert_eq!(
+            row_of(&mut point, &turning),
+            out,
+            "a point row has no heading"
+        );
+    }
+
+    /// The row format as the four writers wrote it before there was one: `{}` for the
+    /// integers, `{:?}` (Rust's shortest round trip) for the floats, `psi,r` last.
+    fn old_row(s: &ShipState, kinetic: bool) -> String {
+        let mut row = format!(
+            "{},{:?},{},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{:?},{},{}",
+            s.step,
+            s.t,
+            s.ship,
+            s.pos.x,
+            s.pos.y,
+            s.vel.x,
+            s.vel.y,
+            s.dev.x,
+            s.dev.y,
+            s.dev_rate.x,
+            s.dev_rate.y,
+            s.mode.code(),
+            s.leader_hops
+        );
+        if kinetic {
+            row += &format!(",{:?},{:?}", s.psi, s.r);
+        }
+        row + "\n"
+    }
+
+    #[test]
+    fn the_writer_writes_the_old_header_and_rows_byte_for_byte() {
+        assert_eq!(
+            Writer::new(false).header_line(),
+            "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops\n"
+        );
+        assert_eq!(
+            Writer::new(true).header_line(),
+            "step,t,ship,x,y,vx,vy,dx,dy,ddx,ddy,mode,leader_hops,psi,r\n"
+        );
+        for kinetic in [false, true] {
+            let w = Writer::new(kinetic);
+            assert_eq!(format!("{}\n", w.header()), w.header_line());
+            assert_eq!(w.header(), if kinetic { KINETIC_HEADER } else { HEADER });
+        }
+        // Known rows, as the files of a run hold them.
+        let s = ShipState {
+            psi: std::f64::consts::FRAC_PI_2,
+            r: -1e-5,
+            ..held()
+        };
+        let point =
+            "7,0.35000000000000003,3,0.3333333333333333,1e-7,-2.5,0.0,-50.0,100.0,0.0,0.0,2,255\n";
+        assert_eq!(row_of(&mut Writer::new(false), &s), point);
+        let kinetic = point.replace("\n", ",1.5707963267948966,-1e-5\n");
+        assert_eq!(row_of(&mut Writer::new(true), &s), kinetic);
+        // Many rows in one buffer, of every size of number the formatting treats apart
+        // (exponent forms, ties, huge and tiny values, negative zero).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(20);
+        let specials = [
+            0.0, -0.0, 1e-5, 9.99e-5, 1e-4, 1e15, 1e16, 1.5e300, 5e-324, 0.3,
+        ];
+        let value = |rng: &mut rand_chacha::ChaCha8Rng| match rng.gen_range(0..4) {
+            0 => specials[rng.gen_range(0..specials.len())],
+            1 => rng.gen_range(-2000.0..2000.0),
+            2 => {
+                f64::from_bits(rng.gen::<u64>() & !(0x7ff << 52) | (rng.gen_range(900..1150) << 52))
+            }
+            _ => (rng.gen_range(-40_000..40_000) as f64) * 0.025,
+        };
+        for kinetic in [false, true] {
+            let mut w = Writer::with_capacity(kinetic, 1 << 10);
+            let mut expected = String::new();
+            for step in 0..5000u64 {
+                let mut v = || value(&mut rng);
+                let s = ShipState {
+                    ship: (step % 51) as ShipId + 1,
+                    step: step * 997,
+                    t: v(),
+                    pos: Vec2::new(v(), v()),
+                    vel: Vec2::new(v(), v()),
+                    dev: Vec2::new(v(), v()),
+                    dev_rate: Vec2::new(v(), v()),
+                    psi: v(),
+                    r: v(),
+                    mode: Mode::from_code((step % 4) as u8).unwrap(),
+                    leader_hops: [0, 1, 7, NO_PATH][(step % 4) as usize],
+                };
+                expected.push_str(&old_row(&s, kinetic));
+                w.row(&s);
+            }
+            assert!(w.text() == expected, "kinetic {kinetic}: the rows differ");
+            w.clear();
+            assert!(w.is_empty());
+        }
     }
 }
