@@ -72,6 +72,80 @@ pub fn out_dir(dir: &Path) -> Result<()> {
         .with_context(|| format!("cannot create output directory {}", dir.display()))
 }
 
+/// A run's output directory while the run can still fail before it has launched
+/// anything. Dropped without [`OutDir::keep`], it removes what this run created and
+/// nothing else: the directory itself (and the parents it made) when it was new, the
+/// files and directories the run said it would write ([`OutDir::track`]) when it was
+/// there before. An existing `--out` is never emptied, and a directory that holds a
+/// file the run does not know of is left in place.
+#[derive(Debug)]
+pub struct OutDir {
+    dir: PathBuf,
+    /// The directories `create` made, outermost first.
+    made: Vec<PathBuf>,
+    /// Paths in the directory that did not exist before this run wrote them.
+    created: Vec<PathBuf>,
+    kept: bool,
+}
+
+impl OutDir {
+    /// Create the output directory (and its missing parents).
+    pub fn create(dir: &Path) -> Result<Self> {
+        let made: Vec<PathBuf> = (dir.ancestors())
+            .filter(|a| !a.as_os_str().is_empty())
+            .take_while(|a| !a.exists())
+            .map(Path::to_path_buf)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect();
+        out_dir(dir)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            made,
+            created: Vec::new(),
+            kept: false,
+        })
+    }
+
+    /// `name` in the directory, about to be written: unless it exists already, a failed
+    /// run removes it (a file, or a directory with what the run wrote in it).
+    pub fn track(&mut self, name: impl AsRef<Path>) -> PathBuf {
+        let path = self.dir.join(name);
+        if !path.exists() && !self.created.contains(&path) {
+            self.created.push(path.clone());
+        }
+        path
+    }
+
+    /// The run goes on past its set-up: keep everything.
+    pub fn keep(&mut self) {
+        self.kept = true;
+    }
+
+    /// Remove what this run created, innermost first; what cannot be removed stays.
+    fn remove(&self) {
+        for p in self.created.iter().rev() {
+            let _ = match p.is_dir() {
+                true => fs::remove_dir_all(p),
+                false => fs::remove_file(p),
+            };
+        }
+        // `remove_dir` removes only an empty directory: nothing the run did not write.
+        for d in self.made.iter().rev() {
+            let _ = fs::remove_dir(d);
+        }
+    }
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        if !self.kept {
+            self.remove();
+        }
+    }
+}
+
 /// A buffered output file that names itself in errors.
 pub struct Output {
     path: PathBuf,
@@ -178,4 +252,68 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
     }
     std::fs::write(out.join("path.csv"), text)
         .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = (fs::read_dir(dir).unwrap())
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_failed_run_removes_the_out_dir_and_parents_it_made() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("runs/today/out");
+        let mut out = OutDir::create(&dir).unwrap();
+        fs::write(out.track("path.csv"), "t,x,y,vx,vy\n").unwrap();
+        let secrets = out.track("secrets");
+        fs::create_dir(&secrets).unwrap();
+        fs::write(secrets.join("ca.pem"), "pem").unwrap();
+        drop(out);
+        assert!(names(tmp.path()).is_empty(), "{:?}", names(tmp.path()));
+    }
+
+    #[test]
+    fn a_failed_run_in_an_existing_out_dir_removes_only_what_it_created() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
+        fs::write(dir.join("mine.txt"), "keep me").unwrap();
+        fs::write(dir.join("agent-1.log"), "an earlier run's log").unwrap();
+        let mut out = OutDir::create(dir).unwrap();
+        fs::write(out.track("path.csv"), "new").unwrap();
+        fs::write(out.track("agent-1.log"), "overwritten, not created").unwrap();
+        // Tracked but never written: nothing to remove.
+        out.track("agent-2.log");
+        drop(out);
+        assert_eq!(names(dir), ["agent-1.log", "mine.txt"]);
+        assert_eq!(fs::read_to_string(dir.join("mine.txt")).unwrap(), "keep me");
+    }
+
+    #[test]
+    fn a_new_out_dir_with_a_file_the_run_did_not_write_is_left_in_place() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("out");
+        let mut out = OutDir::create(&dir).unwrap();
+        fs::write(out.track("path.csv"), "new").unwrap();
+        fs::write(dir.join("someone-elses.txt"), "not ours").unwrap();
+        drop(out);
+        assert_eq!(names(&dir), ["someone-elses.txt"]);
+    }
+
+    #[test]
+    fn a_kept_out_dir_keeps_everything() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("out");
+        let mut out = OutDir::create(&dir).unwrap();
+        fs::write(out.track("path.csv"), "new").unwrap();
+        out.keep();
+        drop(out);
+        assert_eq!(names(&dir), ["path.csv"]);
+    }
 }

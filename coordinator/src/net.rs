@@ -1,6 +1,7 @@
 //! Everything zenoh of the coordinator: the router (or client) session, the map and
 //! status queryables, the telemetry, event, control and liveliness subscriptions, and
-//! control messages. What it hears goes to the run as typed messages.
+//! control messages. What it hears goes to the run as typed messages. A listen endpoint
+//! that cannot be bound is an error that says what to do ([`check_listen`]).
 
 use std::time::Duration;
 
@@ -62,6 +63,137 @@ pub enum Heard {
     },
 }
 
+/// Who is opening a listening session, for the hint of a busy-port error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// `coordinator run`, as the fleet's router.
+    Run,
+    /// `coordinator router`.
+    Router,
+}
+
+impl Role {
+    /// What to do about an endpoint someone else listens on.
+    fn busy_hint(self, endpoint: &str) -> String {
+        match self {
+            // A secure run is its own router: it cannot share one.
+            Role::Run if endpoint.starts_with("tls/") => {
+                "another run? pick another port with --listen (a secure run is its own \
+                 router: it shares none)"
+                    .to_string()
+            }
+            Role::Run => format!(
+                "another run? pick another port with --listen, or share one router: \
+                 `coordinator router --listen {endpoint}`, then each run with \
+                 --connect {endpoint} --run NAME"
+            ),
+            Role::Router => format!(
+                "another router or run? pick another port with --listen, or use the one \
+                 there: run --connect {endpoint} --run NAME"
+            ),
+        }
+    }
+}
+
+/// Refuse listen endpoints that cannot be bound before zenoh tries them, with an error
+/// that says what to do (zenoh's own says neither, and logs its source paths): a TCP or
+/// UDP endpoint (`tcp/`, `tls/`, `ws/`, `udp/`, `quic/`) is bound and let go at once.
+/// Others, port 0 and names that do not resolve are left to zenoh, whose error
+/// [`open_error`] explains in the same words.
+pub fn check_listen(listen: &[String], role: Role) -> Result<()> {
+    for endpoint in listen {
+        let Some((proto, addr)) = endpoint.split_once('/') else {
+            continue;
+        };
+        let addr = addr.split(['?', '#']).next().unwrap_or(addr);
+        let Some(addr) = std::net::ToSocketAddrs::to_socket_addrs(addr)
+            .ok()
+            .and_then(|mut a| a.next())
+        else {
+            continue;
+        };
+        if addr.port() == 0 {
+            continue;
+        }
+        let bound = match proto {
+            "tcp" | "tls" | "ws" => std::net::TcpListener::bind(addr).map(drop),
+            "udp" | "quic" => std::net::UdpSocket::bind(addr).map(drop),
+            _ => continue,
+        };
+        if let Err(e) = bound {
+            let why = match e.kind() {
+                std::io::ErrorKind::AddrInUse => {
+                    format!("the address is in use ({})", role.busy_hint(endpoint))
+                }
+                std::io::ErrorKind::AddrNotAvailable => {
+                    "the address is not one of this host's".to_string()
+                }
+                std::io::ErrorKind::PermissionDenied => {
+                    "permission denied (a port below 1024 needs privileges)".to_string()
+                }
+                _ => e.to_string(),
+            };
+            return Err(anyhow!("cannot listen on {endpoint}: {why}"));
+        }
+    }
+    Ok(())
+}
+
+/// Zenoh's error opening a session that listens on `listen`, in the words of
+/// [`check_listen`] when an endpoint could not be bound, and without the source paths
+/// zenoh puts into its messages.
+fn open_error(e: session::ZenohError, listen: &[String], role: Role) -> anyhow::Error {
+    let message = without_source_paths(&e.message);
+    let lower = message.to_lowercase();
+    // The endpoint zenoh names, by itself or by its address (`tcp/` and `tls/` say
+    // "bound to tcp/127.0.0.1:7447" and "listener on 127.0.0.1:7447").
+    let named = |l: &&String| {
+        let addr = l.split_once('/').map_or(l.as_str(), |(_, a)| a);
+        let addr = addr.split(['?', '#']).next().unwrap_or(addr);
+        message.contains(l.as_str()) || message.contains(addr)
+    };
+    let endpoint = match listen.iter().find(named) {
+        Some(l) => l.clone(),
+        None => listen.join(", "),
+    };
+    if lower.contains("address already in use") || lower.contains("address in use") {
+        anyhow!(
+            "cannot listen on {endpoint}: the address is in use ({})",
+            role.busy_hint(&endpoint)
+        )
+    } else if !listen.is_empty() && lower.contains("listener") {
+        anyhow!("cannot listen on {endpoint}: {message}")
+    } else {
+        anyhow!("{}: {message}", e.what)
+    }
+}
+
+/// `text` without the ` at /path/to/file.rs:LINE` locations zenoh appends to its errors.
+fn without_source_paths(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(i) = rest.find(" at ") {
+        out.push_str(&rest[..i]);
+        let after = &rest[i + 4..];
+        let end = after
+            .find(|c: char| c.is_whitespace() || c == ']')
+            .unwrap_or(after.len());
+        let location = after[..end].trim_end_matches('.');
+        let is_source = location
+            .rsplit_once(".rs:")
+            .is_some_and(|(_, line)| !line.is_empty() && line.bytes().all(|b| b.is_ascii_digit()));
+        if is_source {
+            // The location goes with the full stop that ends it.
+            rest = &after[end..];
+        } else {
+            out.push_str(" at ");
+            rest = after;
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
 /// Zenoh configuration of the coordinator: a router listening on `listen`, or a client of
 /// the routers in `connect`.
 pub fn config(
@@ -98,17 +230,20 @@ fn refused(key: &str, error: WireError) -> Heard {
 }
 
 impl Net {
-    /// Open the session, serve the map with the plan, answer status queries through the run, and
-    /// subscribe to every ship's state, the events, the control key and the liveliness
-    /// tokens of this run.
+    /// Open the session (listening on `listen` as the fleet's router, none as a client),
+    /// serve the map with the plan, answer status queries through the run, and subscribe
+    /// to every ship's state, the events, the control key and the liveliness tokens of
+    /// this run.
     pub async fn open(
         config: Config,
+        listen: &[String],
         keys: Keys,
         run: String,
         world: &World,
         ships: ShipId,
     ) -> Result<(Self, mpsc::UnboundedReceiver<Heard>)> {
-        let session = session::open(config).await?;
+        let session =
+            (session::open(config).await).map_err(|e| open_error(e, listen, Role::Run))?;
         let (tx, rx) = mpsc::unbounded_channel();
         let subscribers = subscriptions(&session, &keys, &run, ships, &tx).await?;
         let me = tx.clone();
@@ -364,7 +499,9 @@ pub async fn router(
         .listen(listen)
         .lease_ms(lease_ms)
         .block_ms(block_ms);
-    let session = session::open(shoal_io::config(&opts)?).await?;
+    check_listen(listen, Role::Router)?;
+    let session = (session::open(shoal_io::config(&opts)?).await)
+        .map_err(|e| open_error(e, listen, Role::Router))?;
     shoal_io::say!("coordinator: zenoh router on {}", listen.join(", "));
     shutdown.await;
     session::close(session, Duration::from_secs(2)).await;
@@ -394,4 +531,115 @@ pub async fn send_fault(
     tokio::time::sleep(Duration::from_millis(200)).await;
     session::close(session, Duration::from_secs(2)).await;
     put
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// What zenoh 1.10 says when its TCP listener's port is taken.
+    const ZENOH_BUSY: &str = "Can not create a new TCP listener bound to tcp/127.0.0.1:50487: \
+        [127.0.0.1:50487: Address already in use (os error 98) at /root/.cargo/registry/src/\
+        index.crates.io-1949cf8c6b5b557f/zenoh-link-commons-1.10.2/src/tcp.rs:61.] at \
+        /root/.cargo/registry/src/index.crates.io-1949cf8c6b5b557f/zenoh-link-tcp-1.10.2/src/\
+        unicast.rs:338.";
+
+    #[test]
+    fn zenoh_messages_lose_their_source_paths_and_keep_the_rest() {
+        assert_eq!(
+            without_source_paths(ZENOH_BUSY),
+            "Can not create a new TCP listener bound to tcp/127.0.0.1:50487: \
+             [127.0.0.1:50487: Address already in use (os error 98)]"
+        );
+        let plain = "Unable to connect to any of [tcp/127.0.0.1:1] at the router";
+        assert_eq!(without_source_paths(plain), plain);
+    }
+
+    #[test]
+    fn a_busy_port_in_zenohs_words_names_the_endpoint_and_the_flags_to_use() {
+        let listen = vec!["tcp/127.0.0.1:50487".to_string()];
+        let e = session::ZenohError {
+            what: "cannot open the zenoh session".into(),
+            message: ZENOH_BUSY.into(),
+        };
+        let run = open_error(e, &listen, Role::Run).to_string();
+        assert!(
+            run.starts_with("cannot listen on tcp/127.0.0.1:50487: the address is in use"),
+            "{run}"
+        );
+        for flag in [
+            "--listen",
+            "--connect tcp/127.0.0.1:50487",
+            "--run",
+            "coordinator router",
+        ] {
+            assert!(run.contains(flag), "{run}");
+        }
+        assert!(!run.contains(".rs:"), "{run}");
+        let tls = session::ZenohError {
+            what: "cannot open the zenoh session".into(),
+            message: "Can not create a new TLS listener on 127.0.0.1:50487: 127.0.0.1:50487: \
+                Address already in use (os error 98) at /a/tcp.rs:61. at vendor/b/unicast.rs:421."
+                .into(),
+        };
+        let listen = [
+            "tls/127.0.0.1:7447".to_string(),
+            "tls/127.0.0.1:50487".to_string(),
+        ];
+        let text = open_error(tls, &listen, Role::Run).to_string();
+        assert!(
+            text.starts_with("cannot listen on tls/127.0.0.1:50487: the address is in use"),
+            "{text}"
+        );
+        let other = session::ZenohError {
+            what: "cannot open the zenoh session".into(),
+            message: "Unable to connect to any of [tcp/127.0.0.1:1] at /x/y/src/z.rs:12.".into(),
+        };
+        assert_eq!(
+            open_error(other, &[], Role::Run).to_string(),
+            "cannot open the zenoh session: Unable to connect to any of [tcp/127.0.0.1:1]"
+        );
+    }
+
+    #[test]
+    fn a_taken_port_is_refused_before_zenoh_opens_and_a_free_one_is_not() {
+        let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = taken.local_addr().unwrap().port();
+        for (role, flag) in [(Role::Run, "--run NAME"), (Role::Router, "run --connect")] {
+            let e = check_listen(&[format!("tcp/127.0.0.1:{port}")], role).unwrap_err();
+            let text = e.to_string();
+            assert!(
+                text.starts_with(&format!(
+                    "cannot listen on tcp/127.0.0.1:{port}: the address is in use"
+                )),
+                "{text}"
+            );
+            assert!(text.contains("--listen") && text.contains(flag), "{text}");
+        }
+        let tls = check_listen(&[format!("tls/127.0.0.1:{port}#iface=lo")], Role::Run);
+        assert!(tls.is_err(), "a TLS endpoint is a TCP port too");
+        drop(taken);
+        check_listen(&[format!("tcp/127.0.0.1:{port}")], Role::Run).unwrap();
+        check_listen(
+            &["tcp/127.0.0.1:0".into(), "unixsock-stream/x".into()],
+            Role::Run,
+        )
+        .unwrap();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn zenohs_own_bind_failure_comes_out_in_the_same_words() {
+        let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let listen = vec![format!(
+            "tcp/127.0.0.1:{}",
+            taken.local_addr().unwrap().port()
+        )];
+        let config = config(&listen, &[], shoal_io::zconfig::LEASE_MS, None).unwrap();
+        let Err(e) = session::open(config).await else {
+            panic!("zenoh opened a session on a taken port");
+        };
+        let text = open_error(e, &listen, Role::Run).to_string();
+        let expected = format!("cannot listen on {}: the address is in use (", listen[0]);
+        assert!(text.starts_with(&expected), "{text}");
+    }
 }

@@ -47,17 +47,22 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let started = Instant::now();
     // Everything that can be wrong with the input is checked before any process starts.
     let mut setup = Setup::from_args(&args)?;
-    files::out_dir(&args.out)?;
+    if setup.connect.is_empty() {
+        net::check_listen(&setup.listen, net::Role::Run)?;
+    }
+    // Until an agent is launched, a failure removes what the run wrote in --out.
+    let mut out = files::OutDir::create(&args.out)?;
+    out.track("path.csv");
     files::write_path_csv(&args.out, &setup.s, &setup.world)?;
     // The page is served before any process starts, so that a taken port is an error
     // without a fleet to stop.
     let live = serve(&args, &setup).await?;
-    setup.secure(&args)?;
+    setup.secure(&args, &mut out)?;
     let (net, mut rx) = open_net(&setup, &args).await?;
     // Opened before the launch: the summary's launch_to_start_s counts from here.
     let mut book = Book::new(setup.s.clone(), setup.world.clone(), setup.settings, now());
     let launched_at = std::time::SystemTime::now();
-    let mut agents = match launch_agents(&setup, &args).await {
+    let mut agents = match launch_agents(&setup, &args, &mut out).await {
         Ok(agents) => agents,
         Err(e) => {
             net.close().await;
@@ -128,8 +133,14 @@ async fn open_net(setup: &Setup, args: &RunArgs) -> Result<(Net, UnboundedReceiv
             .map(|s| s.coordinator.config.as_path()),
     )?;
     let (s, run_id) = (&setup.s, &setup.run_id);
+    let listen: &[String] = if setup.connect.is_empty() {
+        &setup.listen
+    } else {
+        &[]
+    };
     let opened = Net::open(
         config,
+        listen,
         setup.keys.clone(),
         run_id.clone(),
         &setup.world,
@@ -257,10 +268,16 @@ async fn reap(
 }
 
 /// Launch one agent per ship (unless `--no-launch`); on a failed launch, reap those
-/// already started.
-async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
+/// already started. From the first agent launched (or the wait for ships started by
+/// hand) on, `out` keeps what the run wrote.
+async fn launch_agents(
+    setup: &Setup,
+    args: &RunArgs,
+    out: &mut files::OutDir,
+) -> Result<Vec<Launched>> {
     let mut agents = Vec::new();
     let Some(plan) = &setup.launch else {
+        out.keep();
         shoal_io::say!(
             "coordinator: waiting for {} ships started by hand, one per line:",
             setup.s.ships()
@@ -289,9 +306,12 @@ async fn launch_agents(setup: &Setup, args: &RunArgs) -> Result<Vec<Launched>> {
         return Ok(agents);
     };
     for id in 1..=setup.s.ships() as ShipId {
-        let log = args.out.join(format!("agent-{id}.log"));
+        let log = out.track(format!("agent-{id}.log"));
         match launch::spawn(&plan.bin, &setup.agent_args(args, id), id, log) {
-            Ok(agent) => agents.push(agent),
+            Ok(agent) => {
+                out.keep();
+                agents.push(agent);
+            }
             Err(e) => {
                 launch::reap(&mut agents, Duration::ZERO).await;
                 return Err(e);

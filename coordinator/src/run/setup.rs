@@ -113,9 +113,10 @@ impl Setup {
     }
 
     /// A secure run: make the material under `<out>/secrets/` (or take it from
-    /// `--secrets`). The certificates name every address the coordinator and the ships
-    /// are dialled at. Nothing to do for a plain run.
-    pub fn secure(&mut self, args: &RunArgs) -> Result<()> {
+    /// `--secrets`); a run that fails before its launch removes it if it was new. The
+    /// certificates name every address the coordinator and the ships are dialled at.
+    /// Nothing to do for a plain run.
+    pub fn secure(&mut self, args: &RunArgs, out: &mut files::OutDir) -> Result<()> {
         if (args.secure || args.secrets.is_some()) && !args.connect.is_empty() {
             bail!(
                 "--secure with --connect: a secure run is its own router (its access control \
@@ -144,7 +145,7 @@ impl Setup {
             hosts: &hosts,
             coordinator: &self.endpoints,
         };
-        let dir = args.out.join("secrets");
+        let dir = out.track("secrets");
         self.secrets = Some(secure::write(&dir, &req)?);
         Ok(())
     }
