@@ -227,6 +227,52 @@ fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
     report
 }
 
+/// The page as `chromium --headless --dump-dom` prints it once it has loaded: the
+/// attributes of its `#status` element.
+fn status_at_load_by_dump_dom(url: &str) -> String {
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let profile = tempfile::tempdir().unwrap();
+    // To a file: the DOM carries the trails, more than a pipe holds unread.
+    let dump = profile.path().join("dom.html");
+    let child = Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .arg(url)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&dump).unwrap())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("chromium runs");
+    wait_with_deadline(child, "chromium --dump-dom", 60);
+    let dom = read(&dump);
+    let at = dom
+        .find(r#"<div id="status""#)
+        .unwrap_or_else(|| panic!("no #status in {dom}"));
+    dom[at..].split('>').next().unwrap_or_default().to_string()
+}
+
+/// What the page showed when its load event fired (page.js's `at_load`): every ship,
+/// drawn, not "connecting".
+fn assert_complete_at_load(report: &serde_json::Value, ships: u64) {
+    let at = &report["at_load"];
+    assert_ne!(at["state"], "connecting", "at load: {at:#}");
+    assert_eq!(at["ships"], ships.to_string(), "at load: {at:#}");
+    assert_eq!(at["list"], ships, "at load: {at:#}");
+    assert!(
+        at["draws"].as_str().is_some_and(|d| d != "0"),
+        "at load, nothing drawn: {at:#}"
+    );
+}
+
 #[test]
 fn simulate_draws_trajectories_deviations_field_and_comms_and_no_plots_skips_them() {
     let dir = tempfile::tempdir().unwrap();
@@ -480,6 +526,7 @@ fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
     let shot = artifacts().join("live.png");
     let report = page(&format!("http://{addr}/"), &shot, &["--timeout", "120"]);
     assert_eq!(report["expected"], 3);
+    assert_complete_at_load(&report, 3);
     assert_eq!(report["final"]["state"], "ended");
     assert_eq!(
         report["kept"]["state"], "ended",
@@ -522,9 +569,17 @@ fn replay_in_a_browser_plays_pauses_changes_speed_and_seeks() {
         assert_eq!(code, 400, "{bad} answered {code}");
         assert!(!body.is_empty(), "{bad}: a 400 without a reason");
     }
+    // A page looked at once it has loaded shows the fleet, not "connecting" (it used to,
+    // in about half the tries of `chromium --headless --screenshot` and every time with
+    // --dump-dom: the page fetched the scenario, then the map, and only then opened the
+    // stream, so the first frame came after the load event).
+    let status = status_at_load_by_dump_dom(&format!("http://{addr}/"));
+    assert!(!status.contains(r#"data-state="connecting""#), "{status}");
+    assert!(status.contains(r#"data-ships="3""#), "{status}");
     let shot = artifacts().join("replay.png");
     let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
     assert_eq!(report["expected"], 3);
+    assert_complete_at_load(&report, 3);
     let [paused, still] = [0, 1].map(|i| report["paused_at"][i].as_f64().unwrap());
     assert!(
         (still - paused).abs() < 0.2,
@@ -553,6 +608,7 @@ fn replay_of_a_fifty_ship_fleet_shows_every_ship_moving() {
     let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
     // Nothing is hard-coded to five: the page found the 51 ships from the run.
     assert_eq!(report["expected"], 51);
+    assert_complete_at_load(&report, 51);
     assert_eq!(report["moving"]["moved"], "51");
     let last = &report["clicked"];
     eprintln!(

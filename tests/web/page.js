@@ -60,9 +60,19 @@ async function control(page, body) {
   page.on('console', (m) => {
     if (m.type() === 'error' && !(refusing && m.text().includes('status of 400'))) errors.push(m.text());
   });
+  // What the page shows when its load event fires: what a screenshot or a DOM dump taken
+  // "once the page has loaded" sees (`chromium --headless --screenshot`, `--dump-dom`).
+  await page.addInitScript(() => {
+    window.addEventListener('load', () => {
+      const d = { ...document.getElementById('status').dataset };
+      d.list = document.querySelectorAll('#ship-list li').length;
+      window.__atLoad = d;
+    });
+  });
   const out = { ok: true, errors };
   try {
     await page.goto(url, { timeout });
+    out.at_load = await page.evaluate(() => window.__atLoad);
     const expected = Number((await waitFor(page, 'the scenario', (s) => s.expected, timeout)).expected);
     out.expected = expected;
     out.first = await waitFor(page, 'every ship', (s) => Number(s.ships) === expected && s.list.length === expected, timeout);

@@ -241,12 +241,16 @@ function drawShips(g, f) {
   g.restore();
 }
 
+function setTrails(t) {
+  S.epoch = t.epoch;
+  S.spacing = t.spacing;
+  S.trails = new Map(Object.entries(t.ships).map(([k, v]) => [Number(k), v]));
+  S.dirty = true;
+}
+
 async function refetchTrails() {
   try {
-    const t = await (await fetch('/api/trails')).json();
-    S.spacing = t.spacing;
-    S.trails = new Map(Object.entries(t.ships).map(([k, v]) => [Number(k), v]));
-    S.dirty = true;
+    setTrails(await (await fetch('/api/trails')).json());
   } catch (e) {
     // The trails are a nicety: the frames carry on without them.
   }
@@ -390,8 +394,34 @@ function connect() {
   };
 }
 
+// What the server wrote into the page: the scenario, the latest frame and the trails.
+function bootData() {
+  const el = $('boot');
+  try {
+    return el ? JSON.parse(el.textContent) : null;
+  } catch (e) {
+    return null;
+  }
+}
+
+// The land picture: the page's own <img>, which the load event waits for.
+function landImage() {
+  const img = $('land');
+  if (!img) return loadImage(S.sc.map.png);
+  if (img.complete && img.naturalWidth) return Promise.resolve(img);
+  return new Promise((ok, fail) => {
+    img.addEventListener('load', () => ok(img), { once: true });
+    img.addEventListener('error', () => fail(new Error(`cannot load ${img.src}`)), { once: true });
+  });
+}
+
 async function main() {
-  S.sc = await (await fetch('/api/scenario')).json();
+  // The page shows its first picture from what it was served with, before its load event
+  // fires; the stream then only brings what changed. (Fetching the scenario, then the
+  // map, and only then opening the stream left it at "connecting" for anything that
+  // looked once the page had loaded.)
+  const boot = bootData();
+  S.sc = boot ? boot.scenario : await (await fetch('/api/scenario')).json();
   document.title = `${S.sc.name} · shoal ${S.sc.mode}`;
   $('name').textContent = S.sc.name;
   const mode = $('mode');
@@ -408,11 +438,14 @@ async function main() {
     seek.oninput = () => { S.seeking = true; $('at').textContent = `${Number(seek.value).toFixed(1)} s`; };
     seek.onchange = async () => { await control({ seek: Number(seek.value) }); S.seeking = false; };
   }
-  S.map = await loadImage(S.sc.map.png);
+  if (boot && boot.trails) setTrails(boot.trails);
+  if (boot && boot.frame) onFrame(boot.frame);
+  else if (S.sc.mode === 'live') setConn('connecting', 'waiting for the run');
+  S.map = await landImage();
   resize();
+  draw();
   window.addEventListener('resize', resize);
   connect();
-  requestAnimationFrame(draw);
 }
 
 main().catch((e) => {

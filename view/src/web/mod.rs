@@ -128,10 +128,7 @@ impl Server {
             control,
         });
         let app = Router::new()
-            .route(
-                "/",
-                get(|| async { page(INDEX, "text/html; charset=utf-8") }),
-            )
+            .route("/", get(index))
             .route(
                 "/app.js",
                 get(|| async { page(SCRIPT, "text/javascript; charset=utf-8") }),
@@ -176,6 +173,40 @@ impl Server {
             self.task.abort();
         }
     }
+}
+
+/// The page with what it shows first written into it (the scenario, the latest frame and
+/// the trails), so that it is complete when its load event fires. A page that had to fetch
+/// them first and only then open the stream showed "connecting" and no ships to anything
+/// that looks at it once it has loaded (a screenshot, a DOM dump): the frames came a few
+/// round trips after the load event.
+async fn index(State(feed): State<Arc<Feed>>) -> Response {
+    let frame = feed.frames.borrow().clone();
+    let trails = {
+        let t = feed.trails.lock().unwrap_or_else(|e| e.into_inner());
+        serde_json::to_string(&*t).unwrap_or_else(|_| "null".into())
+    };
+    let html = INDEX.replace("<!--BOOT-->", &boot_script(&feed.scenario, &frame, &trails));
+    (
+        [
+            (header::CONTENT_TYPE, "text/html; charset=utf-8"),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        html,
+    )
+        .into_response()
+}
+
+/// `<script id="boot" type="application/json">` holding the scenario document, the frame
+/// (`null` before the first) and the trails, all already JSON. Every `<` is written
+/// `\u003c` (the same string to a JSON parser), so no name in it can end the element.
+fn boot_script(scenario: &str, frame: &str, trails: &str) -> String {
+    let frame = if frame.is_empty() { "null" } else { frame };
+    let json = format!("{{\"scenario\":{scenario},\"frame\":{frame},\"trails\":{trails}}}");
+    format!(
+        "<script id=\"boot\" type=\"application/json\">{}</script>",
+        json.replace('<', "\\u003c")
+    )
 }
 
 fn page(body: &'static str, kind: &'static str) -> Response {
@@ -278,4 +309,99 @@ pub fn encode(
         replay,
     };
     serde_json::to_string(&wire).unwrap_or_default().into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::overview::MapInfo;
+    use std::collections::BTreeMap;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+    fn overview(name: &str) -> Overview {
+        Overview {
+            name: name.into(),
+            dt: 0.1,
+            map: MapInfo {
+                width_m: 10.0,
+                height_m: 10.0,
+                cols: 10,
+                rows: 10,
+                resolution: 1.0,
+                png: "/api/map.png".into(),
+            },
+            leader: 1,
+            ships: Vec::new(),
+            normal: "S1".into(),
+            safe: "S2".into(),
+            shapes: BTreeMap::new(),
+            adjacency: Vec::new(),
+            path: Vec::new(),
+            goal: [9.0, 9.0],
+        }
+    }
+
+    async fn serve(name: &str, first: &str) -> (Server, watch::Sender<Arc<str>>) {
+        let (tx, rx) = watch::channel::<Arc<str>>(Arc::from(first));
+        let trails = Arc::new(Mutex::new(Trails::new(10.0, 10.0)));
+        let addr = SocketAddr::from(([127, 0, 0, 1], 0));
+        let server = Server::start(addr, &overview(name), Vec::new(), rx, trails, None)
+            .await
+            .expect("serves");
+        (server, tx)
+    }
+
+    /// What `GET path` answers within `wait` (the headers and as much body as came).
+    async fn get(addr: SocketAddr, path: &str, wait: Duration) -> String {
+        let mut s = tokio::net::TcpStream::connect(addr).await.expect("connect");
+        let req = format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n");
+        s.write_all(req.as_bytes()).await.unwrap();
+        let mut got = Vec::new();
+        let _ = tokio::time::timeout(wait, s.read_to_end(&mut got)).await;
+        String::from_utf8_lossy(&got).into_owned()
+    }
+
+    #[tokio::test]
+    async fn the_page_is_served_with_the_latest_frame_and_the_trails_in_it() {
+        let (server, tx) = serve("bay", "").await;
+        let before = get(server.addr, "/", Duration::from_secs(5)).await;
+        assert!(before.contains(r#""frame":null"#), "{before}");
+        tx.send_replace(Arc::from(r#"{"step":7}"#));
+        let page = get(server.addr, "/", Duration::from_secs(5)).await;
+        assert!(page.contains(r#"<script id="boot" type="application/json">"#));
+        assert!(page.contains(r#""frame":{"step":7}"#), "{page}");
+        assert!(page.contains(r#""trails":{"epoch":0"#), "{page}");
+        assert!(page.contains(r#""name":"bay""#), "{page}");
+        assert!(page.contains(r#"<img id="land" src="/api/map.png""#));
+        server.stop(Duration::from_secs(1)).await;
+    }
+
+    #[test]
+    fn a_name_in_the_boot_script_cannot_end_it() {
+        let scenario = serde_json::to_string(&ScenarioDoc {
+            overview: &overview("</script><script>alert(1)</script>"),
+            mode: "live",
+        })
+        .unwrap();
+        let html = boot_script(&scenario, "", "null");
+        let inner = html
+            .strip_prefix(r#"<script id="boot" type="application/json">"#)
+            .and_then(|s| s.strip_suffix("</script>"))
+            .expect("one element");
+        assert!(!inner.contains('<'), "{inner}");
+        let v: serde_json::Value = serde_json::from_str(inner).expect("JSON");
+        assert_eq!(v["scenario"]["name"], "</script><script>alert(1)</script>");
+        assert!(v["frame"].is_null());
+    }
+
+    #[tokio::test]
+    async fn a_stream_opened_after_the_last_frame_gets_it_at_once() {
+        // A paused or finished replay publishes nothing new: a page opened then still
+        // gets the frame the others have.
+        let (server, _tx) = serve("bay", r#"{"step":9}"#).await;
+        let got = get(server.addr, "/api/stream", Duration::from_millis(1500)).await;
+        assert!(got.contains("event: frame"), "{got}");
+        assert!(got.contains(r#"data: {"step":9}"#), "{got}");
+        server.stop(Duration::from_secs(1)).await;
+    }
 }
