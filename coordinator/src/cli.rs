@@ -362,6 +362,11 @@ pub struct RunArgs {
     /// without one): open http://ADDRESS/ in a browser.
     #[arg(long, value_name = "ADDRESS", num_args = 0..=1, default_missing_value = shoal_view::web::DEFAULT_ADDR, value_parser = shoal_view::web::parse_addr)]
     pub serve: Option<std::net::SocketAddr>,
+    /// With --serve: once the run has ended, go on serving it at the same address as a
+    /// replay (what `coordinator view OUT --serve ADDRESS` serves) until Ctrl-C, then exit
+    /// 0. Without it the run exits at its end, and open pages keep the last picture.
+    #[arg(long, requires = "serve")]
+    pub keep_serving: bool,
     #[command(flatten)]
     pub faults: FaultArgs,
 }
@@ -468,6 +473,25 @@ mod tests {
         ] {
             assert!(p(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn keep_serving_needs_serve() {
+        let run = |extra: &[&str]| {
+            let mut argv = vec!["coordinator", "run", "x.toml", "--out", "o"];
+            argv.extend_from_slice(extra);
+            Cli::try_parse_from(argv)
+        };
+        let err = run(&["--keep-serving"]).expect_err("--keep-serving alone");
+        assert!(err.to_string().contains("--serve"), "{err}");
+        let Command::Run(args) = run(&["--serve", "--keep-serving"]).unwrap().command else {
+            panic!("not a run");
+        };
+        assert!(args.keep_serving && args.serve.is_some());
+        let Command::Run(args) = run(&["--serve"]).unwrap().command else {
+            panic!("not a run");
+        };
+        assert!(!args.keep_serving);
     }
 }
 

@@ -199,8 +199,40 @@ impl Drop for View {
     }
 }
 
-/// `node tests/web/page.js URL SHOT ARGS...`; its JSON report.
+/// A child killed if the test fails before it is taken back.
+struct Killed(Option<std::process::Child>);
+
+impl Killed {
+    fn get(&mut self) -> &mut std::process::Child {
+        self.0.as_mut().expect("running")
+    }
+
+    fn take(&mut self) -> std::process::Child {
+        self.0.take().expect("running")
+    }
+}
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// `node tests/web/page.js URL SHOT ARGS...`; its JSON report, checked (`context`: what
+/// else to show when it failed).
 fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
+    page_or(url, shot, args, String::new)
+}
+
+fn page_or(
+    url: &str,
+    shot: &Path,
+    args: &[&str],
+    context: impl FnOnce() -> String,
+) -> serde_json::Value {
     let o = Command::new("node")
         .arg(workspace_root().join("tests/web/page.js"))
         .arg(url)
@@ -217,7 +249,8 @@ fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
     });
     assert!(
         o.status.success() && report["ok"] == true,
-        "page.js: {report:#}"
+        "page.js: {report:#}\n{}",
+        context()
     );
     assert_eq!(
         report["errors"],
@@ -532,6 +565,15 @@ fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
         report["kept"]["state"], "ended",
         "the page kept the last frame"
     );
+    assert!(
+        report["kept"]["banner"]
+            .as_str()
+            .is_some_and(|b| b.starts_with("ended: settled")),
+        "the page says the run ended: {:#}",
+        report["kept"]
+    );
+    // Without --keep-serving no replay is announced, and the run exits (below).
+    assert_eq!(report["final"]["then"], "");
     let (w, h) = png_size(&shot);
     assert!(w > 0 && h > 0);
     let o = wait_with_deadline(run, "the live run", 120);
@@ -546,6 +588,88 @@ fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
     assert_eq!(summary(out.path())["end"], "settled");
     assert!(out.path().join("telemetry.mcap").exists());
     assert!(out.path().join("trajectories.png").exists());
+}
+
+#[test]
+fn live_view_with_keep_serving_goes_on_as_a_replay_until_ctrl_c() {
+    if !web_tools() {
+        return;
+    }
+    let _serial = serial();
+    let out = tempfile::tempdir().unwrap();
+    let port = shoal_tests::free_port();
+    let mut run = Killed(Some(shoal_tests::spawn_run(
+        &fixture("short.toml"),
+        out.path(),
+        port,
+        &[
+            "--run",
+            &format!("keep-{port}"),
+            "--clock",
+            "realtime",
+            // About 17 s: time for the browser to start and see the ships move.
+            "--time-warp",
+            "4",
+            "--serve",
+            "127.0.0.1:0",
+            "--keep-serving",
+        ],
+    )));
+    let mut watch = LineWatcher::stderr(run.get());
+    let addr = served_addr(&mut watch, "live view at http://");
+    assert!(
+        watch.text().contains("kept after the run as its replay"),
+        "the terminal says the view is kept: {}",
+        watch.text()
+    );
+    let shot = artifacts().join("live-kept.png");
+    let report = page_or(
+        &format!("http://{addr}/"),
+        &shot,
+        &["--keep-serving", "--timeout", "120"],
+        || format!("coordinator's stderr:\n{}", watch.text()),
+    );
+    // The page said the run ended and that its replay follows, kept the last picture,
+    // then offered the replay, and its link opened it at the same address.
+    assert_eq!(report["final"]["state"], "ended");
+    assert_eq!(report["final"]["then"], "replay");
+    assert_eq!(report["kept"]["state"], "ended");
+    assert_eq!(report["kept"]["ships"], "3");
+    let offered = report["replay_ready"]["banner"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(
+        offered.contains("ended: settled") && offered.contains("watch the replay"),
+        "{offered}"
+    );
+    assert_eq!(report["replayed"]["mode"], "replay");
+    assert_eq!(report["replayed"]["ships"], "3");
+
+    // The terminal says so, and the address serves the replay until Ctrl-C.
+    assert!(
+        watch
+            .wait_for("goes on as a replay", Duration::from_secs(10))
+            .is_some()
+            && watch
+                .wait_for("replaying \"short\"", Duration::from_secs(10))
+                .is_some(),
+        "{}",
+        watch.text()
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    let (code, body) = http(addr, "GET", "/api/scenario", None);
+    assert_eq!(code, 200);
+    let scenario: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(scenario["mode"], "replay");
+    assert!(
+        run.get().try_wait().unwrap().is_none(),
+        "the run exited: {}",
+        watch.text()
+    );
+    shoal_tests::signal(run.get().id(), "INT");
+    let o = wait_with_deadline(run.take(), "the kept view", 30);
+    assert_eq!(o.status.code(), Some(0), "{}", watch.text());
+    assert_eq!(summary(out.path())["end"], "settled");
 }
 
 #[test]

@@ -1,14 +1,16 @@
 // Open the coordinator's web view in headless Chromium, watch it and report what it saw.
-//   node page.js URL SCREENSHOT [--replay] [--timeout SECONDS]
+//   node page.js URL SCREENSHOT [--replay | --keep-serving] [--timeout SECONDS]
 // Prints one JSON object: the page's #status data attributes at the first sight of every
 // ship, then after watching (ships that moved, links, state), and for --replay the
-// effect of pause, speed and seek. Exits non-zero (with the reason) when the page never
+// effect of pause, speed and seek; for a live run, its end, and with --keep-serving the
+// replay that follows at the same address, reached from the page's own link. Exits non-zero (with the reason) when the page never
 // shows every ship, or they do not move.
 'use strict';
 const { chromium } = require('playwright-core');
 
 const [url, shot, ...rest] = process.argv.slice(2);
 const replay = rest.includes('--replay');
+const keepServing = rest.includes('--keep-serving');
 const timeoutArg = rest.indexOf('--timeout');
 const timeout = 1000 * (timeoutArg >= 0 ? Number(rest[timeoutArg + 1]) : 60);
 const browserPath = process.env.CHROMIUM || '/usr/bin/chromium';
@@ -19,11 +21,17 @@ function fail(msg, extra) {
 }
 
 async function status(page) {
-  return page.evaluate(() => {
-    const d = { ...document.getElementById('status').dataset };
-    d.list = [...document.querySelectorAll('#ship-list li')].map((li) => ({ ...li.dataset }));
-    return d;
-  });
+  try {
+    return await page.evaluate(() => {
+      const d = { ...document.getElementById('status').dataset };
+      d.list = [...document.querySelectorAll('#ship-list li')].map((li) => ({ ...li.dataset }));
+      d.banner = document.getElementById('banner').hidden ? '' : document.getElementById('banner').textContent;
+      return d;
+    });
+  } catch (e) {
+    // The page is navigating: nothing to read yet.
+    return { list: [], navigating: String(e) };
+  }
 }
 
 async function waitFor(page, what, pred, ms) {
@@ -103,6 +111,13 @@ async function control(page, body) {
       // The page keeps the final state once the coordinator is gone.
       await page.waitForTimeout(1500);
       out.kept = await status(page);
+      if (keepServing) {
+        // The page says a replay follows, offers it once it is there, and the link opens it.
+        out.replay_ready = await waitFor(page, 'the replay to be offered', (s) => s.replayReady === 'true', timeout);
+        await page.screenshot({ path: shot.replace(/\.png$/, '-ended.png') });
+        await page.click('#banner a');
+        out.replayed = await waitFor(page, 'the replay', (s) => s.mode === 'replay' && Number(s.ships) === expected && s.list.length === expected, timeout);
+      }
     }
     await page.screenshot({ path: shot });
   } catch (e) {

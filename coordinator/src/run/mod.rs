@@ -64,6 +64,8 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
             return Err(e);
         }
     };
+    // Fused: a Ctrl-C during the run is not awaited again by a --keep-serving replay.
+    let shutdown = futures_util::FutureExt::fuse(shutdown);
     tokio::pin!(shutdown);
     let s = &setup.s;
     let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
@@ -97,7 +99,30 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
         Vec::new()
     };
     tell_the_end(&setup, &report, &args.out, &written);
+    if let Some(live) = sinks.live.take() {
+        keep_serving(live, &args.out, book.started(), shutdown).await?;
+    }
     Ok(end)
+}
+
+/// `--keep-serving`: the finished run at the live view's address, as a replay, until
+/// Ctrl-C (none when the run never started, or Ctrl-C came already).
+async fn keep_serving(
+    live: Live,
+    out: &Path,
+    started: bool,
+    shutdown: std::pin::Pin<&mut futures_util::future::Fuse<impl Future<Output = ()>>>,
+) -> Result<()> {
+    use futures_util::future::FusedFuture;
+    if shutdown.is_terminated() || !started {
+        live.stop().await;
+        return Ok(());
+    }
+    let addr = live.addr();
+    shoal_io::say!("coordinator: --keep-serving: http://{addr}/ goes on as a replay of this run");
+    live.replay(out, shutdown)
+        .await
+        .with_context(|| format!("the run is complete in {}, but its replay", out.display()))
 }
 
 /// The live view, when `--serve` asks for one.
@@ -105,8 +130,13 @@ async fn serve(args: &RunArgs, setup: &Setup) -> Result<Option<Live>> {
     let Some(addr) = args.serve else {
         return Ok(None);
     };
-    let live = Live::start(addr, &setup.s, &setup.world).await?;
-    shoal_io::say!("coordinator: live view at http://{}/", live.addr());
+    let live = Live::start(addr, &setup.s, &setup.world, args.keep_serving).await?;
+    let kept = if args.keep_serving {
+        " (kept after the run as its replay: --keep-serving)"
+    } else {
+        ""
+    };
+    shoal_io::say!("coordinator: live view at http://{}/{kept}", live.addr());
     Ok(Some(live))
 }
 
@@ -165,7 +195,8 @@ async fn wind_down(
             Ok(end) => end.name(),
             Err(_) => "failed",
         };
-        live.end(how).await;
+        let completed = matches!(result, Ok(end) if *end != End::Interrupted);
+        sinks.live = live.end(how, completed).await;
     }
     let _ = net.control(ControlMsg::Stop { at_step: u64::MAX }).await;
     let exits = reap(agents, result.is_ok()).await;

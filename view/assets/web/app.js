@@ -291,7 +291,7 @@ function onFrame(f) {
   $('lost').textContent = f.lost;
   $('alive').textContent = `${alive} alive` + (silent ? `, ${silent} silent` : '') + (dead ? `, ${dead} dead` : '');
   if (f.ended) {
-    setConn('ended', `ended: ${f.ended.replace(/_/g, ' ')}`);
+    if (S.conn !== 'ended') setConn('ended', `ended: ${f.ended.replace(/_/g, ' ')}`);
   } else if (S.conn !== 'running') {
     setConn('running', S.sc.mode === 'replay' ? 'replaying' : 'running');
   }
@@ -345,6 +345,7 @@ function updateStatus(f, alive, silent, dead) {
   st.dataset.cut = f.links.filter((l) => l.state === 'cut').length;
   st.dataset.lossy = f.links.filter((l) => l.state === 'lossy').length;
   st.dataset.ended = f.ended || '';
+  st.dataset.then = f.then || '';
   if (f.replay) {
     st.dataset.playing = f.replay.playing;
     st.dataset.speed = f.replay.speed;
@@ -381,13 +382,36 @@ async function control(body) {
   await fetch('/api/control', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) });
 }
 
+// The run is over and this address will replay it (`run --keep-serving`): say so, and
+// offer the replay once it is served; the last picture stays until then.
+async function awaitReplay() {
+  const banner = $('banner');
+  banner.textContent = `${$('conn').textContent}: the replay of the run follows at this address`;
+  for (;;) {
+    await new Promise((ok) => setTimeout(ok, 1000));
+    try {
+      const sc = await (await fetch('/api/scenario', { cache: 'no-store' })).json();
+      if (sc.mode === 'replay') break;
+    } catch (e) {
+      // Between the live view and the replay: try again.
+    }
+  }
+  banner.textContent = `${$('conn').textContent}: `;
+  const a = document.createElement('a');
+  a.href = '/';
+  a.textContent = 'watch the replay';
+  banner.append(a);
+  $('status').dataset.replayReady = 'true';
+}
+
 function connect() {
   const es = new EventSource('/api/stream');
   es.addEventListener('frame', (e) => onFrame(JSON.parse(e.data)));
   es.onerror = () => {
     if (S.frame && S.frame.ended && S.sc.mode === 'live') {
-      // The run is over and its coordinator gone: keep the final state.
+      // The run is over and its stream with it: keep the final state.
       es.close();
+      if (S.frame.then === 'replay') awaitReplay();
     } else if (S.conn !== 'connecting') {
       setConn('lost', 'connection lost');
     }

@@ -11,7 +11,7 @@ pub mod trails;
 
 use std::convert::Infallible;
 use std::net::SocketAddr;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -63,6 +63,10 @@ pub struct WireFrame<'a> {
     /// The trails' epoch: a page refetches `/api/trails` when it changes.
     pub epoch: u64,
     pub replay: Option<ReplayInfo>,
+    /// In the last frame of a live run: what this address serves next (`"replay"` with
+    /// `--keep-serving`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub then: Option<&'static str>,
 }
 
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -84,7 +88,7 @@ pub struct Control {
 }
 
 /// What every handler reads.
-struct Feed {
+pub struct Feed {
     scenario: String,
     map_png: Vec<u8>,
     frames: watch::Receiver<Arc<str>>,
@@ -100,18 +104,10 @@ struct ScenarioDoc<'a> {
     mode: &'a str,
 }
 
-/// A running web server.
-pub struct Server {
-    pub addr: SocketAddr,
-    task: tokio::task::JoinHandle<()>,
-    stop: Option<tokio::sync::oneshot::Sender<()>>,
-}
-
-impl Server {
-    /// Bind `addr` and serve the page for `overview`; `frames` carries serialised
-    /// [`WireFrame`]s ("" before the first).
-    pub async fn start(
-        addr: SocketAddr,
+impl Feed {
+    /// The page for `overview`; `frames` carries serialised [`WireFrame`]s ("" before
+    /// the first); with `control`, a replay.
+    pub fn new(
         overview: &Overview,
         map_png: Vec<u8>,
         frames: watch::Receiver<Arc<str>>,
@@ -120,13 +116,40 @@ impl Server {
     ) -> Result<Self> {
         let mode = if control.is_some() { "replay" } else { "live" };
         let scenario = serde_json::to_string(&ScenarioDoc { overview, mode })?;
-        let feed = Arc::new(Feed {
+        Ok(Self {
             scenario,
             map_png,
             frames,
             trails,
             control,
-        });
+        })
+    }
+}
+
+/// The feed the server serves now: every request reads it afresh, so that a new one
+/// (a finished run's replay after its live view) holds for every connection at once.
+#[derive(Clone)]
+struct Slot(Arc<RwLock<Arc<Feed>>>);
+
+impl Slot {
+    fn get(&self) -> Arc<Feed> {
+        // A poisoned lock only means a writer panicked mid-swap; the Arc is whole.
+        self.0.read().unwrap_or_else(|e| e.into_inner()).clone()
+    }
+}
+
+/// A running web server.
+pub struct Server {
+    pub addr: SocketAddr,
+    slot: Slot,
+    task: tokio::task::JoinHandle<()>,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+}
+
+impl Server {
+    /// Bind `addr` and serve `feed`.
+    pub async fn start(addr: SocketAddr, feed: Feed) -> Result<Self> {
+        let slot = Slot(Arc::new(RwLock::new(Arc::new(feed))));
         let app = Router::new()
             .route("/", get(index))
             .route(
@@ -142,7 +165,7 @@ impl Server {
             .route("/api/trails", get(trails_doc))
             .route("/api/stream", get(stream))
             .route("/api/control", post(control_cmd))
-            .with_state(feed);
+            .with_state(slot.clone());
         let listener = tokio::net::TcpListener::bind(addr)
             .await
             .with_context(|| format!("--serve {addr}: cannot listen there"))?;
@@ -158,9 +181,16 @@ impl Server {
         });
         Ok(Self {
             addr,
+            slot,
             task,
             stop: Some(stop),
         })
+    }
+
+    /// Serve `feed` from now on, at the same address and on the connections already open
+    /// (the old feed's streams end when its frames' sender goes).
+    pub fn swap(&self, feed: Feed) {
+        *self.slot.0.write().unwrap_or_else(|e| e.into_inner()) = Arc::new(feed);
     }
 
     /// Stop accepting; give open pages up to `grace` to take the last frame (their streams
@@ -180,7 +210,8 @@ impl Server {
 /// them first and only then open the stream showed "connecting" and no ships to anything
 /// that looks at it once it has loaded (a screenshot, a DOM dump): the frames came a few
 /// round trips after the load event.
-async fn index(State(feed): State<Arc<Feed>>) -> Response {
+async fn index(State(slot): State<Slot>) -> Response {
+    let feed = slot.get();
     let frame = feed.frames.borrow().clone();
     let trails = {
         let t = feed.trails.lock().unwrap_or_else(|e| e.into_inner());
@@ -220,7 +251,8 @@ fn page(body: &'static str, kind: &'static str) -> Response {
         .into_response()
 }
 
-async fn scenario_doc(State(feed): State<Arc<Feed>>) -> Response {
+async fn scenario_doc(State(slot): State<Slot>) -> Response {
+    let feed = slot.get();
     (
         [(header::CONTENT_TYPE, "application/json")],
         feed.scenario.clone(),
@@ -228,11 +260,13 @@ async fn scenario_doc(State(feed): State<Arc<Feed>>) -> Response {
         .into_response()
 }
 
-async fn map(State(feed): State<Arc<Feed>>) -> Response {
+async fn map(State(slot): State<Slot>) -> Response {
+    let feed = slot.get();
     ([(header::CONTENT_TYPE, "image/png")], feed.map_png.clone()).into_response()
 }
 
-async fn trails_doc(State(feed): State<Arc<Feed>>) -> Response {
+async fn trails_doc(State(slot): State<Slot>) -> Response {
+    let feed = slot.get();
     // A poisoned lock only means a writer panicked mid-push; the trails are still points.
     let json = {
         let t = feed.trails.lock().unwrap_or_else(|e| e.into_inner());
@@ -244,8 +278,9 @@ async fn trails_doc(State(feed): State<Arc<Feed>>) -> Response {
 /// Every new frame, as it is published (a slow page skips frames rather than queueing
 /// them); the stream ends after the last frame once the publisher is gone.
 async fn stream(
-    State(feed): State<Arc<Feed>>,
+    State(slot): State<Slot>,
 ) -> Sse<impl futures_util::Stream<Item = Result<Event, Infallible>>> {
+    let feed = slot.get();
     let mut rx = feed.frames.clone();
     rx.mark_changed();
     let frames = futures_util::stream::unfold(rx, |mut rx| async move {
@@ -259,7 +294,8 @@ async fn stream(
     Sse::new(events).keep_alive(KeepAlive::new().interval(Duration::from_secs(5)))
 }
 
-async fn control_cmd(State(feed): State<Arc<Feed>>, body: axum::body::Bytes) -> Response {
+async fn control_cmd(State(slot): State<Slot>, body: axum::body::Bytes) -> Response {
+    let feed = slot.get();
     let Some(tx) = &feed.control else {
         return (
             StatusCode::NOT_FOUND,
@@ -307,6 +343,7 @@ pub fn encode(
         heard_per_s,
         epoch,
         replay,
+        then: None,
     };
     serde_json::to_string(&wire).unwrap_or_default().into()
 }
@@ -345,9 +382,8 @@ mod tests {
         let (tx, rx) = watch::channel::<Arc<str>>(Arc::from(first));
         let trails = Arc::new(Mutex::new(Trails::new(10.0, 10.0)));
         let addr = SocketAddr::from(([127, 0, 0, 1], 0));
-        let server = Server::start(addr, &overview(name), Vec::new(), rx, trails, None)
-            .await
-            .expect("serves");
+        let feed = Feed::new(&overview(name), Vec::new(), rx, trails, None).unwrap();
+        let server = Server::start(addr, feed).await.expect("serves");
         (server, tx)
     }
 
@@ -392,6 +428,26 @@ mod tests {
         let v: serde_json::Value = serde_json::from_str(inner).expect("JSON");
         assert_eq!(v["scenario"]["name"], "</script><script>alert(1)</script>");
         assert!(v["frame"].is_null());
+    }
+
+    #[tokio::test]
+    async fn a_swapped_feed_is_served_at_the_same_address() {
+        let (server, tx) = serve("bay", r#"{"step":3}"#).await;
+        let live = get(server.addr, "/api/scenario", Duration::from_secs(5)).await;
+        assert!(live.contains(r#""mode":"live""#), "{live}");
+        // The live run ends: its frames' sender goes; a replay takes the address over.
+        drop(tx);
+        let (ctl, _ctl_rx) = mpsc::unbounded_channel();
+        let (_replay_tx, rx) = watch::channel::<Arc<str>>(Arc::from(r#"{"step":0}"#));
+        let trails = Arc::new(Mutex::new(Trails::new(10.0, 10.0)));
+        server.swap(Feed::new(&overview("bay"), Vec::new(), rx, trails, Some(ctl)).unwrap());
+        let replay = get(server.addr, "/api/scenario", Duration::from_secs(5)).await;
+        assert!(replay.contains(r#""mode":"replay""#), "{replay}");
+        let page = get(server.addr, "/", Duration::from_secs(5)).await;
+        assert!(page.contains(r#""frame":{"step":0}"#), "{page}");
+        let stream = get(server.addr, "/api/stream", Duration::from_millis(800)).await;
+        assert!(stream.contains(r#"data: {"step":0}"#), "{stream}");
+        server.stop(Duration::from_secs(1)).await;
     }
 
     #[tokio::test]

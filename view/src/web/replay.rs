@@ -1,6 +1,8 @@
 //! `coordinator view DIR --serve ADDR`: replay a finished run from its `telemetry.mcap`
 //! in the live view's page, with play, pause, speed and seek. A [`Player`] (pure: a
-//! playhead over the recording) makes the frames; a task ticks it at [`MAX_HZ`].
+//! playhead over the recording) makes the frames; a task ticks it at [`MAX_HZ`]. The same
+//! replay can [take over](take_over) the server of a finished run's live view
+//! (`run --serve --keep-serving`).
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -16,7 +18,7 @@ use shared::protocol::telemetry::LinkSample;
 use tokio::sync::{mpsc, watch};
 
 use super::trails::Trails;
-use super::{encode, Control, ReplayInfo, Server, MAX_HZ};
+use super::{encode, Control, Feed, ReplayInfo, Server, MAX_HZ};
 use crate::board::Board;
 use crate::mcap::{self, Recording};
 use crate::overview::Overview;
@@ -145,49 +147,90 @@ fn recording_of(dir: &Path) -> Result<Recording> {
     mcap::read(&path)
 }
 
-/// Serve the replay until `shutdown`.
+/// Serve the replay of `dir` at `addr` until `shutdown`.
 pub async fn view(dir: &Path, addr: SocketAddr, shutdown: impl Future<Output = ()>) -> Result<()> {
-    let rec = recording_of(dir)?;
-    if rec.states.is_empty() {
-        bail!("{}: the recording has no telemetry", dir.display());
+    let (replay, feed) = Replay::of(dir)?;
+    let server = Server::start(addr, feed).await?;
+    replay.play(server, shutdown).await
+}
+
+/// Serve the replay of `dir` on `server` (a finished run's live view: same address, same
+/// open connections) until `shutdown`.
+pub async fn take_over(
+    server: Server,
+    dir: &Path,
+    shutdown: impl Future<Output = ()>,
+) -> Result<()> {
+    let (replay, feed) = Replay::of(dir)?;
+    server.swap(feed);
+    replay.play(server, shutdown).await
+}
+
+/// A recording ready to play, and what its page is fed with.
+struct Replay {
+    player: Player,
+    name: String,
+    ships: usize,
+    tx: watch::Sender<Arc<str>>,
+    ctl_rx: mpsc::UnboundedReceiver<Control>,
+}
+
+impl Replay {
+    fn of(dir: &Path) -> Result<(Self, Feed)> {
+        let rec = recording_of(dir)?;
+        if rec.states.is_empty() {
+            bail!("{}: the recording has no telemetry", dir.display());
+        }
+        let overview: Overview = rec.overview.clone();
+        let map_png = rec.map_png.clone();
+        let board = Board::from_overview(&overview);
+        let trails = Arc::new(Mutex::new(Trails::new(
+            overview.map.width_m,
+            overview.map.height_m,
+        )));
+        let player = Player::new(rec, board, trails.clone());
+        // The first frame is there before any page asks.
+        let (tx, rx) = watch::channel::<Arc<str>>(player.frame());
+        let (ctl_tx, ctl_rx) = mpsc::unbounded_channel();
+        let feed = Feed::new(&overview, map_png, rx, trails, Some(ctl_tx))?;
+        let replay = Self {
+            player,
+            name: overview.name.clone(),
+            ships: overview.ships.len(),
+            tx,
+            ctl_rx,
+        };
+        Ok((replay, feed))
     }
-    let overview: Overview = rec.overview.clone();
-    let map_png = rec.map_png.clone();
-    let board = Board::from_overview(&overview);
-    let trails = Arc::new(Mutex::new(Trails::new(
-        overview.map.width_m,
-        overview.map.height_m,
-    )));
-    let (tx, rx) = watch::channel::<Arc<str>>(Arc::from(""));
-    let (ctl_tx, mut ctl_rx) = mpsc::unbounded_channel();
-    let server = Server::start(addr, &overview, map_png, rx, trails.clone(), Some(ctl_tx)).await?;
-    let mut player = Player::new(rec, board, trails);
-    shoal_io::say!(
-        "coordinator: replaying {:?} ({:.1} s simulated, {} ships) at http://{}/ (Ctrl-C to stop)",
-        overview.name,
-        player.duration,
-        overview.ships.len(),
-        server.addr
-    );
-    tokio::pin!(shutdown);
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / MAX_HZ));
-    let mut last = Instant::now();
-    loop {
-        tokio::select! {
-            _ = tick.tick() => {
-                let now = Instant::now();
-                player.tick(now - last);
-                last = now;
+
+    async fn play(mut self, server: Server, shutdown: impl Future<Output = ()>) -> Result<()> {
+        shoal_io::say!(
+            "coordinator: replaying {:?} ({:.1} s simulated, {} ships) at http://{}/ (Ctrl-C to stop)",
+            self.name,
+            self.player.duration,
+            self.ships,
+            server.addr
+        );
+        tokio::pin!(shutdown);
+        let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / MAX_HZ));
+        let mut last = Instant::now();
+        loop {
+            tokio::select! {
+                _ = tick.tick() => {
+                    let now = Instant::now();
+                    self.player.tick(now - last);
+                    last = now;
+                }
+                Some(c) = self.ctl_rx.recv() => self.player.control(c),
+                _ = &mut shutdown => break,
             }
-            Some(c) = ctl_rx.recv() => player.control(c),
-            _ = &mut shutdown => break,
+            let frame = self.player.frame();
+            if *frame != **self.tx.borrow() {
+                self.tx.send_replace(frame);
+            }
         }
-        let frame = player.frame();
-        if *frame != **tx.borrow() {
-            tx.send_replace(frame);
-        }
+        drop(self.tx);
+        server.stop(Duration::from_secs(1)).await;
+        Ok(())
     }
-    drop(tx);
-    server.stop(Duration::from_secs(1)).await;
-    Ok(())
 }
