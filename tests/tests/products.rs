@@ -80,6 +80,25 @@ fn png_size(path: &Path) -> (u32, u32) {
     (be(16), be(20))
 }
 
+/// The width of an SVG drawn by plotters, and its texts with their x.
+fn svg_texts(svg: &str) -> (f64, Vec<(f64, String)>) {
+    let attr = |tag: &str, name: &str| -> Option<f64> {
+        let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+        tag[at..].split('"').next()?.parse().ok()
+    };
+    let width = svg
+        .find("<svg")
+        .and_then(|i| attr(&svg[i..], "width"))
+        .expect("an svg width");
+    let mut texts = Vec::new();
+    for part in svg.split("<text").skip(1) {
+        let (tag, rest) = part.split_once('>').expect("a text tag");
+        let body = rest.split("</text>").next().unwrap_or_default().trim();
+        texts.push((attr(tag, "x").expect("a text x"), body.to_string()));
+    }
+    (width, texts)
+}
+
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -336,11 +355,70 @@ fn simulate_draws_trajectories_deviations_field_and_comms_and_no_plots_skips_the
     for label in ["follower 1", "normal shape S1", "safe shape S2", "δx", "δy"] {
         assert!(dev.contains(label), "deviations.svg has no {label:?}");
     }
+    // The legends are beside the data, right of every tick label of the axes, not on the
+    // data; and the last x tick of the map (its width, 300 m) is drawn whole.
+    for (name, svg, labels) in [
+        (
+            "trajectories",
+            &traj,
+            &["follower 1", "goal", "start", "land"][..],
+        ),
+        (
+            "deviations",
+            &dev,
+            &["follower 2", "safe shape S2, short dashes"][..],
+        ),
+    ] {
+        let (_, texts) = svg_texts(svg);
+        let right = (texts.iter())
+            .filter(|(_, t)| t.parse::<f64>().is_ok())
+            .map(|(x, _)| *x)
+            .fold(0.0, f64::max);
+        for label in labels {
+            let (x, _) = texts
+                .iter()
+                .find(|(_, t)| t == label)
+                .unwrap_or_else(|| panic!("{name}.svg has no text {label:?}"));
+            assert!(
+                *x > right + 20.0,
+                "{name}.svg: {label:?} at x {x}, on the data (axes end at {right})"
+            );
+        }
+    }
+    let (width, texts) = svg_texts(&traj);
+    let (x, _) = (texts.iter().find(|(_, t)| t == "300"))
+        .expect("the last x tick, 300, is labelled as such");
+    assert!(
+        x + 15.0 < width - 300.0,
+        "the tick label 300 at x {x} is cut off"
+    );
 
     // A run without degraded links has no comms plot; --no-plots leaves only the data.
     let clean = simulate(&fixture("short.toml"));
     assert!(clean.path().join("trajectories.png").exists());
     assert!(!clean.path().join("comms.png").exists());
+    // Nor has one whose few lost messages degraded nobody: the plot follows the
+    // summary's "degraded", not the first lost message.
+    let text = std::fs::read_to_string(fixture("short.toml")).unwrap();
+    let few = write_scenario(
+        dir.path(),
+        "short-few.toml",
+        &format!("{text}\n[comms]\ndrop = 0.005\n"),
+    );
+    let few = simulate(&few);
+    let sum = summary(few.path());
+    let lost: u64 = (sum["links"].as_array().unwrap().iter())
+        .map(|l| l["dropped_injected"].as_u64().unwrap() + l["missing"].as_u64().unwrap())
+        .sum();
+    assert!(lost > 0, "no message lost: {sum:#}");
+    let degraded: Vec<f64> = (sum["ships"].as_array().unwrap().iter())
+        .map(|s| s["degraded_s"].as_f64().unwrap())
+        .collect();
+    assert!(degraded.iter().all(|d| *d == 0.0), "{degraded:?}");
+    assert!(
+        !few.path().join("comms.png").exists(),
+        "comms.png for {lost} lost messages that degraded nobody"
+    );
     let bare = tempfile::tempdir().unwrap();
     let o = coordinator(&[
         "simulate",

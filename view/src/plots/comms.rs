@@ -1,8 +1,9 @@
 //! `comms.png`, when links were degraded: the fleet's delivered and lost messages per
 //! second over time with the run's events marked, and below it one row per directed link
 //! coloured by the share of its messages lost in each time bin (so that it stays readable
-//! with hundreds of links). Made from the ships' link counters, sampled once per
-//! simulated second.
+//! with hundreds of links); the legend and the colour bar beside them. Made from the
+//! ships' link counters, sampled once per simulated second. Drawn when a ship spent time
+//! degraded (see [`super::comms_wanted`]).
 
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -11,7 +12,7 @@ use shared::control::graph::ShipId;
 use shared::protocol::events::Kind;
 use shared::run::scenario::Scenario;
 
-use super::{err, legend, Figure, FONT};
+use super::{colour_bar, err, side_legend, tick, Entry, Figure, Mark, FONT, RIGHT_MARGIN, SIDE};
 use crate::data::RunData;
 
 pub struct Comms<'a> {
@@ -109,6 +110,7 @@ impl<'a> Comms<'a> {
     fn totals_panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
+        side: &DrawingArea<DB, Shift>,
         total: &Binned,
     ) -> Result<(), String> {
         let (width, end) = (self.bin_width(), self.data.duration().max(1e-6));
@@ -126,6 +128,7 @@ impl<'a> Comms<'a> {
             * 1.15;
         let mut chart = ChartBuilder::on(area)
             .margin(12)
+            .margin_right(RIGHT_MARGIN)
             .x_label_area_size(36)
             .y_label_area_size(70)
             .caption("whole fleet, messages per second", (FONT, 16))
@@ -135,36 +138,40 @@ impl<'a> Comms<'a> {
             .configure_mesh()
             .x_desc("t (s)")
             .y_desc("messages per s")
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .label_style((FONT, 14))
             .light_line_style(BLACK.mix(0.06))
             .draw()
             .map_err(err)?;
         let green = RGBColor(0, 140, 60).stroke_width(2);
         let red = RGBColor(210, 30, 30).stroke_width(2);
-        (chart
+        chart
             .draw_series(LineSeries::new(rate(&total.delivered), green))
-            .map_err(err)?)
-        .label("delivered")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], green));
-        (chart
+            .map_err(err)?;
+        chart
             .draw_series(LineSeries::new(rate(&total.lost), red))
-            .map_err(err)?)
-        .label("lost (injected, dropped or missing)")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], red));
-        self.mark_events(&mut chart, top)?;
-        legend(&mut chart, 13)?;
+            .map_err(err)?;
+        let mut entries = vec![
+            Entry::new("delivered", Mark::Line(green)),
+            Entry::new("lost (injected, dropped", Mark::Line(red)),
+            Entry::new("or missing)", Mark::None),
+        ];
+        entries.extend(self.mark_events(&mut chart, top)?);
+        side_legend(side, &entries, 40, 14)?;
         Ok(())
     }
 
     fn heatmap_panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
+        side: &DrawingArea<DB, Shift>,
         links: &[Binned],
     ) -> Result<(), String> {
         let (width, bins, n) = (self.bin_width(), self.bins(), links.len().max(1));
-        let (area, bar) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(110));
-        let mut chart = ChartBuilder::on(&area)
+        let mut chart = ChartBuilder::on(area)
             .margin(12)
+            .margin_right(RIGHT_MARGIN)
             .x_label_area_size(36)
             .y_label_area_size(70)
             .caption(
@@ -184,6 +191,7 @@ impl<'a> Comms<'a> {
             .configure_mesh()
             .disable_mesh()
             .x_desc("t (s)")
+            .x_label_formatter(&|v| tick(*v))
             .y_labels(n)
             .y_label_formatter(&label)
             .label_style((FONT, 12))
@@ -204,44 +212,26 @@ impl<'a> Comms<'a> {
             })
         });
         chart.draw_series(cells).map_err(err)?;
-        self.colour_bar(&bar)
-    }
-
-    fn colour_bar<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
-        let mut chart = ChartBuilder::on(area)
-            .margin_top(40)
-            .margin_bottom(48)
-            .margin_right(50)
-            .y_label_area_size(0)
-            .right_y_label_area_size(40)
-            .build_cartesian_2d(0.0..1.0, 0.0..1.0)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_label_formatter(&|y| format!("{:.0}%", y * 100.0))
-            .label_style((FONT, 12))
-            .draw()
-            .map_err(err)?;
-        let steps = 50;
-        chart
-            .draw_series((0..steps).map(|i| {
-                let (a, b) = (i as f64 / steps as f64, (i + 1) as f64 / steps as f64);
-                Rectangle::new(
-                    [(0.0, a), (1.0, b)],
-                    loss_colour(Some((a + b) / 2.0)).filled(),
-                )
-            }))
-            .map_err(err)?;
-        Ok(())
+        let (_, h) = side.dim_in_pixel();
+        let ticks: Vec<(f64, String)> = (0..=4)
+            .map(|k| (k as f64 / 4.0, format!("{}%", k * 25)))
+            .collect();
+        let (top, bottom) = (44, (h as i32 - 50).max(120));
+        colour_bar(
+            side,
+            (top, bottom),
+            "share lost (grey: none sent)",
+            |x| loss_colour(Some(x)),
+            &ticks,
+        )
     }
 
     fn mark_events<DB: DrawingBackend>(
         &self,
         chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
         top: f64,
-    ) -> Result<(), String> {
+    ) -> Result<Vec<Entry>, String> {
+        let mut entries = Vec::new();
         let kinds: [EventMark; 4] = [
             ("link lost", RGBColor(230, 120, 0), |k| {
                 matches!(k, Kind::LinkLost { .. })
@@ -265,15 +255,10 @@ impl<'a> Comms<'a> {
             if lines.peek().is_none() {
                 continue;
             }
-            chart
-                .draw_series(lines)
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x + 10, y - 6), (x + 10, y + 6)], style)
-                });
+            chart.draw_series(lines).map_err(err)?;
+            entries.push(Entry::new(name, Mark::Tick(colour.stroke_width(2))));
         }
-        Ok(())
+        Ok(entries)
     }
 }
 
@@ -285,7 +270,7 @@ impl Figure for Comms<'_> {
             .values()
             .map(|s| s.first().map_or(0, |s| s.links.len()))
             .sum();
-        (1400, 420 + (links.clamp(8, 60) as u32) * 14 + 80)
+        (1300 + SIDE, 420 + (links.clamp(8, 60) as u32) * 14 + 80)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
@@ -299,8 +284,11 @@ impl Figure for Comms<'_> {
         let links = self.links();
         let total = self.totals(&links);
         let (top, bottom) = root.split_vertically(390);
-        self.totals_panel(&top, &total)?;
-        self.heatmap_panel(&bottom, &links)
+        let (width, _) = top.dim_in_pixel();
+        let (top, top_side) = top.split_horizontally(width - SIDE);
+        let (bottom, bottom_side) = bottom.split_horizontally(width - SIDE);
+        self.totals_panel(&top, &top_side, &total)?;
+        self.heatmap_panel(&bottom, &bottom_side, &links)
     }
 }
 

@@ -1,13 +1,15 @@
 //! `deviations.png`/`.svg`: each follower's deviation δx and δy against time, with its
-//! S1 and S2 values as dashed reference lines (thesis figures 4.6-4.10).
+//! S1 and S2 values as dashed reference lines (thesis figures 4.6-4.10), the legend (and a
+//! large fleet's colour bar) beside the panels.
 
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use shared::run::scenario::Scenario;
 
-use super::trajectories::colour_bar;
-use super::{err, legend, thin, Figure, Palette, FONT};
+use super::{
+    err, fleet_bar, side_legend, thin, tick, Entry, Figure, Mark, Palette, FONT, RIGHT_MARGIN, SIDE,
+};
 use crate::data::RunData;
 
 /// A panel's chart: time against deviation, in metres.
@@ -59,7 +61,7 @@ impl<'a> Deviations<'a> {
     }
 
     /// The panel of `axis`: every follower's deviation against time, with its shapes'
-    /// offsets; the legend goes on the δx panel.
+    /// offsets.
     fn panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
@@ -71,6 +73,7 @@ impl<'a> Deviations<'a> {
         let name = if axis == 0 { "δx (m)" } else { "δy (m)" };
         let mut chart = ChartBuilder::on(area)
             .margin(12)
+            .margin_right(RIGHT_MARGIN)
             .x_label_area_size(40)
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..end, (lo - pad)..(hi + pad))
@@ -79,6 +82,8 @@ impl<'a> Deviations<'a> {
             .configure_mesh()
             .x_desc("t (s)")
             .y_desc(name)
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v))
             .label_style((FONT, 14))
             .light_line_style(BLACK.mix(0.06))
             .draw()
@@ -86,10 +91,37 @@ impl<'a> Deviations<'a> {
         for i in 1..=self.s.ships() - 1 {
             self.follower(&mut chart, i, axis, end)?;
         }
-        if axis == 0 {
-            self.shapes_legend(&mut chart)?;
-        }
         Ok(())
+    }
+
+    /// The legend: one line per follower (or one for all, with the colour bar), then the
+    /// two kinds of dashes.
+    fn entries(&self) -> Vec<Entry> {
+        let mut entries = Vec::new();
+        let followers = self.s.ships() - 1;
+        if self.palette.legend_per_ship() {
+            for i in 1..=followers {
+                let style = self.palette.follower(i).stroke_width(2);
+                entries.push(Entry::new(format!("follower {i}"), Mark::Line(style)));
+            }
+        } else {
+            let style = self.palette.follower(1).stroke_width(2);
+            entries.push(Entry::new(
+                format!("followers 1-{followers} (colour bar)"),
+                Mark::Line(style),
+            ));
+        }
+        let grey = BLACK.mix(0.6).stroke_width(1);
+        let (normal, safe) = (&self.s.formation.normal, &self.s.formation.safe);
+        entries.push(Entry::new(
+            format!("normal shape {normal}, long dashes"),
+            Mark::Dashes(grey, 12, 6),
+        ));
+        entries.push(Entry::new(
+            format!("safe shape {safe}, short dashes"),
+            Mark::Dashes(grey, 3, 5),
+        ));
+        entries
     }
 
     /// Follower `i` on the panel of `axis`: its S1 offset in long dashes, its S2 offset in
@@ -126,53 +158,23 @@ impl<'a> Deviations<'a> {
             .map(|p| (p.t, Self::pick(p.dev, axis)))
             .collect();
         let style = colour.stroke_width(2);
-        let series = chart
+        chart
             .draw_series(LineSeries::new(pts, style))
             .map_err(err)?;
-        if axis == 0 && self.palette.legend_per_ship() {
-            series
-                .label(format!("follower {i}"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
-        }
         Ok(())
-    }
-
-    /// The legend's entries for the two kinds of dashes, then the legend box.
-    fn shapes_legend<'c, DB: DrawingBackend + 'c>(
-        &self,
-        chart: &mut Panel<'c, DB>,
-    ) -> Result<(), String> {
-        let grey = BLACK.mix(0.6).stroke_width(1);
-        chart
-            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-            .map_err(err)?
-            .label(format!(
-                "normal shape {}, long dashes",
-                self.s.formation.normal
-            ))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 10, y)], grey));
-        chart
-            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
-            .map_err(err)?
-            .label(format!(
-                "safe shape {}, short dashes",
-                self.s.formation.safe
-            ))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 3, y)], grey));
-        legend(chart, 13)
     }
 }
 
 impl Figure for Deviations<'_> {
     fn size(&self) -> (u32, u32) {
-        (1400, 900)
+        (1300 + SIDE, 900)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let (width, _) = root.dim_in_pixel();
         let per_ship = self.palette.legend_per_ship();
-        let (area, bar) = root.split_horizontally(if per_ship { width } else { width - 110 });
+        let (area, side) = root.split_horizontally(width - SIDE);
         let area = area
             .titled(
                 &format!("{}: deviations from the leader", self.s.name),
@@ -182,8 +184,9 @@ impl Figure for Deviations<'_> {
         let panels = area.split_evenly((2, 1));
         self.panel(&panels[0], 0)?;
         self.panel(&panels[1], 1)?;
+        let below = side_legend(&side, &self.entries(), 50, 14)?;
         if !per_ship {
-            colour_bar(&bar, self.s.ships() - 1)?;
+            fleet_bar(&side, below, self.s.ships() - 1)?;
         }
         Ok(())
     }

@@ -17,6 +17,7 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use shared::geometry::map::GridMap;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
@@ -55,6 +56,25 @@ pub fn err<E: std::fmt::Debug>(e: E) -> String {
 /// The chart every map figure draws on: the map's extent in metres, axes labelled.
 pub type MapChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// Space right of a chart's plotting area, so that the last x tick label (centred on the
+/// right edge) is drawn whole.
+pub const RIGHT_MARGIN: u32 = 40;
+
+/// Width of the panel beside a chart that holds its legend and colour bar: legends go
+/// outside the data, where they cover nothing.
+pub const SIDE: u32 = 300;
+
+/// A tick label as short as its value allows: `1200`, `0.5`, `-12.25`.
+pub fn tick(v: f64) -> String {
+    let s = format!("{v:.2}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
 /// A chart over `size` (the map's width and height in metres) with the mesh drawn.
 pub fn map_chart<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
@@ -65,6 +85,7 @@ pub fn map_chart<'a, DB: DrawingBackend>(
     let mut chart = ChartBuilder::on(area)
         .caption(caption, (FONT, caption_size))
         .margin(15)
+        .margin_right(RIGHT_MARGIN)
         .x_label_area_size(45)
         .y_label_area_size(60)
         .build_cartesian_2d(0.0..w, 0.0..h)
@@ -74,25 +95,178 @@ pub fn map_chart<'a, DB: DrawingBackend>(
         .disable_mesh()
         .x_desc("x (m)")
         .y_desc("y (m)")
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
         .label_style((FONT, 15))
         .draw()
         .map_err(err)?;
     Ok(chart)
 }
 
-/// The legend of the series drawn so far, boxed in the upper right corner.
-pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
-    chart: &mut ChartContext<'a, DB, CT>,
+/// How a legend line shows what it names.
+#[derive(Clone, Copy)]
+pub enum Mark {
+    Line(ShapeStyle),
+    /// A dashed line: the dash and the gap in pixels.
+    Dashes(ShapeStyle, i32, i32),
+    Triangle(RGBColor),
+    Cross(RGBColor),
+    /// A dot with a dark rim.
+    Dot(RGBColor),
+    /// A filled box: the colour of an area (land).
+    Swatch(RGBColor),
+    /// A short upright line: a moment (an event).
+    Tick(ShapeStyle),
+    /// Nothing: the label goes on from the line above.
+    None,
+}
+
+/// One line of a legend.
+pub struct Entry {
+    pub label: String,
+    pub mark: Mark,
+}
+
+impl Entry {
+    pub fn new(label: impl Into<String>, mark: Mark) -> Self {
+        Self {
+            label: label.into(),
+            mark,
+        }
+    }
+}
+
+/// The legend of `entries`, boxed, in `area` (a panel beside the chart) from `top`
+/// pixels down; the y below it.
+pub fn side_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+    top: i32,
     font_size: u32,
+) -> Result<i32, String> {
+    if entries.is_empty() {
+        return Ok(top);
+    }
+    let line = font_size as i32 + 8;
+    let (left, width) = (8, area.dim_in_pixel().0 as i32 - 16);
+    let bottom = top + 8 + line * entries.len() as i32;
+    area.draw(&Rectangle::new(
+        [(left, top), (left + width, bottom)],
+        BLACK.mix(0.5).stroke_width(1),
+    ))
+    .map_err(err)?;
+    let font = (FONT, font_size).into_font().color(&BLACK);
+    for (i, e) in entries.iter().enumerate() {
+        let y = top + 4 + line * i as i32 + line / 2;
+        let (x0, x1) = (left + 8, left + 34);
+        let xm = (x0 + x1) / 2;
+        match e.mark {
+            Mark::Line(style) => area.draw(&PathElement::new(vec![(x0, y), (x1, y)], style)),
+            Mark::Dashes(style, dash, gap) => {
+                let mut x = x0;
+                while x < x1 {
+                    let to = (x + dash).min(x1);
+                    area.draw(&PathElement::new(vec![(x, y), (to, y)], style))
+                        .map_err(err)?;
+                    x = to + gap;
+                }
+                Ok(())
+            }
+            Mark::Triangle(c) => area.draw(&TriangleMarker::new((xm, y), 7, c.filled())),
+            Mark::Cross(c) => area.draw(&Cross::new((xm, y), 6, c.stroke_width(3))),
+            Mark::Dot(c) => area
+                .draw(&Circle::new((xm, y), 4, c.filled()))
+                .and_then(|()| area.draw(&Circle::new((xm, y), 4, BLACK.stroke_width(1)))),
+            Mark::Swatch(c) => area.draw(&Rectangle::new(
+                [(x0 + 2, y - 6), (x1 - 2, y + 6)],
+                c.filled(),
+            )),
+            Mark::Tick(style) => {
+                area.draw(&PathElement::new(vec![(xm, y - 7), (xm, y + 7)], style))
+            }
+            Mark::None => Ok(()),
+        }
+        .map_err(err)?;
+        area.draw(&Text::new(
+            e.label.clone(),
+            (x1 + 10, y),
+            font.pos(Pos::new(HPos::Left, VPos::Center)),
+        ))
+        .map_err(err)?;
+    }
+    Ok(bottom)
+}
+
+/// An upright colour bar in `area` between `top` and `bottom` (pixels), low values at the
+/// bottom: `colour` of a position in [0, 1], `ticks` as (position, label), a `title`
+/// above it.
+pub fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (top, bottom): (i32, i32),
+    title: &str,
+    colour: impl Fn(f64) -> RGBColor,
+    ticks: &[(f64, String)],
 ) -> Result<(), String> {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font((FONT, font_size))
-        .draw()
-        .map_err(err)
+    let (x0, x1) = (24, 50);
+    let font = (FONT, 14).into_font().color(&BLACK);
+    area.draw(&Text::new(
+        title.to_string(),
+        (10, top - 12),
+        font.pos(Pos::new(HPos::Left, VPos::Bottom)),
+    ))
+    .map_err(err)?;
+    let steps = 100;
+    for k in 0..steps {
+        let y0 = bottom - (bottom - top) * k / steps;
+        let y1 = bottom - (bottom - top) * (k + 1) / steps;
+        let c = colour((k as f64 + 0.5) / steps as f64);
+        area.draw(&Rectangle::new([(x0, y1), (x1, y0)], c.filled()))
+            .map_err(err)?;
+    }
+    area.draw(&Rectangle::new(
+        [(x0, top), (x1, bottom)],
+        BLACK.mix(0.6).stroke_width(1),
+    ))
+    .map_err(err)?;
+    for (at, label) in ticks {
+        let y = bottom - ((bottom - top) as f64 * at.clamp(0.0, 1.0)).round() as i32;
+        area.draw(&PathElement::new(
+            vec![(x1, y), (x1 + 6, y)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?;
+        area.draw(&Text::new(
+            label.clone(),
+            (x1 + 10, y),
+            font.pos(Pos::new(HPos::Left, VPos::Center)),
+        ))
+        .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// The height a side panel needs for a legend of `entries` lines with a colour bar below.
+pub fn side_height(entries: usize) -> u32 {
+    60 + 23 * entries as u32 + 60 + 240 + 50
+}
+
+/// The colour bar of a large fleet's ramp, from follower 1 to the last, below `below`
+/// (the legend's bottom) in `area`.
+pub fn fleet_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    below: i32,
+    followers: usize,
+) -> Result<(), String> {
+    let (_, h) = area.dim_in_pixel();
+    let span = (below + 60, (below + 380).min(h as i32 - 50));
+    let mut ticks = vec![(0.0, "follower 1".to_string())];
+    if followers > 2 {
+        let mid = followers.div_ceil(2);
+        let at = (mid - 1) as f64 / (followers - 1) as f64;
+        ticks.push((at, format!("follower {mid}")));
+    }
+    ticks.push((1.0, format!("follower {followers}")));
+    colour_bar(area, span, "ship colour", ramp, &ticks)
 }
 
 /// Draw `fig` as a PNG at `png`, and as an SVG at `svg` when given.
@@ -158,8 +332,7 @@ pub fn write_all(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Res
     let trajectories = Trajectories::new(s, world, data);
     let deviations = (s.ships() > 1).then(|| Deviations::new(s, data));
     let field = Field::new(s, world);
-    let comms = (data.any_loss() || data.events.iter().any(|e| e.ship.is_some()))
-        .then(|| Comms::new(s, data));
+    let comms = comms_wanted(data).then(|| Comms::new(s, data));
     std::thread::scope(|scope| {
         let mut drawings = Vec::new();
         draw_files(
@@ -191,6 +364,14 @@ pub fn write_all(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Res
         }
         first_error.map_or(Ok(written), Err)
     })
+}
+
+/// Whether a run gets `comms.png`: when a ship spent time degraded (out of its normal
+/// mode), the summary's "degraded" rule. A lost message that degraded nobody is no story
+/// worth a plot.
+pub fn comms_wanted(data: &RunData) -> bool {
+    let normal = shared::control::ship::Mode::Normal.code();
+    (data.tracks.iter().flatten()).any(|p| p.mode != normal)
 }
 
 /// Colours of ships: a qualitative palette for small fleets, a ramp by id for large ones
@@ -306,4 +487,50 @@ pub fn thin<T: Copy>(v: &[T], n: usize) -> Vec<T> {
     (0..n)
         .map(|i| v[((i as f64 * step).round() as usize).min(v.len() - 1)])
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::Point;
+    use shared::control::ship::Mode;
+    use shared::geometry::map::Vec2;
+
+    fn point(step: u64, mode: Mode) -> Point {
+        Point {
+            step,
+            t: step as f64 * 0.1,
+            pos: Vec2::zeros(),
+            dev: Vec2::zeros(),
+            mode: mode.code(),
+        }
+    }
+
+    #[test]
+    fn comms_is_drawn_when_a_ship_was_degraded_not_for_a_loss_alone() {
+        let calm = RunData {
+            tracks: vec![(0..50).map(|k| point(k, Mode::Normal)).collect(); 3],
+            ..RunData::default()
+        };
+        assert!(!comms_wanted(&calm));
+        let mut degraded = calm;
+        degraded.tracks[1][20] = point(20, Mode::Degraded);
+        assert!(comms_wanted(&degraded));
+        let mut stopped = RunData {
+            tracks: vec![(0..5).map(|k| point(k, Mode::Normal)).collect()],
+            ..RunData::default()
+        };
+        stopped.tracks[0][4] = point(4, Mode::Stopped);
+        assert!(comms_wanted(&stopped));
+    }
+
+    #[test]
+    fn tick_labels_are_as_short_as_their_values() {
+        assert_eq!(tick(1200.0), "1200");
+        assert_eq!(tick(0.0), "0");
+        assert_eq!(tick(-0.0), "0");
+        assert_eq!(tick(0.5), "0.5");
+        assert_eq!(tick(-12.25), "-12.25");
+        assert_eq!(tick(450.0), "450");
+    }
 }

@@ -1,7 +1,7 @@
 //! `trajectories.png`/`.svg`: the map with its land, the leader's planned path, every
 //! ship's track in its own colour, the formation drawn at ten evenly spaced moments (as
-//! thesis figures 3.24 and 4.5), start, goal and a legend (or a colour bar by ship id for
-//! large fleets).
+//! thesis figures 3.24 and 4.5), start, goal, and beside the map a legend (with a colour
+//! bar by ship id for large fleets).
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -10,7 +10,10 @@ use shared::geometry::map::Vec2;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
 
-use super::{err, land_rects, legend, map_chart, ramp, thin, Figure, Palette, FONT, LAND};
+use super::{
+    err, fleet_bar, land_rects, map_chart, side_height, side_legend, thin, Entry, Figure, Mark,
+    Palette, LAND, SIDE,
+};
 use crate::data::{Point, RunData};
 
 /// Moments at which the formation is drawn.
@@ -55,23 +58,29 @@ impl<'a> Trajectories<'a> {
 impl Figure for Trajectories<'_> {
     fn size(&self) -> (u32, u32) {
         let (w, h) = self.world.map.size();
-        let plot_w = 1400.0;
+        let plot_w = 1300.0;
         let plot_h = (plot_w * h / w).clamp(300.0, 1400.0);
-        (1600, plot_h as u32 + 140)
+        // Tall enough for the legend and a colour bar beside the map.
+        let side_h = if self.palette.legend_per_ship() {
+            80 + 23 * (self.s.ships() as u32 + 5)
+        } else {
+            side_height(7)
+        };
+        (1300 + 100 + SIDE, (plot_h as u32 + 140).max(side_h))
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let (width, _) = root.dim_in_pixel();
         let per_ship = self.palette.legend_per_ship();
-        let (area, bar) = root.split_horizontally(if per_ship { width } else { width - 110 });
+        let (area, side) = root.split_horizontally(width - SIDE);
         let (w, h) = self.world.map.size();
         let mut chart = map_chart(&area, format!("{}: trajectories", self.s.name), 26, (w, h))?;
         let land = land_rects(&self.world.map, 800);
         chart
             .draw_series(land.iter().map(|r| Rectangle::new(*r, LAND.filled())))
             .map_err(err)?;
-        self.draw_tracks(&mut chart, per_ship)?;
+        let mut entries = self.draw_tracks(&mut chart, per_ship)?;
         self.draw_moments(&mut chart)?;
         let path: Vec<(f64, f64)> = thin(&self.world.path.timed.samples, 3000)
             .iter()
@@ -80,13 +89,20 @@ impl Figure for Trajectories<'_> {
         let planned = RGBColor(220, 0, 200).stroke_width(2);
         chart
             .draw_series(DashedLineSeries::new(path, 10, 6, planned))
-            .map_err(err)?
-            .label("leader's planned path (on top)")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], planned));
-        self.draw_ends(&mut chart)?;
-        legend(&mut chart, 15)?;
+            .map_err(err)?;
+        entries.push(Entry::new(
+            "leader's planned path (on top)",
+            Mark::Dashes(planned, 8, 4),
+        ));
+        entries.extend(self.draw_ends(&mut chart)?);
+        entries.push(Entry::new(
+            "formation at 10 moments",
+            Mark::Line(BLACK.mix(0.55).stroke_width(1)),
+        ));
+        entries.push(Entry::new("land", Mark::Swatch(LAND)));
+        let below = side_legend(&side, &entries, 60, 15)?;
         if !per_ship {
-            colour_bar(&bar, self.s.ships() - 1)?;
+            fleet_bar(&side, below, self.s.ships() - 1)?;
         }
         Ok(())
     }
@@ -103,8 +119,9 @@ impl Trajectories<'_> {
         &self,
         chart: &mut Chart<'_, DB>,
         per_ship: bool,
-    ) -> Result<(), String> {
+    ) -> Result<Vec<Entry>, String> {
         let leader = self.s.leader_id();
+        let mut entries = Vec::new();
         for (i, track) in self.data.tracks.iter().enumerate() {
             let ship = i as ShipId + 1;
             let colour = self.colour(ship);
@@ -113,7 +130,7 @@ impl Trajectories<'_> {
                 .iter()
                 .map(|p| (p.pos.x, p.pos.y))
                 .collect();
-            let series = chart
+            chart
                 .draw_series(LineSeries::new(pts, style))
                 .map_err(err)?;
             let label = match (ship == leader, per_ship) {
@@ -125,12 +142,10 @@ impl Trajectories<'_> {
                 _ => None,
             };
             if let Some(label) = label {
-                series
-                    .label(label)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+                entries.push(Entry::new(label, Mark::Line(style)));
             }
         }
-        Ok(())
+        Ok(entries)
     }
 
     /// The formation at ten moments: each follower joined to its in-neighbours.
@@ -164,7 +179,10 @@ impl Trajectories<'_> {
         Ok(())
     }
 
-    fn draw_ends<DB: DrawingBackend>(&self, chart: &mut Chart<'_, DB>) -> Result<(), String> {
+    fn draw_ends<DB: DrawingBackend>(
+        &self,
+        chart: &mut Chart<'_, DB>,
+    ) -> Result<[Entry; 2], String> {
         let (start, goal) = (self.s.leader.start, self.s.leader.goal);
         let green = RGBColor(0, 140, 60);
         chart
@@ -173,49 +191,17 @@ impl Trajectories<'_> {
                 10,
                 green.filled(),
             )))
-            .map_err(err)?
-            .label("start")
-            .legend(move |(x, y)| TriangleMarker::new((x + 12, y), 7, green.filled()));
+            .map_err(err)?;
         chart
             .draw_series(std::iter::once(Cross::new(
                 (goal.x, goal.y),
                 10,
                 RED.stroke_width(3),
             )))
-            .map_err(err)?
-            .label("goal")
-            .legend(move |(x, y)| Cross::new((x + 12, y), 6, RED.stroke_width(3)));
-        Ok(())
-    }
-}
-
-/// A vertical bar of the follower colour ramp, labelled with the first and last ids.
-pub fn colour_bar<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    followers: usize,
-) -> Result<(), String> {
-    let (_, h) = area.dim_in_pixel();
-    let (top, bottom) = (80i32, h as i32 - 80);
-    let steps = 100;
-    for k in 0..steps {
-        let y0 = bottom - (bottom - top) * k / steps;
-        let y1 = bottom - (bottom - top) * (k + 1) / steps;
-        let c = ramp(k as f64 / (steps - 1) as f64);
-        area.draw(&Rectangle::new([(20, y1), (45, y0)], c.filled()))
             .map_err(err)?;
+        Ok([
+            Entry::new("start", Mark::Triangle(green)),
+            Entry::new("goal", Mark::Cross(RED)),
+        ])
     }
-    let style = (FONT, 14).into_font();
-    area.draw(&Text::new(
-        format!("follower {followers}"),
-        (10, top - 22),
-        style.clone(),
-    ))
-    .map_err(err)?;
-    area.draw(&Text::new(
-        "follower 1".to_string(),
-        (10, bottom + 8),
-        style,
-    ))
-    .map_err(err)?;
-    Ok(())
 }
