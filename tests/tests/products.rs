@@ -80,6 +80,25 @@ fn png_size(path: &Path) -> (u32, u32) {
     (be(16), be(20))
 }
 
+/// The width of an SVG drawn by plotters, and its texts with their x.
+fn svg_texts(svg: &str) -> (f64, Vec<(f64, String)>) {
+    let attr = |tag: &str, name: &str| -> Option<f64> {
+        let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+        tag[at..].split('"').next()?.parse().ok()
+    };
+    let width = svg
+        .find("<svg")
+        .and_then(|i| attr(&svg[i..], "width"))
+        .expect("an svg width");
+    let mut texts = Vec::new();
+    for part in svg.split("<text").skip(1) {
+        let (tag, rest) = part.split_once('>').expect("a text tag");
+        let body = rest.split("</text>").next().unwrap_or_default().trim();
+        texts.push((attr(tag, "x").expect("a text x"), body.to_string()));
+    }
+    (width, texts)
+}
+
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
@@ -199,8 +218,40 @@ impl Drop for View {
     }
 }
 
-/// `node tests/web/page.js URL SHOT ARGS...`; its JSON report.
+/// A child killed if the test fails before it is taken back.
+struct Killed(Option<std::process::Child>);
+
+impl Killed {
+    fn get(&mut self) -> &mut std::process::Child {
+        self.0.as_mut().expect("running")
+    }
+
+    fn take(&mut self) -> std::process::Child {
+        self.0.take().expect("running")
+    }
+}
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// `node tests/web/page.js URL SHOT ARGS...`; its JSON report, checked (`context`: what
+/// else to show when it failed).
 fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
+    page_or(url, shot, args, String::new)
+}
+
+fn page_or(
+    url: &str,
+    shot: &Path,
+    args: &[&str],
+    context: impl FnOnce() -> String,
+) -> serde_json::Value {
     let o = Command::new("node")
         .arg(workspace_root().join("tests/web/page.js"))
         .arg(url)
@@ -217,7 +268,8 @@ fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
     });
     assert!(
         o.status.success() && report["ok"] == true,
-        "page.js: {report:#}"
+        "page.js: {report:#}\n{}",
+        context()
     );
     assert_eq!(
         report["errors"],
@@ -225,6 +277,52 @@ fn page(url: &str, shot: &Path, args: &[&str]) -> serde_json::Value {
         "errors in the page"
     );
     report
+}
+
+/// The page as `chromium --headless --dump-dom` prints it once it has loaded: the
+/// attributes of its `#status` element.
+fn status_at_load_by_dump_dom(url: &str) -> String {
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let profile = tempfile::tempdir().unwrap();
+    // To a file: the DOM carries the trails, more than a pipe holds unread.
+    let dump = profile.path().join("dom.html");
+    let child = Command::new(chromium)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--dump-dom",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .arg(url)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&dump).unwrap())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("chromium runs");
+    wait_with_deadline(child, "chromium --dump-dom", 60);
+    let dom = read(&dump);
+    let at = dom
+        .find(r#"<div id="status""#)
+        .unwrap_or_else(|| panic!("no #status in {dom}"));
+    dom[at..].split('>').next().unwrap_or_default().to_string()
+}
+
+/// What the page showed when its load event fired (page.js's `at_load`): every ship,
+/// drawn, not "connecting".
+fn assert_complete_at_load(report: &serde_json::Value, ships: u64) {
+    let at = &report["at_load"];
+    assert_ne!(at["state"], "connecting", "at load: {at:#}");
+    assert_eq!(at["ships"], ships.to_string(), "at load: {at:#}");
+    assert_eq!(at["list"], ships, "at load: {at:#}");
+    assert!(
+        at["draws"].as_str().is_some_and(|d| d != "0"),
+        "at load, nothing drawn: {at:#}"
+    );
 }
 
 #[test]
@@ -257,11 +355,70 @@ fn simulate_draws_trajectories_deviations_field_and_comms_and_no_plots_skips_the
     for label in ["follower 1", "normal shape S1", "safe shape S2", "δx", "δy"] {
         assert!(dev.contains(label), "deviations.svg has no {label:?}");
     }
+    // The legends are beside the data, right of every tick label of the axes, not on the
+    // data; and the last x tick of the map (its width, 300 m) is drawn whole.
+    for (name, svg, labels) in [
+        (
+            "trajectories",
+            &traj,
+            &["follower 1", "goal", "start", "land"][..],
+        ),
+        (
+            "deviations",
+            &dev,
+            &["follower 2", "safe shape S2, short dashes"][..],
+        ),
+    ] {
+        let (_, texts) = svg_texts(svg);
+        let right = (texts.iter())
+            .filter(|(_, t)| t.parse::<f64>().is_ok())
+            .map(|(x, _)| *x)
+            .fold(0.0, f64::max);
+        for label in labels {
+            let (x, _) = texts
+                .iter()
+                .find(|(_, t)| t == label)
+                .unwrap_or_else(|| panic!("{name}.svg has no text {label:?}"));
+            assert!(
+                *x > right + 20.0,
+                "{name}.svg: {label:?} at x {x}, on the data (axes end at {right})"
+            );
+        }
+    }
+    let (width, texts) = svg_texts(&traj);
+    let (x, _) = (texts.iter().find(|(_, t)| t == "300"))
+        .expect("the last x tick, 300, is labelled as such");
+    assert!(
+        x + 15.0 < width - 300.0,
+        "the tick label 300 at x {x} is cut off"
+    );
 
     // A run without degraded links has no comms plot; --no-plots leaves only the data.
     let clean = simulate(&fixture("short.toml"));
     assert!(clean.path().join("trajectories.png").exists());
     assert!(!clean.path().join("comms.png").exists());
+    // Nor has one whose few lost messages degraded nobody: the plot follows the
+    // summary's "degraded", not the first lost message.
+    let text = std::fs::read_to_string(fixture("short.toml")).unwrap();
+    let few = write_scenario(
+        dir.path(),
+        "short-few.toml",
+        &format!("{text}\n[comms]\ndrop = 0.005\n"),
+    );
+    let few = simulate(&few);
+    let sum = summary(few.path());
+    let lost: u64 = (sum["links"].as_array().unwrap().iter())
+        .map(|l| l["dropped_injected"].as_u64().unwrap() + l["missing"].as_u64().unwrap())
+        .sum();
+    assert!(lost > 0, "no message lost: {sum:#}");
+    let degraded: Vec<f64> = (sum["ships"].as_array().unwrap().iter())
+        .map(|s| s["degraded_s"].as_f64().unwrap())
+        .collect();
+    assert!(degraded.iter().all(|d| *d == 0.0), "{degraded:?}");
+    assert!(
+        !few.path().join("comms.png").exists(),
+        "comms.png for {lost} lost messages that degraded nobody"
+    );
     let bare = tempfile::tempdir().unwrap();
     let o = coordinator(&[
         "simulate",
@@ -480,11 +637,21 @@ fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
     let shot = artifacts().join("live.png");
     let report = page(&format!("http://{addr}/"), &shot, &["--timeout", "120"]);
     assert_eq!(report["expected"], 3);
+    assert_complete_at_load(&report, 3);
     assert_eq!(report["final"]["state"], "ended");
     assert_eq!(
         report["kept"]["state"], "ended",
         "the page kept the last frame"
     );
+    assert!(
+        report["kept"]["banner"]
+            .as_str()
+            .is_some_and(|b| b.starts_with("ended: settled")),
+        "the page says the run ended: {:#}",
+        report["kept"]
+    );
+    // Without --keep-serving no replay is announced, and the run exits (below).
+    assert_eq!(report["final"]["then"], "");
     let (w, h) = png_size(&shot);
     assert!(w > 0 && h > 0);
     let o = wait_with_deadline(run, "the live run", 120);
@@ -499,6 +666,88 @@ fn live_view_in_a_browser_shows_every_ship_moving_until_the_run_ends() {
     assert_eq!(summary(out.path())["end"], "settled");
     assert!(out.path().join("telemetry.mcap").exists());
     assert!(out.path().join("trajectories.png").exists());
+}
+
+#[test]
+fn live_view_with_keep_serving_goes_on_as_a_replay_until_ctrl_c() {
+    if !web_tools() {
+        return;
+    }
+    let _serial = serial();
+    let out = tempfile::tempdir().unwrap();
+    let port = shoal_tests::free_port();
+    let mut run = Killed(Some(shoal_tests::spawn_run(
+        &fixture("short.toml"),
+        out.path(),
+        port,
+        &[
+            "--run",
+            &format!("keep-{port}"),
+            "--clock",
+            "realtime",
+            // About 17 s: time for the browser to start and see the ships move.
+            "--time-warp",
+            "4",
+            "--serve",
+            "127.0.0.1:0",
+            "--keep-serving",
+        ],
+    )));
+    let mut watch = LineWatcher::stderr(run.get());
+    let addr = served_addr(&mut watch, "live view at http://");
+    assert!(
+        watch.text().contains("kept after the run as its replay"),
+        "the terminal says the view is kept: {}",
+        watch.text()
+    );
+    let shot = artifacts().join("live-kept.png");
+    let report = page_or(
+        &format!("http://{addr}/"),
+        &shot,
+        &["--keep-serving", "--timeout", "120"],
+        || format!("coordinator's stderr:\n{}", watch.text()),
+    );
+    // The page said the run ended and that its replay follows, kept the last picture,
+    // then offered the replay, and its link opened it at the same address.
+    assert_eq!(report["final"]["state"], "ended");
+    assert_eq!(report["final"]["then"], "replay");
+    assert_eq!(report["kept"]["state"], "ended");
+    assert_eq!(report["kept"]["ships"], "3");
+    let offered = report["replay_ready"]["banner"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(
+        offered.contains("ended: settled") && offered.contains("watch the replay"),
+        "{offered}"
+    );
+    assert_eq!(report["replayed"]["mode"], "replay");
+    assert_eq!(report["replayed"]["ships"], "3");
+
+    // The terminal says so, and the address serves the replay until Ctrl-C.
+    assert!(
+        watch
+            .wait_for("goes on as a replay", Duration::from_secs(10))
+            .is_some()
+            && watch
+                .wait_for("replaying \"short\"", Duration::from_secs(10))
+                .is_some(),
+        "{}",
+        watch.text()
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    let (code, body) = http(addr, "GET", "/api/scenario", None);
+    assert_eq!(code, 200);
+    let scenario: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(scenario["mode"], "replay");
+    assert!(
+        run.get().try_wait().unwrap().is_none(),
+        "the run exited: {}",
+        watch.text()
+    );
+    shoal_tests::signal(run.get().id(), "INT");
+    let o = wait_with_deadline(run.take(), "the kept view", 30);
+    assert_eq!(o.status.code(), Some(0), "{}", watch.text());
+    assert_eq!(summary(out.path())["end"], "settled");
 }
 
 #[test]
@@ -522,9 +771,17 @@ fn replay_in_a_browser_plays_pauses_changes_speed_and_seeks() {
         assert_eq!(code, 400, "{bad} answered {code}");
         assert!(!body.is_empty(), "{bad}: a 400 without a reason");
     }
+    // A page looked at once it has loaded shows the fleet, not "connecting" (it used to,
+    // in about half the tries of `chromium --headless --screenshot` and every time with
+    // --dump-dom: the page fetched the scenario, then the map, and only then opened the
+    // stream, so the first frame came after the load event).
+    let status = status_at_load_by_dump_dom(&format!("http://{addr}/"));
+    assert!(!status.contains(r#"data-state="connecting""#), "{status}");
+    assert!(status.contains(r#"data-ships="3""#), "{status}");
     let shot = artifacts().join("replay.png");
     let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
     assert_eq!(report["expected"], 3);
+    assert_complete_at_load(&report, 3);
     let [paused, still] = [0, 1].map(|i| report["paused_at"][i].as_f64().unwrap());
     assert!(
         (still - paused).abs() < 0.2,
@@ -553,6 +810,7 @@ fn replay_of_a_fifty_ship_fleet_shows_every_ship_moving() {
     let report = page(&format!("http://{addr}/"), &shot, &["--replay"]);
     // Nothing is hard-coded to five: the page found the 51 ships from the run.
     assert_eq!(report["expected"], 51);
+    assert_complete_at_load(&report, 51);
     assert_eq!(report["moving"]["moved"], "51");
     let last = &report["clicked"];
     eprintln!(

@@ -241,12 +241,16 @@ function drawShips(g, f) {
   g.restore();
 }
 
+function setTrails(t) {
+  S.epoch = t.epoch;
+  S.spacing = t.spacing;
+  S.trails = new Map(Object.entries(t.ships).map(([k, v]) => [Number(k), v]));
+  S.dirty = true;
+}
+
 async function refetchTrails() {
   try {
-    const t = await (await fetch('/api/trails')).json();
-    S.spacing = t.spacing;
-    S.trails = new Map(Object.entries(t.ships).map(([k, v]) => [Number(k), v]));
-    S.dirty = true;
+    setTrails(await (await fetch('/api/trails')).json());
   } catch (e) {
     // The trails are a nicety: the frames carry on without them.
   }
@@ -287,7 +291,7 @@ function onFrame(f) {
   $('lost').textContent = f.lost;
   $('alive').textContent = `${alive} alive` + (silent ? `, ${silent} silent` : '') + (dead ? `, ${dead} dead` : '');
   if (f.ended) {
-    setConn('ended', `ended: ${f.ended.replace(/_/g, ' ')}`);
+    if (S.conn !== 'ended') setConn('ended', `ended: ${f.ended.replace(/_/g, ' ')}`);
   } else if (S.conn !== 'running') {
     setConn('running', S.sc.mode === 'replay' ? 'replaying' : 'running');
   }
@@ -341,6 +345,7 @@ function updateStatus(f, alive, silent, dead) {
   st.dataset.cut = f.links.filter((l) => l.state === 'cut').length;
   st.dataset.lossy = f.links.filter((l) => l.state === 'lossy').length;
   st.dataset.ended = f.ended || '';
+  st.dataset.then = f.then || '';
   if (f.replay) {
     st.dataset.playing = f.replay.playing;
     st.dataset.speed = f.replay.speed;
@@ -377,21 +382,70 @@ async function control(body) {
   await fetch('/api/control', { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) });
 }
 
+// The run is over and this address will replay it (`run --keep-serving`): say so, and
+// offer the replay once it is served; the last picture stays until then.
+async function awaitReplay() {
+  const banner = $('banner');
+  banner.textContent = `${$('conn').textContent}: the replay of the run follows at this address`;
+  for (;;) {
+    await new Promise((ok) => setTimeout(ok, 1000));
+    try {
+      const sc = await (await fetch('/api/scenario', { cache: 'no-store' })).json();
+      if (sc.mode === 'replay') break;
+    } catch (e) {
+      // Between the live view and the replay: try again.
+    }
+  }
+  banner.textContent = `${$('conn').textContent}: `;
+  const a = document.createElement('a');
+  a.href = '/';
+  a.textContent = 'watch the replay';
+  banner.append(a);
+  $('status').dataset.replayReady = 'true';
+}
+
 function connect() {
   const es = new EventSource('/api/stream');
   es.addEventListener('frame', (e) => onFrame(JSON.parse(e.data)));
   es.onerror = () => {
     if (S.frame && S.frame.ended && S.sc.mode === 'live') {
-      // The run is over and its coordinator gone: keep the final state.
+      // The run is over and its stream with it: keep the final state.
       es.close();
+      if (S.frame.then === 'replay') awaitReplay();
     } else if (S.conn !== 'connecting') {
       setConn('lost', 'connection lost');
     }
   };
 }
 
+// What the server wrote into the page: the scenario, the latest frame and the trails.
+function bootData() {
+  const el = $('boot');
+  try {
+    return el ? JSON.parse(el.textContent) : null;
+  } catch (e) {
+    return null;
+  }
+}
+
+// The land picture: the page's own <img>, which the load event waits for.
+function landImage() {
+  const img = $('land');
+  if (!img) return loadImage(S.sc.map.png);
+  if (img.complete && img.naturalWidth) return Promise.resolve(img);
+  return new Promise((ok, fail) => {
+    img.addEventListener('load', () => ok(img), { once: true });
+    img.addEventListener('error', () => fail(new Error(`cannot load ${img.src}`)), { once: true });
+  });
+}
+
 async function main() {
-  S.sc = await (await fetch('/api/scenario')).json();
+  // The page shows its first picture from what it was served with, before its load event
+  // fires; the stream then only brings what changed. (Fetching the scenario, then the
+  // map, and only then opening the stream left it at "connecting" for anything that
+  // looked once the page had loaded.)
+  const boot = bootData();
+  S.sc = boot ? boot.scenario : await (await fetch('/api/scenario')).json();
   document.title = `${S.sc.name} · shoal ${S.sc.mode}`;
   $('name').textContent = S.sc.name;
   const mode = $('mode');
@@ -408,11 +462,14 @@ async function main() {
     seek.oninput = () => { S.seeking = true; $('at').textContent = `${Number(seek.value).toFixed(1)} s`; };
     seek.onchange = async () => { await control({ seek: Number(seek.value) }); S.seeking = false; };
   }
-  S.map = await loadImage(S.sc.map.png);
+  if (boot && boot.trails) setTrails(boot.trails);
+  if (boot && boot.frame) onFrame(boot.frame);
+  else if (S.sc.mode === 'live') setConn('connecting', 'waiting for the run');
+  S.map = await landImage();
   resize();
+  draw();
   window.addEventListener('resize', resize);
   connect();
-  requestAnimationFrame(draw);
 }
 
 main().catch((e) => {
