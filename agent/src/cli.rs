@@ -61,7 +61,7 @@ pub struct Args {
     #[arg(long)]
     pub rejoin: bool,
     /// Where this ship keeps its own record (telemetry rows, events, counters, scenario
-    /// and map). Default: records/<run>/ship-<id> under the current directory.
+    /// and map). Default: `records/<run>/ship-<id>` under the current directory.
     #[arg(long)]
     pub record: Option<PathBuf>,
     /// In a peer mesh: announce readiness only once this many other ships are connected

@@ -71,7 +71,7 @@ pub enum Command {
     /// `simulate` (the summary adds end, messages_sent, messages_received, decode_errors,
     /// foreign_messages, dead_ships and each agent's counters; the events add ship_dead,
     /// ship_silent, ship_rejoined and fault_command), DIR/path.csv, DIR/links.csv,
-    /// DIR/telemetry.mcap and the plots as `simulate` does, and DIR/agent-<id>.log for
+    /// DIR/telemetry.mcap and the plots as `simulate` does, and `DIR/agent-<id>.log` for
     /// launched agents. With --serve, a live view of the fleet in the browser. Exits 0
     /// when the run completed, 130 when interrupted.
     Run(Box<RunArgs>),
@@ -106,7 +106,7 @@ pub enum Command {
         /// Zenoh router of the fleet (tls/... for a secure run).
         #[arg(long, default_value = "tcp/127.0.0.1:7447")]
         connect: Vec<String>,
-        /// A secure run: the coordinator's zenoh configuration (<out>/secrets/coordinator.json5),
+        /// A secure run: the coordinator's zenoh configuration (`<out>/secrets/coordinator.json5`),
         /// since only the coordinator may send control messages.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
@@ -119,7 +119,7 @@ pub enum Command {
     /// DIR/links.csv, DIR/telemetry.mcap and the plots.
     ///
     /// RECORDS are the ships' record directories (`agent --record`; a launched fleet keeps
-    /// them in <run out>/ships/ship-<id>), one per ship, of one run. The scenario is the
+    /// them in `<run out>/ships/ship-<id>`), one per ship, of one run. The scenario is the
     /// one the ships ran (kept in each record) unless --scenario says otherwise. For a run
     /// whose coordinator was lost, as for one whose telemetry is to be checked.
     Merge {
@@ -139,7 +139,7 @@ pub enum Command {
     /// Make a fleet's mutual-TLS material ahead of time, for ships on other hosts: a run
     /// CA, and for the coordinator, an observer and every ship a certificate (every
     /// --host as a subject name), a key and a ready zenoh configuration
-    /// (DIR/<name>.json5, for `agent --zenoh-config` or any zenoh client), with access
+    /// (`DIR/<name>.json5`, for `agent --zenoh-config` or any zenoh client), with access
     /// control generated from the adjacency matrix. DIR is made 0700, its files 0600; the
     /// CA's key is not kept. Then `run --secrets DIR`.
     Secrets {
@@ -152,7 +152,7 @@ pub enum Command {
         /// one). 127.0.0.1 and localhost are always added.
         #[arg(long = "host", value_name = "NAME_OR_ADDR", required = true)]
         hosts: Vec<String>,
-        /// Where the ships reach the coordinator (repeatable; default tls/<first host>:7447).
+        /// Where the ships reach the coordinator (repeatable; default `tls/<first host>:7447`).
         #[arg(long, value_name = "ENDPOINT")]
         coordinator: Vec<String>,
         /// Run id (default: the scenario's name).

@@ -1,6 +1,6 @@
 //! What reads a run and shows it: the plots, the MCAP log for Foxglove, the scene, the
 //! fleet picture (the board) and the live and replay web views. `coordinator run` and
-//! `merge` make the products from the run's directory after it ended ([`write`]);
+//! `merge` make the products from the run's directory after it ended ([`write()`]);
 //! `coordinator simulate` streams the same log as it goes ([`mcap::Stream`]) and draws the
 //! same plots from the rows it kept. The coordinator keeps the command line, the run and
 //! the network; nothing here opens a zenoh session.

@@ -422,7 +422,7 @@ pub struct Recording {
     pub links: Vec<(ShipId, LinkSample)>,
 }
 
-/// Read a `telemetry.mcap` written by [`Stream`] (from the files by [`write`], or as
+/// Read a `telemetry.mcap` written by [`Stream`] (from the files by [`write()`], or as
 /// `simulate` goes), or one whose states are JSON, as they were before they were CDR.
 pub fn read(path: &Path) -> Result<Recording> {
     let buf = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;

@@ -29,7 +29,7 @@ pub struct Identity {
     pub config: PathBuf,
 }
 
-/// What [`write`] made.
+/// What [`write()`] made.
 #[derive(Debug, Clone)]
 pub struct Secrets {
     pub dir: PathBuf,

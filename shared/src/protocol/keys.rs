@@ -7,7 +7,7 @@
 //! | `<prefix>/<run>/ship/<id>/record` | a ship's queryable: its own record ([`crate::protocol::wire::RecordMsg`]) |
 //! | `<prefix>/<run>/map` | the coordinator's map queryable ([`crate::protocol::wire::MapMsg`]) |
 //! | `<prefix>/<run>/control` | start, stop, flow control ([`crate::protocol::wire::ControlMsg`]) |
-//! | `<prefix>/<run>/events` | ready, arrival, final counters ([`crate::protocol::wire::EventMsg`]) |
+//! | `<prefix>/<run>/events/<id>` | a ship's events: ready, failed, link and leader-path changes, link counters ([`crate::protocol::wire::EventMsg`]) |
 //! | `<prefix>/<run>/coordinator/alive` | the coordinator's liveliness token |
 //! | `<prefix>/<run>/status/<id>` | the coordinator's status queryable for rejoining ships ([`crate::protocol::wire::StatusMsg`]) |
 

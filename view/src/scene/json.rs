@@ -64,7 +64,7 @@ fn float(out: &mut String, v: f64) {
     out.push_str(&serde_json::to_string(&v).unwrap_or_else(|_| "null".into()));
 }
 
-/// What [`super::scene`]'s `three_places` serialises: `v` to 1/1000, a whole number as
+/// What [`super`]'s `three_places` serialises: `v` to 1/1000, a whole number as
 /// one. Below 10^15 thousandths the decimal digits of the thousandths are the shortest
 /// that read back as the rounded value (15 significant digits always do, and no two such
 /// decimals share a double), so they are printed directly; the rest goes the long way.

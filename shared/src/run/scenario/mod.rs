@@ -1,5 +1,5 @@
 //! Scenario files: the TOML schema as serde types that mirror the file
-//! (`deny_unknown_fields`, [`raw`]), and one validation step per section into the types the
+//! (`deny_unknown_fields`, `raw.rs`), and one validation step per section into the types the
 //! code uses. What is validated here is trusted afterwards; the positions against the map
 //! are checked once, by [`Scenario::check_map`] (through `World::prepare`).
 //!
@@ -53,7 +53,7 @@ pub struct Scenario {
     /// Current and wind (`[environment]`), which no ship is told of.
     pub environment: Environment,
     /// `[environment] current_file` as written (relative to the scenario file); the
-    /// caller reads it and gives the grid to [`Scenario::set_current_grid`].
+    /// caller reads it and gives its text to [`Scenario::set_current_csv`].
     pub current_file: Option<String>,
     leader_lines: LeaderLines,
 }
