@@ -1,10 +1,136 @@
 //! Helpers for the end-to-end tests: locating the workspace and the built binaries,
-//! running them, reading their outputs.
+//! running them, reading their outputs, and skipping a test whose tool is missing.
+//!
+//! # Skips
+//!
+//! The standard test harness has no runtime skip and captures what `eprintln!` prints, so
+//! a test that cannot run without a tool (Python's zenoh, Chromium, root for network
+//! namespaces, ...) calls [`skip`] (or [`available`]), which writes one line
+//! `SKIP <test>: <why>` straight to the process's stderr, past the capture, and returns:
+//! the test passes, and the run says what it did not check. With the tool's variable set
+//! to `require` ([`Tool::var`]; `.ci/run` sets one for every tool it installs) a missing
+//! tool fails the test instead.
 
 pub mod netns;
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+
+/// A tool that some end-to-end tests need beyond Rust.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Tool {
+    /// `python3` with `eclipse-zenoh` (the Python client, the rogue clients).
+    PythonZenoh,
+    /// The browser and MCAP checks: `tests/web/node_modules` (`npm ci`), Chromium, and
+    /// Python's `mcap`, `mcap-ros2-support` and `jsonschema`.
+    Web,
+    /// `docker-compose`, which validates the compose files.
+    Compose,
+    /// `openssl`, which reads the generated certificates.
+    Openssl,
+    /// Network namespaces: root and `iproute2`.
+    Netns,
+    /// `script` (util-linux), which gives a child a terminal.
+    Tty,
+}
+
+impl Tool {
+    /// The environment variable that, set to `require`, makes the tool's absence a
+    /// failure.
+    pub fn var(self) -> &'static str {
+        match self {
+            Tool::PythonZenoh => "SHOAL_PYTHON",
+            Tool::Web => "SHOAL_WEB",
+            Tool::Compose => "SHOAL_COMPOSE",
+            Tool::Openssl => "SHOAL_OPENSSL",
+            Tool::Netns => "SHOAL_NETNS",
+            Tool::Tty => "SHOAL_TTY",
+        }
+    }
+
+    /// What is missing of the tool here, or `None` when it is all here. (Network
+    /// namespaces are found out by trying: [`netns::Lab::new`].)
+    pub fn missing(self) -> Option<String> {
+        let runs = |program: &str, args: &[&str]| {
+            Command::new(program)
+                .args(args)
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        match self {
+            Tool::PythonZenoh => (!runs("python3", &["-c", "import zenoh"])).then(|| {
+                "python3 with eclipse-zenoh is missing (pip install eclipse-zenoh==1.10.2)".into()
+            }),
+            Tool::Web => {
+                let web = workspace_root().join("tests/web");
+                let chromium = chromium();
+                let mut missing = Vec::new();
+                if !web.join("node_modules/playwright-core").exists()
+                    || !web.join("node_modules/@foxglove/schemas").exists()
+                {
+                    missing.push("tests/web/node_modules (run `npm ci` in tests/web)".to_string());
+                }
+                if !Path::new(&chromium).exists() {
+                    missing.push(format!("Chromium at {chromium} (or $CHROMIUM)"));
+                }
+                if !runs("python3", &["-c", "import mcap, mcap_ros2, jsonschema"]) {
+                    missing.push(
+                        "Python's mcap, mcap-ros2-support and jsonschema \
+                         (pip install mcap mcap-ros2-support jsonschema)"
+                            .into(),
+                    );
+                }
+                (!missing.is_empty()).then(|| format!("missing {}", missing.join(", ")))
+            }
+            Tool::Compose => (!runs("docker-compose", &["version"]))
+                .then(|| "docker-compose is missing (apt-get install docker-compose)".into()),
+            Tool::Openssl => (!runs("openssl", &["version"]))
+                .then(|| "openssl is missing (apt-get install openssl)".into()),
+            Tool::Netns => None,
+            Tool::Tty => (!runs("script", &["--version"]))
+                .then(|| "`script` is missing to give the run a terminal (util-linux)".into()),
+        }
+    }
+}
+
+/// The Chromium the browser checks drive: `$CHROMIUM`, or /usr/bin/chromium.
+pub fn chromium() -> String {
+    std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into())
+}
+
+/// Say that the running test skips (all of it, or the part the caller leaves out) because
+/// `why`: one line `SKIP <test>: <why>` on the process's stderr, which the harness does not
+/// capture. Panics instead when the tool's variable is `require`.
+pub fn skip(tool: Tool, why: &str) {
+    let var = tool.var();
+    if std::env::var(var).as_deref() == Ok("require") {
+        panic!("{var}=require, but {why}");
+    }
+    let test = std::thread::current()
+        .name()
+        .unwrap_or("<unnamed test>")
+        .to_string();
+    let line = format!("SKIP {test}: {why} (set {var}=require to fail instead)\n");
+    let mut err = std::io::stderr().lock();
+    let _ = err.write_all(line.as_bytes());
+    let _ = err.flush();
+}
+
+/// Whether `tool` is here; when it is not, the test skips ([`skip`]) and should return
+/// (or leave out what needs it).
+pub fn available(tool: Tool) -> bool {
+    match tool.missing() {
+        None => true,
+        Some(why) => {
+            skip(tool, &why);
+            false
+        }
+    }
+}
 
 /// The workspace root (the parent of this crate).
 pub fn workspace_root() -> PathBuf {

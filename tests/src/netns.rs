@@ -4,8 +4,9 @@
 //! The addresses (10.77.0.0/24) exist only inside the namespaces made here, and every
 //! namespace is removed when the [`Lab`] is dropped, also when a test fails.
 //!
-//! Making namespaces needs root. Without it [`Lab::new`] says so and returns `None`, and
-//! the tests skip, unless `SHOAL_NETNS=require` (CI), which makes that a failure.
+//! Making namespaces needs root. Without it [`Lab::new`] says so ([`crate::skip`]) and
+//! returns `None`, and the tests skip, unless `SHOAL_NETNS=require` (CI), which makes that
+//! a failure.
 
 use std::process::{Command, Stdio};
 
@@ -63,13 +64,9 @@ impl Lab {
         match lab.build() {
             Ok(()) => Some(lab),
             Err(e) => {
-                let required = std::env::var("SHOAL_NETNS").is_ok_and(|v| v == "require");
-                assert!(
-                    !required,
-                    "SHOAL_NETNS=require, but network namespaces cannot be made: {e}"
-                );
-                eprintln!(
-                    "SKIPPED: this test needs network namespaces (run as root with iproute2): {e}"
+                crate::skip(
+                    crate::Tool::Netns,
+                    &format!("network namespaces cannot be made (run as root with iproute2): {e}"),
                 );
                 None
             }

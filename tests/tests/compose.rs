@@ -20,11 +20,9 @@ fn compose(args: &[&str]) -> String {
 
 /// `docker-compose config -q` on `text`, if docker-compose is here.
 fn validate(text: &str) {
-    let Ok(v) = Command::new("docker-compose").arg("version").output() else {
-        eprintln!("docker-compose is not installed: not validated");
+    if !available(Tool::Compose) {
         return;
-    };
-    assert!(v.status.success());
+    }
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("docker-compose.yml");
     std::fs::write(&file, text).unwrap();

@@ -3,8 +3,9 @@
 //! live web view and the replay in a real headless Chromium, and `--log-format json`.
 //!
 //! The browser and MCAP checks need node with `tests/web/node_modules` (`npm ci` there),
-//! Chromium and Python's `mcap`, `mcap-ros2-support` and `jsonschema`; without them they say so and pass,
-//! unless `SHOAL_WEB=require` (as in CI), where a missing tool fails them.
+//! Chromium and Python's `mcap`, `mcap-ros2-support` and `jsonschema`; without them they
+//! print a `SKIP` line and pass, unless `SHOAL_WEB=require` (as in CI), where a missing
+//! tool fails them.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -12,41 +13,16 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use shoal_tests::{available, Tool};
 use shoal_tests::{
     bin, coordinator, fixture, serial, simulate, summary, telemetry_rows, wait_with_deadline,
     workspace_root, write_scenario, LineWatcher,
 };
 
-/// Whether the web and MCAP tools are here; `false` (after saying what is missing) when a
-/// test should skip, a panic when `SHOAL_WEB=require`.
+/// Whether the web and MCAP tools are here; when they are not, the test skips (one
+/// `SKIP` line; a failure with `SHOAL_WEB=require`).
 fn web_tools() -> bool {
-    let web = workspace_root().join("tests/web");
-    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    let mut missing = Vec::new();
-    if !web.join("node_modules/playwright-core").exists()
-        || !web.join("node_modules/@foxglove/schemas").exists()
-    {
-        missing.push("tests/web/node_modules (run `npm ci` in tests/web)".to_string());
-    }
-    if !Path::new(&chromium).exists() {
-        missing.push(format!("Chromium at {chromium}"));
-    }
-    let python = Command::new("python3")
-        .args(["-c", "import mcap, mcap_ros2, jsonschema"])
-        .stderr(Stdio::null())
-        .status();
-    if !python.is_ok_and(|s| s.success()) {
-        missing.push("Python's mcap, mcap-ros2-support and jsonschema (pip install mcap mcap-ros2-support jsonschema)".into());
-    }
-    if missing.is_empty() {
-        return true;
-    }
-    let what = missing.join(", ");
-    if std::env::var("SHOAL_WEB").as_deref() == Ok("require") {
-        panic!("SHOAL_WEB=require, but these are missing: {what}");
-    }
-    eprintln!("skipped: missing {what}");
-    false
+    available(Tool::Web)
 }
 
 /// Where the tests leave screenshots for people to look at: target/test-artifacts/.
@@ -613,8 +589,7 @@ fn log_format_json_makes_every_stderr_line_a_json_object() {
 
 #[test]
 fn run_on_a_terminal_shows_a_progress_bar() {
-    if Command::new("script").arg("--version").output().is_err() {
-        eprintln!("skipped: no `script` to give the run a terminal");
+    if !available(Tool::Tty) {
         return;
     }
     let _serial = serial();

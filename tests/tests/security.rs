@@ -52,16 +52,10 @@ fn report(child: std::process::Child, what: &str) -> serde_json::Value {
     })
 }
 
+/// Whether Python's zenoh is here; when it is not, the test skips (one `SKIP` line; a
+/// failure with `SHOAL_PYTHON=require`).
 fn python_zenoh() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        eprintln!("skipped: Python's zenoh is missing (pip install eclipse-zenoh==1.10.2)");
-    }
-    ok
+    available(Tool::PythonZenoh)
 }
 
 fn mode(path: &Path) -> u32 {
@@ -279,18 +273,19 @@ fn secrets_are_private_name_the_hosts_and_an_agent_refuses_another_ships_identit
         cfg.contains("tls/10.77.0.1:7447"),
         "ships connect to the first host"
     );
-    if let Ok(o) = Command::new("openssl")
-        .args([
-            "x509",
-            "-noout",
-            "-subject",
-            "-ext",
-            "subjectAltName",
-            "-in",
-        ])
-        .arg(dir.join("ship-1.pem"))
-        .output()
-    {
+    if available(Tool::Openssl) {
+        let o = Command::new("openssl")
+            .args([
+                "x509",
+                "-noout",
+                "-subject",
+                "-ext",
+                "subjectAltName",
+                "-in",
+            ])
+            .arg(dir.join("ship-1.pem"))
+            .output()
+            .expect("openssl runs");
         let text = String::from_utf8_lossy(&o.stdout);
         for want in ["CN = ship-1", "10.77.0.1", "ship-1.example", "127.0.0.1"] {
             assert!(text.contains(want), "no {want} in the certificate: {text}");
