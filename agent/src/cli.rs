@@ -82,3 +82,36 @@ pub enum Mode {
     Client,
     Peer,
 }
+
+#[cfg(test)]
+#[path = "../../tests/src/doc_commands.rs"]
+mod doc_commands;
+
+/// Every `agent ...` line the documents show is one this parser takes.
+#[cfg(test)]
+mod documented {
+    use clap::Parser;
+
+    use super::doc_commands::commands;
+    use super::Args;
+
+    #[test]
+    fn every_agent_command_line_in_the_documents_parses() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let lines = commands(&root, "agent");
+        assert!(
+            lines.len() >= 3,
+            "only {} agent command lines found in the documents",
+            lines.len()
+        );
+        let bad: Vec<String> = lines
+            .iter()
+            .filter_map(|c| {
+                Args::try_parse_from(&c.argv)
+                    .err()
+                    .map(|e| format!("{}: {}\n  {}", c.at, c.argv.join(" "), e.render()))
+            })
+            .collect();
+        assert!(bad.is_empty(), "{}", bad.join("\n"));
+    }
+}

@@ -476,3 +476,44 @@ pub enum AgentMode {
     Client,
     Peer,
 }
+
+#[cfg(test)]
+#[path = "../../tests/src/doc_commands.rs"]
+mod doc_commands;
+
+/// Every `coordinator ...` line the documents show is one this parser takes (a flag of
+/// another subcommand, a missing argument or a bad fault command fails here).
+#[cfg(test)]
+mod documented {
+    use clap::Parser;
+
+    use super::doc_commands::commands;
+    use super::{parse_fault, Cli, Command};
+
+    #[test]
+    fn every_coordinator_command_line_in_the_documents_parses() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let lines = commands(&root, "coordinator");
+        assert!(
+            lines.len() >= 20,
+            "only {} coordinator command lines found in the documents",
+            lines.len()
+        );
+        let mut bad = Vec::new();
+        for c in &lines {
+            match Cli::try_parse_from(&c.argv) {
+                Ok(Cli {
+                    command: Command::Fault { command, .. },
+                    ..
+                }) => {
+                    if let Err(e) = parse_fault(&command) {
+                        bad.push(format!("{}: {}\n  {e}", c.at, c.argv.join(" ")));
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => bad.push(format!("{}: {}\n  {}", c.at, c.argv.join(" "), e.render())),
+            }
+        }
+        assert!(bad.is_empty(), "{}", bad.join("\n"));
+    }
+}

@@ -11,6 +11,7 @@
 //! to `require` ([`Tool::var`]; `.ci/run` sets one for every tool it installs) a missing
 //! tool fails the test instead.
 
+pub mod doc_commands;
 pub mod netns;
 
 use std::io::Write;
