@@ -81,7 +81,7 @@ pub struct Net {
     record_task: tokio::task::JoinHandle<()>,
 }
 
-/// The state publisher with the quality of service of the clock (README, "Real
+/// The state publisher with the quality of service of the clock (docs/faults.md, "Real
 /// networks", has the measurements):
 /// - realtime: a state is worth nothing once the next one exists, so it is dropped rather
 ///   than wait for a destination that cannot take it, and sent at once (express);

@@ -85,14 +85,15 @@ pub enum Command {
         #[arg(long, default_value_t = shoal_io::zconfig::LEASE_MS)]
         lease_ms: u64,
         /// How long a blocking message waits for a destination that cannot take it before
-        /// that destination's transport is closed, in milliseconds (README, "Real
-        /// networks").
+        /// that destination's transport is closed, in milliseconds (docs/faults.md,
+        /// "Quality of service follows meaning").
         #[arg(long, default_value_t = shoal_io::zconfig::BLOCK_MS)]
         block_ms: u64,
     },
     /// Send a live fault command to a running fleet over its control key.
     ///
-    /// COMMAND is one of: `cut 5->3` (cut the directed link 5 -> 3), `restore 5->3`,
+    /// COMMAND is one of: `cut '5->3'` (cut the directed link 5 -> 3; quoted, since a shell
+    /// takes an unquoted `>` for a redirection), `restore '5->3'`,
     /// `kill-link-of 2` (cut every link into and out of ship 2), `drop 0.2` (random loss
     /// on every link; `drop off` clears it), `restore-all`. Receivers apply it where they
     /// receive; the coordinator records it in events.jsonl.
@@ -110,7 +111,7 @@ pub enum Command {
         /// since only the coordinator may send control messages.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
-        /// The command, e.g. `cut 5->3`.
+        /// The command, e.g. `cut '5->3'`.
         #[arg(required = true, num_args = 1..)]
         command: Vec<String>,
     },
@@ -348,7 +349,7 @@ pub struct RunArgs {
     /// Mutual TLS with access control: make a run CA and a certificate, key and zenoh
     /// configuration per ship and for the coordinator under DIR/secrets/ (0700), and run
     /// every link over tls/ with client certificates; each ship may publish only its own
-    /// keys and hear only its in-neighbours (see the README's "Security").
+    /// keys and hear only its in-neighbours (see docs/security.md).
     #[arg(long)]
     pub secure: bool,
     /// A secure run with the material made ahead of time by `coordinator secrets` (for

@@ -17,7 +17,7 @@ pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 /// process closes its sockets at once. A cut shorter than the lease leaves the transports
 /// up; a longer one closes them, and at that moment zenoh recomputes its routes: measured
 /// in network namespaces, a ship whose neighbours were cut off for longer than a 3 s lease
-/// missed its other neighbours' states for 0.4 s then (README, "Real networks").
+/// missed its other neighbours' states for 0.4 s then (docs/faults.md, "Real networks").
 pub const LEASE_MS: u64 = 10_000;
 
 /// How long a blocking message waits for room in the queue of a destination that cannot
@@ -25,7 +25,7 @@ pub const LEASE_MS: u64 = 10_000;
 ///
 /// Zenoh pushes declarations while holding its routing tables, so while one waits for a
 /// stuck destination (a pulled cable, a frozen process) nothing else is routed, not even
-/// the states that never block. Measured in network namespaces (README "Real networks"):
+/// the states that never block. Measured in network namespaces (docs/faults.md, "Real networks"):
 /// with the default, one cut ship of a star around the coordinator's router stalled
 /// everybody's states for seconds and the fleet fell into safe stops; with 1 s on the
 /// agents of a peer mesh, the leader lost its followers for 0.3 s when two of them were

@@ -125,7 +125,7 @@ impl NetRun {
     }
 }
 
-/// What a real-network run cost, for the README.
+/// What a real-network run cost, for the guide (docs/faults.md, "Measured").
 fn report(case: &str, sum: &serde_json::Value) {
     let degraded: Vec<String> = (sum["ships"].as_array().unwrap().iter())
         .map(|s| {
