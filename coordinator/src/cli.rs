@@ -71,7 +71,7 @@ pub enum Command {
     /// `simulate` (the summary adds end, messages_sent, messages_received, decode_errors,
     /// foreign_messages, dead_ships and each agent's counters; the events add ship_dead,
     /// ship_silent, ship_rejoined and fault_command), DIR/path.csv, DIR/links.csv,
-    /// DIR/telemetry.mcap and the plots as `simulate` does, and DIR/agent-<id>.log for
+    /// DIR/telemetry.mcap and the plots as `simulate` does, and `DIR/agent-<id>.log` for
     /// launched agents. With --serve, a live view of the fleet in the browser. Exits 0
     /// when the run completed, 130 when interrupted.
     Run(Box<RunArgs>),
@@ -85,14 +85,15 @@ pub enum Command {
         #[arg(long, default_value_t = shoal_io::zconfig::LEASE_MS)]
         lease_ms: u64,
         /// How long a blocking message waits for a destination that cannot take it before
-        /// that destination's transport is closed, in milliseconds (README, "Real
-        /// networks").
+        /// that destination's transport is closed, in milliseconds (docs/faults.md,
+        /// "Quality of service follows meaning").
         #[arg(long, default_value_t = shoal_io::zconfig::BLOCK_MS)]
         block_ms: u64,
     },
     /// Send a live fault command to a running fleet over its control key.
     ///
-    /// COMMAND is one of: `cut 5->3` (cut the directed link 5 -> 3), `restore 5->3`,
+    /// COMMAND is one of: `cut '5->3'` (cut the directed link 5 -> 3; quoted, since a shell
+    /// takes an unquoted `>` for a redirection), `restore '5->3'`,
     /// `kill-link-of 2` (cut every link into and out of ship 2), `drop 0.2` (random loss
     /// on every link; `drop off` clears it), `restore-all`. Receivers apply it where they
     /// receive; the coordinator records it in events.jsonl.
@@ -106,11 +107,11 @@ pub enum Command {
         /// Zenoh router of the fleet (tls/... for a secure run).
         #[arg(long, default_value = "tcp/127.0.0.1:7447")]
         connect: Vec<String>,
-        /// A secure run: the coordinator's zenoh configuration (<out>/secrets/coordinator.json5),
+        /// A secure run: the coordinator's zenoh configuration (`<out>/secrets/coordinator.json5`),
         /// since only the coordinator may send control messages.
         #[arg(long, value_name = "FILE")]
         zenoh_config: Option<PathBuf>,
-        /// The command, e.g. `cut 5->3`.
+        /// The command, e.g. `cut '5->3'`.
         #[arg(required = true, num_args = 1..)]
         command: Vec<String>,
     },
@@ -119,7 +120,7 @@ pub enum Command {
     /// DIR/links.csv, DIR/telemetry.mcap and the plots.
     ///
     /// RECORDS are the ships' record directories (`agent --record`; a launched fleet keeps
-    /// them in <run out>/ships/ship-<id>), one per ship, of one run. The scenario is the
+    /// them in `<run out>/ships/ship-<id>`), one per ship, of one run. The scenario is the
     /// one the ships ran (kept in each record) unless --scenario says otherwise. For a run
     /// whose coordinator was lost, as for one whose telemetry is to be checked.
     Merge {
@@ -139,7 +140,7 @@ pub enum Command {
     /// Make a fleet's mutual-TLS material ahead of time, for ships on other hosts: a run
     /// CA, and for the coordinator, an observer and every ship a certificate (every
     /// --host as a subject name), a key and a ready zenoh configuration
-    /// (DIR/<name>.json5, for `agent --zenoh-config` or any zenoh client), with access
+    /// (`DIR/<name>.json5`, for `agent --zenoh-config` or any zenoh client), with access
     /// control generated from the adjacency matrix. DIR is made 0700, its files 0600; the
     /// CA's key is not kept. Then `run --secrets DIR`.
     Secrets {
@@ -152,7 +153,7 @@ pub enum Command {
         /// one). 127.0.0.1 and localhost are always added.
         #[arg(long = "host", value_name = "NAME_OR_ADDR", required = true)]
         hosts: Vec<String>,
-        /// Where the ships reach the coordinator (repeatable; default tls/<first host>:7447).
+        /// Where the ships reach the coordinator (repeatable; default `tls/<first host>:7447`).
         #[arg(long, value_name = "ENDPOINT")]
         coordinator: Vec<String>,
         /// Run id (default: the scenario's name).
@@ -348,7 +349,7 @@ pub struct RunArgs {
     /// Mutual TLS with access control: make a run CA and a certificate, key and zenoh
     /// configuration per ship and for the coordinator under DIR/secrets/ (0700), and run
     /// every link over tls/ with client certificates; each ship may publish only its own
-    /// keys and hear only its in-neighbours (see the README's "Security").
+    /// keys and hear only its in-neighbours (see docs/security.md).
     #[arg(long)]
     pub secure: bool,
     /// A secure run with the material made ahead of time by `coordinator secrets` (for
@@ -499,4 +500,45 @@ mod tests {
 pub enum AgentMode {
     Client,
     Peer,
+}
+
+#[cfg(test)]
+#[path = "../../tests/src/doc_commands.rs"]
+mod doc_commands;
+
+/// Every `coordinator ...` line the documents show is one this parser takes (a flag of
+/// another subcommand, a missing argument or a bad fault command fails here).
+#[cfg(test)]
+mod documented {
+    use clap::Parser;
+
+    use super::doc_commands::commands;
+    use super::{parse_fault, Cli, Command};
+
+    #[test]
+    fn every_coordinator_command_line_in_the_documents_parses() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let lines = commands(&root, "coordinator");
+        assert!(
+            lines.len() >= 20,
+            "only {} coordinator command lines found in the documents",
+            lines.len()
+        );
+        let mut bad = Vec::new();
+        for c in &lines {
+            match Cli::try_parse_from(&c.argv) {
+                Ok(Cli {
+                    command: Command::Fault { command, .. },
+                    ..
+                }) => {
+                    if let Err(e) = parse_fault(&command) {
+                        bad.push(format!("{}: {}\n  {e}", c.at, c.argv.join(" ")));
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => bad.push(format!("{}: {}\n  {}", c.at, c.argv.join(" "), e.render())),
+            }
+        }
+        assert!(bad.is_empty(), "{}", bad.join("\n"));
+    }
 }
