@@ -11,25 +11,15 @@ fn coordinator(args: &[&str]) -> Output {
         .expect("coordinator starts")
 }
 
-const SCENARIO: &str = r#"name = "cli"
-dt = 0.1
-max_steps = 2000
-[map]
-size = [200, 100]
-obstacles = [{ type = "rect", min = [90, 0], max = [110, 20] }]
-[leader]
-start = [20, 50]
-goal = [180, 50]
-speed = 2.0
-[formation]
-adjacency = [[0, 1], [0, 0]]
-normal = "S1"
-safe = "S2"
-[[follower]]
-start = [10, 50]
-S1 = [-10, 0]
-S2 = [-5, 0]
-"#;
+/// Two ships past a rock and a buoy (the scenario tests' fixture).
+const SCENARIO: &str = include_str!("../../tests/fixtures/two-ships.toml");
+
+/// The fixture with its map drawn from the image `file` instead of a size and obstacles.
+fn image_map(file: &str) -> String {
+    let (head, rest) = SCENARIO.split_once("[map]\n").expect("a [map] table");
+    let (_, tail) = rest.split_once("\n[leader]").expect("a [leader] table");
+    format!("{head}[map]\nimage = \"{file}\"\n\n[leader]{tail}")
+}
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);
@@ -92,10 +82,7 @@ fn a_valid_scenario_checks_and_simulates() {
 
 #[test]
 fn missing_map_file_is_named() {
-    let text = SCENARIO.replace(
-        "size = [200, 100]\nobstacles = [{ type = \"rect\", min = [90, 0], max = [110, 20] }]",
-        "image = \"nowhere.png\"",
-    );
+    let text = image_map("nowhere.png");
     assert_rejected(&text, &["map.image", "nowhere.png"]);
 }
 
@@ -103,10 +90,7 @@ fn missing_map_file_is_named() {
 fn non_image_map_file_is_named() {
     let dir = tempfile::tempdir().unwrap();
     write(dir.path(), "notes.png", "this is not a picture");
-    let text = SCENARIO.replace(
-        "size = [200, 100]\nobstacles = [{ type = \"rect\", min = [90, 0], max = [110, 20] }]",
-        "image = \"notes.png\"",
-    );
+    let text = image_map("notes.png");
     let path = write(dir.path(), "s.toml", &text);
     let o = coordinator(&["check", &path]);
     let err = String::from_utf8_lossy(&o.stderr);
@@ -118,7 +102,7 @@ fn non_image_map_file_is_named() {
 fn unknown_key_is_named_with_its_line() {
     assert_rejected(
         &SCENARIO.replace("speed = 2.0", "speed = 2.0\ncolour = \"red\""),
-        &["colour", "line 11"],
+        &["colour", "line 19"],
     );
 }
 

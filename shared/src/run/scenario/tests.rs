@@ -4,35 +4,8 @@ use super::*;
 use crate::control::faults::{FaultPlan, Scope};
 use crate::control::formation::AdaptParams;
 
-pub(crate) const SMALL: &str = r#"
-name = "small"
-dt = 0.1
-max_steps = 100
-seed = 3
-
-[map]
-size = [200, 100]
-resolution = 1.0
-obstacles = [
-  { type = "rect", min = [90, 0], max = [110, 20] },
-  { type = "circle", center = [150, 80], radius = 5 },
-]
-
-[leader]
-start = [20, 50]
-goal = [180, 50]
-speed = 2.0
-
-[formation]
-adjacency = [[0, 1], [0, 0]]
-normal = "S1"
-safe = "S2"
-
-[[follower]]
-start = [10, 50]
-S1 = [-10, 0]
-S2 = [-5, 0]
-"#;
+/// Two ships past a rock and a buoy: the fixture the CLI's tests use too.
+const SMALL: &str = include_str!("../../../../tests/fixtures/two-ships.toml");
 
 #[test]
 fn small_scenario_parses_with_thesis_defaults() {
