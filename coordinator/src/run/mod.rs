@@ -439,7 +439,7 @@ async fn drive(
     let mut interrupted = false;
     let dt = book.dt();
     while book.outcome().is_none() {
-        let deadline = book.deadline().map(tokio::time::Instant::from_std);
+        let deadline = book.poll_timeout().map(tokio::time::Instant::from_std);
         tokio::select! {
             heard = rx.recv() => match heard.ok_or_else(|| anyhow!("zenoh session ended"))? {
                 Heard::Status { ship, reply } => {
@@ -451,7 +451,7 @@ async fn drive(
             },
             _ = tick.tick() => {
                 exited(book, agents)?;
-                book.tick(now());
+                book.handle_timeout(now());
                 if sinks.rec.last_flush.elapsed() > Duration::from_secs(1) {
                     sinks.rec.flush()?;
                 }
@@ -460,7 +460,7 @@ async fn drive(
                     sinks.progress.update(step, step as f64 * dt, alive);
                 }
             }
-            _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => book.tick(now()),
+            _ = async { tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)).await }, if deadline.is_some() => book.handle_timeout(now()),
             _ = shutdown.as_mut(), if !interrupted => {
                 interrupted = true;
                 book.handle(Input::Interrupt, now());

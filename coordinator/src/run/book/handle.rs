@@ -17,7 +17,7 @@ use super::{
 };
 
 impl Book {
-    /// Take one input.
+    /// Take one input, and advance what it allows.
     pub fn handle(&mut self, input: Input, now: Now) {
         let Some(input) = self.common(input) else {
             return self.after(now);
@@ -61,8 +61,8 @@ impl Book {
     }
 
     /// Let time pass: the ready deadline, silence, repeated control messages, the stop's
-    /// deadline.
-    pub fn tick(&mut self, now: Now) {
+    /// deadline; then advance what that allows.
+    pub fn handle_timeout(&mut self, now: Now) {
         match self.phase {
             Phase::Ready { deadline } if now.at >= deadline => self.not_ready(),
             Phase::Recording => {
@@ -212,7 +212,7 @@ impl Book {
         }
     }
 
-    /// Move on after an input or a tick: start once ready, record what is complete, end.
+    /// Move on after an input or a timeout: start once ready, record what is complete, end.
     fn after(&mut self, now: Now) {
         match self.phase {
             Phase::Ready { .. } if self.ships.iter().all(|b| b.ready && b.alive) => self.begin(now),
@@ -464,8 +464,11 @@ impl Book {
         })
     }
 
-    /// When the book next needs a tick at the latest (its current deadline).
-    pub fn deadline(&self) -> Option<Instant> {
+    /// When the book next needs [`Book::handle_timeout`] at the latest: its phase's
+    /// deadline (the ready gate's, the stop's). While recording it has none, but notices
+    /// silence and repeats its control messages only when time passes: the driver lets it
+    /// pass at least every 100 ms besides.
+    pub fn poll_timeout(&self) -> Option<Instant> {
         match self.phase {
             Phase::Ready { deadline } | Phase::Stopping { deadline, .. } => Some(deadline),
             _ => None,

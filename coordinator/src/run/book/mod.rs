@@ -1,9 +1,13 @@
 //! The coordinator's bookkeeping of one run as a sans-IO state machine: the ready gate,
 //! the start, per-ship liveliness, silence and death, rejoining, the reassembly of fleet
 //! steps and the end rule, lockstep flow control, the handover of what it missed from the
-//! ships' own records, and the end of the run. Feed it what was heard with the time
-//! ([`Book::handle`], [`Book::tick`]); poll it for what to do ([`Book::poll`]). It does no
-//! I/O: the driver in `run/mod.rs` owns zenoh, files and the terminal.
+//! ships' own records, and the end of the run. It does no I/O: the driver in `run/mod.rs`
+//! owns zenoh, files and the terminal.
+//!
+//! It speaks quinn-proto's verbs, as the agent's core does: [`Book::handle`] takes what was
+//! heard with the time, [`Book::handle_timeout`] lets time pass, and each advances what it
+//! can; [`Book::poll`] gives the next thing to do and [`Book::poll_timeout`] the next
+//! deadline.
 //!
 //! Everything it sends is idempotent and repeated until it has had its effect: `Start`
 //! until every ship is heard, the lockstep `Frontier` every half second, `Stop` until
@@ -40,7 +44,8 @@ use steps::StepSet;
 /// every [`REPEAT`]).
 pub const FRONTIER_EVERY: u64 = 32;
 
-/// Realtime ticks begin this long after the start command, so that it reaches every ship.
+/// The ships' realtime steps begin this long after the start command, so that it reaches
+/// every ship.
 pub const START_DELAY: Duration = Duration::from_millis(300);
 
 /// How often a control message whose effect is not seen yet is sent again.

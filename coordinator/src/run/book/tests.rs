@@ -17,30 +17,9 @@ use shared::run::world::World;
 use super::super::report::End;
 use super::{Action, Book, Input, Now, Settings};
 
-/// Two followers and the leader (ship 3), 0.1 s steps.
-const FLEET: &str = r#"
-name = "book"
-dt = 0.1
-max_steps = 3000
-[map]
-size = [300, 150]
-[leader]
-start = [30, 80]
-goal = [280, 80]
-speed = 4.0
-[formation]
-adjacency = [[0, 0, 1], [1, 0, 1], [0, 0, 0]]
-normal = "S1"
-safe = "S2"
-[[follower]]
-start = [10, 100]
-S1 = [-20, 20]
-S2 = [-20, 0]
-[[follower]]
-start = [10, 60]
-S1 = [-20, -20]
-S2 = [-40, 0]
-"#;
+/// Two followers and the leader (ship 3) past an island, 0.1 s steps: follower 1 hears the
+/// leader, follower 2 hears follower 1 and the leader.
+const FLEET: &str = include_str!("../../../../tests/fixtures/short.toml");
 
 struct Run {
     book: Book,
@@ -77,9 +56,9 @@ impl Run {
         self.drain()
     }
 
-    fn tick(&mut self, ms: u64) -> Vec<Action> {
+    fn timeout(&mut self, ms: u64) -> Vec<Action> {
         let now = self.at(ms);
-        self.book.tick(now);
+        self.book.handle_timeout(now);
         self.drain()
     }
 
@@ -193,7 +172,7 @@ fn the_run_starts_once_every_ship_is_alive_and_has_the_map() {
 fn ships_not_ready_in_time_are_named() {
     let mut run = Run::new(Clock::Lockstep);
     run.feed(Input::Alive { ship: 1, up: true }, 5);
-    run.tick(31_000);
+    run.timeout(31_000);
     let err = run.book.outcome().unwrap().clone().unwrap_err();
     assert!(
         err.contains("1 (alive, no map yet)") && err.contains("2 (not alive)"),
@@ -282,9 +261,9 @@ fn a_silent_ship_is_noticed_after_its_limit() {
     let mut run = Run::new(Clock::Realtime);
     run.start();
     run.step(0, &[1, 2, 3], 320);
-    let quiet = run.tick(800);
+    let quiet = run.timeout(800);
     assert!(events(&quiet).is_empty(), "within the limit: {quiet:?}");
-    let a = run.tick(830);
+    let a = run.timeout(830);
     let silent: Vec<_> = events(&a)
         .into_iter()
         .filter(|(_, k)| *k == Kind::ShipSilent)
@@ -299,17 +278,17 @@ fn a_fleet_out_of_reach_is_waited_for_until_it_would_end_on_its_own() {
     let mut run = Run::new(Clock::Realtime);
     run.start();
     run.step(0, &[1, 2, 3], 320);
-    run.tick(900);
+    run.timeout(900);
     assert!(run.book.outcome().is_none());
     let stop = |a: &[Action]| {
         a.iter()
             .any(|a| matches!(a, Action::Publish(ControlMsg::Stop { .. })))
     };
     assert!(
-        !stop(&run.tick(12_000)),
+        !stop(&run.timeout(12_000)),
         "not before the ships would have ended"
     );
-    let a = run.tick(15_400);
+    let a = run.timeout(15_400);
     assert!(
         stop(&a)
             && a.iter()
@@ -361,7 +340,7 @@ fn a_lockstep_ship_held_back_by_the_frontier_is_not_silent() {
     for k in 1..=255 {
         run.step(k, &[1, 3], 100);
     }
-    let a = run.tick(5_000);
+    let a = run.timeout(5_000);
     let silent: Vec<_> = events(&a)
         .into_iter()
         .filter(|(_, k)| *k == Kind::ShipSilent)
@@ -421,10 +400,10 @@ fn the_stop_is_repeated_until_the_handovers_are_in_and_gives_up_after_its_deadli
             .filter(|a| matches!(a, Action::Publish(ControlMsg::Stop { .. })))
             .count()
     };
-    assert_eq!(stops(&run.tick(600)), 0);
-    assert_eq!(stops(&run.tick(710)), 1, "again after half a second");
+    assert_eq!(stops(&run.timeout(600)), 0);
+    assert_eq!(stops(&run.timeout(710)), 1, "again after half a second");
     assert!(run.book.outcome().is_none());
-    run.tick(10_300);
+    run.timeout(10_300);
     assert_eq!(run.book.outcome(), Some(&Ok(End::Interrupted)));
     assert!(run
         .book
@@ -506,7 +485,7 @@ fn a_ship_heard_again_after_a_cut_hands_over_what_the_coordinator_missed() {
     for k in 3..10 {
         run.step(k, &[1, 3], 890);
     }
-    let silent = events(&run.tick(900));
+    let silent = events(&run.timeout(900));
     assert_eq!(silent, vec![(Some(2), Kind::ShipSilent)]);
     // It is heard again at step 10: its steps 3..=9 are asked of its record.
     let a = run.step(10, &[2], 1000);
@@ -533,10 +512,10 @@ fn a_state_lost_on_the_way_is_fetched_from_the_ships_record() {
     let a = run.step(3, &[1, 2, 3], 340);
     assert!(recorded(&a).is_empty(), "step 1 waits for ship 1");
     assert!(
-        fetches(&run.tick(360)).is_empty(),
+        fetches(&run.timeout(360)).is_empty(),
         "within the 50 ms a reordering may take"
     );
-    let a = run.tick(420);
+    let a = run.timeout(420);
     assert_eq!(
         fetches(&a),
         vec![(1, RecordQuery::Steps { from: 1, to: 2 })]
@@ -581,10 +560,10 @@ fn start_is_repeated_until_every_ship_is_heard_and_the_frontier_in_lockstep() {
             .filter(|a| matches!(a, Action::Publish(ControlMsg::Frontier { .. })))
             .count()
     };
-    let a = run.tick(530);
+    let a = run.timeout(530);
     assert_eq!((starts(&a), frontiers(&a)), (1, 1));
     run.step(0, &[1, 2, 3], 600);
-    let a = run.tick(1040);
+    let a = run.timeout(1040);
     assert_eq!(
         (starts(&a), frontiers(&a)),
         (0, 1),
@@ -636,4 +615,19 @@ fn counters_whose_handover_was_lost_are_taken_from_the_ships_record() {
     run.book
         .final_from_record(2, ShipCounters::default(), Vec::new());
     assert_eq!(run.book.report(End::Interrupted, true).messages_sent, 7);
+}
+
+#[test]
+fn the_next_timeout_is_the_ready_gates_then_none_while_recording_then_the_stops() {
+    let mut run = Run::new(Clock::Lockstep);
+    assert_eq!(run.book.poll_timeout(), Some(run.at(30_000).at));
+    run.start();
+    assert_eq!(run.book.poll_timeout(), None);
+    run.step(0, &[1, 2, 3], 100);
+    run.feed(Input::Interrupt, 200);
+    assert_eq!(
+        run.book.poll_timeout(),
+        Some(run.at(10_200).at),
+        "the handovers are awaited 10 s at most"
+    );
 }
