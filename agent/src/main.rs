@@ -5,7 +5,6 @@
 mod cli;
 mod core;
 mod identity;
-mod lateness;
 mod logbook;
 mod lookahead;
 mod net;

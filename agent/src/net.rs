@@ -22,28 +22,23 @@ use zenoh::Config;
 
 use crate::cli::{Args, Mode};
 
-/// What the session hears: messages for the core, and queries of the ship's record.
+/// What the session hears (the driver turns it into the core's input).
 #[derive(Debug)]
 pub enum Heard {
-    Core(Incoming),
-    /// The coordinator asks for part of this ship's record.
-    Record {
-        query: RecordQuery,
-        reply: oneshot::Sender<RecordMsg>,
-    },
-}
-
-/// A message for the ship's core.
-#[derive(Debug)]
-pub enum Incoming {
+    /// An in-neighbour's state.
     State(ShipState),
     Control(ControlMsg),
     /// An in-neighbour's liveliness token appeared (true) or went away (false).
     Alive(ShipId, bool),
     /// The coordinator's liveliness token appeared (true) or went away (false).
     Coordinator(bool),
-    /// A message that was refused; counted by the loop.
+    /// A message that was refused.
     Refused(WireError),
+    /// The coordinator asks for part of this ship's record.
+    Record {
+        query: RecordQuery,
+        reply: oneshot::Sender<RecordMsg>,
+    },
 }
 
 /// The zenoh configuration from the command line (and the file it names, if any).
@@ -67,6 +62,19 @@ pub fn config(args: &Args) -> Result<Config> {
         // Wait for a coordinator that is not up yet.
         .retry(Retry::Forever);
     Ok(shoal_io::config(&opts)?)
+}
+
+/// Where the agent looks for the coordinator, for what it says while it waits: its
+/// `--connect` endpoints, else its zenoh configuration file's, else the default router.
+pub fn coordinator_at(args: &Args) -> String {
+    let file =
+        (args.zenoh_config.clone()).or_else(|| std::env::var_os("ZENOH_CONFIG").map(Into::into));
+    match (args.connect.as_slice(), file, args.mode) {
+        ([_, ..], _, _) => args.connect.join(", "),
+        ([], Some(f), _) => format!("the connect endpoints of {}", f.display()),
+        ([], None, Mode::Client) => shoal_io::zconfig::DEFAULT_ENDPOINT.to_string(),
+        ([], None, Mode::Peer) => "whichever peer dials this ship (no --connect)".to_string(),
+    }
 }
 
 /// The agent's zenoh side.
@@ -125,25 +133,24 @@ impl Net {
             subscribers.push(
                 session::subscribe(&session, keys.state(j), tx.clone(), move |sample| {
                     let bytes = sample.payload().to_bytes();
-                    Some(Heard::Core(match wire::decode_state(&bytes, &run, j) {
-                        Ok(s) => Incoming::State(s),
-                        Err(e) => Incoming::Refused(e),
-                    }))
+                    Some(match wire::decode_state(&bytes, &run, j) {
+                        Ok(s) => Heard::State(s),
+                        Err(e) => Heard::Refused(e),
+                    })
                 })
                 .await?,
             );
             let k = keys.clone();
             subscribers.push(
                 session::watch_liveliness(&session, keys.alive(j), tx.clone(), move |key, up| {
-                    (k.ship_of(key, "alive") == Some(j))
-                        .then_some(Heard::Core(Incoming::Alive(j, up)))
+                    (k.ship_of(key, "alive") == Some(j)).then_some(Heard::Alive(j, up))
                 })
                 .await?,
             );
         }
         subscribers.push(
             session::watch_liveliness(&session, keys.coordinator_alive(), tx.clone(), |_, up| {
-                Some(Heard::Core(Incoming::Coordinator(up)))
+                Some(Heard::Coordinator(up))
             })
             .await?,
         );
@@ -151,12 +158,10 @@ impl Net {
         subscribers.push(
             session::subscribe(&session, keys.control(), tx.clone(), move |sample| {
                 let bytes = sample.payload().to_bytes();
-                Some(Heard::Core(
-                    match wire::decode::<ControlMsg>(&bytes, &ctl_run, None) {
-                        Ok(env) => Incoming::Control(env.body),
-                        Err(e) => Incoming::Refused(e),
-                    },
-                ))
+                Some(match wire::decode::<ControlMsg>(&bytes, &ctl_run, None) {
+                    Ok(env) => Heard::Control(env.body),
+                    Err(e) => Heard::Refused(e),
+                })
             })
             .await?,
         );
@@ -190,25 +195,21 @@ impl Net {
         }
     }
 
-    /// Ask the coordinator for the map, with the leader's plan made on it, until it
-    /// answers.
-    pub async fn fetch_map(&self) -> Result<(GridMap, PlannedPath)> {
-        let key = self.keys.map();
-        let mut last_log = tokio::time::Instant::now();
-        loop {
-            if let Some(bytes) = self.ask(&key, "map").await? {
-                let env =
-                    wire::decode_map(&bytes, &self.run).context("the coordinator's map reply")?;
-                let map = env.body.to_map().context("the coordinator's map")?;
-                let plan = (env.body.plan.to_path(&map)).context("the coordinator's plan")?;
-                return Ok((map, plan));
-            }
-            if last_log.elapsed() > Duration::from_secs(5) {
-                tracing::info!("waiting for the coordinator's map on {key}");
-                last_log = tokio::time::Instant::now();
-            }
-            tokio::time::sleep(Duration::from_millis(20)).await;
-        }
+    /// Ask the coordinator once for the map, with the leader's plan made on it: `None`
+    /// while nobody serves it.
+    pub async fn map(&self) -> Result<Option<(GridMap, PlannedPath)>> {
+        let Some(bytes) = self.ask(&self.keys.map(), "map").await? else {
+            return Ok(None);
+        };
+        let env = wire::decode_map(&bytes, &self.run).context("the coordinator's map reply")?;
+        let map = env.body.to_map().context("the coordinator's map")?;
+        let plan = (env.body.plan.to_path(&map)).context("the coordinator's plan")?;
+        Ok(Some((map, plan)))
+    }
+
+    /// The key the map is asked on.
+    pub fn map_key(&self) -> String {
+        self.keys.map()
     }
 
     /// Ask the coordinator for the run's clock and this ship's last recorded state.

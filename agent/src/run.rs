@@ -1,13 +1,16 @@
 //! The agent's life, as a thin driver around its [`Core`]: load its parameters, join the
-//! fleet, set the ship up, then carry the core's decisions out (publish, record, tick)
-//! until the run ends, and leave its record behind.
+//! fleet (saying what it waits for while it waits), set the ship up, then turn what the
+//! session hears into the core's inputs, let its time pass and carry its decisions out
+//! (publish, record) until the run ends, and leave its record behind.
 
 use std::future::Future;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use shared::control::graph::ShipId;
+use shared::geometry::map::GridMap;
+use shared::planning::planner::PlannedPath;
 use shared::protocol::keys::Keys;
 use shared::protocol::wire::EventMsg;
 use shared::run::scenario::Scenario;
@@ -15,11 +18,9 @@ use shared::run::world::World;
 use shoal_io::clock::unix_ns;
 use shoal_io::process::peak_rss_kib;
 use tokio::sync::mpsc::UnboundedReceiver;
-use tokio::time::{Instant, Interval, MissedTickBehavior};
 
 use crate::cli::Args;
-use crate::core::{Core, Effect, Measured, Outcome, Plan};
-use crate::lateness::Lateness;
+use crate::core::{Core, Effect, Input, Measured, Now, Outcome, Plan, Reminder};
 use crate::logbook::{Logbook, Meta};
 use crate::lookahead::Lookahead;
 use crate::net::{self, Heard, Net};
@@ -81,12 +82,49 @@ async fn patience(wait_s: u64) {
 }
 
 fn plan(s: &Scenario, world: &World, args: &Args) -> Plan {
+    let graph = &s.formation.graph;
+    let mut neighbours: Vec<ShipId> = (graph.in_links(args.ship).iter().map(|(j, _)| *j))
+        .chain(graph.out_links(args.ship))
+        .collect();
+    neighbours.sort_unstable();
+    neighbours.dedup();
     Plan {
         dt: s.dt,
         max_steps: s.max_steps,
         patience: Duration::from_secs_f64(s.comms.lockstep_timeout),
         orphan_timeout: Duration::from_secs_f64(args.orphan_timeout_s),
         orphan_end: world.orphan_end(s),
+        peers: args.peers,
+        neighbours,
+    }
+}
+
+/// The time now, as the core takes it.
+fn now() -> Now {
+    Now {
+        at: Instant::now(),
+        unix_ns: unix_ns(),
+    }
+}
+
+/// How often a waiting driver looks whether to say again what it waits for.
+const LOOK_EVERY: Duration = Duration::from_millis(250);
+
+/// Ask the coordinator for the map until it answers, saying now and then that it waits.
+async fn fetch_map(net: &Net, ship: ShipId, at: &str) -> Result<(GridMap, PlannedPath)> {
+    let mut waiting = Reminder::new(Instant::now());
+    loop {
+        if let Some(found) = net.map().await? {
+            return Ok(found);
+        }
+        if waiting.due(Instant::now()) {
+            tracing::info!(
+                ship,
+                "waiting for the coordinator's map on {} (the coordinator at {at})",
+                net.map_key()
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
     }
 }
 
@@ -104,18 +142,26 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
     let wait = patience(args.wait_s);
     tokio::pin!(wait);
 
+    let at = net::coordinator_at(&args);
     // zenoh::open may block its task while it retries the connection, so it runs in a
-    // task of its own and this one stays free to notice a signal.
-    let opening = tokio::spawn(Net::open(config, keys, run_id.clone(), id, in_neighbours));
-    let (mut net, mut rx) = tokio::select! {
-        r = opening => r.context("the zenoh session task failed")??,
-        _ = &mut shutdown => return Ok(Outcome::Interrupted),
-        _ = &mut wait => bail!("no coordinator reachable within {} s", args.wait_s),
+    // task of its own and this one stays free to notice a signal and to say it waits.
+    let mut opening = tokio::spawn(Net::open(config, keys, run_id.clone(), id, in_neighbours));
+    let mut waiting = Reminder::new(Instant::now());
+    let mut look = tokio::time::interval(LOOK_EVERY);
+    let (mut net, mut rx) = loop {
+        tokio::select! {
+            r = &mut opening => break r.context("the zenoh session task failed")??,
+            _ = &mut shutdown => return Ok(Outcome::Interrupted),
+            _ = &mut wait => bail!("no coordinator reachable within {} s", args.wait_s),
+            _ = look.tick() => if waiting.due(Instant::now()) {
+                tracing::info!(ship = id, "waiting for the coordinator at {at}: no zenoh router answers there yet");
+            },
+        }
     };
     tracing::info!(ship = id, run = %run_id, "joined; fetching the map");
     let result = async {
         let (map, path) = tokio::select! {
-            m = net.fetch_map() => m?,
+            m = fetch_map(&net, id, &at) => m?,
             _ = &mut shutdown => return Ok(Outcome::Interrupted),
             _ = &mut wait => bail!("the coordinator did not serve the map within {} s", args.wait_s),
         };
@@ -128,18 +174,17 @@ pub async fn run(args: Args, shutdown: impl Future<Output = ()>) -> Result<Outco
             tracing::info!(ship = id, "planned with the wavefront: the potential field could not ({why})");
         }
         let (mut book, dir) = open_logbook(&args, &scenario, &text, &world, &run_id)?;
-        let mut core = Core::new(world.ship(&scenario, id), plan(&scenario, &world, &args), Instant::now());
+        let mut core = Core::new(world.ship(&scenario, id), plan(&scenario, &world, &args), now());
         if args.rejoin {
             let status = tokio::select! {
                 s = net.fetch_status() => s?,
                 _ = &mut shutdown => return Ok(Outcome::Interrupted),
             };
-            core.rejoin(&status, unix_ns()).map_err(anyhow::Error::msg)?;
+            core.rejoin(&status, now()).map_err(anyhow::Error::msg)?;
         }
-        let mut late = Lateness::default();
-        let hands = Hands::new(&mut net, &mut book, args.peers, &ahead);
-        let outcome = drive(&mut core, hands, &mut rx, &mut shutdown, &mut late).await;
-        finish(book, &core, &late, &outcome)?;
+        let hands = Hands { net: &mut net, book: &mut book, ahead: &ahead };
+        let outcome = drive(&mut core, hands, &mut rx, &mut shutdown).await;
+        finish(book, &core, &outcome)?;
         tracing::info!(ship = id, record = %dir.display(), "record written");
         outcome
     }
@@ -189,63 +234,41 @@ fn open_logbook(
 }
 
 /// Close the ship's record with how the run ended for it and the core's counters.
-fn finish(book: Logbook, core: &Core, late: &Lateness, outcome: &Result<Outcome>) -> Result<()> {
+fn finish(book: Logbook, core: &Core, outcome: &Result<Outcome>) -> Result<()> {
     let ended = match outcome {
         Ok(o) => format!("{o:?}"),
         Err(e) => format!("error: {e:#}"),
     };
-    book.finish(&ended, core.counters_with(measured(late)))
+    book.finish(&ended, core.counters_with(measured()))
 }
 
-/// The process's peak RSS and the clock's lateness so far.
-fn measured(late: &Lateness) -> Measured {
+/// What the driver measures of the process: its peak RSS so far.
+fn measured() -> Measured {
     Measured {
         peak_rss_kib: peak_rss_kib(),
-        tick_late_us: [late.quantile_us(0.5), late.quantile_us(0.99), late.max_us()],
     }
 }
 
-/// Realtime ticks: the tick of step k is at t0 + k * period (a late tick is made up at
-/// once, so a frozen process catches its clock up by itself).
-fn ticks(t0_unix_ns: u64, period: Duration, step: u64) -> Interval {
-    let first = t0_unix_ns as f64 + step as f64 * period.as_nanos() as f64;
-    let now_ns = unix_ns() as f64;
-    let start = if first >= now_ns {
-        Instant::now() + Duration::from_nanos((first - now_ns) as u64)
-    } else {
-        Instant::now()
-    };
-    let mut ticks = tokio::time::interval_at(start, period);
-    ticks.set_missed_tick_behavior(MissedTickBehavior::Burst);
-    ticks
-}
-
-/// Feed the core until it is done, and carry out what it asks.
+/// Feed the core until it is done, and carry out what it asks. Its realtime steps are
+/// among its timeouts: a late one is due at once, so a frozen process catches its clock up
+/// by itself, one step per turn of this loop.
 async fn drive(
     core: &mut Core,
     mut hands: Hands<'_>,
     rx: &mut UnboundedReceiver<Heard>,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
-    late: &mut Lateness,
 ) -> Result<Outcome> {
     loop {
-        let deadline = core.deadline();
-        let clock = &mut hands.clock;
+        let deadline = core.poll_timeout().map(tokio::time::Instant::from_std);
         tokio::select! {
             heard = rx.recv() => {
                 let Some(heard) = heard else { bail!("zenoh session ended") };
-                take_all(core, rx, heard, late);
-            }
-            at = async { clock.as_mut().expect("guarded").tick().await }, if clock.is_some() => {
-                let behind = at.elapsed();
-                late.record(behind);
-                let period = hands.clock.as_ref().map_or(Duration::MAX, |c| c.period());
-                core.tick(behind.as_secs_f64() / period.as_secs_f64());
+                take_all(core, rx, heard);
             }
             _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await }, if deadline.is_some() => {
-                core.timer(Instant::now());
+                core.handle_timeout(now());
             }
-            _ = shutdown.as_mut() => core.interrupt(),
+            _ = shutdown.as_mut() => core.handle(Input::Interrupt, now()),
         }
         while let Some(effect) = core.poll() {
             hands.carry_out(core, effect).await?;
@@ -259,50 +282,37 @@ async fn drive(
     }
 }
 
-/// Hand the core `heard` and whatever else is already queued, then let it step.
-fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard, late: &Lateness) {
+/// Hand the core `heard` and whatever else is already queued (each input advances it).
+fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard) {
     let mut next = Some(heard);
-    // Take whatever else is already queued before stepping again.
     while let Some(heard) = next.take().or_else(|| rx.try_recv().ok()) {
-        match heard {
-            Heard::Core(msg) => core.take(msg, Instant::now()),
+        let input = match heard {
+            Heard::State(s) => Input::State(s),
+            Heard::Control(c) => Input::Control(c),
+            Heard::Alive(j, up) => Input::Alive(j, up),
+            Heard::Coordinator(up) => Input::Coordinator(up),
+            Heard::Refused(e) => Input::Refused(e),
             Heard::Record { query, reply } => {
-                let _ = reply.send(core.answer(query, measured(late), Instant::now()));
+                let _ = reply.send(core.answer(query, measured(), now()));
+                continue;
             }
-        }
+        };
+        core.handle(input, now());
     }
-    core.advance(Instant::now());
 }
 
-/// What carries out the core's effects: the session, the ship's record, the realtime
-/// clock, and the wait for the mesh.
+/// What carries out the core's effects: the session, the ship's record, and the fields
+/// computed ahead of the ship.
 struct Hands<'a> {
     net: &'a mut Net,
     book: &'a mut Logbook,
-    /// Realtime ticks, once the core has asked for them.
-    clock: Option<Interval>,
-    /// Peers that must be directly connected before the ship is ready.
-    peers: usize,
-    /// When the wait for them was last logged.
-    mesh_logged: Instant,
     /// The fields computed ahead of the ship, told where it is.
     ahead: &'a Lookahead,
 }
 
-impl<'a> Hands<'a> {
-    fn new(net: &'a mut Net, book: &'a mut Logbook, peers: usize, ahead: &'a Lookahead) -> Self {
-        Self {
-            net,
-            book,
-            clock: None,
-            peers,
-            mesh_logged: Instant::now(),
-            ahead,
-        }
-    }
-
+impl Hands<'_> {
     /// Carry out one of the core's effects.
-    async fn carry_out(&mut self, core: &Core, effect: Effect) -> Result<()> {
+    async fn carry_out(&mut self, core: &mut Core, effect: Effect) -> Result<()> {
         let (net, book) = (&mut *self.net, &mut *self.book);
         match effect {
             Effect::State(s) => {
@@ -320,34 +330,13 @@ impl<'a> Hands<'a> {
                 net.publish_event(sample.step, sample.t, links).await?;
                 book.links(&sample)?;
             }
-            Effect::Ready => self.ready(core).await?,
+            Effect::Ready => net.publish_event(0, 0.0, EventMsg::Ready).await?,
+            Effect::CountPeers => core.handle(Input::Peers(net.direct_peers().await), now()),
             Effect::Clock(c) => {
                 net.set_clock(c).await?;
                 book.set_clock(c)?;
             }
-            Effect::Ticks {
-                t0_unix_ns,
-                period,
-                step,
-            } => self.clock = Some(ticks(t0_unix_ns, period, step)),
             Effect::Say(line) => tracing::info!(ship = core.ship().id(), "{line}"),
-        }
-        Ok(())
-    }
-
-    /// Announce readiness, once every direct link of a mesh is up: a state published
-    /// before the direct link to a neighbour is up is lost for it.
-    async fn ready(&mut self, core: &Core) -> Result<()> {
-        let (up, peers) = (self.net.direct_peers().await, self.peers);
-        if up >= peers {
-            tracing::debug!(ship = core.ship().id(), "mesh up: ready");
-            self.net.publish_event(0, 0.0, EventMsg::Ready).await?;
-        } else if self.mesh_logged.elapsed() > Duration::from_secs(5) {
-            tracing::info!(
-                ship = core.ship().id(),
-                "waiting for the mesh: {up} of {peers} peers connected"
-            );
-            self.mesh_logged = Instant::now();
         }
         Ok(())
     }

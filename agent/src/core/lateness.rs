@@ -1,7 +1,8 @@
-//! How late the realtime ticks wake against their schedule: a log-scale histogram with
-//! bounded memory, read as median, 99th percentile and worst. The schedule is the one the
-//! ticks were set up with: a ship that joined (or rejoined) after its first tick's time
-//! starts its schedule at once, and that first offset is not counted here.
+//! How late the realtime steps come against their schedule (the counters' "tick
+//! lateness"): a log-scale histogram with bounded memory, read as median, 99th percentile
+//! and worst. The schedule is the one the core set up: a ship that joined (or rejoined)
+//! after its first step's time starts its schedule at once, and that first offset is not
+//! counted here.
 
 use std::time::Duration;
 
@@ -27,7 +28,7 @@ impl Default for Lateness {
 }
 
 impl Lateness {
-    /// Count one tick that woke `late` after its scheduled instant.
+    /// Count one step that came `late` after its scheduled instant.
     pub fn record(&mut self, late: Duration) {
         let us = late.as_micros().min(u64::MAX as u128) as u64;
         self.counts[bucket(us)] += 1;
@@ -36,7 +37,7 @@ impl Lateness {
     }
 
     /// The `q` quantile (0..=1) in microseconds: the upper edge of its bucket (at most
-    /// 9 % above the true value), never above the worst seen; 0 with no tick.
+    /// 9 % above the true value), never above the worst seen; 0 with no step.
     pub fn quantile_us(&self, q: f64) -> u64 {
         if self.n == 0 {
             return 0;
@@ -85,7 +86,7 @@ mod tests {
         assert!((500..=545).contains(&p50), "{p50}");
         assert!((990..=1000).contains(&p99), "{p99}");
         assert_eq!(l.max_us(), 1000);
-        // One very late tick moves the worst, not the median.
+        // One very late step moves the worst, not the median.
         l.record(Duration::from_secs(3));
         assert_eq!(l.max_us(), 3_000_000);
         assert!((500..=545).contains(&l.quantile_us(0.5)));

@@ -1,22 +1,28 @@
-//! The agent's decisions as a sans-IO state machine: joining and the step-0 gate, the
-//! lockstep loop (patience, the coordinator's flow-control window), realtime ticks, what a
-//! ship does without its coordinator, the stop and the handover of its record. Feed it
-//! what the session hears with the time; poll it for what to publish and record. The
-//! driver in `run.rs` owns zenoh, the clock and the disk.
+//! The agent's decisions as a sans-IO state machine: joining (the wait for a peer mesh,
+//! readiness) and the step-0 gate, the lockstep loop (patience, the coordinator's
+//! flow-control window), the realtime schedule, what a ship does without its coordinator,
+//! the stop and the handover of its record. The driver in `run.rs` owns zenoh, the clock
+//! and the disk; nothing here does I/O or knows tokio or zenoh.
+//!
+//! It speaks quinn-proto's verbs, as the coordinator's book does: [`Core::handle`] takes an
+//! [`Input`] with the time, [`Core::handle_timeout`] lets time pass, and each advances what
+//! it can; [`Core::poll`] gives the next [`Effect`] and [`Core::poll_timeout`] the next
+//! deadline. A realtime step's scheduled instant (a "tick" in the counters' names) is one
+//! of those deadlines.
 
 use std::collections::VecDeque;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use shared::control::graph::ShipId;
 use shared::control::ship::{EventAt, Receipt, Ship, ShipState};
 use shared::protocol::record::ShipRecord;
 use shared::protocol::telemetry::{link_sample_every, LinkSample};
 use shared::protocol::wire::{
-    Clock, ControlMsg, RecordMsg, RecordQuery, ShipCounters, StatusMsg, WINDOW,
+    Clock, ControlMsg, RecordMsg, RecordQuery, ShipCounters, StatusMsg, WireError, WINDOW,
 };
-use tokio::time::Instant;
 
-use crate::net::Incoming;
+pub use lateness::Lateness;
+pub use reminder::Reminder;
 
 /// How often an agent announces it is ready until the run starts.
 const READY_EVERY: Duration = Duration::from_millis(500);
@@ -38,17 +44,43 @@ pub enum Outcome {
     Failed(String),
 }
 
-/// What the driver measures of its process and clock, for the ship's counters.
+/// The time, as the core needs it: monotonic for its timers, Unix for the run's start
+/// instant (as the coordinator's book has it).
+#[derive(Debug, Clone, Copy)]
+pub struct Now {
+    pub at: Instant,
+    pub unix_ns: u64,
+}
+
+/// What the driver measures of its process, for the ship's counters.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Measured {
     /// Peak resident set size in KiB (0 where unknown).
     pub peak_rss_kib: u64,
-    /// Realtime tick lateness in microseconds: median, 99th percentile, worst.
-    pub tick_late_us: [u64; 3],
+}
+
+/// What the core is told: what the session heard, what the driver counted for it, and the
+/// user's interrupt.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// An in-neighbour's state.
+    State(ShipState),
+    Control(ControlMsg),
+    /// An in-neighbour's liveliness token appeared (true) or went away (false).
+    Alive(ShipId, bool),
+    /// The coordinator's liveliness token appeared (true) or went away (false).
+    Coordinator(bool),
+    /// A message that was refused; counted.
+    Refused(WireError),
+    /// How many peers the session is connected to directly (the answer to
+    /// [`Effect::CountPeers`]).
+    Peers(usize),
+    /// The user interrupted the agent.
+    Interrupt,
 }
 
 /// What the ship's run needs to know beyond the ship itself.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Plan {
     pub dt: f64,
     pub max_steps: u64,
@@ -58,6 +90,11 @@ pub struct Plan {
     pub orphan_timeout: Duration,
     /// Realtime: the last step of a ship whose coordinator is gone.
     pub orphan_end: u64,
+    /// In a peer mesh: how many peers must be connected directly before the ship is ready
+    /// (0: none are waited for).
+    pub peers: usize,
+    /// The ships it hears or is heard by (named while it waits for the mesh).
+    pub neighbours: Vec<ShipId>,
 }
 
 impl Plan {
@@ -78,14 +115,11 @@ pub enum Effect {
     Links(LinkSample),
     /// Announce readiness on the events key.
     Ready,
+    /// Count the peers the session is connected to directly, and hand the number back as
+    /// [`Input::Peers`].
+    CountPeers,
     /// Publish states with the congestion control of this clock from now on.
     Clock(Clock),
-    /// Start realtime ticks: the tick of `step` is at `t0_unix_ns + step * period`.
-    Ticks {
-        t0_unix_ns: u64,
-        period: Duration,
-        step: u64,
-    },
     /// Worth a line in the log.
     Say(String),
 }
@@ -99,11 +133,27 @@ struct Start {
 
 #[derive(Debug, Clone, PartialEq)]
 enum Phase {
-    Joining { next_ready: Instant },
-    Gate { start: Start, deadline: Instant },
+    /// Waiting for the start: announcing readiness every [`READY_EVERY`] (once the mesh is
+    /// up), and saying now and then what it waits for.
+    Joining {
+        next_ready: Instant,
+        waiting: Reminder,
+    },
+    Gate {
+        start: Start,
+        deadline: Instant,
+    },
     Lockstep,
-    Realtime { ticked: bool },
-    Stopping { deadline: Instant },
+    /// The next realtime step is due at `due`, then every `period`; the first publishes
+    /// the starting state (`published` from then on), each later one a step.
+    Realtime {
+        due: Instant,
+        period: Duration,
+        published: bool,
+    },
+    Stopping {
+        deadline: Instant,
+    },
     Done(Outcome),
 }
 
@@ -133,18 +183,25 @@ pub struct Core {
     /// Realtime: simulated seconds the ship allows its neighbours' states beyond
     /// `max_age` while it catches its clock up ([`step::catch_up`]).
     behind: f64,
+    /// How late the realtime steps came against their schedule.
+    late: Lateness,
 }
 
+mod lateness;
+mod reminder;
 mod step;
 #[cfg(test)]
 mod tests;
 
 impl Core {
-    pub fn new(ship: Ship, plan: Plan, now: Instant) -> Self {
+    pub fn new(ship: Ship, plan: Plan, now: Now) -> Self {
         Self {
             ship,
             plan,
-            phase: Phase::Joining { next_ready: now },
+            phase: Phase::Joining {
+                next_ready: now.at,
+                waiting: Reminder::new(now.at),
+            },
             counters: ShipCounters::default(),
             alive: Vec::new(),
             shore: Shore::Unseen,
@@ -153,9 +210,11 @@ impl Core {
             record: ShipRecord::default(),
             out: VecDeque::new(),
             behind: 0.0,
+            late: Lateness::default(),
         }
     }
 
+    /// The next thing to do, if any.
     pub fn poll(&mut self) -> Option<Effect> {
         self.out.pop_front()
     }
@@ -194,24 +253,25 @@ impl Core {
         }
     }
 
-    /// The counters with what the driver measured of the process and its clock.
+    /// The counters with what the driver measured of the process, and the lateness of the
+    /// realtime steps (median, 99th percentile, worst).
     pub fn counters_with(&self, m: Measured) -> ShipCounters {
         ShipCounters {
             peak_rss_kib: m.peak_rss_kib,
-            tick_late_p50_us: m.tick_late_us[0],
-            tick_late_p99_us: m.tick_late_us[1],
-            tick_late_max_us: m.tick_late_us[2],
+            tick_late_p50_us: self.late.quantile_us(0.5),
+            tick_late_p99_us: self.late.quantile_us(0.99),
+            tick_late_max_us: self.late.max_us(),
             ..self.counters()
         }
     }
 
     /// Answer a handover query from the ship's record. A final one means the coordinator
     /// has ended the run: the ship stops stepping, and leaves soon after.
-    pub fn answer(&mut self, q: RecordQuery, m: Measured, now: Instant) -> RecordMsg {
+    pub fn answer(&mut self, q: RecordQuery, m: Measured, now: Now) -> RecordMsg {
         if let RecordQuery::Final { .. } = q {
             if !matches!(self.phase, Phase::Done(_)) {
                 self.phase = Phase::Stopping {
-                    deadline: now + AFTER_HANDOVER,
+                    deadline: now.at + AFTER_HANDOVER,
                 };
             }
         }
@@ -219,15 +279,10 @@ impl Core {
         self.record.answer(q, || counters)
     }
 
-    /// The user interrupted the agent.
-    pub fn interrupt(&mut self) {
-        self.done(Outcome::Interrupted);
-    }
-
-    /// When the core next needs [`Core::timer`] at the latest.
-    pub fn deadline(&self) -> Option<Instant> {
+    /// When the core next needs [`Core::handle_timeout`] at the latest.
+    pub fn poll_timeout(&self) -> Option<Instant> {
         match &self.phase {
-            Phase::Joining { next_ready } => Some(*next_ready),
+            Phase::Joining { next_ready, .. } => Some(*next_ready),
             Phase::Gate { deadline, .. } | Phase::Stopping { deadline } => Some(*deadline),
             Phase::Lockstep => {
                 let patience = self
@@ -239,19 +294,25 @@ impl Core {
                 };
                 patience.into_iter().chain(orphan).min()
             }
-            Phase::Realtime { .. } | Phase::Done(_) => None,
+            Phase::Realtime { due, .. } => Some(*due),
+            Phase::Done(_) => None,
         }
     }
 
-    /// Take one message from the session.
-    pub fn take(&mut self, msg: Incoming, now: Instant) {
-        match msg {
-            Incoming::State(s) => {
+    /// Take one input, and advance what it allows.
+    pub fn handle(&mut self, input: Input, now: Now) {
+        self.take(input, now.at);
+        self.advance(now);
+    }
+
+    fn take(&mut self, input: Input, now: Instant) {
+        match input {
+            Input::State(s) => {
                 if self.ship.receive(s) == Receipt::Accepted {
                     self.counters.received += 1;
                 }
             }
-            Incoming::Alive(j, up) => {
+            Input::Alive(j, up) => {
                 self.alive.retain(|&a| a != j);
                 if up {
                     self.alive.push(j);
@@ -260,19 +321,21 @@ impl Core {
                 }
                 self.ship.set_neighbour_alive(j, up);
             }
-            Incoming::Coordinator(up) => self.shore(up, now),
-            Incoming::Refused(e) => {
+            Input::Coordinator(up) => self.shore(up, now),
+            Input::Refused(e) => {
                 if e.is_foreign() {
                     self.counters.foreign += 1;
                 } else {
                     self.counters.decode_errors += 1;
                 }
             }
-            Incoming::Control(ControlMsg::Fault(cmd)) => {
+            Input::Control(ControlMsg::Fault(cmd)) => {
                 self.say(format!("fault command {cmd:?}"));
                 self.ship.apply_fault(cmd);
             }
-            Incoming::Control(c) => self.control(c, now),
+            Input::Control(c) => self.control(c, now),
+            Input::Peers(up) => self.peers(up, now),
+            Input::Interrupt => self.done(Outcome::Interrupted),
         }
     }
 
@@ -328,17 +391,26 @@ impl Core {
         }
     }
 
-    /// A deadline passed: announce readiness, open the gate, give up waiting, give up on
-    /// the coordinator, or leave after the stop.
-    pub fn timer(&mut self, now: Instant) {
+    /// Time passed: announce readiness (once the mesh is up), open the gate, take a
+    /// realtime step, give up waiting, give up on the coordinator, or leave after the stop;
+    /// then advance what that allows.
+    pub fn handle_timeout(&mut self, now: Now) {
         match self.phase.clone() {
-            Phase::Joining { next_ready } if now >= next_ready => {
-                self.out.push_back(Effect::Ready);
+            Phase::Joining {
+                next_ready,
+                waiting,
+            } if now.at >= next_ready => {
                 self.phase = Phase::Joining {
-                    next_ready: now + READY_EVERY,
+                    next_ready: now.at + READY_EVERY,
+                    waiting,
                 };
+                if self.plan.peers == 0 {
+                    self.announce(now.at);
+                } else {
+                    self.out.push_back(Effect::CountPeers);
+                }
             }
-            Phase::Gate { deadline, .. } if now >= deadline => {
+            Phase::Gate { deadline, .. } if now.at >= deadline => {
                 // A neighbour that never showed up is dead for this ship: not waited for.
                 let missing: Vec<ShipId> = (self.ship.in_neighbours())
                     .filter(|j| !self.alive.contains(j))
@@ -350,16 +422,56 @@ impl Core {
                     self.ship.set_neighbour_alive(j, false);
                 }
             }
-            Phase::Lockstep => self.lockstep_timer(now),
-            Phase::Stopping { deadline } if now >= deadline => self.done(Outcome::Completed),
+            Phase::Lockstep => self.lockstep_timeout(now.at),
+            Phase::Realtime { due, .. } if now.at >= due => self.realtime_step(now.at),
+            Phase::Stopping { deadline } if now.at >= deadline => self.done(Outcome::Completed),
             _ => {}
         }
         self.advance(now);
     }
 
+    /// The session counted `up` direct peers: with every direct link of the mesh up, the
+    /// ship is ready (a state published before the direct link to a neighbour is up is
+    /// lost for it); else it says now and then which it waits for.
+    fn peers(&mut self, up: usize, now: Instant) {
+        if !matches!(self.phase, Phase::Joining { .. }) {
+            return;
+        }
+        let wanted = self.plan.peers;
+        if up >= wanted {
+            return self.announce(now);
+        }
+        if self.reminded(now) {
+            let ships: Vec<String> = self.plan.neighbours.iter().map(|j| j.to_string()).collect();
+            self.say(format!(
+                "waiting for the mesh: {up} of {wanted} peers connected directly (its neighbours: ships {})",
+                ships.join(", ")
+            ));
+        }
+    }
+
+    /// Announce readiness; once it has, say now and then that it waits for the start.
+    fn announce(&mut self, now: Instant) {
+        self.out.push_back(Effect::Ready);
+        if self.reminded(now) {
+            self.say(
+                "ready; waiting for the coordinator's start (it starts the run once every ship is alive and ready)"
+                    .into(),
+            );
+        }
+    }
+
+    /// Whether it is time to say again what a joining ship waits for.
+    fn reminded(&mut self, now: Instant) -> bool {
+        match &mut self.phase {
+            Phase::Joining { waiting, .. } => waiting.due(now),
+            _ => false,
+        }
+    }
+
     /// A restarted ship: continue in realtime from the run's current step, at the state
     /// the coordinator last recorded for it.
-    pub fn rejoin(&mut self, status: &StatusMsg, now_unix_ns: u64) -> Result<(), String> {
+    pub fn rejoin(&mut self, status: &StatusMsg, now: Now) -> Result<(), String> {
         if status.clock != Clock::Realtime {
             return Err(
                 "--rejoin needs a realtime run (this run is lockstep: a lost ship cannot catch up)"
@@ -368,7 +480,7 @@ impl Core {
         }
         let dt = self.plan.dt;
         let elapsed =
-            now_unix_ns.saturating_sub(status.t0_unix_ns) as f64 * 1e-9 * status.time_warp;
+            now.unix_ns.saturating_sub(status.t0_unix_ns) as f64 * 1e-9 * status.time_warp;
         let step = (elapsed / dt).ceil() as u64 + 1;
         let id = self.ship.id();
         let mut state = match &status.last {
@@ -391,7 +503,7 @@ impl Core {
             time_warp: status.time_warp,
             t0_unix_ns: status.t0_unix_ns,
         };
-        self.begin(start);
+        self.begin(start, now);
         Ok(())
     }
 }

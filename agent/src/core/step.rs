@@ -1,13 +1,13 @@
 //! How the core steps the ship: the start, the lockstep loop with its patience and the
-//! flow-control window, realtime ticks, and the end of a run without its coordinator.
+//! flow-control window, the realtime schedule, and the end of a run without its
+//! coordinator.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use shared::protocol::telemetry::LinkSample;
 use shared::protocol::wire::Clock;
-use tokio::time::Instant;
 
-use super::{Core, Effect, Outcome, Phase, Shore, Start, WINDOW};
+use super::{Core, Effect, Now, Outcome, Phase, Shore, Start, WINDOW};
 
 impl Core {
     /// Publish (and record) the current state and the events of the step that made it.
@@ -31,7 +31,7 @@ impl Core {
     }
 
     /// The run starts with the coordinator's clock.
-    pub(super) fn begin(&mut self, start: Start) {
+    pub(super) fn begin(&mut self, start: Start, now: Now) {
         self.out.push_back(Effect::Clock(start.clock));
         match start.clock {
             Clock::Lockstep => {
@@ -40,27 +40,27 @@ impl Core {
             }
             Clock::Realtime => {
                 let period = Duration::from_secs_f64(self.plan.dt / start.time_warp);
-                self.out.push_back(Effect::Ticks {
-                    t0_unix_ns: start.t0_unix_ns,
+                let due = first_due(start.t0_unix_ns, period, self.ship.state().step, now);
+                self.phase = Phase::Realtime {
+                    due,
                     period,
-                    step: self.ship.state().step,
-                });
-                self.phase = Phase::Realtime { ticked: false };
+                    published: false,
+                };
             }
         }
         self.say(format!("started ({:?} clock)", start.clock));
     }
 
-    /// Move on after messages or a timer: open the gate once every in-neighbour is alive,
-    /// and in lockstep compute every step whose inputs are in.
-    pub fn advance(&mut self, now: Instant) {
+    /// Move on after an input or a timeout: open the gate once every in-neighbour is
+    /// alive, and in lockstep compute every step whose inputs are in.
+    pub(super) fn advance(&mut self, now: Now) {
         if let Phase::Gate { start, deadline } = self.phase {
             // Data can outrun subscription propagation at start-up: step 0 waits until
             // every in-neighbour's liveliness token (declared after its subscriptions) is
             // seen.
             let all = self.ship.in_neighbours().all(|j| self.alive.contains(&j));
-            if all || now >= deadline {
-                self.begin(start);
+            if all || now.at >= deadline {
+                self.begin(start, now);
             }
         }
         if self.phase != Phase::Lockstep {
@@ -79,11 +79,11 @@ impl Core {
         let blocked = step < max && step < self.frontier.saturating_add(WINDOW);
         self.waiting_since = match self.waiting_since {
             Some((k, since)) if k == step && blocked => Some((k, since)),
-            _ => blocked.then_some((step, now)),
+            _ => blocked.then_some((step, now.at)),
         };
     }
 
-    pub(super) fn lockstep_timer(&mut self, now: Instant) {
+    pub(super) fn lockstep_timeout(&mut self, now: Instant) {
         if let Some((step, since)) = self.waiting_since {
             if now >= since + self.plan.patience {
                 // A message that has not come within the patience is lost (a cut link, a
@@ -104,18 +104,32 @@ impl Core {
         }
     }
 
-    /// A realtime tick, `late` periods after its time (0 when on time): the first publishes
-    /// the starting state, each later one a step. A ship whose coordinator is gone ends at
-    /// the orphan end step.
-    pub fn tick(&mut self, late: f64) {
-        let Phase::Realtime { ticked } = self.phase else {
+    /// A realtime step's time has come (it is `now`): the first publishes the starting
+    /// state, each later one a step. One at a time: a late ship makes its steps up at once,
+    /// one timeout each, so that what it hears in between is taken between them. A ship
+    /// whose coordinator is gone ends at the orphan end step.
+    pub(super) fn realtime_step(&mut self, now: Instant) {
+        let Phase::Realtime {
+            due,
+            period,
+            published,
+        } = self.phase
+        else {
             return;
         };
-        if !ticked {
-            self.phase = Phase::Realtime { ticked: true };
+        let behind = now.saturating_duration_since(due);
+        self.late.record(behind);
+        self.phase = Phase::Realtime {
+            due: due + period,
+            period,
+            published: true,
+        };
+        if !published {
             self.publish();
             return;
         }
+        // How many periods late it is (0 when on time).
+        let late = behind.as_secs_f64() / period.as_secs_f64();
         let step = self.ship.state().step;
         if matches!(self.shore, Shore::Gone(_)) && step >= self.plan.orphan_end {
             self.say(format!(
@@ -131,13 +145,28 @@ impl Core {
     }
 }
 
+/// When a ship at step `step` starts its realtime schedule (publishing that state):
+/// `t0_unix_ns + step * period` as an instant of the monotonic clock, or at once if that is
+/// past (a ship that joined late starts its schedule then, and that first offset is not
+/// counted as lateness).
+fn first_due(t0_unix_ns: u64, period: Duration, step: u64, now: Now) -> Instant {
+    let first = t0_unix_ns as f64 + step as f64 * period.as_nanos() as f64;
+    let now_ns = now.unix_ns as f64;
+    if first >= now_ns {
+        now.at + Duration::from_nanos((first - now_ns) as u64)
+    } else {
+        now.at
+    }
+}
+
 /// Simulated seconds a ship catching its clock up allows its neighbours' states beyond
-/// `max_age`: the largest lateness of the current burst of late ticks (a tick a whole period behind or more), then a step less at each tick on
-/// time, so that the neighbours' own catch-up states have time to come after a stall of
-/// the whole machine. On time, nothing.
-pub fn catch_up(allowed: f64, late_ticks: f64, dt: f64) -> f64 {
-    if late_ticks >= 1.0 {
-        allowed.max(late_ticks * dt)
+/// `max_age`: the largest lateness of the current burst of late steps (a step a whole
+/// period behind or more), then a step less at each step on time, so that the neighbours'
+/// own catch-up states have time to come after a stall of the whole machine. On time,
+/// nothing.
+pub fn catch_up(allowed: f64, late_periods: f64, dt: f64) -> f64 {
+    if late_periods >= 1.0 {
+        allowed.max(late_periods * dt)
     } else {
         (allowed - dt).max(0.0)
     }
