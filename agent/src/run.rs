@@ -252,22 +252,35 @@ fn measured() -> Measured {
 /// Feed the core until it is done, and carry out what it asks. Its realtime steps are
 /// among its timeouts: a late one is due at once, so a frozen process catches its clock up
 /// by itself, one step per turn of this loop.
+///
+/// One timer serves every deadline, reset only when the deadline moves, as the tokio
+/// interval of the realtime steps was before: the loop turns for every state heard, and
+/// with a timer made anew at every turn the steps of a loaded 5-ship mesh came much later
+/// (the partition test of `real_networks.rs` failed in 4 of 5 runs, p99 lateness up to
+/// 440 ms).
 async fn drive(
     core: &mut Core,
     mut hands: Hands<'_>,
     rx: &mut UnboundedReceiver<Heard>,
     shutdown: &mut std::pin::Pin<&mut impl Future<Output = ()>>,
 ) -> Result<Outcome> {
+    let timer = tokio::time::sleep(Duration::ZERO);
+    tokio::pin!(timer);
+    let mut set_for = None;
     loop {
-        let deadline = core.poll_timeout().map(tokio::time::Instant::from_std);
+        let deadline = core.poll_timeout();
+        if deadline != set_for {
+            if let Some(at) = deadline {
+                timer.as_mut().reset(tokio::time::Instant::from_std(at));
+            }
+            set_for = deadline;
+        }
         tokio::select! {
             heard = rx.recv() => {
                 let Some(heard) = heard else { bail!("zenoh session ended") };
                 take_all(core, rx, heard);
             }
-            _ = async { tokio::time::sleep_until(deadline.expect("guarded")).await }, if deadline.is_some() => {
-                core.handle_timeout(now());
-            }
+            _ = &mut timer, if set_for.is_some() => core.handle_timeout(now()),
             _ = shutdown.as_mut() => core.handle(Input::Interrupt, now()),
         }
         while let Some(effect) = core.poll() {
