@@ -61,10 +61,17 @@ fn a_fleet_on_lazily_computed_fields_sails_exactly_as_on_fields_computed_up_fron
     let s = scenario("configs/thesis-4-case1.toml");
     let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
     let ship = received(&s, &world);
-    assert_eq!(
-        ship.fields.chunks_computed().0,
-        0,
-        "nothing computed before it is read"
+    // Before any ship reads them, only the chunks under the plan are computed (its
+    // clearance, sampled once at set-up for the followers' trail).
+    let (computed, all) = ship.fields.chunks_computed();
+    let under_plan = ship.fields.chunks_near(
+        &ship.path.timed.samples,
+        2.0 * ship.map.resolution(),
+        ship.path.timed.start(),
+    );
+    assert!(
+        computed <= under_plan.len(),
+        "{computed} of {all} chunks computed at set-up"
     );
     let mut eager = Vec::new();
     let a = simulate(&s, &world, |states, _| eager.extend_from_slice(states));

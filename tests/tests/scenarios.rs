@@ -2,9 +2,10 @@
 
 use shoal_tests::{coordinator, shipped_scenarios, summary};
 
-/// Each adaptive scenario reaches the goal with no obstacle or ship collision and ends
-/// back in its normal shape within 1 m; each fixed-deviation scenario (section 3.2.2)
-/// shows its collision with land.
+/// Each adaptive scenario, and each with the safety filter on, reaches the goal with no
+/// obstacle or ship collision and ends back in its normal shape within 1 m; the
+/// fixed-deviation scenario without the filter (section 3.2.2) shows its collision with
+/// land.
 #[test]
 fn every_shipped_scenario_runs_to_its_thesis_outcome() {
     let scenarios = shipped_scenarios();
@@ -30,7 +31,7 @@ fn every_shipped_scenario_runs_to_its_thesis_outcome() {
         );
         let sum = summary(out.path());
         let name = path.display();
-        if s.formation.adapt.adaptive {
+        if s.formation.adapt.adaptive || s.safety.enabled {
             assert_eq!(sum["reached_goal"], true, "{name}");
             assert_eq!(sum["settled"], true, "{name}");
             assert_eq!(sum["obstacle_collisions"], 0, "{name}");

@@ -21,6 +21,18 @@ pub enum Kind {
     LeaderPathRegained,
     /// Reported by a ship: it held for `hold_time` without a path and stopped.
     SafeStop,
+    /// Reported by a ship: its safety filter changed the law's command (after a second or
+    /// more without).
+    SafetyEngaged,
+    /// Reported by a ship: its safety filter left the commands untouched for a second;
+    /// the largest correction of the episode (m/s).
+    SafetyReleased { max_correction: f64 },
+    /// Reported by a ship: no velocity kept every barrier; it kept clear of land only, or
+    /// stood still.
+    SafetyInfeasible,
+    /// Reported by a ship: it fell in behind the leader along its wake (`trailing`), or
+    /// rejoined the formation.
+    FormationTrail { trailing: bool },
     /// The coordinator saw the ship's liveliness token go away.
     ShipDead,
     /// The coordinator has heard nothing from the ship for longer than its silence limit.
@@ -39,6 +51,10 @@ impl From<ShipEvent> for Kind {
             ShipEvent::LeaderPathLost => Kind::LeaderPathLost,
             ShipEvent::LeaderPathRegained => Kind::LeaderPathRegained,
             ShipEvent::SafeStop => Kind::SafeStop,
+            ShipEvent::SafetyEngaged => Kind::SafetyEngaged,
+            ShipEvent::SafetyReleased { max_correction } => Kind::SafetyReleased { max_correction },
+            ShipEvent::SafetyInfeasible => Kind::SafetyInfeasible,
+            ShipEvent::FormationTrail { trailing } => Kind::FormationTrail { trailing },
         }
     }
 }

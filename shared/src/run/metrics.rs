@@ -233,7 +233,7 @@ impl Monitor {
             goal: s.leader.goal,
             goal_tolerance: s.leader.goal_tolerance,
             settle_tolerance: s.formation.settle_tolerance,
-            min_separation: s.min_separation,
+            min_separation: s.safety.min_separation,
             normal,
             leader: s.leader_id(),
             last: vec![None; n],

@@ -2,6 +2,8 @@
 //! leader's planned path, and each ship built from them. The simulator and the agent
 //! both set up through here.
 
+use crate::control::corridor::Corridor;
+use crate::control::safety::Guard;
 use std::sync::Arc;
 
 use crate::control::graph::ShipId;
@@ -46,6 +48,8 @@ pub struct World {
     pub map: Arc<GridMap>,
     pub fields: Arc<Fields>,
     pub path: Arc<PlannedPath>,
+    /// The plan's clearance along it, for the followers' trail.
+    pub corridor: Arc<Corridor>,
 }
 
 impl World {
@@ -57,10 +61,12 @@ impl World {
         check(s, &map)?;
         let fields = Fields::new(&map, s.potential);
         let path = plan(&map, &fields, &s.leader, &s.planner)?;
+        let corridor = Corridor::new(&path.timed, &fields, map.resolution());
         Ok(Self {
             map: Arc::new(map),
             fields: Arc::new(fields),
             path: Arc::new(path),
+            corridor: Arc::new(corridor),
         })
     }
 
@@ -81,10 +87,14 @@ impl World {
             ))));
         }
         let map = Arc::new(map);
+        let fields = Fields::lazy(map.clone(), s.potential);
+        // (The fields along the plan, computed here once rather than inside a step.)
+        let corridor = Corridor::new(&path.timed, &fields, map.resolution());
         Ok(Self {
-            fields: Arc::new(Fields::lazy(map.clone(), s.potential)),
+            fields: Arc::new(fields),
             map,
             path: Arc::new(path),
+            corridor: Arc::new(corridor),
         })
     }
 
@@ -139,6 +149,29 @@ impl World {
             reference: path,
             leader: s.leader_id(),
         };
-        Ship::follower(setup, s.dt, policy)
+        let graph = &s.formation.graph;
+        // The in-neighbours that hear this ship too share its barriers.
+        let mutual = graph
+            .in_links(id)
+            .iter()
+            .map(|&(j, _)| j)
+            .filter(|&j| graph.in_links(j).iter().any(|&(k, _)| k == id))
+            .collect();
+        let guard = Guard::new(
+            s.safety,
+            self.map.resolution(),
+            setup.params.max_speed,
+            s.fastest_ship(),
+            s.dt,
+        );
+        // Ship i trails i stations of `trail_spacing` behind the leader.
+        let behind = id as f64 * s.safety.trail_spacing;
+        Ship::follower(setup, s.dt, policy).with_safety(
+            guard,
+            self.map.clone(),
+            mutual,
+            self.corridor.clone(),
+            behind,
+        )
     }
 }

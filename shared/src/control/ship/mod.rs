@@ -23,6 +23,7 @@
 mod kinetic;
 mod link;
 mod state;
+mod trail;
 
 use std::sync::Arc;
 
@@ -32,17 +33,20 @@ pub use state::{
     FollowerParams, Mode, ShipEvent, ShipState, NO_PATH,
 };
 
+use crate::control::corridor::Corridor;
 use crate::control::dynamics::DynamicsSpec;
 use crate::control::dynamics::Environment;
 use crate::control::faults::{FaultCommand, FaultPlan, LiveFaults};
-use crate::control::formation::Frame;
+use crate::control::formation::{to_world, Frame};
 use crate::control::graph::ShipId;
+use crate::control::safety::{Change, Guard, Other, SafetyStats, Share};
 use crate::geometry::field::Fields;
-use crate::geometry::map::{Corners, Vec2};
+use crate::geometry::map::{Corners, GridMap, Vec2};
 use crate::planning::planner::TimedPath;
 
 use kinetic::Kinetic;
 use link::{Judge, Link};
+use trail::Trail;
 
 /// How a ship treats its in-links (from the scenario's `[comms]`).
 #[derive(Debug, Clone)]
@@ -118,6 +122,25 @@ pub struct Ship {
     /// Realtime: simulated seconds a neighbour's state may be older than `max_age` for
     /// this step, while the ship's own clock catches up ([`Ship::step_latest_catching_up`]).
     catch_up: f64,
+    /// The safety filter between a follower's law and its model, when enabled.
+    safety: Option<Box<Safety>>,
+}
+
+/// A follower's safety filter and what it needs.
+#[derive(Debug, Clone)]
+struct Safety {
+    guard: Guard,
+    map: Arc<GridMap>,
+    /// The in-neighbours that also hear this ship (they share its barrier).
+    mutual: Vec<ShipId>,
+    /// Reused every step: the ships known now.
+    others: Vec<Other>,
+    /// Where the leader's plan was last looked up.
+    plan_cursor: usize,
+    /// The leader's position at the step's time, by its plan.
+    lead_now: Vec2,
+    /// Falling in behind the leader when the formation's place cannot be reached.
+    trail: Trail,
 }
 
 impl Ship {
@@ -140,6 +163,7 @@ impl Ship {
             path_cursor: 0,
             kinetic: None,
             catch_up: 0.0,
+            safety: None,
         }
     }
 
@@ -227,6 +251,44 @@ impl Ship {
         self.kinetic = Some(Box::new(Kinetic::new(spec, env)));
         self.state.psi = psi;
         self
+    }
+
+    /// Filter a follower's command for safety ([`crate::control::safety`]) on `map`, with
+    /// `mutual` the in-neighbours that hear this ship too, and let it fall in `behind`
+    /// metres of the plan behind the leader (`corridor`, the plan's clearance) when its
+    /// place cannot be reached. The leader is not filtered: its plan keeps
+    /// `min_clearance` from land. Under a kinetic model the filter is not applied (its
+    /// barriers hold for the point model's motion only).
+    pub fn with_safety(
+        mut self,
+        guard: Guard,
+        map: Arc<GridMap>,
+        mutual: Vec<ShipId>,
+        corridor: Arc<Corridor>,
+        behind: f64,
+    ) -> Self {
+        if !self.is_leader() && guard.params().enabled {
+            self.safety = Some(Box::new(Safety {
+                guard,
+                map,
+                mutual,
+                others: Vec::new(),
+                plan_cursor: 0,
+                lead_now: Vec2::zeros(),
+                trail: Trail::new(corridor, behind),
+            }));
+        }
+        self
+    }
+
+    /// Whether the follower is falling in behind the leader.
+    pub fn trailing(&self) -> bool {
+        self.safety.as_ref().is_some_and(|s| s.trail.on())
+    }
+
+    /// The safety filter's totals (`None` without one).
+    pub fn safety_stats(&self) -> Option<SafetyStats> {
+        self.safety.as_ref().map(|s| s.guard.stats())
     }
 
     /// Continue from a known state (a restarted ship rejoining a realtime run).
@@ -398,7 +460,66 @@ impl Ship {
         };
         let (dt, own) = (self.dt, &self.state);
         let next = match &mut self.kinetic {
-            None => follower_step(force, heading, params, dt, own, neighbours),
+            None => {
+                let mut next = follower_step(force, heading, params, dt, own, neighbours);
+                if let Some(safety) = &mut self.safety {
+                    let tracking = matches!(mode, Mode::Normal | Mode::Degraded);
+                    // The places the law may take it to: S1 and, adaptive, S2.
+                    let normal = to_world(params.normal, heading);
+                    let places = if params.adapt.adaptive {
+                        [normal, to_world(params.safe, heading)]
+                    } else {
+                        [normal; 2]
+                    };
+                    let mut left = false;
+                    let carrot = if tracking {
+                        safety.trail.command(
+                            own.pos,
+                            own.t,
+                            dt,
+                            reference,
+                            places,
+                            params.max_speed,
+                            &mut left,
+                        )
+                    } else {
+                        None
+                    };
+                    if left {
+                        log.push(ShipEvent::FormationTrail { trailing: false });
+                    }
+                    let want = carrot.as_ref().map_or(next.vel, |c| c.want);
+                    let v = safety.filter(
+                        own,
+                        want,
+                        params.max_speed,
+                        fields,
+                        &self.links,
+                        (leader, reference),
+                        self.policy.max_age,
+                        dt,
+                        &mut log,
+                    );
+                    if let Some(c) = &carrot {
+                        next.dev = c.dev;
+                        next.dev_rate = (c.dev - own.dev) / dt;
+                    }
+                    if v != next.vel || carrot.is_some() {
+                        next.pos = own.pos + v * dt;
+                        next.vel = v;
+                    }
+                    if carrot.is_none() && tracking {
+                        let off = (own.pos - (safety.lead_now + own.dev)).norm();
+                        if safety.trail.held(own.pos, own.t, reference, v != want, off) {
+                            log.push(ShipEvent::FormationTrail { trailing: true });
+                        }
+                    }
+                }
+                next
+            }
+            // (A hull's command is a wish its guidance works towards over several steps:
+            // the point model's barriers do not bound where it goes, so hulls are not
+            // filtered yet.)
             Some(kin) => {
                 let c = follower_command(force, heading, params, dt, own, neighbours);
                 kin.follow(own, c, dt)
@@ -413,6 +534,76 @@ impl Ship {
             leader_hops,
             ..next
         };
+    }
+}
+
+impl Safety {
+    /// The law's velocity `want` through the filter, against land, the leader (where its
+    /// plan puts it: a point leader follows its plan exactly, heard or not) and the
+    /// other in-neighbours heard within `max_age`.
+    #[allow(clippy::too_many_arguments)]
+    fn filter(
+        &mut self,
+        own: &ShipState,
+        want: Vec2,
+        max_axis: f64,
+        fields: &Fields,
+        links: &[Link],
+        (leader, plan): (ShipId, &TimedPath),
+        max_age: f64,
+        dt: f64,
+        log: &mut EventLog,
+    ) -> Vec2 {
+        let t = own.t;
+        self.others.clear();
+        let at = plan.position_from(t, &mut self.plan_cursor);
+        self.lead_now = at;
+        if (at - own.pos).norm() < self.guard.ships_window() {
+            // The leader's next step as it computes it (`leader_state_after`).
+            let next = plan.position_from(t + dt, &mut self.plan_cursor);
+            self.others.push(Other {
+                pos: at,
+                vel: (next - at) / dt,
+                share: Share::Full,
+            });
+        }
+        for l in links.iter().filter(|l| l.from != leader) {
+            let Some(s) = l.last.filter(|s| t - s.t <= max_age + 1e-9) else {
+                continue;
+            };
+            let s = s.extrapolated(t);
+            let share = if self.mutual.contains(&l.from) {
+                Share::Half
+            } else {
+                Share::Blind {
+                    speed: max_axis * std::f64::consts::SQRT_2,
+                }
+            };
+            self.others.push(Other {
+                pos: s.pos,
+                vel: s.vel,
+                share,
+            });
+        }
+        self.guard.filter(
+            own.pos,
+            want,
+            max_axis,
+            &self.map,
+            fields,
+            &self.others,
+            dt,
+            t,
+            |c| {
+                log.push(match c {
+                    Change::Engaged => ShipEvent::SafetyEngaged,
+                    Change::Released { max_correction } => {
+                        ShipEvent::SafetyReleased { max_correction }
+                    }
+                    Change::Infeasible => ShipEvent::SafetyInfeasible,
+                })
+            },
+        )
     }
 }
 

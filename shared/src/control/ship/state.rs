@@ -265,11 +265,29 @@ pub fn leader_state_after(
 /// Changes in a ship's connectivity, in the order they happen.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum ShipEvent {
-    LinkLost { from: ShipId },
-    LinkRestored { from: ShipId },
+    LinkLost {
+        from: ShipId,
+    },
+    LinkRestored {
+        from: ShipId,
+    },
     LeaderPathLost,
     LeaderPathRegained,
     SafeStop,
+    /// The safety filter changed the law's command, after a second or more without.
+    SafetyEngaged,
+    /// The safety filter left the commands untouched for a second; the largest
+    /// correction of the episode (m/s).
+    SafetyReleased {
+        max_correction: f64,
+    },
+    /// No velocity kept every barrier: the ship kept clear of land only, or stood still.
+    SafetyInfeasible,
+    /// The follower fell in behind the leader along its wake (`true`), or rejoined the
+    /// formation (`false`).
+    FormationTrail {
+        trailing: bool,
+    },
 }
 
 /// An event with when and where it happened.

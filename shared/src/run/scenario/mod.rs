@@ -23,6 +23,7 @@ pub use values::ScenarioError;
 
 use crate::control::dynamics::Environment;
 use crate::control::graph::ShipId;
+use crate::control::safety::SafetyParams;
 use crate::control::ship::FollowerParams;
 use crate::geometry::field::PotentialParams;
 use crate::geometry::map::{GridMap, Vec2};
@@ -45,8 +46,8 @@ pub struct Scenario {
     pub leader: LeaderSpec,
     pub formation: FormationSpec,
     pub followers: Vec<FollowerSpec>,
-    /// Ships closer than this (m) count as a ship collision.
-    pub min_separation: f64,
+    /// `[safety]`: the filter's parameters; `min_separation` also counts collisions.
+    pub safety: SafetyParams,
     pub comms: CommsSpec,
     /// How the ships move (`[dynamics]`, the thesis's point by default).
     pub dynamics: DynamicsSpec,
@@ -56,6 +57,25 @@ pub struct Scenario {
     /// caller reads it and gives its text to [`Scenario::set_current_csv`].
     pub current_file: Option<String>,
     leader_lines: LeaderLines,
+}
+
+/// `[safety]` validated: distances positive, the gain in (0, 1].
+fn safety(raw: &raw::RawSafety) -> Result<SafetyParams> {
+    let gain = raw.barrier_gain;
+    if !(gain > 0.0 && gain <= 1.0) {
+        return Err(invalid(
+            "safety.barrier_gain",
+            None,
+            format!("must be in (0, 1], got {gain}"),
+        ));
+    }
+    Ok(SafetyParams {
+        enabled: raw.enabled,
+        min_clearance: positive("safety.min_clearance", raw.min_clearance)?,
+        min_separation: positive("safety.min_separation", raw.min_separation)?,
+        barrier_gain: gain,
+        trail_spacing: positive("safety.trail_spacing", raw.trail_spacing)?,
+    })
 }
 
 /// The most cells the potential's influence may span: the fields keep squared distances
@@ -101,7 +121,7 @@ impl Scenario {
             leader,
             formation,
             followers,
-            min_separation: positive("safety.min_separation", raw.safety.min_separation)?,
+            safety: safety(&raw.safety)?,
             comms,
             dynamics,
             current_file: raw.environment.current_file.clone(),

@@ -132,14 +132,27 @@ impl Default for RawFormation {
 #[derive(Debug, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RawSafety {
-    /// Ships closer than this (m) count as a ship collision.
+    /// Whether the safety filter runs.
+    pub enabled: bool,
+    /// The least distance (m) a follower keeps from land and the map's edge.
+    pub min_clearance: f64,
+    /// Ships closer than this (m) count as a ship collision; the filter keeps them apart.
     pub min_separation: f64,
+    /// The barrier gain γ in (0, 1].
+    pub barrier_gain: f64,
+    /// Metres of path between followers falling in behind the leader.
+    pub trail_spacing: f64,
 }
 
 impl Default for RawSafety {
     fn default() -> Self {
+        let d = crate::control::safety::SafetyParams::default();
         Self {
-            min_separation: 2.0,
+            enabled: d.enabled,
+            min_clearance: d.min_clearance,
+            min_separation: d.min_separation,
+            barrier_gain: d.barrier_gain,
+            trail_spacing: d.trail_spacing,
         }
     }
 }

@@ -17,7 +17,7 @@ fn small_scenario_parses_with_thesis_defaults() {
     assert_eq!(s.potential, PotentialParams::default());
     assert_eq!(s.formation.gamma, 1.0);
     assert_eq!(s.formation.max_speed, 8.0);
-    assert_eq!(s.min_separation, 2.0);
+    assert_eq!(s.safety.min_separation, 2.0);
     assert_eq!(s.comms.max_age, 0.5);
     assert_eq!(s.comms.hold_time, 10.0);
     assert_eq!(s.comms.faults, FaultPlan::none(3));

@@ -1,0 +1,159 @@
+//! A follower that falls in behind the leader along its wake when the safety filter keeps
+//! holding it off its place in the formation (a mole, a bay, the far side of an island),
+//! and rejoins the formation once its place is clear water again. The wake is water by
+//! construction: the plan keeps `min_clearance` from land.
+//!
+//! Falling in: after [`HELD`] seconds in which the filter acted every step and the ship
+//! stayed more than [`OFF_PLACE`] metres from its reference, it picks the farthest station
+//! of the plan, behind the leader, whose clear disc holds it (the straight way there is
+//! water), or the nearest station if none does. A carrot starts there and runs along the
+//! path while the ship keeps up, to `behind` metres of path behind the leader.
+//!
+//! Rejoining: once the carrot has arrived, the ship is on it, [`HELD`] seconds have passed,
+//! and the ship's normal (or else safe) place beside the leader lies in the clear disc of
+//! its own station, the law takes over again; the deviation it starts from is the one it
+//! published while trailing, so its reference moves back at the law's deviation rate.
+
+use std::sync::Arc;
+
+use crate::control::consensus::saturate;
+use crate::control::corridor::{Corridor, STATION};
+use crate::geometry::map::Vec2;
+use crate::planning::planner::TimedPath;
+
+/// Seconds held off the reference before falling in, and the least time in trail.
+pub const HELD: f64 = 2.0;
+/// Metres from the reference that count as held off it.
+pub const OFF_PLACE: f64 = 5.0;
+/// The carrot runs on only while the ship is this close to it (m).
+const KEEP_UP: f64 = 3.0;
+/// The margin kept inside a clear disc (m).
+const MARGIN: f64 = 1.5;
+
+/// A follower's trail state.
+#[derive(Debug, Clone)]
+pub(super) struct Trail {
+    corridor: Arc<Corridor>,
+    /// Metres of path behind the leader it keeps while trailing.
+    behind: f64,
+    on: bool,
+    since: f64,
+    /// The carrot's arc length.
+    sigma: f64,
+    held_since: Option<f64>,
+}
+
+/// What the trail wants this step.
+pub(super) struct Carrot {
+    /// The velocity towards the carrot, bounded per axis.
+    pub want: Vec2,
+    /// The deviation to publish: the carrot less the leader's next position, so that a
+    /// neighbour's estimate of the leader (ξ_j - δ_j) stays right.
+    pub dev: Vec2,
+}
+
+impl Trail {
+    pub fn new(corridor: Arc<Corridor>, behind: f64) -> Self {
+        Self {
+            corridor,
+            behind,
+            on: false,
+            since: 0.0,
+            sigma: 0.0,
+            held_since: None,
+        }
+    }
+
+    pub fn on(&self) -> bool {
+        self.on
+    }
+
+    /// While trailing: the carrot's command for the step from `pos` at `t` to `t + dt`,
+    /// or `None` (and the trail left: `left` is set) once the ship may rejoin, its places
+    /// beside the leader being `places` (normal first, in world axes).
+    #[allow(clippy::too_many_arguments)]
+    pub fn command(
+        &mut self,
+        pos: Vec2,
+        t: f64,
+        dt: f64,
+        plan: &TimedPath,
+        places: [Vec2; 2],
+        max_axis: f64,
+        left: &mut bool,
+    ) -> Option<Carrot> {
+        if !self.on {
+            return None;
+        }
+        let c = &self.corridor;
+        let lead_next = plan.position(t + dt);
+        let goal = (c.station_at(t + dt) - self.behind).max(0.0);
+        let here = plan.position(c.time_of(self.sigma));
+        let arrived = self.sigma >= goal - 0.5;
+        if arrived && t - self.since >= HELD && (pos - here).norm() < 2.0 {
+            let heading = plan.heading(t + dt);
+            let tangent = Vec2::new(heading.cos(), heading.sin());
+            let lead_s = c.station_at(t + dt);
+            let fits = places.iter().any(|&d| {
+                let s = lead_s + d.dot(&tangent);
+                let at = plan.position(c.time_of(s));
+                c.holds(s, at, lead_next + d, MARGIN)
+            });
+            if fits {
+                self.on = false;
+                *left = true;
+                return None;
+            }
+        }
+        let from = self.sigma;
+        if (pos - here).norm() < KEEP_UP && self.sigma < goal {
+            self.sigma = (self.sigma + max_axis * 0.7 * dt).min(goal);
+        }
+        let target = plan.position(c.time_of(self.sigma));
+        let carrot_vel = (target - plan.position(c.time_of(from))) / dt;
+        Some(Carrot {
+            want: saturate(carrot_vel + (target - pos), max_axis),
+            dev: target - lead_next,
+        })
+    }
+
+    /// After the filter, under the law: whether the ship now falls in (`true` once), given
+    /// whether the filter acted and how far the ship is from its reference.
+    pub fn held(&mut self, pos: Vec2, t: f64, plan: &TimedPath, acted: bool, off: f64) -> bool {
+        if self.on || !acted || off <= OFF_PLACE {
+            self.held_since = None;
+            return false;
+        }
+        let since = *self.held_since.get_or_insert(t);
+        if t - since < HELD - 1e-9 {
+            return false;
+        }
+        self.held_since = None;
+        self.on = true;
+        self.since = t;
+        self.sigma = self.entry(pos, t, plan);
+        true
+    }
+
+    /// Where the carrot starts: the farthest station behind the leader whose clear disc
+    /// holds `pos`, or the nearest station.
+    fn entry(&self, pos: Vec2, t: f64, plan: &TimedPath) -> f64 {
+        let c = &self.corridor;
+        let last = c.station_at(t);
+        let (mut best, mut nearest, mut nearest_d) = (None, 0.0, f64::INFINITY);
+        let mut cursor = 0;
+        let mut s = 0.0;
+        while s <= last {
+            let at = plan.position_from(c.time_of(s), &mut cursor);
+            let d = (pos - at).norm();
+            if c.holds(s, at, pos, MARGIN) {
+                best = Some(s);
+            }
+            if d < nearest_d {
+                (nearest, nearest_d) = (s, d);
+            }
+            s += STATION;
+        }
+        best.unwrap_or(nearest)
+    }
+}

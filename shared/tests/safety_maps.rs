@@ -1,0 +1,329 @@
+//! The safety filter on maps nobody tuned for: seeded random islands, rocks, moles, bays
+//! and turns, each with the thesis's case-1 fleet and a 20-ship fleet, point model. Every
+//! run where the leader has a path (a plan that keeps `min_clearance` from land) must keep
+//! every ship off land and `min_clearance` clear of it, keep every pair of ships
+//! `min_separation` apart, and bring the leader to its goal; the tally is printed, and a
+//! single unsafe run fails.
+
+use shared::geometry::map::Vec2;
+use shared::run::scenario::Scenario;
+use shared::run::sim::simulate;
+use shared::run::world::World;
+
+/// xorshift64*: the maps are the same on every machine.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+const W: f64 = 1200.0;
+const H: f64 = 450.0;
+const START: [f64; 2] = [150.0, 225.0];
+const GOAL: [f64; 2] = [1100.0, 225.0];
+
+/// The kinds of map, one per seed in turn.
+const KINDS: [&str; 4] = ["islands", "rocks and moles", "bays", "turns"];
+
+fn circle(x: f64, y: f64, r: f64) -> String {
+    format!("  {{ type = \"circle\", center = [{x:.1}, {y:.1}], radius = {r:.1} }},\n")
+}
+
+fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> String {
+    format!("  {{ type = \"rect\", min = [{x0:.1}, {y0:.1}], max = [{x1:.1}, {y1:.1}] }},\n")
+}
+
+/// A star-shaped polygon of `n` corners around (x, y), radii between `r/2` and `r`.
+fn blob(rng: &mut Rng, x: f64, y: f64, r: f64) -> String {
+    let n = 5 + (rng.next() * 5.0) as usize;
+    let pts: Vec<String> = (0..n)
+        .map(|i| {
+            let a = i as f64 / n as f64 * std::f64::consts::TAU;
+            let rr = rng.range(r * 0.5, r);
+            format!("[{:.1}, {:.1}]", x + rr * a.cos(), y + rr * a.sin())
+        })
+        .collect();
+    format!(
+        "  {{ type = \"polygon\", points = [{}] }},\n",
+        pts.join(", ")
+    )
+}
+
+/// The obstacles of map `seed`: land on the leader's way, so that it goes round.
+fn obstacles(seed: u64) -> String {
+    let mut rng = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+    let mut o = String::new();
+    match KINDS[seed as usize % KINDS.len()] {
+        "islands" => {
+            for _ in 0..2 + (rng.next() * 4.0) as usize {
+                let (x, y) = (rng.range(350.0, 950.0), rng.range(145.0, 305.0));
+                if rng.next() < 0.5 {
+                    o += &circle(x, y, rng.range(15.0, 55.0));
+                } else {
+                    let r = rng.range(25.0, 70.0);
+                    o += &blob(&mut rng, x, y, r);
+                }
+            }
+        }
+        "rocks and moles" => {
+            // Shores top and bottom, moles out from them, rocks between.
+            o += &rect(0.0, 0.0, W, 30.0);
+            o += &rect(0.0, H - 30.0, W, H);
+            for _ in 0..2 + (rng.next() * 3.0) as usize {
+                let x = rng.range(350.0, 950.0);
+                let w = rng.range(8.0, 25.0);
+                let len = rng.range(80.0, 170.0);
+                if rng.next() < 0.5 {
+                    o += &rect(x, 0.0, x + w, 30.0 + len);
+                } else {
+                    o += &rect(x, H - 30.0 - len, x + w, H);
+                }
+            }
+            for _ in 0..4 + (rng.next() * 6.0) as usize {
+                let (x, y) = (rng.range(300.0, 1000.0), rng.range(60.0, 390.0));
+                o += &circle(x, y, rng.range(2.0, 8.0));
+            }
+        }
+        "bays" => {
+            // A coast along the top with bays cut into it (the land between them as
+            // blocks), and an island or two off it.
+            let coast = rng.range(300.0, 360.0);
+            let mut x = 0.0;
+            while x < W {
+                let land = rng.range(60.0, 200.0);
+                o += &rect(x, coast, (x + land).min(W), H);
+                x += land + rng.range(40.0, 120.0);
+            }
+            for _ in 0..1 + (rng.next() * 2.0) as usize {
+                let (x, y) = (rng.range(400.0, 900.0), rng.range(120.0, 220.0));
+                let r = rng.range(20.0, 45.0);
+                o += &blob(&mut rng, x, y, r);
+            }
+        }
+        _ => {
+            // Turns: staggered capes from either shore make the leader zig-zag.
+            let n = 2 + (rng.next() * 2.0) as usize;
+            for i in 0..n {
+                let x = 350.0 + i as f64 * 600.0 / n as f64 + rng.range(-40.0, 40.0);
+                let reach = rng.range(190.0, 250.0);
+                let w = rng.range(20.0, 60.0);
+                if i % 2 == 0 {
+                    o += &rect(x, 0.0, x + w, reach);
+                } else {
+                    o += &rect(x, H - reach, x + w, H);
+                }
+            }
+        }
+    }
+    o
+}
+
+/// Case 1's fleet (thesis-4-case1.toml's formation) or a 20-ship V in two wings.
+fn fleet(twenty: bool) -> String {
+    if !twenty {
+        return "[formation]\n\
+            adjacency = [[0,0,0,0,1],[1,0,0,0,1],[0,0,0,1,1],[0,0,0,0,1],[0,0,0,0,0]]\n\
+            normal = \"S1\"\nsafe = \"S2\"\ngamma = 1.0\nmax_speed = 8.0\nadaptive = true\n"
+            .to_string()
+            + &[
+                ([-50.0, 100.0], [-50.0, 0.0]),
+                ([-25.0, 50.0], [-25.0, 0.0]),
+                ([-25.0, -50.0], [-12.5, 0.0]),
+                ([-50.0, -100.0], [-37.5, 0.0]),
+            ]
+            .iter()
+            .map(|(s1, s2)| follower(*s1, *s2))
+            .collect::<String>();
+    }
+    // Ship i (1-based) in wing i % 2, rank (i + 1) / 2; it hears the ship ahead of it in
+    // its wing (the leader for the first rank) and the leader.
+    let n: usize = 19;
+    let mut rows = Vec::new();
+    let mut ships = String::new();
+    for i in 1..=n {
+        let rank = i.div_ceil(2);
+        let side = if i % 2 == 1 { 1.0 } else { -1.0 };
+        let s1 = [-12.0 * rank as f64, side * 10.0 * rank as f64];
+        let s2 = [-12.0 * rank as f64 - 6.0 * (i % 2) as f64, side * 2.0];
+        ships += &follower(s1, s2);
+        let mut row = vec![0; n + 1];
+        row[n] = 1;
+        if rank > 1 {
+            row[i - 3] = 1;
+        }
+        rows.push(row);
+    }
+    rows.push(vec![0; n + 1]);
+    let adj: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            format!(
+                "[{}]",
+                r.iter()
+                    .map(|v| v.to_string())
+                    .collect::<Vec<_>>()
+                    .join(",")
+            )
+        })
+        .collect();
+    format!(
+        "[formation]\nadjacency = [{}]\nnormal = \"S1\"\nsafe = \"S2\"\ngamma = 1.0\n\
+         max_speed = 8.0\nadaptive = true\n{ships}",
+        adj.join(",")
+    )
+}
+
+fn follower(s1: [f64; 2], s2: [f64; 2]) -> String {
+    format!(
+        "[[follower]]\nstart = [{:.1}, {:.1}]\nS1 = [{:.1}, {:.1}]\nS2 = [{:.1}, {:.1}]\n",
+        START[0] + s1[0],
+        START[1] + s1[1],
+        s1[0],
+        s1[1],
+        s2[0],
+        s2[1]
+    )
+}
+
+fn scenario(seed: u64, twenty: bool) -> String {
+    format!(
+        "name = \"random-{seed}\"\ndt = 0.05\nmax_steps = 12000\nseed = {seed}\n\
+         [map]\nsize = [{W}, {H}]\nresolution = 1.0\nobstacles = [\n{}]\n\
+         [leader]\nstart = [{}, {}]\ngoal = [{}, {}]\nspeed = 2.5\ngoal_tolerance = 1.0\n{}",
+        obstacles(seed),
+        START[0],
+        START[1],
+        GOAL[0],
+        GOAL[1],
+        fleet(twenty)
+    )
+}
+
+/// What one run came to, or why it does not count (no safe plan, a start on land).
+enum Run {
+    NoPath(String),
+    Done { safe: bool, line: String },
+}
+
+fn run(seed: u64, twenty: bool) -> Run {
+    let text = scenario(seed, twenty);
+    let s = Scenario::parse(&text).unwrap_or_else(|e| panic!("seed {seed}: {e}\n{text}"));
+    let map = s.build_map(None).unwrap();
+    let world = match World::prepare(&s, map) {
+        Ok(w) => w,
+        Err(e) => return Run::NoPath(e.to_string()),
+    };
+    // "The leader has a path": a plan keeping min_clearance (and a cell) from land.
+    let timed = &world.path.timed;
+    let plan_clear = (0..=(timed.duration() / s.dt) as u64)
+        .map(|k| world.fields.clearance(timed.position(k as f64 * s.dt)))
+        .fold(f64::INFINITY, f64::min);
+    if plan_clear < s.safety.min_clearance + world.map.resolution() {
+        return Run::NoPath(format!("the plan passes {plan_clear:.1} m from land"));
+    }
+    // The pairs the filter keeps apart: every follower with the leader, and two ships
+    // of which one hears the other.
+    let n = s.ships();
+    let graph = &s.formation.graph;
+    let known = |i: usize, j: usize| {
+        let hears = |a: usize, b: usize| {
+            graph
+                .in_links(a as u32 + 1)
+                .iter()
+                .any(|&(k, _)| k as usize == b + 1)
+        };
+        j == n - 1 || hears(i, j) || hears(j, i)
+    };
+    let mut min_gap = f64::INFINITY;
+    let mut known_pair = f64::INFINITY;
+    let mut last = Vec::new();
+    let sum = simulate(&s, &world, |states, _| {
+        for (i, a) in states.iter().enumerate() {
+            min_gap = min_gap.min(world.fields.clearance(a.pos));
+            for (j, b) in states.iter().enumerate().skip(i + 1) {
+                if known(i, j) {
+                    known_pair = known_pair.min((a.pos - b.pos).norm());
+                }
+            }
+        }
+        last = states.to_vec();
+    });
+    let leader = *last.last().unwrap();
+    let formation_error = last[..last.len() - 1]
+        .iter()
+        .map(|st| (st.pos - leader.pos - s.follower_params(st.ship).normal).norm())
+        .fold(0.0, f64::max);
+    let safe = sum.obstacle_collisions == 0
+        && known_pair >= s.safety.min_separation
+        && sum.reached_goal
+        && min_gap >= s.safety.min_clearance - 1e-9;
+    Run::Done {
+        safe,
+        line: format!(
+            "seed {seed:2} {:15} {:>8}: land {:4}, pairs under {} m {:4}, closest to land \
+             {min_gap:6.2} m, closest pair {:6.2} m (that hear each other {known_pair:6.2} m), \
+             arrived {}, end error {formation_error:6.1} m",
+            KINDS[seed as usize % KINDS.len()],
+            if twenty { "20 ships" } else { "case 1" },
+            sum.obstacle_collisions,
+            s.safety.min_separation,
+            sum.ship_collisions,
+            sum.min_separation_m,
+            sum.reached_goal,
+        ),
+    }
+}
+
+#[test]
+fn on_random_maps_no_ship_touches_land_or_another_ship_point_model() {
+    let (mut runs, mut unsafe_runs, mut skipped) = (0, Vec::new(), 0);
+    for seed in 1..=24 {
+        for twenty in [false, true] {
+            match run(seed, twenty) {
+                Run::NoPath(why) => {
+                    skipped += 1;
+                    eprintln!("seed {seed:2}: no safe plan ({why})");
+                }
+                Run::Done { safe, line } => {
+                    runs += 1;
+                    eprintln!("{line}");
+                    if !safe {
+                        unsafe_runs.push(line);
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "tally: {runs} runs, {} unsafe, {skipped} without a safe plan",
+        unsafe_runs.len()
+    );
+    assert!(runs >= 40, "only {runs} runs had a safe plan");
+    assert!(
+        unsafe_runs.is_empty(),
+        "unsafe:\n{}",
+        unsafe_runs.join("\n")
+    );
+}
+
+/// The maps are what they say: every kind puts land where a straight line from the
+/// start to the goal would cross it or pass near it.
+#[test]
+fn every_random_map_has_land_near_the_straight_way() {
+    for seed in 1..=24 {
+        let s = Scenario::parse(&scenario(seed, false)).unwrap();
+        let map = s.build_map(None).unwrap();
+        let near = (0..=950)
+            .map(|i| Vec2::new(START[0] + i as f64, START[1]))
+            .any(|p| (-60..=60).any(|dy| map.is_land(p + Vec2::new(0.0, dy as f64)) == Some(true)));
+        assert!(near, "seed {seed}: no land within 60 m of the straight way");
+    }
+}
