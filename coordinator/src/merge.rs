@@ -11,6 +11,7 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use shared::control::graph::ShipId;
 use shared::control::ship::ShipState;
+use shared::protocol::events::Record;
 use shared::protocol::record::ShipMeta;
 use shared::protocol::telemetry;
 use shared::protocol::telemetry::LinkSample;
@@ -245,8 +246,8 @@ fn read_records(dirs: &[PathBuf]) -> Result<Vec<ShipRecordDir>> {
     Ok(records)
 }
 
-/// Every ship's events up to `last`, in step order, written to `path`; how many.
-fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<usize> {
+/// Every ship's events up to `last`, in step order, written to `path`.
+fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<Vec<Record>> {
     let mut events = Vec::new();
     for r in records {
         // Every ship's record has its events file, empty or not.
@@ -267,7 +268,7 @@ fn write_events(records: &[ShipRecordDir], last: u64, path: PathBuf) -> Result<u
         text.push('\n');
     }
     std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(events.len())
+    Ok(events)
 }
 
 /// Every ship's link samples up to `last` (from the records' `links.csv`), written to
@@ -313,6 +314,7 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: b
         })
         .collect();
     base.add_network(&network);
+    base.add_safety(&events);
     let end = match rule {
         Some(rule) => serde_json::to_value(rule)?
             .as_str()
@@ -338,9 +340,10 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: b
     shoal_view::write(out, &s, &world, plots)?;
     let (run, steps) = (&summary.run, summary.base.steps + 1);
     shoal_io::say!(
-        "{run}: merged {} ship records, {steps} steps ({}), {events} events -> {}",
+        "{run}: merged {} ship records, {steps} steps ({}), {} events -> {}",
         records.len(),
         summary.end,
+        events.len(),
         out.display()
     );
     Ok(())

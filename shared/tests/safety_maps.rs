@@ -327,3 +327,128 @@ fn every_random_map_has_land_near_the_straight_way() {
         assert!(near, "seed {seed}: no land within 60 m of the straight way");
     }
 }
+
+fn fixture_run(
+    rel: &str,
+    edit: impl FnOnce(&mut toml::Table),
+) -> (
+    Scenario,
+    shared::run::metrics::Summary,
+    Vec<shared::control::ship::EventAt>,
+) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(rel);
+    let mut doc: toml::Table = std::fs::read_to_string(path).unwrap().parse().unwrap();
+    edit(&mut doc);
+    let s = Scenario::parse(&toml::to_string(&doc).unwrap()).unwrap();
+    let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+    let mut events = Vec::new();
+    let sum = simulate(&s, &world, |_, e| events.extend_from_slice(e));
+    (s, sum, events)
+}
+
+/// The bay the leader goes round: without the filter follower 3 sails through it (80
+/// ship-steps on land); with it, none, and the summary says how long the filter acted and
+/// by how much, as its events do.
+#[test]
+fn the_bay_fixture_stays_off_land_and_the_summary_counts_the_filter() {
+    let (_, off, _) = fixture_run("tests/fixtures/bay.toml", |d| {
+        d.insert(
+            "safety".into(),
+            toml::Value::Table(toml::toml! { enabled = false }),
+        );
+    });
+    assert!(
+        off.obstacle_collisions > 0,
+        "the bay is a test of something"
+    );
+    let (_, on, events) = fixture_run("tests/fixtures/bay.toml", |_| {});
+    assert_eq!(on.obstacle_collisions, 0);
+    assert_eq!(on.ship_collisions, 0);
+    assert!(on.reached_goal);
+    let acted: Vec<_> = on.ships.iter().filter(|s| s.safety_s > 0.0).collect();
+    assert!(!acted.is_empty(), "the filter acted");
+    for s in &acted {
+        let released = events.iter().filter_map(|e| match e.event {
+            shared::control::ship::ShipEvent::SafetyReleased { max_correction }
+                if e.ship == s.ship =>
+            {
+                Some(max_correction)
+            }
+            _ => None,
+        });
+        assert_eq!(released.fold(0.0, f64::max), s.safety_max_correction_m_s);
+    }
+    assert!(on
+        .ships
+        .iter()
+        .filter(|s| s.safety_s == 0.0)
+        .all(|s| s.safety_max_correction_m_s == 0.0));
+}
+
+/// The S-channel with its shapes in world axes (the thesis's frame) runs its followers
+/// over the banks without the filter; with it, not at all.
+#[test]
+fn the_s_channel_in_world_axes_stays_off_land() {
+    let world_axes = |d: &mut toml::Table| {
+        d["formation"]
+            .as_table_mut()
+            .unwrap()
+            .insert("frame".into(), "world".into());
+    };
+    let (_, off, _) = fixture_run("configs/s-channel.toml", |d| {
+        world_axes(d);
+        d.insert(
+            "safety".into(),
+            toml::Value::Table(toml::toml! { enabled = false }),
+        );
+    });
+    let (_, on, _) = fixture_run("configs/s-channel.toml", world_axes);
+    eprintln!(
+        "s-channel in world axes: {} ship-steps on land without the filter, {} with it",
+        off.obstacle_collisions, on.obstacle_collisions
+    );
+    assert!(off.obstacle_collisions > 0);
+    assert_eq!(on.obstacle_collisions, 0);
+    assert_eq!(on.ship_collisions, 0);
+    assert!(on.reached_goal);
+}
+
+/// Two followers that hear each other and whose S1 places are on each other's side: their
+/// ways cross head on. They pass without touching (the filter shares the barrier and
+/// turns each to starboard) and without freezing face to face: both end in their places.
+#[test]
+fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
+    let text = "name = \"swap\"\ndt = 0.05\nmax_steps = 8000\n\
+        [map]\nsize = [400, 200]\nresolution = 1.0\n\
+        [leader]\nstart = [60, 100]\ngoal = [340, 100]\nspeed = 1.0\ngoal_tolerance = 1.0\n\
+        [formation]\nadjacency = [[0,1,1],[1,0,1],[0,0,0]]\nnormal = \"S1\"\nsafe = \"S2\"\n\
+        gamma = 1.0\nmax_speed = 4.0\nadaptive = false\n\
+        [[follower]]\nstart = [40, 120]\nS1 = [-20, -20]\nS2 = [-20, -20]\n\
+        [[follower]]\nstart = [40, 80]\nS1 = [-20, 20]\nS2 = [-20, 20]\n";
+    let s = Scenario::parse(text).unwrap();
+    let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+    let mut closest = f64::INFINITY;
+    let sum = simulate(&s, &world, |st, _| {
+        closest = closest.min((st[0].pos - st[1].pos).norm());
+    });
+    eprintln!(
+        "closest {closest:.2} m, end error {:.2} m",
+        sum.final_formation_error_m
+    );
+    assert!(closest >= s.safety.min_separation, "{closest} m");
+    assert!(closest < 10.0, "their ways did cross");
+    assert!(
+        sum.reached_goal && sum.final_formation_error_m < 1.0,
+        "{sum:?}"
+    );
+    // Without the filter they would have gone straight through each other.
+    let mut off = s.clone();
+    off.safety.enabled = false;
+    let mut closest_off = f64::INFINITY;
+    simulate(&off, &world, |st, _| {
+        closest_off = closest_off.min((st[0].pos - st[1].pos).norm());
+    });
+    assert!(closest_off < s.safety.min_separation, "{closest_off} m");
+}

@@ -577,16 +577,21 @@ fn complete_the_records(book: &Book, setup: &Setup, out: &Path) -> Result<Option
     Ok(Some(summary))
 }
 
-/// Per-ship figures of the merged telemetry, with the time degraded the ships reported.
+/// Per-ship figures of the merged telemetry, with the time degraded and the safety
+/// filter's figures the ships reported.
 fn merged_ships(
     merged: Vec<shared::run::metrics::ShipSummary>,
     reported: &[shared::run::metrics::ShipSummary],
 ) -> Vec<shared::run::metrics::ShipSummary> {
     (merged.into_iter())
-        .map(|m| {
-            let degraded_s =
-                (reported.iter().find(|r| r.ship == m.ship)).map_or(m.degraded_s, |r| r.degraded_s);
-            shared::run::metrics::ShipSummary { degraded_s, ..m }
+        .map(|m| match reported.iter().find(|r| r.ship == m.ship) {
+            Some(r) => shared::run::metrics::ShipSummary {
+                degraded_s: r.degraded_s,
+                safety_s: r.safety_s,
+                safety_max_correction_m_s: r.safety_max_correction_m_s,
+                ..m
+            },
+            None => m,
         })
         .collect()
 }

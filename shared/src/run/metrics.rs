@@ -14,6 +14,7 @@ use crate::control::ship::{LinkStats, Mode, ShipState};
 use crate::geometry::field::Fields;
 use crate::geometry::map::{Corners, GridMap, Vec2};
 use crate::planning::planner::TimedPath;
+use crate::protocol::events::{Kind, Record};
 use crate::run::scenario::Scenario;
 
 /// What a ship is in the fleet.
@@ -49,6 +50,12 @@ pub struct ShipSummary {
     pub final_formation_error_m: f64,
     /// Simulated seconds spent degraded, holding or stopped.
     pub degraded_s: f64,
+    /// Simulated seconds with the safety filter engaged: from each `safety_engaged` to its
+    /// `safety_released` (a second after its last correction), or to the run's end.
+    pub safety_s: f64,
+    /// The largest correction of the filter's released episodes (m/s): what the ship's
+    /// `safety_released` events say.
+    pub safety_max_correction_m_s: f64,
 }
 
 /// Counters of one directed link: every message `sent` is, at the receiver, either
@@ -128,6 +135,34 @@ impl Summary {
             }
         }
         self.links.sort_by_key(|l| (l.to, l.from));
+    }
+}
+
+impl Summary {
+    /// Fill in the safety filter's figures from the run's events (`simulate`'s, the
+    /// coordinator's or the ships' records: the same lines give the same figures).
+    pub fn add_safety(&mut self, events: &[Record]) {
+        let end = self.sim_time_s;
+        for sum in &mut self.ships {
+            let (mut since, mut total, mut max) = (None, 0.0, 0.0f64);
+            for r in events.iter().filter(|r| r.ship == Some(sum.ship)) {
+                match r.kind {
+                    Kind::SafetyEngaged => since = since.or(Some(r.t)),
+                    Kind::SafetyReleased { max_correction } => {
+                        if let Some(t0) = since.take() {
+                            total += r.t - t0;
+                        }
+                        max = max.max(max_correction);
+                    }
+                    _ => {}
+                }
+            }
+            if let Some(t0) = since {
+                total += (end - t0).max(0.0);
+            }
+            sum.safety_s = total;
+            sum.safety_max_correction_m_s = max;
+        }
     }
 }
 
@@ -249,6 +284,8 @@ impl Monitor {
                     path_length_m: 0.0,
                     obstacle_collisions: 0,
                     final_formation_error_m: 0.0,
+                    safety_s: 0.0,
+                    safety_max_correction_m_s: 0.0,
                     degraded_s: 0.0,
                 })
                 .collect(),

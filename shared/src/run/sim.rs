@@ -3,7 +3,8 @@
 //! by the ships themselves, exactly as in a networked run.
 
 use crate::control::graph::ShipId;
-use crate::control::ship::{EventAt, Ship, ShipState};
+use crate::control::ship::{EventAt, Ship, ShipEvent, ShipState};
+use crate::protocol::events::Record;
 use crate::protocol::telemetry::{link_sample_every, LinkSample};
 use crate::run::metrics::{Monitor, ShipNetwork, Summary};
 use crate::run::scenario::Scenario;
@@ -44,6 +45,8 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
         .collect();
     let mut states: Vec<ShipState> = ships.iter().map(|sh| *sh.state()).collect();
     let mut events = Vec::new();
+    // The filter's events, for the summary.
+    let mut safety = Vec::new();
     let mut monitor = Monitor::new(s, &world.path.timed);
     let sample_every = link_sample_every(s.dt);
     // Steps until the next link sample (a countdown, not a division every step).
@@ -80,7 +83,19 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
         for ship in ships.iter_mut() {
             // The bus has just delivered every in-neighbour's state of this step.
             assert!(ship.try_step(), "every in-neighbour state was delivered");
+            let from = events.len();
             events.extend(ship.take_events());
+            safety.extend(
+                events[from..]
+                    .iter()
+                    .filter(|e| {
+                        matches!(
+                            e.event,
+                            ShipEvent::SafetyEngaged | ShipEvent::SafetyReleased { .. }
+                        )
+                    })
+                    .map(|&e| Record::from(e)),
+            );
         }
         for (ship, slot) in ships.iter().zip(states.iter_mut()) {
             *slot = *ship.state();
@@ -99,5 +114,6 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
         })
         .collect();
     summary.add_network(&network);
+    summary.add_safety(&safety);
     summary
 }

@@ -253,6 +253,7 @@ impl Book {
             })
             .collect();
         base.add_network(&network);
+        base.add_safety(&self.events());
         let agents = (self.ships.iter().enumerate())
             .map(|(i, b)| AgentReport {
                 ship: i as ShipId + 1,

@@ -197,7 +197,8 @@ impl Guard {
         mut on: impl FnMut(Change),
     ) -> Vec2 {
         let ship_planes = self.planes_for(pos, max_axis, map, fields, others, dt);
-        let got = match qp::nearest(want, &self.planes) {
+        let wish = self.starboard(pos, want, others);
+        let got = match qp::nearest(wish, &self.planes) {
             Some(v) => {
                 self.infeasible = false;
                 v
@@ -210,7 +211,7 @@ impl Guard {
                 // Land first: without the ships' planes, and at worst stand still (which
                 // every land plane allows while the ship is clear).
                 let land = self.planes.len() - ship_planes;
-                qp::nearest(want, &self.planes[..land]).unwrap_or_else(Vec2::zeros)
+                qp::nearest(wish, &self.planes[..land]).unwrap_or_else(Vec2::zeros)
             }
         };
         let acted = got != want;
@@ -232,6 +233,30 @@ impl Guard {
             });
         }
         got
+    }
+
+    /// Two ships heading into each other would stop face to face, each holding its half
+    /// of the barrier: a wish that closes on a ship within the ships' window gains a turn
+    /// to starboard as large as its closing speed, so both pass port to port (rule 14's
+    /// way). The barriers still bound the result; a wish that closes on no ship is
+    /// returned as it is.
+    fn starboard(&self, pos: Vec2, want: Vec2, others: &[Other]) -> Vec2 {
+        let far = self.ships_window();
+        let mut wish = want;
+        for o in others {
+            let off = pos - o.pos;
+            let d = off.norm();
+            if d >= far || d < 1e-9 {
+                continue;
+            }
+            let n = off / d;
+            let closing = -n.dot(&want);
+            if closing > 0.0 {
+                // Starboard of the way towards the other, -n turned clockwise.
+                wish += Vec2::new(-n.y, n.x) * closing;
+            }
+        }
+        wish
     }
 
     /// Fill `self.planes`: the command's box, the map's edges, the land cells in reach,
