@@ -47,6 +47,68 @@ fn lockstep_run_of_thesis_4_case1_equals_simulate() {
     );
 }
 
+/// With the safety filter acting (the bay holds follower 3 off its place and it falls in
+/// behind the leader), one process per ship still gives the simulator's telemetry and
+/// events exactly, and the same filter figures in the summary: each ship computes its
+/// corridor from the coordinator's plan on fields it computes lazily.
+#[test]
+fn lockstep_run_where_the_safety_filter_acts_equals_simulate() {
+    let _serial = serial();
+    let scenario = fixture("bay.toml");
+    let sim = simulate(&scenario);
+    let sim_sum = summary(sim.path());
+    let acting: Vec<_> = (sim_sum["ships"].as_array().unwrap().iter())
+        .filter(|s| s["safety_s"].as_f64().unwrap() > 0.0)
+        .map(|s| s["ship"].clone())
+        .collect();
+    assert!(!acting.is_empty(), "the filter acts in the bay");
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let o = wait_with_deadline(
+        spawn_run(&scenario, out.path(), port, &[]),
+        "lockstep bay",
+        300,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_telemetry(sim.path(), out.path());
+    let events = |d: &Path| std::fs::read_to_string(d.join("events.jsonl")).unwrap();
+    assert_eq!(events(sim.path()), events(out.path()));
+    let sum = summary(out.path());
+    assert_eq!(sum["obstacle_collisions"], 0);
+    for (a, b) in sim_sum["ships"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(sum["ships"].as_array().unwrap())
+    {
+        assert_eq!(a["safety_s"], b["safety_s"], "{a} {b}");
+        assert_eq!(
+            a["safety_max_correction_m_s"],
+            b["safety_max_correction_m_s"]
+        );
+    }
+}
+
+/// The same bay in realtime at ten times the wall clock: no ship on land.
+#[test]
+fn realtime_run_where_the_safety_filter_acts_keeps_every_ship_off_land() {
+    let _serial = serial();
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let child = spawn_run(
+        &fixture("bay.toml"),
+        out.path(),
+        port,
+        &["--clock", "realtime", "--time-warp", "10"],
+    );
+    let o = wait_with_deadline(child, "realtime bay", 300);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sum = summary(out.path());
+    assert_eq!(sum["reached_goal"], true, "{sum}");
+    assert_eq!(sum["obstacle_collisions"], 0, "{sum}");
+    assert_eq!(sum["ship_collisions"], 0, "{sum}");
+}
+
 #[test]
 fn lockstep_run_with_client_agents_equals_simulate() {
     let _serial = serial();

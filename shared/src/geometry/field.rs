@@ -337,6 +337,11 @@ impl Fields {
         self.cols
     }
 
+    /// Metres per cell.
+    pub fn resolution(&self) -> f64 {
+        self.resolution
+    }
+
     /// Distances at or beyond this (metres) all read as this.
     pub fn band(&self) -> f64 {
         self.band

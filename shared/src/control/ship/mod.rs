@@ -510,7 +510,17 @@ impl Ship {
                     }
                     if carrot.is_none() && tracking {
                         let off = (own.pos - (safety.lead_now + own.dev)).norm();
-                        if safety.trail.held(own.pos, own.t, reference, v != want, off) {
+                        let clear = safety.guard.params().min_clearance;
+                        let held = safety.trail.held(
+                            own.pos,
+                            own.t,
+                            reference,
+                            fields,
+                            clear,
+                            v != want,
+                            off,
+                        );
+                        if held {
                             log.push(ShipEvent::FormationTrail { trailing: true });
                         }
                     }

@@ -5,8 +5,9 @@
 //!
 //! Falling in: after [`HELD`] seconds in which the filter acted every step and the ship
 //! stayed more than [`OFF_PLACE`] metres from its reference, it picks the farthest station
-//! of the plan, behind the leader, whose clear disc holds it (the straight way there is
-//! water), or the nearest station if none does. A carrot starts there and runs along the
+//! of the plan, behind the leader, that it can sail to in a straight line with the
+//! distance field at `min_clearance` or more all the way (sampled once, at that moment),
+//! or the nearest station if it sees none. A carrot starts there and runs along the
 //! path while the ship keeps up, to `behind` metres of path behind the leader.
 //!
 //! Rejoining: once the carrot has arrived, the ship is on it, [`HELD`] seconds have passed,
@@ -18,6 +19,7 @@ use std::sync::Arc;
 
 use crate::control::consensus::saturate;
 use crate::control::corridor::{Corridor, STATION};
+use crate::geometry::field::Fields;
 use crate::geometry::map::Vec2;
 use crate::planning::planner::TimedPath;
 
@@ -119,7 +121,17 @@ impl Trail {
 
     /// After the filter, under the law: whether the ship now falls in (`true` once), given
     /// whether the filter acted and how far the ship is from its reference.
-    pub fn held(&mut self, pos: Vec2, t: f64, plan: &TimedPath, acted: bool, off: f64) -> bool {
+    #[allow(clippy::too_many_arguments)]
+    pub fn held(
+        &mut self,
+        pos: Vec2,
+        t: f64,
+        plan: &TimedPath,
+        fields: &Fields,
+        clear: f64,
+        acted: bool,
+        off: f64,
+    ) -> bool {
         if self.on || !acted || off <= OFF_PLACE {
             self.held_since = None;
             return false;
@@ -131,29 +143,40 @@ impl Trail {
         self.held_since = None;
         self.on = true;
         self.since = t;
-        self.sigma = self.entry(pos, t, plan);
+        self.sigma = self.entry(pos, t, plan, fields, clear);
         true
     }
 
-    /// Where the carrot starts: the farthest station behind the leader whose clear disc
-    /// holds `pos`, or the nearest station.
-    fn entry(&self, pos: Vec2, t: f64, plan: &TimedPath) -> f64 {
+    /// Where the carrot starts: the farthest station behind the leader in a straight,
+    /// clear line from `pos`, or the nearest station.
+    fn entry(&self, pos: Vec2, t: f64, plan: &TimedPath, fields: &Fields, clear: f64) -> f64 {
         let c = &self.corridor;
-        let last = c.station_at(t);
-        let (mut best, mut nearest, mut nearest_d) = (None, 0.0, f64::INFINITY);
-        let mut cursor = 0;
-        let mut s = 0.0;
-        while s <= last {
-            let at = plan.position_from(c.time_of(s), &mut cursor);
-            let d = (pos - at).norm();
-            if c.holds(s, at, pos, MARGIN) {
-                best = Some(s);
-            }
-            if d < nearest_d {
-                (nearest, nearest_d) = (s, d);
-            }
-            s += STATION;
-        }
-        best.unwrap_or(nearest)
+        let stations = (c.station_at(t) / STATION).floor() as usize;
+        let at = |i: usize| {
+            let s = i as f64 * STATION;
+            (s, plan.position(c.time_of(s)))
+        };
+        // A way the filter will let it sail: the field (between cell centres) at least
+        // `min_clearance` all along. (The filter, not this choice, keeps the ship clear.)
+        let keep = clear;
+        // The farthest first: the first clear one is the answer.
+        let seen = (0..=stations)
+            .rev()
+            .map(at)
+            .find(|&(s, p)| c.holds(s, p, pos, MARGIN) || clear_way(fields, pos, p, keep));
+        let nearest = || {
+            (0..=stations)
+                .map(at)
+                .min_by(|a, b| (pos - a.1).norm().total_cmp(&(pos - b.1).norm()))
+                .map_or(0.0, |(s, _)| s)
+        };
+        seen.map_or_else(nearest, |(s, _)| s)
     }
+}
+
+/// Whether the straight way from `a` to `b` keeps `keep` metres of the distance field,
+/// sampled every half metre.
+fn clear_way(fields: &Fields, a: Vec2, b: Vec2, keep: f64) -> bool {
+    let n = ((b - a).norm() / 0.5).ceil().max(1.0) as usize;
+    (0..=n).all(|i| fields.clearance(a + (b - a) * (i as f64 / n as f64)) >= keep)
 }
