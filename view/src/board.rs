@@ -1,5 +1,6 @@
-//! The fleet's picture at one moment, as the views draw it: each ship's latest state and
-//! whether it is alive, silent or dead; each formation link live, lossy or cut. Fed with
+//! The fleet's picture at one moment, as the views draw it: each ship's latest state,
+//! whether it is alive, silent or dead, whether its safety filter is acting and whether it
+//! trails behind the leader; each formation link live, lossy or cut. Fed with
 //! telemetry rows, events and link counters, in any mix (a live run, an MCAP replay, the
 //! MCAP writer); pure, so that all three show the same thing.
 
@@ -12,6 +13,7 @@ use shared::protocol::events::{Kind, Record};
 use shared::protocol::telemetry::LinkSample;
 use shared::run::scenario::Scenario;
 
+use crate::data::Flag;
 use crate::overview::Overview;
 
 /// What the views know about a ship's process.
@@ -48,6 +50,10 @@ pub struct ShipView {
     pub mode: &'static str,
     pub leader_hops: u8,
     pub status: Status,
+    /// Its safety filter is acting (a `safety_engaged` not yet released).
+    pub safety_engaged: bool,
+    /// It trails behind the leader (the last `formation_trail` said `trailing`).
+    pub trailing: bool,
 }
 
 /// One directed formation link in a [`Frame`].
@@ -93,6 +99,8 @@ pub struct Board {
     /// logged.
     states: Vec<Option<ShipState>>,
     status: BTreeMap<ShipId, Status>,
+    /// The ships' flags that are on ([`Flag::of`] their events).
+    flags: BTreeSet<(ShipId, Flag)>,
     /// Links whose receiver reported them lost and not yet restored.
     cut: BTreeSet<(ShipId, ShipId)>,
     /// Links that lost messages between their last two samples.
@@ -124,6 +132,7 @@ impl Board {
             links,
             states: Vec::new(),
             status: (1..=ships as ShipId).map(|i| (i, Status::Alive)).collect(),
+            flags: BTreeSet::new(),
             cut: BTreeSet::new(),
             lossy: BTreeSet::new(),
             last: BTreeMap::new(),
@@ -154,6 +163,13 @@ impl Board {
     }
 
     pub fn event(&mut self, r: &Record) {
+        if let (Some(ship), Some((flag, on))) = (r.ship, Flag::of(&r.kind)) {
+            if on {
+                self.flags.insert((ship, flag));
+            } else {
+                self.flags.remove(&(ship, flag));
+            }
+        }
         match (r.kind, r.ship) {
             (Kind::LinkLost { from }, Some(to)) => {
                 self.cut.insert((from, to));
@@ -232,6 +248,8 @@ impl Board {
                 mode: mode_name(st.mode),
                 leader_hops: st.leader_hops,
                 status: self.status(st.ship),
+                safety_engaged: self.flags.contains(&(st.ship, Flag::Engaged)),
+                trailing: self.flags.contains(&(st.ship, Flag::Trailing)),
             })
             .collect();
         let links = (self.links.iter())
@@ -332,6 +350,41 @@ mod tests {
         assert_eq!(b.link_state(from, to), LinkState::Cut);
         b.event(&ev(Kind::ShipRejoined, from));
         assert_eq!(b.link_state(from, to), LinkState::Live);
+    }
+
+    #[test]
+    fn a_ship_is_engaged_from_safety_engaged_to_released_and_trailing_while_it_says_so() {
+        let s = scenario();
+        let mut b = Board::new(&s);
+        for id in [1, 2] {
+            b.state(&ShipState::at_rest(id, Vec2::zeros(), Vec2::zeros()));
+        }
+        let flags = |b: &Board| {
+            (b.frame(None).ships.iter())
+                .map(|v| (v.ship, v.safety_engaged, v.trailing))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(flags(&b), [(1, false, false), (2, false, false)]);
+        let ev = |kind, step| Record {
+            kind,
+            ship: Some(2),
+            step,
+            t: step as f64 * 0.05,
+        };
+        b.event(&ev(Kind::SafetyEngaged, 10));
+        assert_eq!(flags(&b), [(1, false, false), (2, true, false)]);
+        b.event(&ev(Kind::FormationTrail { trailing: true }, 12));
+        b.event(&ev(Kind::SafetyInfeasible, 13));
+        assert_eq!(flags(&b), [(1, false, false), (2, true, true)]);
+        b.event(&ev(
+            Kind::SafetyReleased {
+                max_correction: 0.5,
+            },
+            40,
+        ));
+        assert_eq!(flags(&b), [(1, false, false), (2, false, true)]);
+        b.event(&ev(Kind::FormationTrail { trailing: false }, 50));
+        assert_eq!(flags(&b), [(1, false, false), (2, false, false)]);
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! A finished run read back from its directory, in the compact form the plots and the
-//! live views use: each ship's track, the events, the link counters.
+//! live views use: each ship's track, the events, the link counters; and from the events,
+//! where each ship's safety filter acted and where it trailed behind the leader.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -10,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use shared::control::graph::ShipId;
 use shared::control::ship::{LinkStats, ShipState};
 use shared::geometry::map::Vec2;
-use shared::protocol::events::Record;
+use shared::protocol::events::{Kind, Record};
 use shared::protocol::telemetry::{self, push_link_rows, LinkSample, LINKS_HEADER};
 
 /// A source of rows in (step, ship) order.
@@ -108,6 +109,77 @@ impl RunData {
     }
 }
 
+/// What a ship's events switch on and off that the views mark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Flag {
+    /// Its safety filter is acting: from `safety_engaged` to `safety_released`.
+    Engaged,
+    /// It trails behind the leader: from `formation_trail` `trailing: true` to `false`.
+    Trailing,
+}
+
+impl Flag {
+    /// The flag an event switches, and to what (none for the other events).
+    pub fn of(kind: &Kind) -> Option<(Flag, bool)> {
+        match kind {
+            Kind::SafetyEngaged => Some((Flag::Engaged, true)),
+            Kind::SafetyReleased { .. } => Some((Flag::Engaged, false)),
+            Kind::FormationTrail { trailing } => Some((Flag::Trailing, *trailing)),
+            _ => None,
+        }
+    }
+}
+
+/// A stretch of a ship's run with a [`Flag`] on: from the step of the event that switched
+/// it on to the step of the one that switched it off, or to the run's end (`to: None`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Episode {
+    pub ship: ShipId,
+    pub flag: Flag,
+    pub from: u64,
+    pub to: Option<u64>,
+}
+
+impl Episode {
+    /// Whether `step` lies in it (both ends included).
+    pub fn holds(&self, step: u64) -> bool {
+        step >= self.from && self.to.is_none_or(|to| step <= to)
+    }
+}
+
+/// The episodes of `events`, by ship and then by the step they began. An event that
+/// switches on a flag already on, or off one already off, changes nothing.
+pub fn episodes(events: &[Record]) -> Vec<Episode> {
+    let mut open: BTreeMap<(ShipId, Flag), usize> = BTreeMap::new();
+    let mut out: Vec<Episode> = Vec::new();
+    let mut events: Vec<&Record> = events.iter().collect();
+    events.sort_by_key(|r| r.step);
+    for r in events {
+        let (Some(ship), Some((flag, on))) = (r.ship, Flag::of(&r.kind)) else {
+            continue;
+        };
+        let key = (ship, flag);
+        match (on, open.get(&key)) {
+            (true, None) => {
+                open.insert(key, out.len());
+                out.push(Episode {
+                    ship,
+                    flag,
+                    from: r.step,
+                    to: None,
+                });
+            }
+            (false, Some(&i)) => {
+                out[i].to = Some(r.step);
+                open.remove(&key);
+            }
+            _ => {}
+        }
+    }
+    out.sort_by_key(|e| (e.ship, e.from, e.flag));
+    out
+}
+
 /// The lines of an `events.jsonl` (none if it is absent).
 pub fn read_events(path: &Path) -> Result<Vec<Record>> {
     if !path.exists() {
@@ -179,4 +251,82 @@ pub fn write_links<'a>(
         push_link_rows(&mut text, to, s);
     }
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ev(ship: ShipId, kind: Kind, step: u64) -> Record {
+        Record {
+            kind,
+            ship: Some(ship),
+            step,
+            t: step as f64 * 0.05,
+        }
+    }
+
+    fn episode(ship: ShipId, flag: Flag, from: u64, to: Option<u64>) -> Episode {
+        Episode {
+            ship,
+            flag,
+            from,
+            to,
+        }
+    }
+
+    #[test]
+    fn episodes_run_from_engaged_to_released_and_from_trail_on_to_off() {
+        let released = Kind::SafetyReleased {
+            max_correction: 0.3,
+        };
+        let trail = |trailing| Kind::FormationTrail { trailing };
+        let events = [
+            ev(3, Kind::SafetyEngaged, 10),
+            ev(2, Kind::LinkLost { from: 1 }, 11),
+            ev(3, Kind::SafetyInfeasible, 12),
+            ev(3, trail(true), 15),
+            ev(3, released, 40),
+            ev(3, trail(false), 60),
+            ev(3, Kind::SafetyEngaged, 70),
+            ev(3, released, 90),
+        ];
+        assert_eq!(
+            episodes(&events),
+            [
+                episode(3, Flag::Engaged, 10, Some(40)),
+                episode(3, Flag::Trailing, 15, Some(60)),
+                episode(3, Flag::Engaged, 70, Some(90)),
+            ]
+        );
+        let e = episode(3, Flag::Engaged, 10, Some(40));
+        assert!(!e.holds(9) && e.holds(10) && e.holds(40) && !e.holds(41));
+    }
+
+    #[test]
+    fn an_episode_still_on_at_the_end_runs_to_the_end_and_repeats_change_nothing() {
+        let events = [
+            ev(
+                1,
+                Kind::SafetyReleased {
+                    max_correction: 0.1,
+                },
+                5,
+            ),
+            ev(1, Kind::SafetyEngaged, 20),
+            ev(2, Kind::FormationTrail { trailing: true }, 25),
+            ev(1, Kind::SafetyEngaged, 30),
+            ev(2, Kind::FormationTrail { trailing: true }, 35),
+        ];
+        let got = episodes(&events);
+        assert_eq!(
+            got,
+            [
+                episode(1, Flag::Engaged, 20, None),
+                episode(2, Flag::Trailing, 25, None),
+            ]
+        );
+        assert!(got[0].holds(u64::MAX));
+        assert!(episodes(&[]).is_empty());
+    }
 }

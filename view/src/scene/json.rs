@@ -335,6 +335,8 @@ mod tests {
                 mode: modes[id as usize % 4],
                 leader_hops: id as u8,
                 status: statuses[id as usize % 3],
+                safety_engaged: id % 2 == 0,
+                trailing: id == 6,
             })
             .collect();
         let states = [LinkState::Live, LinkState::Lossy, LinkState::Cut];
@@ -357,7 +359,13 @@ mod tests {
         let update = frame(&f, 61_700_000_001, 12, 7.0);
         let text = json(&update);
         assert_eq!(text, serde_json::to_string(&update).unwrap());
-        for expected in ["(silent)", "(dead)", "(hold)", "\"lines\":[{\"type\":2"] {
+        for expected in [
+            "(silent)",
+            "(dead)",
+            "(hold, trailing)",
+            "\"lines\":[{\"type\":1",
+            "\"lines\":[{\"type\":2",
+        ] {
             assert!(text.contains(expected), "{expected}");
         }
     }

@@ -1,7 +1,9 @@
 //! `/fleet/scene` of `telemetry.mcap`: the fleet as a `foxglove.SceneUpdate` in JSON (the
 //! schema is `view/assets/schemas/foxglove.SceneUpdate.json`, from `@foxglove/schemas`).
 //! The shoreline and the planned path are sent once and kept; every frame replaces the
-//! ships (a sphere and an id each) and the formation links (coloured live, lossy, cut).
+//! ships (a sphere and an id each, a ring in the sphere's colour while the ship's safety
+//! filter acts, "trailing" after the id while it trails behind the leader) and the
+//! formation links (coloured live, lossy, cut).
 
 use serde::Serialize;
 use shared::geometry::map::GridMap;
@@ -261,6 +263,19 @@ fn mode_colour(mode: &str, leader: bool) -> Color {
     }
 }
 
+/// Segments of the ring drawn around a ship whose filter acts.
+const RING_SEGMENTS: usize = 24;
+
+/// A circle of `radius` around (`x`, `y`), as a line loop's points.
+fn ring(x: f64, y: f64, radius: f64) -> Vec<Point3> {
+    (0..RING_SEGMENTS)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / RING_SEGMENTS as f64;
+            p(x + radius * a.cos(), y + radius * a.sin())
+        })
+        .collect()
+}
+
 /// The moving part at one frame: ships and links.
 pub fn frame(
     f: &Frame,
@@ -284,13 +299,27 @@ pub fn frame(
             },
             color: colour,
         });
-        let mut text = s.ship.to_string();
-        match s.status {
-            Status::Alive if s.mode != "normal" => text = format!("{} ({})", s.ship, s.mode),
-            Status::Alive => {}
-            Status::Silent => text.push_str(" (silent)"),
-            Status::Dead => text.push_str(" (dead)"),
+        let alive = s.status == Status::Alive;
+        if alive && s.safety_engaged {
+            ships
+                .lines
+                .push(line(1, ring(s.x, s.y, ship_size), 2.0, colour));
         }
+        let mut notes = Vec::new();
+        match s.status {
+            Status::Alive if s.mode != "normal" => notes.push(s.mode),
+            Status::Alive => {}
+            Status::Silent => notes.push("silent"),
+            Status::Dead => notes.push("dead"),
+        }
+        if alive && s.trailing {
+            notes.push("trailing");
+        }
+        let text = if notes.is_empty() {
+            s.ship.to_string()
+        } else {
+            format!("{} ({})", s.ship, notes.join(", "))
+        };
         ships.texts.push(TextPrimitive {
             pose: Pose::at(s.x, s.y + ship_size, 1.0),
             billboard: true,
@@ -413,6 +442,51 @@ mod tests {
         let ys: Vec<f64> = pts.iter().map(|q| q.y).collect();
         assert!(xs.iter().all(|x| *x == 2.0 || *x == 4.0));
         assert!(ys.iter().all(|y| *y == 2.0 || *y == 4.0));
+    }
+
+    #[test]
+    fn a_ship_whose_filter_acts_has_a_ring_in_its_colour_and_a_trailing_one_says_so() {
+        use crate::board::ShipView;
+        let ship = |ship, safety_engaged, trailing, status| ShipView {
+            ship,
+            x: 10.0 * f64::from(ship),
+            y: 5.0,
+            vx: 0.0,
+            vy: 0.0,
+            mode: "normal",
+            leader_hops: 1,
+            status,
+            safety_engaged,
+            trailing,
+        };
+        let f = Frame {
+            step: 3,
+            t: 0.15,
+            ships: vec![
+                ship(1, true, false, Status::Alive),
+                ship(2, false, true, Status::Alive),
+                ship(3, false, false, Status::Alive),
+                // A dead ship's last flags are not drawn.
+                ship(4, true, true, Status::Dead),
+            ],
+            links: Vec::new(),
+            link_msgs_per_s: 0.0,
+            lost: 0,
+            ended: None,
+        };
+        let update = frame(&f, 150_000_000, 5, 4.0);
+        let ships = &update.entities[0];
+        assert_eq!(ships.lines.len(), 1, "one ring");
+        let (ring, sphere) = (&ships.lines[0], &ships.spheres[0]);
+        assert_eq!(ring.kind, 1, "a line loop");
+        let rgb = |c: &Color| (c.r, c.g, c.b);
+        assert_eq!(rgb(&ring.color), rgb(&sphere.color));
+        assert_eq!(ring.points.len(), RING_SEGMENTS);
+        for q in &ring.points {
+            assert!(((q.x - 10.0).hypot(q.y - 5.0) - 4.0).abs() < 1e-9, "{q:?}");
+        }
+        let texts: Vec<&str> = ships.texts.iter().map(|t| t.text.as_str()).collect();
+        assert_eq!(texts, ["1", "2 (trailing)", "3", "4 (dead)"]);
     }
 
     #[test]
