@@ -113,6 +113,8 @@ pub enum Mark {
     Cross(RGBColor),
     /// A dot with a dark rim.
     Dot(RGBColor),
+    /// An open circle.
+    Ring(ShapeStyle),
     /// A filled box: the colour of an area (land).
     Swatch(RGBColor),
     /// A short upright line: a moment (an event).
@@ -177,6 +179,7 @@ pub fn side_legend<DB: DrawingBackend>(
             Mark::Dot(c) => area
                 .draw(&Circle::new((xm, y), 4, c.filled()))
                 .and_then(|()| area.draw(&Circle::new((xm, y), 4, BLACK.stroke_width(1)))),
+            Mark::Ring(style) => area.draw(&Circle::new((xm, y), RING_RADIUS, style)),
             Mark::Swatch(c) => area.draw(&Rectangle::new(
                 [(x0 + 2, y - 6), (x1 - 2, y + 6)],
                 c.filled(),
@@ -474,6 +477,9 @@ pub fn land_rects(map: &GridMap, max_cols: usize) -> Vec<[(f64, f64); 2]> {
     }
     out
 }
+
+/// The radius of the open circles that mark moments along a track (pixels).
+pub const RING_RADIUS: i32 = 5;
 
 /// The colour of land.
 pub const LAND: RGBColor = RGBColor(205, 190, 160);
