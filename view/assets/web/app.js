@@ -1,5 +1,7 @@
 // The fleet's page: the map, each ship with its trail and id, the formation links
-// coloured live/lossy/cut, silent and dead ships marked, the planned path; live from a
+// coloured live/lossy/cut, silent and dead ships marked, a ring in its own colour around a
+// ship whose safety filter acts, "trailing" by the id of one that trails behind the
+// leader, the planned path; live from a
 // run (`coordinator run --serve`) or replayed from its telemetry.mcap (`coordinator
 // view`). The state shown is also exposed on #status and #ship-list as data attributes.
 'use strict';
@@ -231,9 +233,19 @@ function drawShips(g, f) {
         g.stroke();
       }
     }
+    const alive = s.status === 'alive';
+    if (alive && s.safety_engaged) {
+      // Outside the mode's ring, with a gap, in the ship's own colour.
+      g.strokeStyle = colour;
+      g.lineWidth = 2 * dpr;
+      g.beginPath();
+      g.arc(x, y, r + 7 * dpr, 0, 2 * Math.PI);
+      g.stroke();
+    }
     if (labels) {
       let text = String(s.ship);
-      if (s.status !== 'alive') text += ` (${s.status})`;
+      if (!alive) text += ` (${s.status})`;
+      else if (s.trailing) text += ' (trailing)';
       g.fillStyle = '#000';
       g.fillText(text, x + r + 2 * dpr, y - r * 0.4);
     }
@@ -284,12 +296,13 @@ function onFrame(f) {
   const alive = f.ships.filter((s) => s.status === 'alive').length;
   const silent = f.ships.filter((s) => s.status === 'silent').length;
   const dead = f.ships.filter((s) => s.status === 'dead').length;
+  const filtered = f.ships.filter((s) => s.status === 'alive' && s.safety_engaged).length;
   $('step').textContent = f.step;
   $('time').textContent = `${fmt(f.t, 1)} s`;
   $('rate').textContent = fmt(f.link_msgs_per_s, 0);
   $('heard').textContent = fmt(f.heard_per_s, 0);
   $('lost').textContent = f.lost;
-  $('alive').textContent = `${alive} alive` + (silent ? `, ${silent} silent` : '') + (dead ? `, ${dead} dead` : '');
+  $('alive').textContent = `${alive} alive` + (silent ? `, ${silent} silent` : '') + (dead ? `, ${dead} dead` : '') + (filtered ? `, ${filtered} filter acting` : '');
   if (f.ended) {
     if (S.conn !== 'ended') setConn('ended', `ended: ${f.ended.replace(/_/g, ' ')}`);
   } else if (S.conn !== 'running') {
@@ -318,9 +331,12 @@ function updateShipList(f) {
     li.dataset.mode = s.mode;
     li.dataset.status = s.status;
     li.dataset.hops = s.leader_hops;
+    li.dataset.safety = s.safety_engaged ? 'engaged' : '';
+    li.dataset.trailing = s.trailing ? 'true' : '';
     li.querySelector('.where').textContent = `${s.x.toFixed(0)}, ${s.y.toFixed(0)}`;
     const what = li.querySelector('.what');
-    what.textContent = s.status !== 'alive' ? s.status : s.mode;
+    const notes = [s.mode, s.safety_engaged && 'filter', s.trailing && 'trailing'].filter(Boolean);
+    what.textContent = s.status !== 'alive' ? s.status : notes.join(', ');
     what.className = `what st-${s.status}`;
   }
 }
@@ -341,6 +357,9 @@ function updateStatus(f, alive, silent, dead) {
   st.dataset.alive = alive;
   st.dataset.silent = silent;
   st.dataset.dead = dead;
+  // As drawn: a ship that is not alive shows neither.
+  st.dataset.engaged = f.ships.filter((s) => s.status === 'alive' && s.safety_engaged).length;
+  st.dataset.trailing = f.ships.filter((s) => s.status === 'alive' && s.trailing).length;
   st.dataset.links = f.links.length;
   st.dataset.cut = f.links.filter((l) => l.state === 'cut').length;
   st.dataset.lossy = f.links.filter((l) => l.state === 'lossy').length;
