@@ -335,7 +335,8 @@ function updateShipList(f) {
     li.dataset.trailing = s.trailing ? 'true' : '';
     li.querySelector('.where').textContent = `${s.x.toFixed(0)}, ${s.y.toFixed(0)}`;
     const what = li.querySelector('.what');
-    const notes = [s.mode, s.safety_engaged && 'filter', s.trailing && 'trailing'].filter(Boolean);
+    const flags = [s.safety_engaged && 'filter', s.trailing && 'trailing'].filter(Boolean);
+    const notes = s.mode === 'normal' && flags.length ? flags : [s.mode, ...flags];
     what.textContent = s.status !== 'alive' ? s.status : notes.join(', ');
     what.className = `what st-${s.status}`;
   }
