@@ -796,6 +796,107 @@ fn replay_of_a_fifty_ship_fleet_shows_every_ship_moving() {
     view.stop();
 }
 
+/// The replay's frame once the playhead is at `seek` (paused): POST the seek, then read
+/// the stream until a frame says so.
+fn replay_frame_at(addr: SocketAddr, seek: f64) -> serde_json::Value {
+    let (code, _) = http(
+        addr,
+        "POST",
+        "/api/control",
+        Some(&format!("{{\"seek\":{seek}}}")),
+    );
+    assert_eq!(code, 200);
+    let mut last = serde_json::Value::Null;
+    for _ in 0..20 {
+        let (_, frame) = count_frames(addr, Duration::from_millis(500));
+        let at = frame["replay"]["at"].as_f64();
+        if at.is_some_and(|at| (at - seek).abs() < 1e-6) && frame["replay"]["playing"] == false {
+            return frame;
+        }
+        last = frame;
+    }
+    panic!("no paused frame at {seek} s; the last: {last:#}");
+}
+
+/// Each ship's (safety filter engaged, trailing) at time `t`, from `events.jsonl`.
+fn flags_at(events: &[serde_json::Value], ship: u64, t: f64) -> (bool, bool) {
+    let (mut engaged, mut trailing) = (false, false);
+    for e in events
+        .iter()
+        .filter(|e| e["ship"] == ship && e["t"].as_f64().is_some_and(|et| et <= t))
+    {
+        match e["event"].as_str() {
+            Some("safety_engaged") => engaged = true,
+            Some("safety_released") => engaged = false,
+            Some("formation_trail") => trailing = e["trailing"] == true,
+            _ => {}
+        }
+    }
+    (engaged, trailing)
+}
+
+#[test]
+fn where_the_filter_acts_the_plot_marks_the_track_and_the_replay_and_scene_ring_the_ship() {
+    // In the bay a follower is held off the U-shaped bay by its filter.
+    let out = simulate(&fixture("bay.toml"));
+    let events = shoal_tests::events(out.path());
+    let engaged = (events.iter())
+        .find(|e| e["event"] == "safety_engaged")
+        .expect("the filter acts in the bay");
+    let t_on = engaged["t"].as_f64().unwrap();
+    let trails = events.iter().any(|e| e["event"] == "formation_trail");
+    let traj = read(&out.path().join("trajectories.svg"));
+    assert!(
+        traj.contains("safety filter acting"),
+        "no band in the legend"
+    );
+    assert_eq!(traj.contains("trailing the leader"), trails);
+    // The MCAP file is uncompressed: its scenes are there as text, and a line loop is
+    // what a ring is (nothing else in the scene is one).
+    let mcap = std::fs::read(out.path().join("telemetry.mcap")).unwrap();
+    let has = |needle: &[u8]| mcap.windows(needle.len()).any(|w| w == needle);
+    assert!(has(br#"{"type":1,"#), "no ring in the MCAP scenes");
+    assert_eq!(has(b" (trailing)"), trails);
+
+    let mut view = View::start(out.path());
+    let addr = view.addr;
+    let (code, _) = http(addr, "POST", "/api/control", Some(r#"{"play":false}"#));
+    assert_eq!(code, 200);
+    let last_flag = (events.iter())
+        .filter(|e| {
+            let kind = e["event"].as_str().unwrap_or_default();
+            kind.starts_with("safety_") || kind == "formation_trail"
+        })
+        .filter_map(|e| e["t"].as_f64())
+        .fold(t_on, f64::max);
+    let mut engaged_seen = 0;
+    for seek in [(t_on - 10.0).max(0.0), t_on + 1.0, last_flag + 1.0] {
+        let frame = replay_frame_at(addr, seek);
+        let ships = frame["ships"].as_array().expect("ships");
+        assert_eq!(ships.len(), 5);
+        for s in ships {
+            let id = s["ship"].as_u64().unwrap();
+            let expected = flags_at(&events, id, seek);
+            let got = (s["safety_engaged"] == true, s["trailing"] == true);
+            assert_eq!(got, expected, "ship {id} at {seek} s: {s}");
+            engaged_seen += usize::from(got.0);
+        }
+    }
+    assert!(engaged_seen > 0, "no frame had a ship engaged");
+    // The page shows what the frame says, once loaded (paused where the last seek left it).
+    if web_tools() {
+        let status = status_at_load_by_dump_dom(&format!("http://{addr}/"));
+        let expected = (1..=5)
+            .filter(|id| flags_at(&events, *id, last_flag + 1.0).0)
+            .count();
+        assert!(
+            status.contains(&format!(r#"data-engaged="{expected}""#)),
+            "{status}"
+        );
+    }
+    view.stop();
+}
+
 #[test]
 fn view_of_a_directory_without_a_recording_names_what_is_missing() {
     let empty = tempfile::tempdir().unwrap();
