@@ -129,6 +129,8 @@ pub struct Guard {
     other_reach: f64,
     planes: Vec<HalfPlane>,
     cache: Corners<f64>,
+    /// The last sample of the field's clearance, and where.
+    land_sample: Option<(Vec2, f64)>,
     engaged: bool,
     /// The last time it acted.
     acted_at: f64,
@@ -157,6 +159,7 @@ impl Guard {
             other_reach: fastest.max(max_axis * std::f64::consts::SQRT_2) * dt,
             planes: Vec::new(),
             cache: Corners::default(),
+            land_sample: None,
             engaged: false,
             acted_at: f64::NEG_INFINITY,
             episode_max: 0.0,
@@ -196,6 +199,17 @@ impl Guard {
         t: f64,
         mut on: impl FnMut(Change),
     ) -> Vec2 {
+        if self.clear_of_everything(pos, map, fields, others) {
+            // No plane could bind: the law's command as it is.
+            if self.engaged && t - self.acted_at >= RELEASE_AFTER - 1e-9 {
+                self.engaged = false;
+                on(Change::Released {
+                    max_correction: self.episode_max,
+                });
+            }
+            self.infeasible = false;
+            return want;
+        }
         let ship_planes = self.planes_for(pos, max_axis, map, fields, others, dt);
         let wish = self.starboard(pos, want, others);
         let got = match qp::nearest(wish, &self.planes) {
@@ -233,6 +247,42 @@ impl Guard {
             });
         }
         got
+    }
+
+    /// Whether the ship is farther than any barrier's window from land, the map's edges
+    /// and every ship it knows (the common case, and the cheap one: one sample of the
+    /// field, which the law has just read there).
+    fn clear_of_everything(
+        &mut self,
+        pos: Vec2,
+        map: &GridMap,
+        fields: &Fields,
+        others: &[Other],
+    ) -> bool {
+        let (w, h) = map.size();
+        let window = self.window;
+        let edges = pos.x < window || pos.y < window || w - pos.x < window || h - pos.y < window;
+        if edges {
+            return false;
+        }
+        let far = self.ships_window();
+        if others
+            .iter()
+            .any(|o| (pos - o.pos).norm_squared() < far * far)
+        {
+            return false;
+        }
+        // The field's clearance changes by at most 1.5 times the distance moved (see
+        // `metrics::stays_above`): a sample far from land holds for a while.
+        let slack = |c: f64| c - 2.2 * map.resolution() - window;
+        if let Some((at, c)) = self.land_sample {
+            if slack(c) > 1.5 * (pos - at).norm() {
+                return true;
+            }
+        }
+        let c = fields.clearance_near(pos, &mut self.cache);
+        self.land_sample = Some((pos, c));
+        slack(c) >= 0.0
     }
 
     /// Two ships heading into each other would stop face to face, each holding its half

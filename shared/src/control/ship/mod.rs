@@ -465,14 +465,16 @@ impl Ship {
                 if let Some(safety) = &mut self.safety {
                     let tracking = matches!(mode, Mode::Normal | Mode::Degraded);
                     // The places the law may take it to: S1 and, adaptive, S2.
-                    let normal = to_world(params.normal, heading);
-                    let places = if params.adapt.adaptive {
-                        [normal, to_world(params.safe, heading)]
-                    } else {
-                        [normal; 2]
+                    let places = || {
+                        let normal = to_world(params.normal, heading);
+                        if params.adapt.adaptive {
+                            [normal, to_world(params.safe, heading)]
+                        } else {
+                            [normal; 2]
+                        }
                     };
                     let mut left = false;
-                    let carrot = if tracking {
+                    let carrot = if tracking && safety.trail.on() {
                         safety.trail.command(
                             own.pos,
                             own.t,

@@ -80,7 +80,7 @@ impl Trail {
         t: f64,
         dt: f64,
         plan: &TimedPath,
-        places: [Vec2; 2],
+        places: impl FnOnce() -> [Vec2; 2],
         max_axis: f64,
         left: &mut bool,
     ) -> Option<Carrot> {
@@ -96,7 +96,7 @@ impl Trail {
             let heading = plan.heading(t + dt);
             let tangent = Vec2::new(heading.cos(), heading.sin());
             let lead_s = c.station_at(t + dt);
-            let fits = places.iter().any(|&d| {
+            let fits = places().iter().any(|&d| {
                 let s = lead_s + d.dot(&tangent);
                 let at = plan.position(c.time_of(s));
                 c.holds(s, at, lead_next + d, MARGIN)
