@@ -210,11 +210,19 @@ fn scenario(seed: u64, twenty: bool) -> String {
 /// What one run came to, or why it does not count (no safe plan, a start on land).
 enum Run {
     NoPath(String),
-    Done { safe: bool, line: String },
+    Done {
+        safe: bool,
+        line: String,
+        /// Some follower lost its path to the leader (it held, and perhaps stopped).
+        held: bool,
+    },
 }
 
 fn run(seed: u64, twenty: bool) -> Run {
-    let text = scenario(seed, twenty);
+    run_text(seed, twenty, scenario(seed, twenty))
+}
+
+fn run_text(seed: u64, twenty: bool, text: String) -> Run {
     let s = Scenario::parse(&text).unwrap_or_else(|e| panic!("seed {seed}: {e}\n{text}"));
     let map = s.build_map(None).unwrap();
     let world = match World::prepare(&s, map) {
@@ -245,7 +253,15 @@ fn run(seed: u64, twenty: bool) -> Run {
     let mut min_gap = f64::INFINITY;
     let mut known_pair = f64::INFINITY;
     let mut last = Vec::new();
-    let sum = simulate(&s, &world, |states, _| {
+    let mut held = false;
+    let sum = simulate(&s, &world, |states, events| {
+        held |= events.iter().any(|e| {
+            matches!(
+                e.event,
+                shared::control::ship::ShipEvent::LeaderPathLost
+                    | shared::control::ship::ShipEvent::SafeStop
+            )
+        });
         for (i, a) in states.iter().enumerate() {
             min_gap = min_gap.min(world.fields.clearance(a.pos));
             for (j, b) in states.iter().enumerate().skip(i + 1) {
@@ -267,6 +283,7 @@ fn run(seed: u64, twenty: bool) -> Run {
         && min_gap >= s.safety.min_clearance - 1e-9;
     Run::Done {
         safe,
+        held,
         line: format!(
             "seed {seed:2} {:15} {:>8}: land {:4}, pairs under {} m {:4}, closest to land \
              {min_gap:6.2} m, closest pair {:6.2} m (that hear each other {known_pair:6.2} m), \
@@ -292,7 +309,7 @@ fn on_random_maps_no_ship_touches_land_or_another_ship_point_model() {
                     skipped += 1;
                     eprintln!("seed {seed:2}: no safe plan ({why})");
                 }
-                Run::Done { safe, line } => {
+                Run::Done { safe, line, .. } => {
                     runs += 1;
                     eprintln!("{line}");
                     if !safe {
@@ -451,4 +468,42 @@ fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
         closest_off = closest_off.min((st[0].pos - st[1].pos).norm());
     });
     assert!(closest_off < s.safety.min_separation, "{closest_off} m");
+}
+
+/// Faults on the same maps: 30 % loss in bursts, a follower cut off from everyone for 12 s
+/// (it holds, then stops: hold_time 5 s), another for 3 s, and the leader's link to
+/// follower 3 cut for 20 s. Whatever a follower's mode (degraded, holding on the plan,
+/// stopped) and however stale its neighbours' states, no ship touches land, the pairs that
+/// hear each other stay apart, and the leader arrives.
+#[test]
+fn on_random_maps_under_faults_no_ship_touches_land_point_model() {
+    let comms = "[comms]\ndrop = 0.3\nburst = { p_enter = 0.01, p_leave = 0.3 }\nhold_time = 5.0\n\
+                 outages = [{ ship = 2, from = 150.0, to = 162.0 }, { ship = 4, from = 100.0, to = 103.0 }, \
+                 { link = [5, 3], from = 60.0, to = 80.0 }]\n";
+    let (mut runs, mut unsafe_runs, mut holding) = (0, Vec::new(), 0);
+    for seed in 1..=24 {
+        let text = scenario(seed, false).replace("[formation]", &format!("{comms}[formation]"));
+        if let Run::Done { safe, line, held } = run_text(seed, false, text) {
+            runs += 1;
+            holding += held as usize;
+            eprintln!("faults: {line}");
+            if !safe {
+                unsafe_runs.push(line);
+            }
+        }
+    }
+    eprintln!(
+        "tally under faults: {runs} runs, {holding} with a follower holding or stopped, {} unsafe",
+        unsafe_runs.len()
+    );
+    assert!(runs >= 20, "only {runs} runs");
+    assert_eq!(
+        holding, runs,
+        "the outage makes follower 2 hold in every run"
+    );
+    assert!(
+        unsafe_runs.is_empty(),
+        "unsafe:\n{}",
+        unsafe_runs.join("\n")
+    );
 }
