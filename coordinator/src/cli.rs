@@ -165,8 +165,10 @@ pub enum Command {
     },
     /// Write a valid scenario for a fleet of any size: followers in a shape behind the
     /// leader (S1) and a file behind it (S2), no two ships closer than 10 m in either, a
-    /// spanning tree rooted at the leader, and a map that makes the fleet shrink to S2 and
-    /// expand back. The file is parsed and its leader's path planned before it is written.
+    /// spanning tree rooted at the leader, and a map: narrows that make the fleet shrink to
+    /// S2 and expand back, a harbour, islands or a winding strait on the leader's way, or
+    /// open water. The file is parsed and its leader's path planned before it is written;
+    /// drawn land is drawn again until the starts and the leader's plan keep clear of it.
     Generate {
         /// Ships in all, the leader included (2..=1000).
         #[arg(long)]
@@ -186,6 +188,10 @@ pub enum Command {
         /// WIDTHxHEIGHT in metres (default: fitted to the fleet).
         #[arg(long, value_parser = crate::generate::parse_size)]
         size: Option<(f64, f64)>,
+        /// Where the land of `harbour`, `islands` and `strait` is drawn from (the same seed
+        /// gives the same file); also the scenario's `seed`.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
         /// The scenario's name (default: from the options).
         #[arg(long)]
         name: Option<String>,

@@ -3,17 +3,32 @@
 //! behind it as S2; the graph is a spanning tree rooted at the leader, in which each
 //! follower hears the nearest ship ahead of it (a tree of bounded out-degree, or one
 //! chain through the fleet); the map narrows in its middle so that the fleet shrinks from
-//! S1 to S2 and expands back (`channel`), adds piers and a bay to it (`harbour`), or is
-//! open water (`open`). The result is parsed and planned before it is written.
+//! S1 to S2 and expands back (`channel`), adds piers, a bay, a mole and rocks to it
+//! (`harbour`), puts islands on the leader's straight way (`islands`), makes a winding
+//! strait of capes from either shore (`strait`), or is open water (`open`). The land that
+//! is drawn at random comes from `--seed`. The result is parsed and planned before it is
+//! written; a drawn map is drawn again until every start keeps clear of land and the
+//! leader's plan keeps `safety.min_clearance` and a cell from it.
 
 use std::fmt::Write as _;
 
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use shared::run::scenario::Scenario;
+use shared::run::world::World;
 
 /// Spacing between neighbouring ships in either shape, metres (the safety distance is
 /// 2 m by default: five times that).
 const SPACING: f64 = 10.0;
+
+/// Draws of a map from one seed before the generator gives up.
+const MAX_DRAWS: u64 = 64;
+
+/// The leader's speed (m/s) and the step (s).
+const LEADER_SPEED: f64 = 2.5;
+const DT: f64 = 0.05;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Shape {
@@ -33,8 +48,22 @@ pub enum MapKind {
     Open,
     /// A narrows in the middle third: S1 -> S2 -> S1.
     Channel,
-    /// The narrows, with piers along both shores and a bay beside the leader's start.
+    /// The narrows, with piers along both shores, a bay beside the leader's start, and
+    /// after the narrows a mole across the leader's lane and rocks beside it (drawn).
     Harbour,
+    /// Two to five islands, circles and irregular polygons, on the leader's straight way
+    /// (drawn).
+    Islands,
+    /// A winding strait: two or three capes from alternate shores, each reaching past the
+    /// middle line (drawn).
+    Strait,
+}
+
+impl MapKind {
+    /// Whether part of the map is drawn from the seed.
+    pub fn is_drawn(self) -> bool {
+        matches!(self, Self::Harbour | Self::Islands | Self::Strait)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -57,6 +86,8 @@ pub struct Request {
     /// Width and height in metres; `None` fits the fleet.
     pub size: Option<(f64, f64)>,
     pub name: String,
+    /// Where the drawn land comes from; also the scenario's `seed`.
+    pub seed: u64,
 }
 
 /// `WxH` in metres.
@@ -181,13 +212,119 @@ pub fn generate(req: &Request) -> Result<String> {
     check_request(req)?;
     let fleet = Fleet::new(req);
     let area = Area::fit(req, &fleet)?;
-    let obstacles = obstacles(req.map, &fleet, &area);
-    let t = toml_text(req, &fleet, &area, &obstacles);
-    // What is written must run: parse and plan it here.
-    let s = shared::run::scenario::Scenario::parse(&t).context("the generated scenario")?;
-    let map = s.build_map(None).context("the generated map")?;
-    shared::run::world::World::prepare(&s, map).context("the generated scenario")?;
-    Ok(t)
+    // Time for 1.6 times the straight way and 200 s more.
+    let straight = (area.goal.0 - area.start.0) / LEADER_SPEED;
+    let mut steps = (straight * 1.6 / DT + 4000.0).ceil() as u64;
+    let draws = if req.map.is_drawn() { MAX_DRAWS } else { 1 };
+    let mut why = String::new();
+    for draw in 0..draws {
+        let mut rng = Draw::new(req.seed, draw);
+        let obstacles = obstacles(req.map, &fleet, &area, &mut rng);
+        let mut t = toml_text(req, &fleet, &area, &obstacles, steps, draw);
+        // What is written must run: parse and plan it here.
+        let s = Scenario::parse(&t).context("the generated scenario")?;
+        let map = s.build_map(None).context("the generated map")?;
+        let world = match World::prepare(&s, map) {
+            Ok(world) => world,
+            Err(e) if !req.map.is_drawn() => {
+                return Err(e).context("the generated scenario");
+            }
+            Err(e) => {
+                why = e.to_string();
+                continue;
+            }
+        };
+        match refusal(&s, &world) {
+            Some(reason) if !req.map.is_drawn() => bail!("the generated scenario: {reason}"),
+            Some(reason) => why = reason,
+            None => {
+                // A long way round: leave the leader 200 s beyond its planned time.
+                let planned = world.path.timed.duration();
+                if planned / DT + 4000.0 > steps as f64 {
+                    steps = (planned * 1.6 / DT + 4000.0).ceil() as u64;
+                    t = toml_text(req, &fleet, &area, &obstacles, steps, draw);
+                    Scenario::parse(&t).context("the generated scenario")?;
+                }
+                return Ok(t);
+            }
+        }
+    }
+    bail!(
+        "--map {} --seed {}: none of {MAX_DRAWS} draws of the map keeps every start and the \
+         leader's plan clear of land (the last: {why}); try another --seed or a larger --size",
+        map_name(req.map),
+        req.seed
+    )
+}
+
+/// Why a planned scenario is refused, if it is: a ship starting nearer land than
+/// `safety.min_clearance`, or the leader's plan passing nearer than that and a cell (the
+/// leader has no way round that keeps the followers' margin).
+fn refusal(s: &Scenario, world: &World) -> Option<String> {
+    let keep = s.safety.min_clearance;
+    for (i, f) in s.followers.iter().enumerate() {
+        let c = world.fields.clearance(f.start);
+        if c < keep {
+            return Some(format!(
+                "follower {} starts {c:.1} m from land (safety.min_clearance {keep} m)",
+                i + 1
+            ));
+        }
+    }
+    let need = keep + world.map.resolution();
+    let timed = &world.path.timed;
+    let end = timed.duration();
+    let (at, closest) = (0..=(end / s.dt).ceil() as u64)
+        .map(|k| {
+            let t = (k as f64 * s.dt).min(end);
+            (t, world.fields.clearance(timed.position(t)))
+        })
+        .fold(
+            (0.0, f64::INFINITY),
+            |best, x| if x.1 < best.1 { x } else { best },
+        );
+    (closest < need).then(|| {
+        format!(
+            "the leader's plan passes {closest:.1} m from land at t = {at:.0} s (at least \
+             {need} m: safety.min_clearance and a cell)"
+        )
+    })
+}
+
+/// The name `--map` takes.
+fn map_name(kind: MapKind) -> String {
+    format!("{kind:?}").to_lowercase()
+}
+
+/// The random numbers of one draw: ChaCha8 from the seed, one stream per draw, turned
+/// into floats here (so that a map depends on the seed and the generator alone).
+struct Draw(ChaCha8Rng);
+
+impl Draw {
+    fn new(seed: u64, draw: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(draw);
+        Self(rng)
+    }
+
+    /// Uniform in [0, 1).
+    fn unit(&mut self) -> f64 {
+        (self.0.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform in [lo, hi).
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    /// Uniform among lo..=hi.
+    fn count(&mut self, lo: usize, hi: usize) -> usize {
+        (lo + (self.unit() * (hi - lo + 1) as f64) as usize).min(hi)
+    }
+
+    fn coin(&mut self) -> bool {
+        self.unit() < 0.5
+    }
 }
 
 /// The limits on the fleet's size and the tree's degree.
@@ -300,10 +437,13 @@ struct Narrows {
 }
 
 /// The map's obstacles as TOML inline tables.
-fn obstacles(kind: MapKind, fleet: &Fleet, area: &Area) -> Vec<String> {
+fn obstacles(kind: MapKind, fleet: &Fleet, area: &Area, rng: &mut Draw) -> Vec<String> {
     let mut obstacles = Vec::new();
-    if kind == MapKind::Open {
-        return obstacles;
+    match kind {
+        MapKind::Open => return obstacles,
+        MapKind::Islands => return islands(area, rng),
+        MapKind::Strait => return strait(area, rng),
+        MapKind::Channel | MapKind::Harbour => {}
     }
     let narrows = Narrows {
         a: area.width / 3.0,
@@ -314,8 +454,131 @@ fn obstacles(kind: MapKind, fleet: &Fleet, area: &Area) -> Vec<String> {
     if kind == MapKind::Harbour {
         obstacles.extend(piers(fleet, area, &narrows));
         obstacles.extend(bay(fleet, area));
+        obstacles.extend(mole_and_rocks(fleet, area, &narrows, rng));
     }
     obstacles
+}
+
+/// How large drawn land is against a 1200 x 450 m map with 1000 m from start to goal
+/// (between a quarter and three times).
+fn scale(area: &Area) -> f64 {
+    (area.height / 450.0)
+        .min((area.goal.0 - area.start.0) / 1000.0)
+        .clamp(0.25, 3.0)
+}
+
+fn circle(x: f64, y: f64, r: f64) -> String {
+    format!("{{ type = \"circle\", center = [{x:.1}, {y:.1}], radius = {r:.1} }}")
+}
+
+fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> String {
+    format!("{{ type = \"rect\", min = [{x0:.1}, {y0:.1}], max = [{x1:.1}, {y1:.1}] }}")
+}
+
+fn polygon(points: &[Xy]) -> String {
+    let pts: Vec<String> = (points.iter())
+        .map(|(x, y)| format!("[{x:.1}, {y:.1}]"))
+        .collect();
+    format!("{{ type = \"polygon\", points = [{}] }}", pts.join(", "))
+}
+
+/// An irregular island round (x, y): 5 to 9 corners at even angles, each between 0.55 r
+/// and r from the centre (so every line within 0.44 r of the centre crosses it).
+fn blob(rng: &mut Draw, x: f64, y: f64, r: f64) -> String {
+    let n = rng.count(5, 9);
+    let points: Vec<Xy> = (0..n)
+        .map(|i| {
+            let a = i as f64 / n as f64 * std::f64::consts::TAU;
+            let rr = rng.range(0.55 * r, r);
+            (x + rr * a.cos(), y + rr * a.sin())
+        })
+        .collect();
+    polygon(&points)
+}
+
+/// Two to five islands between a fifth of the way and 85 % of it from start to goal,
+/// circles or irregular polygons 20 to 60 m across at scale 1: the first on the straight
+/// line from start to goal, the others within 18 % of the map's height of it.
+fn islands(area: &Area, rng: &mut Draw) -> Vec<String> {
+    let s = scale(area);
+    let (x0, len) = (area.start.0, area.goal.0 - area.start.0);
+    (0..rng.count(2, 5))
+        .map(|k| {
+            let x = rng.range(x0 + 0.2 * len, x0 + 0.85 * len);
+            let r = rng.range(20.0, 60.0) * s;
+            let dy = if k == 0 {
+                rng.range(-0.4, 0.4) * r
+            } else {
+                rng.range(-0.18, 0.18) * area.height
+            };
+            if rng.coin() {
+                circle(x, area.mid + dy, r)
+            } else {
+                blob(rng, x, area.mid + dy, r)
+            }
+        })
+        .collect()
+}
+
+/// Two or three capes from alternate shores (the first from either), between a fifth of
+/// the way and two thirds of it, each reaching 55 to 65 % of the map's height across: the
+/// leader winds between them.
+fn strait(area: &Area, rng: &mut Draw) -> Vec<String> {
+    let s = scale(area);
+    let (x0, len, h) = (area.start.0, area.goal.0 - area.start.0, area.height);
+    let n = rng.count(2, 3);
+    let top_first = rng.coin();
+    (0..n)
+        .map(|i| {
+            let x = x0 + (0.22 + 0.4 * i as f64 / (n - 1) as f64 + rng.range(-0.03, 0.03)) * len;
+            let reach = rng.range(0.55, 0.65) * h;
+            let half = rng.range(15.0, 40.0) * s;
+            let tip = rng.range(0.2, 0.5) * half;
+            let lean = rng.range(-0.5, 0.5) * half;
+            let (shore, end) = if (i % 2 == 0) == top_first {
+                (h, h - reach)
+            } else {
+                (0.0, reach)
+            };
+            polygon(&[
+                (x - half, shore),
+                (x + lean - tip, end),
+                (x + lean + tip, end),
+                (x + half, shore),
+            ])
+        })
+        .collect()
+}
+
+/// After the narrows, a mole from either shore whose head lies 10 to 30 m past the
+/// leader's lane, and two to four rocks (3 to 8 m in radius) in the open water before and
+/// after the narrows, no farther from the lane than the normal shape's wings.
+fn mole_and_rocks(fleet: &Fleet, area: &Area, n: &Narrows, rng: &mut Draw) -> Vec<String> {
+    let (mid, h) = (area.mid, area.height);
+    let mut out = Vec::new();
+    let (a, b) = (n.b + n.ramp, area.goal.0);
+    if b - a >= 100.0 {
+        let x = rng.range(a + 0.35 * (b - a), a + 0.6 * (b - a));
+        let w = rng.range(8.0, 14.0);
+        let past = rng.range(10.0, 30.0);
+        out.push(if rng.coin() {
+            rect(x, mid - past, x + w, h)
+        } else {
+            rect(x, 0.0, x + w, mid + past)
+        });
+    }
+    let before = (area.start.0 + 60.0, n.a - n.ramp);
+    let after = (n.b + n.ramp, area.goal.0 - 40.0);
+    for _ in 0..rng.count(2, 4) {
+        let (lo, hi) = if rng.coin() { before } else { after };
+        if hi - lo < 20.0 {
+            continue;
+        }
+        let x = rng.range(lo, hi);
+        let y = mid + rng.range(-1.0, 1.0) * (fleet.half1 + 10.0);
+        out.push(circle(x, y, rng.range(3.0, 8.0)));
+    }
+    out
 }
 
 /// The two shores of the narrows.
@@ -411,15 +674,22 @@ fn bay(fleet: &Fleet, area: &Area) -> Vec<String> {
 }
 
 /// The whole file: the header, the map, the leader, the formation, the followers.
-fn toml_text(req: &Request, fleet: &Fleet, area: &Area, obstacles: &[String]) -> String {
+fn toml_text(
+    req: &Request,
+    fleet: &Fleet,
+    area: &Area,
+    obstacles: &[String],
+    steps: u64,
+    draw: u64,
+) -> String {
     let (width, height, start, goal) = (area.width, area.height, area.start, area.goal);
-    let speed = 2.5;
-    let steps = ((goal.0 - start.0) / speed * 1.6 / 0.05 + 4000.0).ceil() as u64;
-    let mut t = header(req, fleet.n, width, height);
+    let speed = LEADER_SPEED;
+    let mut t = header(req, fleet.n, width, height, draw);
     let _ = writeln!(
         t,
-        "name = {}\ndt = 0.05\nmax_steps = {steps}\nseed = 1\n",
-        toml_str(&req.name)
+        "name = {}\ndt = {DT}\nmax_steps = {steps}\nseed = {}\n",
+        toml_str(&req.name),
+        req.seed
     );
     let _ = writeln!(
         t,
@@ -440,10 +710,13 @@ fn toml_text(req: &Request, fleet: &Fleet, area: &Area, obstacles: &[String]) ->
 }
 
 /// The comment at the top: what was asked for.
-fn header(req: &Request, n: usize, width: f64, height: f64) -> String {
+fn header(req: &Request, n: usize, width: f64, height: f64, draw: u64) -> String {
     let mut t = String::new();
     let shape = format!("{:?}", req.shape).to_lowercase();
-    let map = format!("{:?}", req.map).to_lowercase();
+    let map = match req.map {
+        MapKind::Open | MapKind::Islands => format!("an {} map", map_name(req.map)),
+        _ => format!("a {} map", map_name(req.map)),
+    };
     let graph = match req.graph {
         GraphKind::Tree => format!("a tree of out-degree at most {}", req.degree),
         GraphKind::Chain => "one chain".to_string(),
@@ -451,10 +724,21 @@ fn header(req: &Request, n: usize, width: f64, height: f64) -> String {
     let _ = writeln!(
         t,
         "# Generated by `coordinator generate`: {} ships ({n} followers in a {shape}, the\n\
-         # leader {}), {graph} rooted at the leader, a {map} map of {width:.0} x {height:.0} m.\n\
+         # leader {}), {graph} rooted at the leader, {map} of {width:.0} x {height:.0} m.\n\
          # S1 is the {shape}, S2 a file behind the leader; ships are {SPACING} m apart in both.",
         req.ships, req.ships
     );
+    if req.map.is_drawn() {
+        let _ = match draw {
+            0 => writeln!(t, "# The map's drawn land comes from --seed {}.", req.seed),
+            _ => writeln!(
+                t,
+                "# The map's drawn land is draw {draw} of --seed {} (the {draw} before it left \
+                 land too near\n# a start or the leader's way).",
+                req.seed
+            ),
+        };
+    }
     t
 }
 
@@ -554,6 +838,68 @@ mod tests {
                 children.iter().all(|&c| c <= degree),
                 "{graph:?} {degree}: {children:?}"
             );
+        }
+    }
+
+    /// A 400 x 100 m scenario with one follower and `obstacles`, planned.
+    fn planned(follower: Xy, obstacles: &str) -> (Scenario, World) {
+        let text = format!(
+            "name = \"t\"\ndt = 0.05\nmax_steps = 100\nseed = 1\n\
+             [map]\nsize = [400.0, 100.0]\nresolution = 1.0\nobstacles = [{obstacles}]\n\
+             [leader]\nstart = [40.0, 50.0]\ngoal = [360.0, 50.0]\nspeed = 2.5\n\
+             [formation]\nnormal = \"S1\"\nsafe = \"S1\"\nadjacency = [[0, 1], [0, 0]]\n\
+             [[follower]]\nstart = [{:.1}, {:.1}]\nS1 = [-10.0, 0.0]\n",
+            follower.0, follower.1
+        );
+        let s = Scenario::parse(&text).unwrap();
+        let map = s.build_map(None).unwrap();
+        let world = World::prepare(&s, map).unwrap();
+        (s, world)
+    }
+
+    #[test]
+    fn a_draw_is_kept_only_if_starts_and_the_plan_keep_clear_of_land() {
+        // Open water: nothing to refuse.
+        let (s, w) = planned((30.0, 50.0), "");
+        assert_eq!(refusal(&s, &w), None);
+        // A rock 2 m from the follower's start (min_clearance is 3 m).
+        let (s, w) = planned((30.0, 50.0), &circle(30.0, 57.0, 5.0));
+        let why = refusal(&s, &w).expect("refused");
+        assert!(
+            why.contains("follower 1 starts") && why.contains("m from land"),
+            "{why}"
+        );
+        // A wall across the way with a gap of 6 m: the plan passes 3 m from land, under
+        // min_clearance and a cell.
+        let wall = format!(
+            "{}, {}",
+            rect(200.0, 0.0, 210.0, 47.0),
+            rect(200.0, 53.0, 210.0, 100.0)
+        );
+        let (s, w) = planned((30.0, 50.0), &wall);
+        let why = refusal(&s, &w).expect("refused");
+        assert!(why.contains("the leader's plan passes"), "{why}");
+    }
+
+    #[test]
+    fn the_same_seed_and_draw_give_the_same_land_and_others_differ() {
+        let req = Request {
+            ships: 9,
+            shape: Shape::V,
+            map: MapKind::Islands,
+            graph: GraphKind::Tree,
+            degree: 2,
+            size: None,
+            name: "t".into(),
+            seed: 1,
+        };
+        let fleet = Fleet::new(&req);
+        let area = Area::fit(&req, &fleet).unwrap();
+        for kind in [MapKind::Harbour, MapKind::Islands, MapKind::Strait] {
+            let land = |seed, draw| obstacles(kind, &fleet, &area, &mut Draw::new(seed, draw));
+            assert_eq!(land(7, 0), land(7, 0), "{kind:?}");
+            assert_ne!(land(7, 0), land(8, 0), "{kind:?}: another seed");
+            assert_ne!(land(7, 0), land(7, 1), "{kind:?}: another draw");
         }
     }
 

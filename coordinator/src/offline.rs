@@ -52,10 +52,11 @@ pub fn run(command: Command) -> Result<()> {
             graph,
             degree,
             size,
+            seed,
             name,
             out,
         } => {
-            let name = name.unwrap_or_else(|| default_name(map, ships, shape));
+            let name = name.unwrap_or_else(|| default_name(map, ships, shape, seed));
             let req = crate::generate::Request {
                 ships,
                 shape,
@@ -64,6 +65,7 @@ pub fn run(command: Command) -> Result<()> {
                 degree,
                 size,
                 name,
+                seed,
             };
             generate_cmd(&req, &out)
         }
@@ -88,18 +90,25 @@ pub fn run(command: Command) -> Result<()> {
     }
 }
 
-/// `generate`'s default scenario name: map, fleet size and shape, as in `channel-10-v`.
+/// `generate`'s default scenario name: map, fleet size and shape, as in `channel-10-v`,
+/// and the seed where land is drawn from it, as in `islands-20-v-seed3`.
 fn default_name(
     map: crate::generate::MapKind,
     ships: usize,
     shape: crate::generate::Shape,
+    seed: u64,
 ) -> String {
     let lower = |v: String| v.to_lowercase();
-    format!(
+    let name = format!(
         "{}-{ships}-{}",
         lower(format!("{map:?}")),
         lower(format!("{shape:?}"))
-    )
+    );
+    if map.is_drawn() {
+        format!("{name}-seed{seed}")
+    } else {
+        name
+    }
 }
 
 /// `coordinator generate`: write the scenario `req` asks for to `out`.
