@@ -1,7 +1,10 @@
 //! `coordinator generate` writes valid scenarios of any size, whose fleets shrink from S1
-//! to S2 in the narrows and expand back; and the wavefront planner takes over where the
-//! potential field is trapped (a bay), saying so.
+//! to S2 in the narrows and expand back, or go round islands drawn from a seed on the
+//! leader's way; and the wavefront planner takes over where the potential field is
+//! trapped (a bay), saying so.
 
+use shared::geometry::map::Vec2;
+use shared::run::scenario::Scenario;
 use shoal_tests::*;
 
 fn generate(dir: &std::path::Path, name: &str, args: &[&str]) -> std::path::PathBuf {
@@ -27,6 +30,9 @@ fn generate_writes_valid_scenarios_for_every_shape_map_and_graph() {
         }
     }
     cases.push(("wedge", "harbour", "chain"));
+    // (A drawn map's plan often falls back to the slower wavefront: one shape each.)
+    cases.push(("grid", "islands", "tree"));
+    cases.push(("line", "strait", "chain"));
     for (shape, map, graph) in cases {
         let f = generate(
             dir.path(),
@@ -103,6 +109,77 @@ fn a_generated_fleet_shrinks_to_s2_in_the_narrows_and_expands_back() {
         .map(|(_, _, f)| f[8].parse::<f64>().unwrap().abs())
         .fold(f64::INFINITY, f64::min);
     assert!(narrowest < 25.0, "follower 9 kept |dy| >= {narrowest} m");
+}
+
+/// Metres of the straight line from the leader's start to its goal that are land.
+fn land_on_the_straight_way(file: &std::path::Path) -> usize {
+    let s = Scenario::parse(&std::fs::read_to_string(file).unwrap()).unwrap();
+    let map = s.build_map(None).unwrap();
+    let (a, b) = (s.leader.start, s.leader.goal);
+    let metres = (b - a).norm().ceil() as usize;
+    (0..=metres)
+        .map(|i| a + (b - a) * (i as f64 / metres as f64))
+        .filter(|&p: &Vec2| map.is_land(p) == Some(true))
+        .count()
+}
+
+#[test]
+fn a_fleet_of_twenty_goes_round_generated_islands_on_the_leaders_way_off_land() {
+    let dir = tempfile::tempdir().unwrap();
+    let size = ["--ships", "20", "--size", "1200x450"];
+    let channel = generate(
+        dir.path(),
+        "channel.toml",
+        &[&size[..], &["--map", "channel"]].concat(),
+    );
+    assert_eq!(
+        land_on_the_straight_way(&channel),
+        0,
+        "a channel leaves the way open"
+    );
+    for seed in ["1", "2"] {
+        let f = generate(
+            dir.path(),
+            &format!("islands-{seed}.toml"),
+            &[&size[..], &["--map", "islands", "--seed", seed]].concat(),
+        );
+        // The leader cannot go straight: land lies on the line from its start to its goal.
+        let land = land_on_the_straight_way(&f);
+        assert!(
+            land >= 10,
+            "seed {seed}: {land} m of land on the straight way"
+        );
+        let out = tempfile::tempdir().unwrap();
+        let o = coordinator(&[
+            "simulate",
+            f.to_str().unwrap(),
+            "--out",
+            out.path().to_str().unwrap(),
+            "--no-plots",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let sum = summary(out.path());
+        assert_eq!(sum["obstacle_collisions"], 0, "seed {seed}: {sum}");
+        assert_eq!(sum["reached_goal"], true, "seed {seed}: {sum}");
+    }
+}
+
+#[test]
+fn the_same_seed_gives_the_same_file_and_another_seed_another() {
+    let dir = tempfile::tempdir().unwrap();
+    for map in ["islands", "strait", "harbour"] {
+        let file = |name: &str, seed: &str| {
+            let f = generate(
+                dir.path(),
+                &format!("{map}-{name}.toml"),
+                &["--ships", "9", "--map", map, "--seed", seed],
+            );
+            std::fs::read(f).unwrap()
+        };
+        let (a, again, other) = (file("a", "5"), file("again", "5"), file("other", "6"));
+        assert!(a == again, "{map}: seed 5 twice gave two files");
+        assert!(a != other, "{map}: seeds 5 and 6 gave the same file");
+    }
 }
 
 #[test]
