@@ -166,7 +166,7 @@ pub enum Command {
     /// Write a valid scenario for a fleet of any size: followers in a shape behind the
     /// leader (S1) and a file behind it (S2), no two ships closer than 10 m in either, a
     /// spanning tree rooted at the leader, and a map: narrows that make the fleet shrink to
-    /// S2 and expand back, a harbour, islands or a winding strait on the leader's way, or
+    /// S2 and expand back, a harbour, islands on the leader's way, a winding strait, or
     /// open water. The file is parsed and its leader's path planned before it is written;
     /// drawn land is drawn again until the starts and the leader's plan keep clear of it.
     Generate {

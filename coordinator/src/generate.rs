@@ -49,7 +49,7 @@ pub enum MapKind {
     /// A narrows in the middle third: S1 -> S2 -> S1.
     Channel,
     /// The narrows, with piers along both shores, a bay beside the leader's start, and
-    /// after the narrows a mole across the leader's lane and rocks beside it (drawn).
+    /// a mole and rocks beside the leader's way, where the wings pass (drawn).
     Harbour,
     /// Two to five islands, circles and irregular polygons, on the leader's straight way
     /// (drawn).
@@ -441,7 +441,7 @@ fn obstacles(kind: MapKind, fleet: &Fleet, area: &Area, rng: &mut Draw) -> Vec<S
     let mut obstacles = Vec::new();
     match kind {
         MapKind::Open => return obstacles,
-        MapKind::Islands => return islands(area, rng),
+        MapKind::Islands => return islands(fleet, area, rng),
         MapKind::Strait => return strait(area, rng),
         MapKind::Channel | MapKind::Harbour => {}
     }
@@ -457,6 +457,13 @@ fn obstacles(kind: MapKind, fleet: &Fleet, area: &Area, rng: &mut Draw) -> Vec<S
         obstacles.extend(mole_and_rocks(fleet, area, &narrows, rng));
     }
     obstacles
+}
+
+/// Drawn land ends this far along x: the fleet's depth and 60 m before the goal, so that
+/// where the fleet comes to rest is out of the land's potential (50 m by default) and its
+/// adaptive deviation settles (near land it can alternate between two values for good).
+fn rest_end(fleet: &Fleet, area: &Area) -> f64 {
+    area.goal.0 - fleet.depth - 60.0
 }
 
 /// How large drawn land is against a 1200 x 450 m map with 1000 m from start to goal
@@ -496,16 +503,19 @@ fn blob(rng: &mut Draw, x: f64, y: f64, r: f64) -> String {
     polygon(&points)
 }
 
-/// Two to five islands between a fifth of the way and 85 % of it from start to goal,
-/// circles or irregular polygons 20 to 60 m across at scale 1: the first on the straight
-/// line from start to goal, the others within 18 % of the map's height of it.
-fn islands(area: &Area, rng: &mut Draw) -> Vec<String> {
+/// Two to five islands, circles or irregular polygons 20 to 60 m in radius at scale 1,
+/// their centres between a fifth of the way and 85 % of it from start to goal and, where
+/// the map is long enough, their edges out of the fleet's reach at rest ([`rest_end`]):
+/// the first on the straight line from start to goal, the others within 18 % of the map's
+/// height of it.
+fn islands(fleet: &Fleet, area: &Area, rng: &mut Draw) -> Vec<String> {
     let s = scale(area);
     let (x0, len) = (area.start.0, area.goal.0 - area.start.0);
     (0..rng.count(2, 5))
         .map(|k| {
-            let x = rng.range(x0 + 0.2 * len, x0 + 0.85 * len);
             let r = rng.range(20.0, 60.0) * s;
+            let lo = x0 + 0.2 * len;
+            let x = rng.range(lo, (x0 + 0.85 * len).min(rest_end(fleet, area) - r).max(lo));
             let dy = if k == 0 {
                 rng.range(-0.4, 0.4) * r
             } else {
@@ -550,33 +560,38 @@ fn strait(area: &Area, rng: &mut Draw) -> Vec<String> {
         .collect()
 }
 
-/// After the narrows, a mole from either shore whose head lies 10 to 30 m past the
-/// leader's lane, and two to four rocks (3 to 8 m in radius) in the open water before and
-/// after the narrows, no farther from the lane than the normal shape's wings.
+/// After the narrows, a mole from either shore whose head stops 10 m plus up to half the
+/// normal shape's half-width short of the leader's straight way, and two to four rocks
+/// (3 to 8 m in radius) in the open water before and after the narrows, their edges 10 m
+/// or more from that way and their centres no farther from it than the normal shape's
+/// wings and 10 m; both short of [`rest_end`]. The leader's way stays open, so that its
+/// plan keeps to the potential field (the wavefront on an 8 km harbour takes ten times as
+/// long and nine times the memory), while the wings meet the land.
 fn mole_and_rocks(fleet: &Fleet, area: &Area, n: &Narrows, rng: &mut Draw) -> Vec<String> {
     let (mid, h) = (area.mid, area.height);
     let mut out = Vec::new();
-    let (a, b) = (n.b + n.ramp, area.goal.0);
+    let (a, b) = (n.b + n.ramp, rest_end(fleet, area));
     if b - a >= 100.0 {
         let x = rng.range(a + 0.35 * (b - a), a + 0.6 * (b - a));
         let w = rng.range(8.0, 14.0);
-        let past = rng.range(10.0, 30.0);
+        let short = 10.0 + rng.range(0.0, 0.5) * fleet.half1;
         out.push(if rng.coin() {
-            rect(x, mid - past, x + w, h)
+            rect(x, mid + short, x + w, h)
         } else {
-            rect(x, 0.0, x + w, mid + past)
+            rect(x, 0.0, x + w, mid - short)
         });
     }
     let before = (area.start.0 + 60.0, n.a - n.ramp);
-    let after = (n.b + n.ramp, area.goal.0 - 40.0);
+    let after = (n.b + n.ramp, rest_end(fleet, area) - 8.0);
     for _ in 0..rng.count(2, 4) {
         let (lo, hi) = if rng.coin() { before } else { after };
-        if hi - lo < 20.0 {
-            continue;
-        }
         let x = rng.range(lo, hi);
-        let y = mid + rng.range(-1.0, 1.0) * (fleet.half1 + 10.0);
-        out.push(circle(x, y, rng.range(3.0, 8.0)));
+        let r = rng.range(3.0, 8.0);
+        let off = rng.range(10.0 + r, (fleet.half1 + 10.0).max(10.0 + r));
+        let y = if rng.coin() { mid + off } else { mid - off };
+        if hi - lo >= 20.0 {
+            out.push(circle(x, y, r));
+        }
     }
     out
 }
