@@ -103,6 +103,13 @@ mod tests {
         let map = msg.to_map().unwrap();
         let plan = msg.plan.to_path(&map).unwrap();
         let world = World::with_plan(&s, map, plan).unwrap();
+        // `with_plan` computes the chunks under the plan for its corridor (here, on the
+        // thesis map, all of them); the lookahead's order is seen on fresh lazy fields.
+        let fresh = shared::geometry::field::Fields::lazy(world.map.clone(), s.potential);
+        let world = World {
+            fields: std::sync::Arc::new(fresh),
+            ..world
+        };
         (s, world)
     }
 
