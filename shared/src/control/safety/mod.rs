@@ -199,18 +199,14 @@ impl Guard {
         t: f64,
         mut on: impl FnMut(Change),
     ) -> Vec2 {
-        if self.clear_of_everything(pos, map, fields, others) {
+        let land = self.land_near(pos, map, fields);
+        if !land && self.clear_of_edges_and_ships(pos, map, others) {
             // No plane could bind: the law's command as it is.
-            if self.engaged && t - self.acted_at >= RELEASE_AFTER - 1e-9 {
-                self.engaged = false;
-                on(Change::Released {
-                    max_correction: self.episode_max,
-                });
-            }
+            self.release_if_quiet(t, &mut on);
             self.infeasible = false;
             return want;
         }
-        let ship_planes = self.planes_for(pos, max_axis, map, fields, others, dt);
+        let ship_planes = self.planes_for(pos, max_axis, map, land, others, dt);
         let wish = self.starboard(pos, want, others);
         let got = match qp::nearest(wish, &self.planes) {
             Some(v) => {
@@ -240,49 +236,63 @@ impl Guard {
             }
             self.episode_max = self.episode_max.max(correction);
             self.acted_at = t;
-        } else if self.engaged && t - self.acted_at >= RELEASE_AFTER - 1e-9 {
+        } else {
+            self.release_if_quiet(t, &mut on);
+        }
+        got
+    }
+
+    /// An engaged filter that has left the commands untouched for [`RELEASE_AFTER`] is
+    /// released, with the episode's largest correction.
+    fn release_if_quiet(&mut self, t: f64, on: &mut impl FnMut(Change)) {
+        if self.engaged && t - self.acted_at >= RELEASE_AFTER - 1e-9 {
             self.engaged = false;
             on(Change::Released {
                 max_correction: self.episode_max,
             });
         }
-        got
     }
 
-    /// Whether the ship is farther than any barrier's window from land, the map's edges
-    /// and every ship it knows (the common case, and the cheap one: one sample of the
-    /// field, which the law has just read there).
-    fn clear_of_everything(
-        &mut self,
-        pos: Vec2,
-        map: &GridMap,
-        fields: &Fields,
-        others: &[Other],
-    ) -> bool {
-        let (w, h) = map.size();
-        let window = self.window;
-        let edges = pos.x < window || pos.y < window || w - pos.x < window || h - pos.y < window;
-        if edges {
-            return false;
-        }
-        let far = self.ships_window();
-        if others
-            .iter()
-            .any(|o| (pos - o.pos).norm_squared() < far * far)
-        {
-            return false;
-        }
-        // The field's clearance changes by at most 1.5 times the distance moved (see
-        // `metrics::stays_above`): a sample far from land holds for a while.
-        let slack = |c: f64| c - 2.2 * map.resolution() - window;
+    /// Whether land cells may lie within the barrier's window: one sample of the field
+    /// (which the law has just read there), and none while an earlier sample still
+    /// proves the land far: the field's clearance changes by at most 1.5 times the
+    /// distance moved (see `metrics::stays_above`).
+    fn land_near(&mut self, pos: Vec2, map: &GridMap, fields: &Fields) -> bool {
+        // The distance field (between cell centres, bilinear) is within about two cells
+        // of the distance from the ship to the nearest land centre.
+        let slack = |c: f64| c - 2.2 * map.resolution() - self.window;
         if let Some((at, c)) = self.land_sample {
             if slack(c) > 1.5 * (pos - at).norm() {
-                return true;
+                return false;
             }
         }
         let c = fields.clearance_near(pos, &mut self.cache);
         self.land_sample = Some((pos, c));
-        slack(c) >= 0.0
+        slack(c) < 0.0
+    }
+
+    /// Whether the ship is farther than any barrier's window from the map's edges and
+    /// every ship it knows.
+    fn clear_of_edges_and_ships(&self, pos: Vec2, map: &GridMap, others: &[Other]) -> bool {
+        let (w, h) = map.size();
+        let window = self.window;
+        let edges = pos.x < window || pos.y < window || w - pos.x < window || h - pos.y < window;
+        !edges && self.near_ships(pos, others).next().is_none()
+    }
+
+    /// The ships within the ships' window, with their distance and the unit vector from
+    /// them to this ship.
+    fn near_ships<'a>(
+        &self,
+        pos: Vec2,
+        others: &'a [Other],
+    ) -> impl Iterator<Item = (&'a Other, f64, Vec2)> {
+        let far = self.ships_window();
+        others.iter().filter_map(move |o| {
+            let off = pos - o.pos;
+            let d = off.norm();
+            (d < far && d >= 1e-9).then(|| (o, d, off / d))
+        })
     }
 
     /// Two ships heading into each other would stop face to face, each holding its half
@@ -291,15 +301,8 @@ impl Guard {
     /// way). The barriers still bound the result; a wish that closes on no ship is
     /// returned as it is.
     fn starboard(&self, pos: Vec2, want: Vec2, others: &[Other]) -> Vec2 {
-        let far = self.ships_window();
         let mut wish = want;
-        for o in others {
-            let off = pos - o.pos;
-            let d = off.norm();
-            if d >= far || d < 1e-9 {
-                continue;
-            }
-            let n = off / d;
+        for (_, _, n) in self.near_ships(pos, others) {
             let closing = -n.dot(&want);
             if closing > 0.0 {
                 // Starboard of the way towards the other, -n turned clockwise.
@@ -309,20 +312,20 @@ impl Guard {
         wish
     }
 
-    /// Fill `self.planes`: the command's box, the map's edges, the land cells in reach,
-    /// then the ships (their count is returned, as they come last).
+    /// Fill `self.planes`: the command's box, the map's edges, the land cells in reach
+    /// (when `land` may be near), then the ships (their count is returned, as they come
+    /// last).
     fn planes_for(
         &mut self,
         pos: Vec2,
         max_axis: f64,
         map: &GridMap,
-        fields: &Fields,
+        land: bool,
         others: &[Other],
         dt: f64,
     ) -> usize {
         let gain = self.params.barrier_gain;
-        let far = self.ships_window();
-        let planes = &mut self.planes;
+        let mut planes = std::mem::take(&mut self.planes);
         planes.clear();
         for a in [
             Vec2::new(1.0, 0.0),
@@ -350,24 +353,14 @@ impl Guard {
                 });
             }
         }
-        // The distance field (between cell centres, bilinear) is within about two cells
-        // of the distance from the ship to the nearest land centre: far from land there
-        // is no cell to look at.
-        let res = map.resolution();
-        if fields.clearance_near(pos, &mut self.cache) - 2.2 * res < window {
-            land_planes(planes, map, pos, window, self.land_distance, gain / dt);
+        if land {
+            land_planes(&mut planes, map, pos, window, self.land_distance, gain / dt);
         }
         let before = planes.len();
         let sep = self.params.min_separation + SEPARATION_MARGIN;
         // Both ships move at most `2 reach` closer in a step: farther than
-        // `sep + 2 reach / (γ share)`, no plane can bind (`far`).
-        for o in others {
-            let off = pos - o.pos;
-            let d = off.norm();
-            if d >= far || d < 1e-9 {
-                continue;
-            }
-            let n = off / d;
+        // `sep + 2 reach / (γ share)` (the ships' window), no plane can bind.
+        for (o, d, n) in self.near_ships(pos, others) {
             planes.push(match o.share {
                 Share::Half => HalfPlane {
                     a: -n,
@@ -385,7 +378,9 @@ impl Guard {
                 },
             });
         }
-        planes.len() - before
+        let ships = planes.len() - before;
+        self.planes = planes;
+        ships
     }
 }
 

@@ -39,7 +39,7 @@ use crate::control::dynamics::Environment;
 use crate::control::faults::{FaultCommand, FaultPlan, LiveFaults};
 use crate::control::formation::{to_world, Frame};
 use crate::control::graph::ShipId;
-use crate::control::safety::{Change, Guard, Other, SafetyStats, Share};
+use crate::control::safety::{Change, Guard, Other, Share};
 use crate::geometry::field::Fields;
 use crate::geometry::map::{Corners, GridMap, Vec2};
 use crate::planning::planner::TimedPath;
@@ -279,16 +279,6 @@ impl Ship {
             }));
         }
         self
-    }
-
-    /// Whether the follower is falling in behind the leader.
-    pub fn trailing(&self) -> bool {
-        self.safety.as_ref().is_some_and(|s| s.trail.on())
-    }
-
-    /// The safety filter's totals (`None` without one).
-    pub fn safety_stats(&self) -> Option<SafetyStats> {
-        self.safety.as_ref().map(|s| s.guard.stats())
     }
 
     /// Continue from a known state (a restarted ship rejoining a realtime run).
