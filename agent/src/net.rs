@@ -1,11 +1,13 @@
-//! Everything zenoh of the agent: the session, its subscriptions (in-neighbours' states
-//! and the control key only), the liveliness token, the map and status queries, the
+//! Everything zenoh of the agent: the session, its subscriptions (in-neighbours' states,
+//! the control key, and the sea-area tiles around the ship when it senses), the liveliness token, the map and status queries, the
 //! queryable of its own record, and publishing with the quality of service of the clock.
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
 use shared::control::graph::ShipId;
+use shared::control::sensing::{block, Tile};
 use shared::control::ship::ShipState;
 use shared::geometry::map::GridMap;
 use shared::planning::planner::PlannedPath;
@@ -32,6 +34,12 @@ pub enum Heard {
     Alive(ShipId, bool),
     /// The coordinator's liveliness token appeared (true) or went away (false).
     Coordinator(bool),
+    /// The coordinator's picture of a sea-area tile at a step.
+    Sea {
+        tile: Tile,
+        step: u64,
+        states: Vec<ShipState>,
+    },
     /// A message that was refused.
     Refused(WireError),
     /// The coordinator asks for part of this ship's record.
@@ -85,6 +93,9 @@ pub struct Net {
     ship: ShipId,
     publisher: zenoh::pubsub::Publisher<'static>,
     subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    /// The sea-area tiles heard, for sensing.
+    sea: BTreeMap<Tile, zenoh::pubsub::Subscriber<()>>,
+    tx: mpsc::UnboundedSender<Heard>,
     token: zenoh::liveliness::LivelinessToken,
     record_task: tokio::task::JoinHandle<()>,
 }
@@ -166,7 +177,7 @@ impl Net {
             .await?,
         );
         let publisher = state_publisher(&session, keys.state(ship), Clock::Lockstep).await?;
-        let record_task = serve_record(&session, &keys, &run, ship, tx).await?;
+        let record_task = serve_record(&session, &keys, &run, ship, tx.clone()).await?;
         let token = session
             .liveliness()
             .declare_token(keys.alive(ship))
@@ -179,6 +190,8 @@ impl Net {
             ship,
             publisher,
             subscribers,
+            sea: BTreeMap::new(),
+            tx,
             token,
             record_task,
         };
@@ -260,12 +273,50 @@ impl Net {
             .map_err(|e| anyhow!("cannot publish event: {e}"))
     }
 
+    /// Hear the sea-area pictures of `around` and its eight neighbours, and stop hearing
+    /// any other tile's. A ship moving into a neighbouring tile is then already heard
+    /// there: its subscription was declared a tile ahead.
+    pub async fn watch_sea(&mut self, around: Tile) -> Result<()> {
+        let want: Vec<Tile> = block(around).collect();
+        let gone: Vec<Tile> = (self.sea.keys())
+            .filter(|t| !want.contains(t))
+            .copied()
+            .collect();
+        for t in gone {
+            if let Some(sub) = self.sea.remove(&t) {
+                let _ = sub.undeclare().await;
+            }
+        }
+        for tile in want {
+            if self.sea.contains_key(&tile) {
+                continue;
+            }
+            let run = self.run.clone();
+            let sub = session::subscribe(
+                &self.session,
+                self.keys.sea(tile),
+                self.tx.clone(),
+                move |sample| {
+                    let bytes = sample.payload().to_bytes();
+                    Some(match wire::decode_sea(&bytes, &run) {
+                        Ok((step, states)) => Heard::Sea { tile, step, states },
+                        Err(e) => Heard::Refused(e),
+                    })
+                },
+            )
+            .await?;
+            self.sea.insert(tile, sub);
+        }
+        Ok(())
+    }
+
     /// Undeclare everything and close the session, bounded in time.
     pub async fn close(self) {
         let Net {
             session,
             publisher,
             subscribers,
+            sea,
             token,
             record_task,
             ..
@@ -274,7 +325,7 @@ impl Net {
         let _ = tokio::time::timeout(Duration::from_millis(300), async {
             let _ = token.undeclare().await;
             let _ = publisher.undeclare().await;
-            for s in subscribers {
+            for s in subscribers.into_iter().chain(sea.into_values()) {
                 let _ = s.undeclare().await;
             }
         })

@@ -305,6 +305,7 @@ fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard) {
             Heard::Alive(j, up) => Input::Alive(j, up),
             Heard::Coordinator(up) => Input::Coordinator(up),
             Heard::Refused(e) => Input::Refused(e),
+            Heard::Sea { tile, step, states } => Input::Sea { tile, step, states },
             Heard::Record { query, reply } => {
                 let _ = reply.send(core.answer(query, measured(), now()));
                 continue;
@@ -349,6 +350,7 @@ impl Hands<'_> {
                 net.set_clock(c).await?;
                 book.set_clock(c)?;
             }
+            Effect::WatchSea(tile) => net.watch_sea(tile).await?,
             Effect::Say(line) => tracing::info!(ship = core.ship().id(), "{line}"),
         }
         Ok(())

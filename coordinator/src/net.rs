@@ -8,10 +8,12 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use shared::control::faults::FaultCommand;
 use shared::control::graph::ShipId;
+use shared::control::sensing::Tile;
 use shared::control::ship::ShipState;
 use shared::protocol::keys::Keys;
 use shared::protocol::wire::{
-    self, ControlMsg, EventMsg, MapMsg, RecordMsg, RecordQuery, StatusMsg, WireError, COORDINATOR,
+    self, Clock, ControlMsg, EventMsg, MapMsg, RecordMsg, RecordQuery, StatusMsg, WireError,
+    COORDINATOR,
 };
 use shared::run::world::World;
 use shoal_io::session;
@@ -280,6 +282,34 @@ impl Net {
             .congestion_control(CongestionControl::Drop)
             .await
             .map_err(|e| anyhow!("cannot publish control message: {e}"))
+    }
+
+    /// Publish a step's sea-area pictures, one per tile with a ship in it. In lockstep the
+    /// ships wait for them, so each waits for room like a lockstep state; in realtime a
+    /// picture is worth nothing once the next exists, and is dropped rather than wait.
+    pub async fn sea(
+        &self,
+        step: u64,
+        t: f64,
+        pictures: &[(Tile, Vec<ShipState>)],
+        clock: Clock,
+    ) -> Result<()> {
+        let (cc, express) = match clock {
+            Clock::Lockstep => (CongestionControl::Block, false),
+            Clock::Realtime => (CongestionControl::Drop, true),
+        };
+        for (tile, states) in pictures {
+            self.session
+                .put(
+                    self.keys.sea(*tile),
+                    wire::encode_sea(&self.run, step, t, states),
+                )
+                .congestion_control(cc)
+                .express(express)
+                .await
+                .map_err(|e| anyhow!("cannot publish a sea-area picture: {e}"))?;
+        }
+        Ok(())
     }
 
     /// Query ship `ship`'s record in a task of its own (every chunk of a `Steps` range,

@@ -237,21 +237,7 @@ fn run_text(seed: u64, twenty: bool, text: String) -> Run {
     if plan_clear < s.safety.min_clearance + world.map.resolution() {
         return Run::NoPath(format!("the plan passes {plan_clear:.1} m from land"));
     }
-    // The pairs the filter keeps apart: every follower with the leader, and two ships
-    // of which one hears the other.
-    let n = s.ships();
-    let graph = &s.formation.graph;
-    let known = |i: usize, j: usize| {
-        let hears = |a: usize, b: usize| {
-            graph
-                .in_links(a as u32 + 1)
-                .iter()
-                .any(|&(k, _)| k as usize == b + 1)
-        };
-        j == n - 1 || hears(i, j) || hears(j, i)
-    };
     let mut min_gap = f64::INFINITY;
-    let mut known_pair = f64::INFINITY;
     let mut last = Vec::new();
     let mut held = false;
     let sum = simulate(&s, &world, |states, events| {
@@ -262,13 +248,8 @@ fn run_text(seed: u64, twenty: bool, text: String) -> Run {
                     | shared::control::ship::ShipEvent::SafeStop
             )
         });
-        for (i, a) in states.iter().enumerate() {
+        for a in states {
             min_gap = min_gap.min(world.fields.clearance(a.pos));
-            for (j, b) in states.iter().enumerate().skip(i + 1) {
-                if known(i, j) {
-                    known_pair = known_pair.min((a.pos - b.pos).norm());
-                }
-            }
         }
         last = states.to_vec();
     });
@@ -278,7 +259,8 @@ fn run_text(seed: u64, twenty: bool, text: String) -> Run {
         .map(|st| (st.pos - leader.pos - s.follower_params(st.ship).normal).norm())
         .fold(0.0, f64::max);
     let safe = sum.obstacle_collisions == 0
-        && known_pair >= s.safety.min_separation
+        && sum.ship_collisions == 0
+        && sum.min_separation_m >= s.safety.min_separation
         && sum.reached_goal
         && min_gap >= s.safety.min_clearance - 1e-9;
     Run::Done {
@@ -286,7 +268,7 @@ fn run_text(seed: u64, twenty: bool, text: String) -> Run {
         held,
         line: format!(
             "seed {seed:2} {:15} {:>8}: land {:4}, pairs under {} m {:4}, closest to land \
-             {min_gap:6.2} m, closest pair {:6.2} m (that hear each other {known_pair:6.2} m), \
+             {min_gap:6.2} m, closest pair {:6.2} m, \
              arrived {}, end error {formation_error:6.1} m",
             KINDS[seed as usize % KINDS.len()],
             if twenty { "20 ships" } else { "case 1" },
@@ -470,11 +452,47 @@ fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
     assert!(closest_off < s.safety.min_separation, "{closest_off} m");
 }
 
+/// The same crossing between two followers that do not hear each other (each hears only
+/// the leader): they sense each other within `sensing_range`, as radar would, and pass
+/// apart. With a sensing range shorter than the filter's window the scenario is refused.
+#[test]
+fn two_followers_that_do_not_hear_each_other_sense_each_other_and_pass_apart() {
+    let text = "name = \"swap-blind\"\ndt = 0.05\nmax_steps = 8000\n\
+        [map]\nsize = [400, 200]\nresolution = 1.0\n\
+        [leader]\nstart = [60, 100]\ngoal = [340, 100]\nspeed = 1.0\ngoal_tolerance = 1.0\n\
+        [formation]\nadjacency = [[0,0,1],[0,0,1],[0,0,0]]\nnormal = \"S1\"\nsafe = \"S2\"\n\
+        gamma = 1.0\nmax_speed = 4.0\nadaptive = false\n\
+        [[follower]]\nstart = [40, 120]\nS1 = [-20, -20]\nS2 = [-20, -20]\n\
+        [[follower]]\nstart = [40, 80]\nS1 = [-20, 20]\nS2 = [-20, 20]\n";
+    let s = Scenario::parse(text).unwrap();
+    let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+    let mut closest = f64::INFINITY;
+    let sum = simulate(&s, &world, |st, _| {
+        closest = closest.min((st[0].pos - st[1].pos).norm());
+    });
+    eprintln!(
+        "closest {closest:.2} m, end error {:.2} m",
+        sum.final_formation_error_m
+    );
+    assert!(closest >= s.safety.min_separation, "{closest} m");
+    assert!(closest < 10.0, "their ways did cross");
+    assert!(
+        sum.reached_goal && sum.final_formation_error_m < 1.0,
+        "{sum:?}"
+    );
+    let short = text.replace("[formation]", "[safety]\nsensing_range = 3.0\n[formation]");
+    let e = Scenario::parse(&short).unwrap_err().to_string();
+    assert!(
+        e.contains("safety.sensing_range") && e.contains("at least"),
+        "{e}"
+    );
+}
+
 /// Faults on the same maps: 30 % loss in bursts, a follower cut off from everyone for 12 s
 /// (it holds, then stops: hold_time 5 s), another for 3 s, and the leader's link to
 /// follower 3 cut for 20 s. Whatever a follower's mode (degraded, holding on the plan,
-/// stopped) and however stale its neighbours' states, no ship touches land, the pairs that
-/// hear each other stay apart, and the leader arrives.
+/// stopped) and however stale its neighbours' states, no ship touches land, no two ships
+/// come within min_separation, and the leader arrives.
 #[test]
 fn on_random_maps_under_faults_no_ship_touches_land_point_model() {
     let comms = "[comms]\ndrop = 0.3\nburst = { p_enter = 0.01, p_leave = 0.3 }\nhold_time = 5.0\n\

@@ -89,6 +89,51 @@ fn lockstep_run_where_the_safety_filter_acts_equals_simulate() {
     }
 }
 
+/// Two followers that do not hear each other cross head on: each senses the other
+/// through the coordinator's sea-area pictures, so one process per ship gives the
+/// simulator's telemetry exactly (without the pictures they would not know each other and
+/// would sail through each other), and in realtime they pass apart too.
+#[test]
+fn lockstep_run_where_ships_sense_ships_they_do_not_hear_equals_simulate() {
+    let _serial = serial();
+    let scenario = fixture("crossing-blind.toml");
+    let sim = simulate(&scenario);
+    let sim_sum = summary(sim.path());
+    assert_eq!(sim_sum["ship_collisions"], 0, "{sim_sum}");
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let o = wait_with_deadline(
+        spawn_run(&scenario, out.path(), port, &[]),
+        "lockstep crossing",
+        300,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_telemetry(sim.path(), out.path());
+    let events = |d: &Path| std::fs::read_to_string(d.join("events.jsonl")).unwrap();
+    assert_eq!(events(sim.path()), events(out.path()));
+    assert!(
+        !stderr(&o).contains("no sea-area picture"),
+        "a step went without its picture:\n{}",
+        stderr(&o)
+    );
+
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let child = spawn_run(
+        &scenario,
+        out.path(),
+        port,
+        &["--clock", "realtime", "--time-warp", "10"],
+    );
+    let o = wait_with_deadline(child, "realtime crossing", 300);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sum = summary(out.path());
+    assert_eq!(sum["reached_goal"], true, "{sum}");
+    assert_eq!(sum["ship_collisions"], 0, "{sum}");
+    let closest = sum["min_separation_m"].as_f64().unwrap();
+    assert!((2.0..10.0).contains(&closest), "{sum}");
+}
+
 /// The same bay in realtime at ten times the wall clock: no ship on land.
 #[test]
 fn realtime_run_where_the_safety_filter_acts_keeps_every_ship_off_land() {

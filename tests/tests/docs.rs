@@ -281,9 +281,14 @@ fn the_key_space_in_architecture_is_the_codes() {
         k.events(7),
         k.status(7),
         k.coordinator_alive(),
+        k.sea((-3, 4)),
     ]
     .into_iter()
-    .map(|key| key.replace("P/R", "<prefix>/<run>").replace("/7", "/<id>"))
+    .map(|key| {
+        key.replace("P/R", "<prefix>/<run>")
+            .replace("/7", "/<id>")
+            .replace("/-3_4", "/<col>_<row>")
+    })
     .collect();
     let written: BTreeSet<String> = architecture()
         .lines()

@@ -14,6 +14,7 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use shared::control::graph::ShipId;
+use shared::control::sensing::{tile_of, Tile};
 use shared::control::ship::{EventAt, Receipt, Ship, ShipState};
 use shared::protocol::record::ShipRecord;
 use shared::protocol::telemetry::{link_sample_every, LinkSample};
@@ -75,6 +76,12 @@ pub enum Input {
     /// How many peers the session is connected to directly (the answer to
     /// [`Effect::CountPeers`]).
     Peers(usize),
+    /// The coordinator's picture of a sea-area tile at a step (`SeaMsg`).
+    Sea {
+        tile: Tile,
+        step: u64,
+        states: Vec<ShipState>,
+    },
     /// The user interrupted the agent.
     Interrupt,
 }
@@ -120,6 +127,8 @@ pub enum Effect {
     CountPeers,
     /// Publish states with the congestion control of this clock from now on.
     Clock(Clock),
+    /// Hear the sea-area pictures of this tile and its eight neighbours (and no others).
+    WatchSea(Tile),
     /// Worth a line in the log.
     Say(String),
 }
@@ -185,6 +194,22 @@ pub struct Core {
     behind: f64,
     /// How late the realtime steps came against their schedule.
     late: Lateness,
+    /// Sensing through the coordinator's sea-area pictures, when the ship senses.
+    sea: Option<Sea>,
+}
+
+/// A sensing ship's sea-area pictures.
+#[derive(Debug, Clone)]
+struct Sea {
+    width: f64,
+    /// The tile whose block the driver is told to hear.
+    watched: Tile,
+    /// Lockstep: the pictures of steps not taken yet.
+    pending: Vec<(u64, Tile, Vec<ShipState>)>,
+    /// Lockstep: the last step whose picture the ship has sensed (or given up on).
+    sensed: Option<u64>,
+    /// Lockstep: the steps stepped without their picture.
+    missed: u64,
 }
 
 mod lateness;
@@ -195,7 +220,20 @@ mod tests;
 
 impl Core {
     pub fn new(ship: Ship, plan: Plan, now: Now) -> Self {
+        let sea = ship.sensing_range().map(|width| Sea {
+            width,
+            watched: tile_of(ship.state().pos, width),
+            pending: Vec::new(),
+            sensed: None,
+            missed: 0,
+        });
+        let mut out = VecDeque::new();
+        if let Some(sea) = &sea {
+            // Before readiness: a ship hears its first pictures once it has started.
+            out.push_back(Effect::WatchSea(sea.watched));
+        }
         Self {
+            sea,
             ship,
             plan,
             phase: Phase::Joining {
@@ -208,7 +246,7 @@ impl Core {
             frontier: 0,
             waiting_since: None,
             record: ShipRecord::default(),
-            out: VecDeque::new(),
+            out,
             behind: 0.0,
             late: Lateness::default(),
         }
@@ -335,6 +373,7 @@ impl Core {
             }
             Input::Control(c) => self.control(c, now),
             Input::Peers(up) => self.peers(up, now),
+            Input::Sea { tile, step, states } => self.sea(tile, step, states),
             Input::Interrupt => self.done(Outcome::Interrupted),
         }
     }

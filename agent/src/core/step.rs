@@ -7,6 +7,9 @@ use std::time::{Duration, Instant};
 use shared::protocol::telemetry::LinkSample;
 use shared::protocol::wire::Clock;
 
+use shared::control::sensing::{tile_of, Tile};
+use shared::control::ship::ShipState;
+
 use super::{Core, Effect, Now, Outcome, Phase, Shore, Start, WINDOW};
 
 impl Core {
@@ -19,6 +22,13 @@ impl Core {
         let events = self.ship.take_events();
         self.record.push_events(&events);
         self.out.extend(events.into_iter().map(Effect::Event));
+        if let Some(sea) = self.sea.as_mut() {
+            let tile = tile_of(s.pos, sea.width);
+            if tile != sea.watched {
+                sea.watched = tile;
+                self.out.push_back(Effect::WatchSea(tile));
+            }
+        }
         if s.step.is_multiple_of(self.plan.sample_every()) && self.ship.in_degree() > 0 {
             let sample = LinkSample {
                 step: s.step,
@@ -69,6 +79,7 @@ impl Core {
         let max = self.plan.max_steps;
         while self.ship.state().step < max
             && self.ship.state().step < self.frontier.saturating_add(WINDOW)
+            && self.sensed_ready()
             && self.ship.step().is_some()
         {
             self.publish();
@@ -90,6 +101,15 @@ impl Core {
                 // frozen neighbour): step without it.
                 self.ship.give_up_waiting();
                 self.waiting_since = Some((step, now));
+                if let Some(sea) = self.sea.as_mut().filter(|sea| sea.sensed != Some(step)) {
+                    sea.sensed = Some(step);
+                    sea.missed += 1;
+                    if sea.missed == 1 {
+                        self.say(format!(
+                            "no sea-area picture of step {step} within the patience: sensing from the last states heard (said once)"
+                        ));
+                    }
+                }
             }
         }
         if let Shore::Gone(since) = self.shore {
@@ -102,6 +122,49 @@ impl Core {
                 self.done(Outcome::Failed(why));
             }
         }
+    }
+
+    /// A sea-area picture: sensed at once in realtime; in lockstep kept for its step.
+    pub(super) fn sea(&mut self, tile: Tile, step: u64, states: Vec<ShipState>) {
+        let Some(sea) = self.sea.as_mut() else {
+            return;
+        };
+        if matches!(self.phase, Phase::Realtime { .. }) {
+            for s in states {
+                self.ship.sense(s);
+            }
+            return;
+        }
+        let k = self.ship.state().step;
+        if step >= k && sea.sensed.is_none_or(|d| step > d) {
+            sea.pending.retain(|(s, t, _)| (*s, *t) != (step, tile));
+            sea.pending.push((step, tile, states));
+        }
+    }
+
+    /// Lockstep: whether the ship has sensed for its current step, taking its tile's
+    /// picture of the step when it has come: the same ships within `sensing_range` as the
+    /// simulator hands it, in the same order.
+    fn sensed_ready(&mut self) -> bool {
+        let Some(sea) = self.sea.as_mut() else {
+            return true;
+        };
+        let k = self.ship.state().step;
+        if sea.sensed == Some(k) {
+            return true;
+        }
+        let tile = tile_of(self.ship.state().pos, sea.width);
+        let Some(i) = (sea.pending.iter()).position(|(s, t, _)| (*s, *t) == (k, tile)) else {
+            return false;
+        };
+        let (_, _, states) = sea.pending.swap_remove(i);
+        sea.pending.retain(|(s, _, _)| *s > k);
+        sea.sensed = Some(k);
+        self.ship.clear_sensed();
+        for s in states {
+            self.ship.sense(s);
+        }
+        true
     }
 
     /// A realtime step's time has come (it is `now`): the first publishes the starting

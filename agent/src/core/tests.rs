@@ -3,6 +3,7 @@
 use std::time::{Duration, Instant};
 
 use shared::control::graph::ShipId;
+use shared::control::sensing::tile_of;
 use shared::control::ship::ShipState;
 use shared::protocol::wire::{Clock, ControlMsg, RecordQuery};
 use shared::run::scenario::Scenario;
@@ -30,13 +31,28 @@ struct Agent {
 }
 
 impl Agent {
+    /// Ship `id`, without the safety filter (so without sensing: [`Agent::sensing`]).
     fn new(id: ShipId) -> Self {
         Self::meshed(id, 0, Vec::new())
     }
 
     /// Ship `id` of a peer mesh that waits for `peers` direct peers (its `neighbours`).
     fn meshed(id: ShipId, peers: usize, neighbours: Vec<ShipId>) -> Self {
-        let s = Scenario::parse(FLEET).unwrap();
+        Self::of(
+            &format!("{FLEET}\n[safety]\nenabled = false\n"),
+            id,
+            peers,
+            neighbours,
+        )
+    }
+
+    /// Ship `id` with the safety filter, sensing through sea-area pictures.
+    fn sensing(id: ShipId) -> Self {
+        Self::of(FLEET, id, 0, Vec::new())
+    }
+
+    fn of(text: &str, id: ShipId, peers: usize, neighbours: Vec<ShipId>) -> Self {
+        let s = Scenario::parse(text).unwrap();
         let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
         let plan = Plan {
             dt: s.dt,
@@ -202,6 +218,62 @@ fn lockstep_steps_when_the_inputs_are_in_and_stops_at_the_window_edge() {
         Some(&300),
         "every held step once the window moves"
     );
+}
+
+/// The coordinator's picture of ship `a`'s own tile at step `k`, holding `ships`.
+fn picture(a: &Agent, k: u64, ships: &[ShipId]) -> Input {
+    let width = a.s.safety.sensing_range;
+    let own = a.core.ship().state().pos;
+    let states = ships
+        .iter()
+        .map(|&j| match a.neighbour(j, k) {
+            Input::State(s) => s,
+            _ => unreachable!(),
+        })
+        .collect();
+    Input::Sea {
+        tile: tile_of(own, width),
+        step: k,
+        states,
+    }
+}
+
+#[test]
+fn a_sensing_agent_hears_its_tile_block_before_it_is_ready() {
+    let mut a = Agent::sensing(1);
+    let width = a.s.safety.sensing_range;
+    let own = tile_of(a.core.ship().state().pos, width);
+    assert_eq!(a.drain(), vec![Effect::WatchSea(own)]);
+    assert_eq!(a.timeout(0), vec![Effect::Ready]);
+}
+
+#[test]
+fn a_sensing_lockstep_ship_steps_only_with_its_tiles_picture_and_gives_up_after_its_patience() {
+    let mut a = Agent::sensing(2);
+    a.drain();
+    assert_eq!(states(&a.start(Clock::Lockstep)), vec![0]);
+    a.handle(a.neighbour(1, 0), 20);
+    assert!(
+        states(&a.handle(a.neighbour(3, 0), 20)).is_empty(),
+        "no picture yet"
+    );
+    // A picture of another tile, or of another step, is not the one it needs.
+    let mut other = picture(&a, 0, &[1, 2, 3]);
+    if let Input::Sea { tile, .. } = &mut other {
+        tile.0 += 1;
+    }
+    assert!(states(&a.handle(other, 25)).is_empty());
+    assert!(states(&a.handle(picture(&a, 5, &[1, 2, 3]), 25)).is_empty());
+    assert_eq!(states(&a.handle(picture(&a, 0, &[1, 2, 3]), 30)), vec![1]);
+    // Step 1's picture never comes: after the patience the ship steps on its last states.
+    a.handle(a.neighbour(1, 1), 40);
+    assert!(states(&a.handle(a.neighbour(3, 1), 40)).is_empty());
+    assert!(states(&a.timeout(900)).is_empty());
+    let e = a.timeout(1100);
+    assert_eq!(states(&e), vec![2]);
+    assert!(said(&e)
+        .iter()
+        .any(|l| l.contains("no sea-area picture of step 1")));
 }
 
 #[test]

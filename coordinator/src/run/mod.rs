@@ -418,6 +418,7 @@ async fn act(book: &mut Book, net: &Net, sinks: &mut Sinks) -> Result<()> {
         match action {
             Action::Publish(msg) => net.control(msg).await?,
             Action::Started => rec.open()?,
+            Action::Sea { step, t, pictures } => net.sea(step, t, &pictures, book.clock()).await?,
             Action::Record(states) => {
                 rec.rows.rows(states.iter());
                 if let Some(live) = live {

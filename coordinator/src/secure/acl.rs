@@ -1,6 +1,7 @@
 //! Zenoh access control generated from the adjacency matrix, by certificate common name:
 //! ship i may publish only its own state, liveliness and events, subscribe only to its
-//! in-neighbours' states, the control key and the coordinator's liveliness, and query
+//! in-neighbours' states, the control key, the coordinator's sea-area pictures and the
+//! coordinator's liveliness, and query
 //! only the map and its own status; only the coordinator may publish control messages.
 //! The same rules go on the router and on every agent, so a peer mesh enforces them too.
 
@@ -124,6 +125,8 @@ fn ship_rules(keys: &Keys, graph: &Graph, id: ShipId) -> [Value; 8] {
     let heard: Vec<ShipId> = graph.in_links(id).iter().map(|(j, _)| *j).collect();
     let mut subscribe: Vec<String> = heard.iter().map(|j| keys.state(*j)).collect();
     subscribe.push(keys.control());
+    // The coordinator's sea-area pictures, for sensing (only the coordinator puts there).
+    subscribe.push(keys.all_sea());
     let mut watch: Vec<String> = heard.iter().map(|j| keys.alive(*j)).collect();
     watch.push(keys.coordinator_alive());
     let towards = subscribe.clone();
@@ -207,16 +210,16 @@ mod tests {
         );
         assert_eq!(
             rules_of(&acl, "ship-2-subscribe")["key_exprs"],
-            json!(["shoal/r/ship/1/state", "shoal/r/control"])
+            json!(["shoal/r/ship/1/state", "shoal/r/control", "shoal/r/sea/*"])
         );
         assert_eq!(
             rules_of(&acl, "ship-2-hear")["key_exprs"],
-            json!(["shoal/r/ship/1/state", "shoal/r/control"])
+            json!(["shoal/r/ship/1/state", "shoal/r/control", "shoal/r/sea/*"])
         );
-        // The leader hears nobody but the control key.
+        // The leader hears nobody: only the control key (and the sea keys, which it ignores).
         assert_eq!(
             rules_of(&acl, "ship-3-subscribe")["key_exprs"],
-            json!(["shoal/r/control"])
+            json!(["shoal/r/control", "shoal/r/sea/*"])
         );
         // Only the coordinator's subject may put on the control key.
         for r in acl["rules"].as_array().unwrap() {

@@ -9,4 +9,5 @@ pub mod faults;
 pub mod formation;
 pub mod graph;
 pub mod safety;
+pub mod sensing;
 pub mod ship;

@@ -9,6 +9,7 @@
 //! | `<prefix>/<run>/control` | start, stop, flow control ([`crate::protocol::wire::ControlMsg`]) |
 //! | `<prefix>/<run>/events/<id>` | a ship's events: ready, failed, link and leader-path changes, link counters ([`crate::protocol::wire::EventMsg`]) |
 //! | `<prefix>/<run>/coordinator/alive` | the coordinator's liveliness token |
+//! | `<prefix>/<run>/sea/<col>_<row>` | the coordinator's picture of a sea-area tile each recorded step, for sensing ([`crate::protocol::wire::SeaMsg`]) |
 //! | `<prefix>/<run>/status/<id>` | the coordinator's status queryable for rejoining ships ([`crate::protocol::wire::StatusMsg`]) |
 
 use crate::control::graph::ShipId;
@@ -86,6 +87,14 @@ impl Keys {
     /// Every ship's events (the coordinator's subscription).
     pub fn all_events(&self) -> String {
         format!("{}/events/*", self.base)
+    }
+    /// A sea-area tile's picture (`col`, `row` of `safety.sensing_range`-wide squares).
+    pub fn sea(&self, (col, row): (i32, i32)) -> String {
+        format!("{}/sea/{col}_{row}", self.base)
+    }
+    /// Every sea-area tile (for access control rules).
+    pub fn all_sea(&self) -> String {
+        format!("{}/sea/*", self.base)
     }
     /// Everything of this run (for access control rules).
     pub fn all(&self) -> String {

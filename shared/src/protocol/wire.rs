@@ -20,7 +20,7 @@ use crate::planning::planner::{PlanError, PlanMethod, PlannedPath};
 /// handover of a ship's record, [`RecordQuery`] and [`RecordMsg`]; 4: [`ShipCounters`]
 /// carry the realtime tick lateness; 5: states carry heading and yaw rate; 6: the map
 /// carries the coordinator's plan, [`PlanMsg`]).
-pub const VERSION: u16 = 6;
+pub const VERSION: u16 = 7;
 
 /// Sender id of the coordinator (ships are 1..=n+1).
 pub const COORDINATOR: ShipId = 0;
@@ -165,6 +165,46 @@ pub struct StatusMsg {
     /// The asking ship's last recorded state, if any.
     pub last: Option<StateMsg>,
     pub last_step: u64,
+}
+
+/// The coordinator's picture of a sea-area tile at one step (`.../sea/<tile>`, the
+/// envelope's step): the states of every ship recorded in the tile and its eight
+/// neighbours, for the ships in the tile to sense (`safety.sensing_range`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeaMsg {
+    pub states: Vec<(ShipId, StateMsg)>,
+}
+
+impl SeaMsg {
+    pub fn new(states: &[ShipState]) -> Self {
+        Self {
+            states: states
+                .iter()
+                .map(|s| (s.ship, StateMsg::from_state(s)))
+                .collect(),
+        }
+    }
+}
+
+/// Encode a sea-area picture of step `step` at time `t`.
+pub fn encode_sea(run: &str, step: u64, t: f64, states: &[ShipState]) -> Vec<u8> {
+    encode(run, COORDINATOR, step, t, SeaMsg::new(states))
+}
+
+/// Decode a sea-area picture: the coordinator's, every state finite, of the envelope's
+/// step, each ship once.
+pub fn decode_sea(bytes: &[u8], run: &str) -> Result<(u64, Vec<ShipState>), WireError> {
+    let env = decode_limited::<SeaMsg, RECORD_LIMIT>(bytes, run, Some(COORDINATOR))?;
+    let mut out = Vec::with_capacity(env.body.states.len());
+    for (ship, m) in &env.body.states {
+        if *ship == COORDINATOR || out.iter().any(|s: &ShipState| s.ship == *ship) {
+            return Err(WireError::Malformed(format!(
+                "ship {ship} in a sea-area picture"
+            )));
+        }
+        out.push(m.to_state(*ship, env.step, env.time)?);
+    }
+    Ok((env.step, out))
 }
 
 /// Events from ships (`.../events`).

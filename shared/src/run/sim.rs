@@ -3,6 +3,7 @@
 //! by the ships themselves, exactly as in a networked run.
 
 use crate::control::graph::ShipId;
+use crate::control::sensing::Tiles;
 use crate::control::ship::{EventAt, Ship, ShipEvent, ShipState};
 use crate::protocol::events::Record;
 use crate::protocol::telemetry::{link_sample_every, LinkSample};
@@ -51,6 +52,11 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
     let sample_every = link_sample_every(s.dt);
     // Steps until the next link sample (a countdown, not a division every step).
     let mut to_sample = 0;
+    // Every follower with a filter senses every ship within its range (radar, not the
+    // graph: the fault plan does not apply).
+    let range = ships.iter().find_map(Ship::sensing_range);
+    let mut tiles = range.map(Tiles::new);
+    let mut near = Vec::new();
     loop {
         monitor.record(&world.map, &world.fields, &states);
         observer.step(&states, &events);
@@ -78,6 +84,19 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
             for k in 0..ship.in_degree() {
                 let j = ship.in_neighbour(k);
                 ship.receive(states[j as usize - 1]);
+            }
+        }
+        if let (Some(tiles), Some(range)) = (tiles.as_mut(), range) {
+            tiles.fill(states.iter().map(|s| s.pos));
+            for (i, ship) in ships.iter_mut().enumerate() {
+                if ship.sensing_range().is_none() {
+                    continue;
+                }
+                ship.clear_sensed();
+                tiles.near(i, range, &mut near);
+                for &j in &near {
+                    ship.sense(states[j]);
+                }
             }
         }
         for ship in ships.iter_mut() {

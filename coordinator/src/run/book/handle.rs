@@ -403,6 +403,15 @@ impl Book {
                 b.last = Some(*st);
                 b.have.insert(k);
             }
+            if let Some(width) = self.s.sensing_width() {
+                let pictures = shared::control::sensing::pictures(&states, width);
+                let t = states[0].t;
+                self.actions.push_back(Action::Sea {
+                    step: k,
+                    t,
+                    pictures,
+                });
+            }
             self.actions.push_back(Action::Record(states));
             self.flush_events(k);
             if let Some(rule) = self.monitor.end() {

@@ -11,7 +11,8 @@
 //!
 //! Everything it sends is idempotent and repeated until it has had its effect: `Start`
 //! until every ship is heard, the lockstep `Frontier` every half second, `Stop` until
-//! every live ship has handed over its record. Nothing needs a blocking put.
+//! every live ship has handed over its record. Nothing it sends needs a blocking put but
+//! the lockstep sea-area pictures, which the sensing ships wait for.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
@@ -19,6 +20,7 @@ use std::time::{Duration, Instant};
 
 use shared::control::faults::FaultCommand;
 use shared::control::graph::ShipId;
+use shared::control::sensing::Tile;
 use shared::control::ship::ShipState;
 use shared::protocol::events::{Kind, Record};
 use shared::protocol::telemetry::LinkSample;
@@ -139,6 +141,12 @@ pub enum Action {
     Started,
     /// A complete fleet step, ship 1 first: write it to the telemetry.
     Record(Vec<ShipState>),
+    /// Publish the sea-area pictures of a complete step, for the ships' sensing.
+    Sea {
+        step: u64,
+        t: f64,
+        pictures: Vec<(Tile, Vec<ShipState>)>,
+    },
     /// A line of `events.jsonl`.
     Event(Record),
     /// A ship's live link counters (for a live view; the records bring them all at the end).
@@ -232,6 +240,11 @@ pub struct Book {
 }
 
 impl Book {
+    /// The run's clock.
+    pub fn clock(&self) -> Clock {
+        self.settings.clock
+    }
+
     pub fn new(s: Arc<Scenario>, world: Arc<World>, settings: Settings, now: Now) -> Self {
         let n = s.ships();
         let ship = ShipBook {

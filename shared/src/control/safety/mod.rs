@@ -51,6 +51,9 @@ pub struct SafetyParams {
     /// Metres of the leader's path between two followers falling in behind it: follower i
     /// trails `i * trail_spacing` behind the leader.
     pub trail_spacing: f64,
+    /// A follower senses every ship within this distance (m), heard over the
+    /// communication graph or not, as radar or AIS would show it.
+    pub sensing_range: f64,
 }
 
 impl Default for SafetyParams {
@@ -61,6 +64,7 @@ impl Default for SafetyParams {
             min_separation: 2.0,
             barrier_gain: 0.5,
             trail_spacing: 8.0,
+            sensing_range: 50.0,
         }
     }
 }
@@ -74,6 +78,13 @@ const EDGE: f64 = 1e-6;
 
 /// How long (s) the filter must leave a command untouched before it counts as released.
 pub const RELEASE_AFTER: f64 = 1.0;
+
+/// Ships farther than this (m) get no plane, for ships that move at most `reach` m in a
+/// step: together they close by at most `2 reach`, and a plane of share one half binds
+/// only within `S + 2 reach / (γ/2)`.
+pub fn ships_window(params: &SafetyParams, reach: f64) -> f64 {
+    params.min_separation + SEPARATION_MARGIN + 4.0 * reach / params.barrier_gain
+}
 
 /// How a known ship's barrier is shared.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,6 +105,9 @@ pub struct Other {
     pub pos: Vec2,
     pub vel: Vec2,
     pub share: Share,
+    /// Metres added to the separation it is kept at: a ship not heard for a while may
+    /// be anywhere within this of where it was last seen.
+    pub grow: f64,
 }
 
 /// A change of the filter's state, for the ship's events.
@@ -178,9 +192,7 @@ impl Guard {
 
     /// Ships farther than this (m) get no plane: none can close the gap in one step.
     pub fn ships_window(&self) -> f64 {
-        self.params.min_separation
-            + SEPARATION_MARGIN
-            + 4.0 * self.other_reach / self.params.barrier_gain
+        ships_window(&self.params, self.other_reach)
     }
 
     /// The velocity nearest to `want` that keeps every barrier, for a ship at `pos` at
@@ -291,7 +303,7 @@ impl Guard {
         others.iter().filter_map(move |o| {
             let off = pos - o.pos;
             let d = off.norm();
-            (d < far && d >= 1e-9).then(|| (o, d, off / d))
+            (d < far + o.grow && d >= 1e-9).then(|| (o, d, off / d))
         })
     }
 
@@ -374,7 +386,7 @@ impl Guard {
                 // The same with u_o = -speed n.
                 Share::Blind { speed } => HalfPlane {
                     a: -n,
-                    b: gain * (d - sep) / dt - speed,
+                    b: gain * (d - sep - o.grow) / dt - speed,
                 },
             });
         }

@@ -116,11 +116,13 @@ fn two_ships_that_hear_each_other_driven_head_on_never_come_closer_than_min_sepa
             pos: pb,
             vel: vb,
             share: Share::Half,
+            grow: 0.0,
         }];
         let ob = [Other {
             pos: pa,
             vel: va,
             share: Share::Half,
+            grow: 0.0,
         }];
         va = a.filter(
             pa,
@@ -163,6 +165,7 @@ fn a_ship_that_does_not_hear_us_is_avoided_as_a_moving_obstacle() {
             pos: pb,
             vel: vb,
             share: Share::Full,
+            grow: 0.0,
         }];
         let v = a.filter(
             pa,
@@ -196,6 +199,7 @@ fn a_ship_that_does_not_hear_us_and_may_turn_at_any_time_is_avoided_at_its_worst
             share: Share::Blind {
                 speed: MAX * 2f64.sqrt(),
             },
+            grow: 0.0,
         }];
         let v = a.filter(
             pa,
@@ -253,6 +257,7 @@ fn with_no_velocity_keeping_every_barrier_it_keeps_clear_of_land_and_says_so() {
         pos: Vec2::new(34.3, 20.0),
         vel: Vec2::new(8.0, 0.0),
         share: Share::Full,
+        grow: 0.0,
     }];
     let mut changes = Vec::new();
     let v = g.filter(p, Vec2::zeros(), MAX, &map, &fields, &other, DT, 0.0, |c| {

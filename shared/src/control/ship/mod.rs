@@ -141,6 +141,8 @@ struct Safety {
     lead_now: Vec2,
     /// Falling in behind the leader when the formation's place cannot be reached.
     trail: Trail,
+    /// The last state of each ship sensed within `sensing_range`, heard or not.
+    sensed: Vec<ShipState>,
 }
 
 impl Ship {
@@ -276,6 +278,7 @@ impl Ship {
                 plan_cursor: 0,
                 lead_now: Vec2::zeros(),
                 trail: Trail::new(corridor, behind),
+                sensed: Vec::new(),
             }));
         }
         self
@@ -299,6 +302,48 @@ impl Ship {
         match self.links.iter_mut().find(|l| l.from == s.ship) {
             Some(l) => l.receive(s, max_speed, dt),
             None => Receipt::NotNeighbour,
+        }
+    }
+
+    /// How far (m) this ship senses other ships for its safety filter, or `None` when it
+    /// has no filter (the leader, `[safety] enabled = false`, a hull: not filtered yet).
+    pub fn sensing_range(&self) -> Option<f64> {
+        self.safety.as_ref().map(|s| s.guard.params().sensing_range)
+    }
+
+    /// Hand the safety filter a sensed ship's state (any ship but this one, heard over the
+    /// graph or not; the leader is known by its plan and ignored). A newer state of the
+    /// same ship replaces the older; one beyond `sensing_range` is forgotten. Sensing is
+    /// not a link: no fault of the plan applies to it.
+    pub fn sense(&mut self, s: ShipState) {
+        let me = self.id();
+        let Some(safety) = self.safety.as_mut() else {
+            return;
+        };
+        let Role::Follower { leader, .. } = self.role else {
+            return;
+        };
+        if s.ship == me || s.ship == leader {
+            return;
+        }
+        let range = safety.guard.params().sensing_range;
+        let near = (s.pos - self.state.pos).norm() <= range;
+        match safety.sensed.iter().position(|o| o.ship == s.ship) {
+            Some(i) if safety.sensed[i].step > s.step => {}
+            Some(i) if near => safety.sensed[i] = s,
+            Some(i) => {
+                safety.sensed.swap_remove(i);
+            }
+            None if near => safety.sensed.push(s),
+            None => {}
+        }
+    }
+
+    /// Forget every sensed ship: the transport is about to hand over a complete picture
+    /// (the simulator and lockstep deliver every ship in range each step).
+    pub fn clear_sensed(&mut self) {
+        if let Some(s) = self.safety.as_mut() {
+            s.sensed.clear();
         }
     }
 
@@ -488,7 +533,7 @@ impl Ship {
                         fields,
                         &self.links,
                         (leader, reference),
-                        self.policy.max_age,
+                        (self.policy.max_age, self.policy.max_speed),
                         dt,
                         &mut log,
                     );
@@ -552,7 +597,7 @@ impl Safety {
         fields: &Fields,
         links: &[Link],
         (leader, plan): (ShipId, &TimedPath),
-        max_age: f64,
+        (max_age, fastest): (f64, f64),
         dt: f64,
         log: &mut EventLog,
     ) -> Vec2 {
@@ -567,9 +612,16 @@ impl Safety {
                 pos: at,
                 vel: (next - at) / dt,
                 share: Share::Full,
+                grow: 0.0,
             });
         }
-        for l in links.iter().filter(|l| l.from != leader) {
+        let range = self.guard.params().sensing_range;
+        self.sensed
+            .retain(|s| (s.pos - own.pos).norm() <= range + fastest * (t - s.t).min(max_age));
+        // Sensed now (the simulator, lockstep): the other filters against this ship from
+        // the same positions and takes half of the barrier.
+        let fresh = |id: ShipId| self.sensed.iter().any(|s| s.ship == id && s.t >= t - 1e-9);
+        for l in links.iter().filter(|l| l.from != leader && !fresh(l.from)) {
             let Some(s) = l.last.filter(|s| t - s.t <= max_age + 1e-9) else {
                 continue;
             };
@@ -585,6 +637,35 @@ impl Safety {
                 pos: s.pos,
                 vel: s.vel,
                 share,
+                grow: 0.0,
+            });
+        }
+        for s in &self.sensed {
+            let age = t - s.t;
+            if age <= 1e-9 {
+                self.others.push(Other {
+                    pos: s.pos,
+                    vel: s.vel,
+                    share: Share::Half,
+                    grow: 0.0,
+                });
+                continue;
+            }
+            // Heard over the graph within max_age: its link's view is used above.
+            let heard = links
+                .iter()
+                .any(|l| l.from == s.ship && l.last.is_some_and(|h| t - h.t <= max_age + 1e-9));
+            if heard {
+                continue;
+            }
+            // Not seen since `age`: anywhere within the fastest ship's reach of where it
+            // was, and coming straight at this one (up to `max_age`: a ship whose process
+            // has gone silent that long is taken to lie where it was last seen).
+            self.others.push(Other {
+                pos: s.pos,
+                vel: Vec2::zeros(),
+                share: Share::Blind { speed: fastest },
+                grow: fastest * age.min(max_age),
             });
         }
         self.guard.filter(

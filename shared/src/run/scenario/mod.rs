@@ -75,6 +75,7 @@ fn safety(raw: &raw::RawSafety) -> Result<SafetyParams> {
         min_separation: positive("safety.min_separation", raw.min_separation)?,
         barrier_gain: gain,
         trail_spacing: positive("safety.trail_spacing", raw.trail_spacing)?,
+        sensing_range: positive("safety.sensing_range", raw.sensing_range)?,
     })
 }
 
@@ -110,7 +111,7 @@ impl Scenario {
         let comms = CommsSpec::validate(raw.comms, raw.seed, &formation.graph)?;
         let dynamics = DynamicsSpec::validate(raw.dynamics)?;
         let environment = dynamics::environment(&raw.environment, &dynamics.model)?;
-        Ok(Self {
+        let scenario = Self {
             name: raw.name,
             dt,
             max_steps: raw.max_steps,
@@ -127,7 +128,28 @@ impl Scenario {
             current_file: raw.environment.current_file.clone(),
             environment,
             leader_lines,
-        })
+        };
+        scenario.check_sensing()?;
+        Ok(scenario)
+    }
+
+    /// A follower must sense every ship its filter may need a barrier against.
+    fn check_sensing(&self) -> Result<()> {
+        let s = &self.safety;
+        let window = crate::control::safety::ships_window(s, self.fastest_ship() * self.dt);
+        if s.enabled && s.sensing_range < window {
+            return Err(invalid(
+                "safety.sensing_range",
+                None,
+                format!(
+                    "must be at least {window:.2} m, the distance within which the filter \
+                     keeps ships apart at these speeds (min_separation + 4 x the fastest \
+                     ship's step / barrier_gain), got {}",
+                    s.sensing_range
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// Override the seed (CLI `--seed`); the fault plan follows it.
@@ -153,6 +175,12 @@ impl Scenario {
             .map_err(|e| invalid("environment.current_file", None, e.to_string()))?;
         self.environment.grid = Some(std::sync::Arc::new(grid));
         Ok(())
+    }
+
+    /// The width (m) of the sea-area tiles the followers sense through, `None` when none
+    /// senses (no filter, or hulls: not filtered yet).
+    pub fn sensing_width(&self) -> Option<f64> {
+        (self.safety.enabled && !self.kinetic()).then_some(self.safety.sensing_range)
     }
 
     /// Whether the ships move under a kinetic model (telemetry then has `psi` and `r`).

@@ -142,6 +142,8 @@ pub struct RawSafety {
     pub barrier_gain: f64,
     /// Metres of path between followers falling in behind the leader.
     pub trail_spacing: f64,
+    /// How far (m) a follower senses the other ships.
+    pub sensing_range: f64,
 }
 
 impl Default for RawSafety {
@@ -153,6 +155,7 @@ impl Default for RawSafety {
             min_separation: d.min_separation,
             barrier_gain: d.barrier_gain,
             trail_spacing: d.trail_spacing,
+            sensing_range: d.sensing_range,
         }
     }
 }

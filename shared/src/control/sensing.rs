@@ -1,0 +1,161 @@
+//! Who senses whom: every ship within `safety.sensing_range` of another, found through
+//! square sea-area tiles as wide as the range, so that the work grows with the ships
+//! nearby and not with the fleet. The simulator senses with it, and the coordinator's
+//! sea-area messages (`shoal/<run>/sea/<tile>`) are cut along the same tiles.
+
+use std::collections::HashMap;
+
+use crate::control::ship::ShipState;
+use crate::geometry::map::Vec2;
+
+/// A sea-area tile: column and row of a `width`-metre square, from the world's origin.
+pub type Tile = (i32, i32);
+
+/// The tile holding `pos` for tiles `width` metres wide (positions beyond `i32` tiles
+/// saturate, which only joins far-off areas).
+pub fn tile_of(pos: Vec2, width: f64) -> Tile {
+    (
+        (pos.x / width).floor() as i32,
+        (pos.y / width).floor() as i32,
+    )
+}
+
+/// The tile and its eight neighbours: every point within `width` of a point of the tile
+/// lies in one of them.
+pub fn block(t: Tile) -> impl Iterator<Item = Tile> {
+    (-1..=1).flat_map(move |dy| {
+        (-1..=1).map(move |dx| (t.0.saturating_add(dx), t.1.saturating_add(dy)))
+    })
+}
+
+/// The ships by tile, rebuilt every step with its allocations kept.
+#[derive(Debug, Default)]
+pub struct Tiles {
+    width: f64,
+    by_tile: HashMap<Tile, Vec<usize>>,
+    positions: Vec<Vec2>,
+}
+
+impl Tiles {
+    pub fn new(width: f64) -> Self {
+        Self {
+            width,
+            ..Self::default()
+        }
+    }
+
+    /// Sort the ships at `positions` (indexed as given) into tiles.
+    pub fn fill(&mut self, positions: impl IntoIterator<Item = Vec2>) {
+        self.by_tile.values_mut().for_each(Vec::clear);
+        self.positions.clear();
+        self.positions.extend(positions);
+        for (i, &p) in self.positions.iter().enumerate() {
+            self.by_tile
+                .entry(tile_of(p, self.width))
+                .or_default()
+                .push(i);
+        }
+    }
+
+    /// The indices of the ships within `range` (at most the tiles' width) of ship `i`,
+    /// itself excluded, in increasing order of index.
+    pub fn near(&self, i: usize, range: f64, out: &mut Vec<usize>) {
+        out.clear();
+        let p = self.positions[i];
+        for t in block(tile_of(p, self.width)) {
+            if let Some(v) = self.by_tile.get(&t) {
+                out.extend(
+                    v.iter()
+                        .copied()
+                        .filter(|&j| j != i && (self.positions[j] - p).norm() <= range),
+                );
+            }
+        }
+        out.sort_unstable();
+    }
+
+    /// The occupied tiles, in no particular order.
+    pub fn occupied(&self) -> impl Iterator<Item = (Tile, &[usize])> {
+        self.by_tile
+            .iter()
+            .filter(|(_, v)| !v.is_empty())
+            .map(|(&t, v)| (t, v.as_slice()))
+    }
+}
+
+/// The coordinator's sea-area pictures of one step: for every tile holding a ship, the
+/// states of the ships in it and its eight neighbours (in the order given). A ship in the
+/// tile finds in it every ship within the tiles' width of itself.
+pub fn pictures(states: &[ShipState], width: f64) -> Vec<(Tile, Vec<ShipState>)> {
+    let mut tiles = Tiles::new(width);
+    tiles.fill(states.iter().map(|s| s.pos));
+    let mut out: Vec<(Tile, Vec<ShipState>)> = tiles
+        .occupied()
+        .map(|(t, _)| {
+            let mut idx: Vec<usize> = block(t)
+                .filter_map(|b| tiles.by_tile.get(&b))
+                .flatten()
+                .copied()
+                .collect();
+            idx.sort_unstable();
+            (t, idx.into_iter().map(|i| states[i]).collect())
+        })
+        .collect();
+    out.sort_by_key(|(t, _)| *t);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn near_finds_exactly_the_ships_within_range_across_tile_borders() {
+        let pts: Vec<Vec2> = (0..60)
+            .map(|i| {
+                let a = i as f64 * 0.7;
+                Vec2::new(
+                    100.0 + 37.0 * a.cos() * (i % 7) as f64,
+                    -20.0 + 29.0 * a.sin() * (i % 5) as f64,
+                )
+            })
+            .collect();
+        let mut tiles = Tiles::new(25.0);
+        tiles.fill(pts.iter().copied());
+        let mut out = Vec::new();
+        for i in 0..pts.len() {
+            tiles.near(i, 25.0, &mut out);
+            let brute: Vec<usize> = (0..pts.len())
+                .filter(|&j| j != i && (pts[j] - pts[i]).norm() <= 25.0)
+                .collect();
+            assert_eq!(out, brute, "ship {i}");
+        }
+    }
+
+    #[test]
+    fn a_ships_picture_holds_every_ship_within_the_width() {
+        let states: Vec<ShipState> = (0..40)
+            .map(|i| {
+                let p = Vec2::new((i * 13 % 97) as f64 * 1.3 - 20.0, (i * 7 % 31) as f64 * 2.9);
+                ShipState::at_rest(i + 1, p, Vec2::zeros())
+            })
+            .collect();
+        let pics = pictures(&states, 25.0);
+        for a in &states {
+            let (_, pic) = pics
+                .iter()
+                .find(|(t, _)| *t == tile_of(a.pos, 25.0))
+                .expect("a picture of its own tile");
+            for b in &states {
+                if (a.pos - b.pos).norm() <= 25.0 {
+                    assert!(
+                        pic.iter().any(|s| s.ship == b.ship),
+                        "{} misses {}",
+                        a.ship,
+                        b.ship
+                    );
+                }
+            }
+        }
+    }
+}
