@@ -26,7 +26,7 @@ import time
 
 import zenoh
 
-VERSION = 6
+VERSION = 7
 COORDINATOR = 0
 # ControlMsg variant indices (u32): Start, Stop, Frontier, Release.
 STOP = 1

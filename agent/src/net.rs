@@ -1,5 +1,5 @@
 //! Everything zenoh of the agent: the session, its subscriptions (in-neighbours' states,
-//! the control key, and the sea-area tiles around the ship when it senses), the liveliness token, the map and status queries, the
+//! the control key, and the sea-area tiles the ship is in or near when it senses), the liveliness token, the map and status queries, the
 //! queryable of its own record, and publishing with the quality of service of the clock.
 
 use std::collections::BTreeMap;
@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use anyhow::{anyhow, bail, Context, Result};
 use shared::control::graph::ShipId;
-use shared::control::sensing::{block, Tile};
+use shared::control::sensing::Tile;
 use shared::control::ship::ShipState;
 use shared::geometry::map::GridMap;
 use shared::planning::planner::PlannedPath;
@@ -273,11 +273,8 @@ impl Net {
             .map_err(|e| anyhow!("cannot publish event: {e}"))
     }
 
-    /// Hear the sea-area pictures of `around` and its eight neighbours, and stop hearing
-    /// any other tile's. A ship moving into a neighbouring tile is then already heard
-    /// there: its subscription was declared a tile ahead.
-    pub async fn watch_sea(&mut self, around: Tile) -> Result<()> {
-        let want: Vec<Tile> = block(around).collect();
+    /// Hear the sea-area pictures of the tiles `want`, and stop hearing any other's.
+    pub async fn watch_sea(&mut self, want: Vec<Tile>) -> Result<()> {
         let gone: Vec<Tile> = (self.sea.keys())
             .filter(|t| !want.contains(t))
             .copied()

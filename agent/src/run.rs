@@ -350,7 +350,7 @@ impl Hands<'_> {
                 net.set_clock(c).await?;
                 book.set_clock(c)?;
             }
-            Effect::WatchSea(tile) => net.watch_sea(tile).await?,
+            Effect::WatchSea(tiles) => net.watch_sea(tiles).await?,
             Effect::Say(line) => tracing::info!(ship = core.ship().id(), "{line}"),
         }
         Ok(())

@@ -143,6 +143,32 @@ fn core(t: &mut Table, case1: &Path, fifty: &Path) {
             ">= 10 M ship-steps/s",
         );
     }
+    // Where the safety filter acts: 50 ships among islands, every follower sensing.
+    let dir = fifty.parent().unwrap();
+    let islands = generate(
+        dir,
+        "fifty-islands",
+        &["--ships", "50", "--map", "islands", "--seed", "3"],
+    );
+    let s = load(&islands);
+    let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
+    let mut sum = None;
+    let d = time(5, || sum = Some(simulate(&s, &world, |_, _| {})));
+    let sum = sum.unwrap();
+    let acting: f64 = sum.ships.iter().map(|sh| sh.safety_s).sum();
+    let followers = (s.ships() - 1) as f64;
+    t.row(
+        "simulator loop, 50 ships among islands (the filter acts)",
+        format!(
+            "{:.2} M ship-steps/s ({} steps; filter engaged {:.0} % of follower time, {} on land, {} pairs under min_separation)",
+            ((sum.steps + 1) * s.ships() as u64) as f64 / d.as_secs_f64() / 1e6,
+            sum.steps + 1,
+            100.0 * acting / (followers * sum.steps as f64 * s.dt),
+            sum.obstacle_collisions,
+            sum.ship_collisions,
+        ),
+        "",
+    );
 }
 
 /// Median one-way latency of a 40-byte put between two peers connected directly on
@@ -226,6 +252,12 @@ fn agents_max(sum: &Value, key: &str) -> f64 {
         .fold(0.0, f64::max)
 }
 
+fn agents_sum(sum: &Value, key: &str) -> f64 {
+    (sum["agents"].as_array().unwrap().iter())
+        .filter_map(|a| a[key].as_f64())
+        .sum()
+}
+
 fn mib(kib: f64) -> String {
     format!("{:.0} MB", kib / 1024.0)
 }
@@ -234,6 +266,19 @@ fn mib(kib: f64) -> String {
 fn lockstep(t: &mut Table, name: &str, scenario: &Path, floor: Duration, target: &str) {
     let (sum, _out) = run(scenario, name, &[]);
     let rate = sum["fleet_steps_per_s"].as_f64().unwrap();
+    // Messages per ship-step: what sensing costs against the law's in-neighbour states.
+    let ship_steps =
+        sum["steps"].as_f64().unwrap() * sum["agents"].as_array().unwrap().len() as f64;
+    t.row(
+        &format!("sensing traffic, {name}"),
+        format!(
+            "per ship-step: {:.2} in-neighbour states, {:.2} sea-area pictures holding {:.1} states",
+            agents_sum(&sum, "received") / ship_steps,
+            agents_sum(&sum, "sea_pictures") / ship_steps,
+            agents_sum(&sum, "sea_states") / ship_steps,
+        ),
+        "pictures <= 4",
+    );
     let per_step = 1.0 / rate;
     t.row(
         &format!("lockstep, {name}"),

@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use shared::control::graph::ShipId;
-use shared::control::sensing::{tile_of, Tile};
+use shared::control::sensing::{heard_tiles, Tile};
 use shared::control::ship::{EventAt, Receipt, Ship, ShipState};
 use shared::protocol::record::ShipRecord;
 use shared::protocol::telemetry::{link_sample_every, LinkSample};
@@ -127,8 +127,11 @@ pub enum Effect {
     CountPeers,
     /// Publish states with the congestion control of this clock from now on.
     Clock(Clock),
-    /// Hear the sea-area pictures of this tile and its eight neighbours (and no others).
-    WatchSea(Tile),
+    /// Hear the sea-area pictures of these tiles (and no others): the ship's own and those
+    /// it is near (`heard_tiles`). Carried out before the state that follows it is
+    /// published, so that the coordinator knows the subscription before it can record
+    /// that state's step and publish its pictures.
+    WatchSea(Vec<Tile>),
     /// Worth a line in the log.
     Say(String),
 }
@@ -202,8 +205,8 @@ pub struct Core {
 #[derive(Debug, Clone)]
 struct Sea {
     width: f64,
-    /// The tile whose block the driver is told to hear.
-    watched: Tile,
+    /// The tiles the driver is told to hear.
+    watched: Vec<Tile>,
     /// Lockstep: the pictures of steps not taken yet.
     pending: Vec<(u64, Tile, Vec<ShipState>)>,
     /// Lockstep: the last step whose picture the ship has sensed (or given up on).
@@ -222,7 +225,7 @@ impl Core {
     pub fn new(ship: Ship, plan: Plan, now: Now) -> Self {
         let sea = ship.sensing_range().map(|width| Sea {
             width,
-            watched: tile_of(ship.state().pos, width),
+            watched: heard_tiles(ship.state().pos, width),
             pending: Vec::new(),
             sensed: None,
             missed: 0,
@@ -230,7 +233,7 @@ impl Core {
         let mut out = VecDeque::new();
         if let Some(sea) = &sea {
             // Before readiness: a ship hears its first pictures once it has started.
-            out.push_back(Effect::WatchSea(sea.watched));
+            out.push_back(Effect::WatchSea(sea.watched.clone()));
         }
         Self {
             sea,

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use shared::protocol::telemetry::LinkSample;
 use shared::protocol::wire::Clock;
 
-use shared::control::sensing::{tile_of, Tile};
+use shared::control::sensing::{heard_tiles, tile_of, Tile};
 use shared::control::ship::ShipState;
 
 use super::{Core, Effect, Now, Outcome, Phase, Shore, Start, WINDOW};
@@ -18,17 +18,17 @@ impl Core {
         let s = *self.ship.state();
         self.record.push(s);
         self.counters.sent += 1;
+        if let Some(sea) = self.sea.as_mut() {
+            let tiles = heard_tiles(s.pos, sea.width);
+            if tiles != sea.watched {
+                sea.watched = tiles.clone();
+                self.out.push_back(Effect::WatchSea(tiles));
+            }
+        }
         self.out.push_back(Effect::State(s));
         let events = self.ship.take_events();
         self.record.push_events(&events);
         self.out.extend(events.into_iter().map(Effect::Event));
-        if let Some(sea) = self.sea.as_mut() {
-            let tile = tile_of(s.pos, sea.width);
-            if tile != sea.watched {
-                sea.watched = tile;
-                self.out.push_back(Effect::WatchSea(tile));
-            }
-        }
         if s.step.is_multiple_of(self.plan.sample_every()) && self.ship.in_degree() > 0 {
             let sample = LinkSample {
                 step: s.step,
@@ -129,6 +129,8 @@ impl Core {
         let Some(sea) = self.sea.as_mut() else {
             return;
         };
+        self.counters.sea_pictures += 1;
+        self.counters.sea_states += states.len() as u64;
         if matches!(self.phase, Phase::Realtime { .. }) {
             for s in states {
                 self.ship.sense(s);

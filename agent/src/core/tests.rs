@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 use shared::control::graph::ShipId;
-use shared::control::sensing::tile_of;
+use shared::control::sensing::{heard_tiles, tile_of};
 use shared::control::ship::ShipState;
 use shared::protocol::wire::{Clock, ControlMsg, RecordQuery};
 use shared::run::scenario::Scenario;
@@ -242,8 +242,8 @@ fn picture(a: &Agent, k: u64, ships: &[ShipId]) -> Input {
 fn a_sensing_agent_hears_its_tile_block_before_it_is_ready() {
     let mut a = Agent::sensing(1);
     let width = a.s.safety.sensing_range;
-    let own = tile_of(a.core.ship().state().pos, width);
-    assert_eq!(a.drain(), vec![Effect::WatchSea(own)]);
+    let own = a.core.ship().state().pos;
+    assert_eq!(a.drain(), vec![Effect::WatchSea(heard_tiles(own, width))]);
     assert_eq!(a.timeout(0), vec![Effect::Ready]);
 }
 

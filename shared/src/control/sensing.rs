@@ -28,6 +28,35 @@ pub fn block(t: Tile) -> impl Iterator<Item = Tile> {
     })
 }
 
+/// The tiles a ship at `pos` listens to: its own, and each neighbour whose square is
+/// nearer than a quarter of the width (up to four in all, at a corner). A ship enters a
+/// tile only after sailing that quarter towards it, so the tile is heard by then.
+pub fn heard_tiles(pos: Vec2, width: f64) -> Vec<Tile> {
+    let (c, r) = tile_of(pos, width);
+    let margin = width / 4.0;
+    let side = |at: f64, lo: i32| {
+        let (x0, x1) = (lo as f64 * width, (lo as f64 + 1.0) * width);
+        let mut v = vec![0];
+        if at - x0 < margin {
+            v.push(-1);
+        }
+        if x1 - at < margin {
+            v.push(1);
+        }
+        v
+    };
+    let (xs, ys) = (side(pos.x, c), side(pos.y, r));
+    let mut out: Vec<Tile> = ys
+        .iter()
+        .flat_map(|&dy| {
+            xs.iter()
+                .map(move |&dx| (c.saturating_add(dx), r.saturating_add(dy)))
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
 /// The ships by tile, rebuilt every step with its allocations kept.
 #[derive(Debug, Default)]
 pub struct Tiles {
@@ -129,6 +158,26 @@ mod tests {
                 .filter(|&j| j != i && (pts[j] - pts[i]).norm() <= 25.0)
                 .collect();
             assert_eq!(out, brute, "ship {i}");
+        }
+    }
+
+    #[test]
+    fn a_ship_hears_its_own_tile_and_the_ones_it_is_near() {
+        assert_eq!(heard_tiles(Vec2::new(50.0, 50.0), 100.0), vec![(0, 0)]);
+        assert_eq!(
+            heard_tiles(Vec2::new(80.0, 50.0), 100.0),
+            vec![(0, 0), (1, 0)]
+        );
+        assert_eq!(
+            heard_tiles(Vec2::new(10.0, 90.0), 100.0),
+            vec![(-1, 0), (-1, 1), (0, 0), (0, 1)]
+        );
+        // Sailing from one tile into the next, a ship hears the next one first.
+        let mut heard = heard_tiles(Vec2::new(0.5, 0.5), 10.0);
+        for i in 1..400 {
+            let p = Vec2::new(0.5 + i as f64 * 0.07, 0.5 + i as f64 * 0.05);
+            assert!(heard.contains(&tile_of(p, 10.0)), "at {p:?}");
+            heard = heard_tiles(p, 10.0);
         }
     }
 

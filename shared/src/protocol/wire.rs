@@ -282,6 +282,12 @@ pub struct ShipCounters {
     pub tick_late_p99_us: u64,
     #[serde(default)]
     pub tick_late_max_us: u64,
+    /// Sea-area pictures received, for sensing (absent from older records).
+    #[serde(default)]
+    pub sea_pictures: u64,
+    /// Ship states in them (the ship itself included).
+    #[serde(default)]
+    pub sea_states: u64,
     /// Per in-link counters.
     pub links: Vec<LinkStats>,
 }
