@@ -258,18 +258,31 @@ fn run_text(seed: u64, twenty: bool, text: String) -> Run {
         .iter()
         .map(|st| (st.pos - leader.pos - s.follower_params(st.ship).normal).norm())
         .fold(0.0, f64::max);
+    // Back in S1 where S1 is open water: a follower whose normal place at the end lies
+    // beyond the potential's influence (no repulsive force, so the thesis's adaptation
+    // asks for S1 there) is within 1 m of it. Places nearer land may keep an adapted shape.
+    let open = world.fields.params.influence_distance();
+    let (mut in_open, mut back) = (0, 0);
+    for st in &last[..last.len() - 1] {
+        let place = leader.pos + s.follower_params(st.ship).normal;
+        if world.fields.clearance(place) >= open {
+            in_open += 1;
+            back += ((st.pos - place).norm() <= 1.0) as usize;
+        }
+    }
     let safe = sum.obstacle_collisions == 0
         && sum.ship_collisions == 0
         && sum.min_separation_m >= s.safety.min_separation
         && sum.reached_goal
-        && min_gap >= s.safety.min_clearance - 1e-9;
+        && min_gap >= s.safety.min_clearance - 1e-9
+        && back == in_open;
     Run::Done {
         safe,
         held,
         line: format!(
             "seed {seed:2} {:15} {:>8}: land {:4}, pairs under {} m {:4}, closest to land \
              {min_gap:6.2} m, closest pair {:6.2} m, \
-             arrived {}, end error {formation_error:6.1} m",
+             arrived {}, end error {formation_error:6.1} m, back in S1 {back} of {in_open} in open water",
             KINDS[seed as usize % KINDS.len()],
             if twenty { "20 ships" } else { "case 1" },
             sum.obstacle_collisions,

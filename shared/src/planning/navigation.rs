@@ -24,6 +24,9 @@ pub enum NavError {
 /// shores still conducts the wave).
 const MIN_SPEED: f64 = 0.02;
 
+/// How much slower the wave crosses water nearer land than the clearance asked for.
+const NEAR_LAND_PENALTY: f64 = 1e4;
+
 #[derive(Clone, Copy, PartialEq)]
 struct Item {
     time: f64,
@@ -60,6 +63,7 @@ pub fn wavefront_path(
     fields: &Fields,
     start: Vec2,
     goal: Vec2,
+    clearance: f64,
 ) -> Result<Vec<Vec2>, NavError> {
     let (rows, cols, res) = (map.rows(), map.cols(), map.resolution());
     let unreachable = NavError::Unreachable {
@@ -71,7 +75,16 @@ pub fn wavefront_path(
     };
     let land = map.land();
     let full = fields.params.influence_distance().max(res);
-    let slowness = |i: usize| 1.0 / speed(fields.distance_at(i / cols, i % cols), full);
+    // Water nearer land than `clearance` is crossed only where there is no other way.
+    let slowness = |i: usize| {
+        let d = fields.distance_at(i / cols, i % cols);
+        let s = 1.0 / speed(d, full);
+        if d < clearance {
+            s * NEAR_LAND_PENALTY
+        } else {
+            s
+        }
+    };
     let n = rows * cols;
     let mut time = vec![f64::INFINITY; n];
     let mut next = vec![usize::MAX; n];
@@ -174,7 +187,7 @@ mod tests {
         let map = GridMap::from_obstacles(400.0, 450.0, 1.0, &bay).unwrap();
         let fields = Fields::new(&map, PotentialParams::default());
         let (start, goal) = (Vec2::new(30.0, 225.0), Vec2::new(370.0, 225.0));
-        let path = wavefront_path(&map, &fields, start, goal).unwrap();
+        let path = wavefront_path(&map, &fields, start, goal, 0.0).unwrap();
         assert_eq!((path[0], *path.last().unwrap()), (start, goal));
         assert!(path.iter().all(|p| map.is_water(*p)));
         // It goes round the bay, never into it.
@@ -188,6 +201,51 @@ mod tests {
     }
 
     #[test]
+    fn the_wavefront_keeps_the_clearance_asked_for_where_there_is_another_way() {
+        // A wall across the map with a 6 m gap on the straight line, and a wide way round
+        // it to the north; then the same wall without the way round.
+        let clear = |fields: &Fields, path: &[Vec2]| {
+            (path.iter())
+                .map(|p| fields.clearance(*p))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let (start, goal) = (Vec2::new(20.0, 40.0), Vec2::new(180.0, 40.0));
+        let wall = |top: f64| {
+            [
+                Obstacle::Rect {
+                    min: Vec2::new(95.0, 0.0),
+                    max: Vec2::new(105.0, 37.0),
+                },
+                Obstacle::Rect {
+                    min: Vec2::new(95.0, 43.0),
+                    max: Vec2::new(105.0, top),
+                },
+            ]
+        };
+        // A short influence (5 m): the wave runs at full speed almost everywhere.
+        let params = PotentialParams {
+            scale: 5.0,
+            ..PotentialParams::default()
+        };
+        let map = GridMap::from_obstacles(200.0, 140.0, 1.0, &wall(100.0)).unwrap();
+        let fields = Fields::new(&map, params);
+        let near = wavefront_path(&map, &fields, start, goal, 0.0).unwrap();
+        assert!(
+            clear(&fields, &near) < 5.0,
+            "the short way is through the gap"
+        );
+        let wide = wavefront_path(&map, &fields, start, goal, 8.0).unwrap();
+        assert!(clear(&fields, &wide[1..wide.len() - 1]) >= 8.0 - 1e-9);
+        // Without the way round, the gap is crossed all the same.
+        let map = GridMap::from_obstacles(200.0, 140.0, 1.0, &wall(140.0)).unwrap();
+        let fields = Fields::new(&map, params);
+        let only = wavefront_path(&map, &fields, start, goal, 8.0).unwrap();
+        assert!(only
+            .iter()
+            .any(|p| (p.x - 100.0).abs() < 1.0 && (p.y - 40.0).abs() < 3.0));
+    }
+
+    #[test]
     fn a_goal_walled_off_is_unreachable() {
         let wall = [Obstacle::Rect {
             min: Vec2::new(190.0, 0.0),
@@ -195,7 +253,13 @@ mod tests {
         }];
         let map = GridMap::from_obstacles(400.0, 100.0, 1.0, &wall).unwrap();
         let fields = Fields::new(&map, PotentialParams::default());
-        let e = wavefront_path(&map, &fields, Vec2::new(20.0, 50.0), Vec2::new(380.0, 50.0));
+        let e = wavefront_path(
+            &map,
+            &fields,
+            Vec2::new(20.0, 50.0),
+            Vec2::new(380.0, 50.0),
+            0.0,
+        );
         assert!(matches!(e, Err(NavError::Unreachable { .. })));
     }
 }

@@ -70,6 +70,12 @@ pub struct PlannerParams {
     /// With `pfm`: when the descent is trapped (a bay, a pier), plan with `fm` instead and
     /// say so (default true).
     pub fallback: bool,
+    /// The distance field's value (m, to land cell centres) the plan keeps where the water
+    /// allows: `safety.min_clearance` plus half a cell's diagonal when the safety layer is
+    /// on, so that the followers' filter lets them sail in the leader's wake; 0 otherwise
+    /// (the plan only stays on water). Not a key of the file: set from `[safety]`.
+    #[serde(skip)]
+    pub clearance: f64,
 }
 
 impl Default for PlannerParams {
@@ -81,6 +87,7 @@ impl Default for PlannerParams {
             trap_window: 40.0,
             method: PlanMethod::Pfm,
             fallback: true,
+            clearance: 0.0,
         }
     }
 }
@@ -100,6 +107,8 @@ pub enum PlanError {
     LeftWater { x: f64, y: f64, iterations: usize },
     #[error("the smoothed path crosses land near ({x:.2}, {y:.2}) even with waypoints every {spacing:.1} m")]
     SmoothingHitsLand { x: f64, y: f64, spacing: f64 },
+    #[error("the descent's path passes {clearance:.2} m from land, nearer than the {wanted:.2} m the followers' safety filter keeps (safety.min_clearance and half a cell's diagonal)")]
+    TooNearLand { clearance: f64, wanted: f64 },
     #[error("the wavefront planner: {0}")]
     Unreachable(NavError),
     #[error("the plan received is not a path on this map: {0}")]
@@ -125,6 +134,13 @@ pub struct PlannedPath {
 }
 
 impl PlannedPath {
+    /// The least value of the distance field along the timed curve (m).
+    pub fn min_clearance(&self, fields: &Fields) -> f64 {
+        (self.timed.samples.iter())
+            .map(|q| fields.clearance(*q))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// The path another process planned, from its waypoints and cruise speed: the same
     /// PCHIP and timing as [`plan`]'s, so the same samples bit for bit (without the raw
     /// descent, which only the planner's outputs show). Refused unless it is a path of
@@ -208,14 +224,28 @@ pub fn plan(
 ) -> Result<PlannedPath, PlanError> {
     let (start, goal) = (leader.start, leader.goal);
     let fm = || -> Result<PlannedPath, PlanError> {
-        let raw = wavefront_path(map, fields, start, goal).map_err(PlanError::Unreachable)?;
-        smooth_raw(map, raw, leader, params, PlanMethod::Fm)
+        let raw = wavefront_path(map, fields, start, goal, params.clearance)
+            .map_err(PlanError::Unreachable)?;
+        smooth_raw(map, fields, raw, leader, params, PlanMethod::Fm)
     };
     match params.method {
         PlanMethod::Fm => fm(),
         PlanMethod::Pfm => {
             let pfm = descend(map, fields, start, goal, params)
-                .and_then(|raw| smooth_raw(map, raw, leader, params, PlanMethod::Pfm));
+                .and_then(|raw| smooth_raw(map, fields, raw, leader, params, PlanMethod::Pfm))
+                .and_then(|path| {
+                    // A descent that grazes the shore leaves the followers' filter no
+                    // wake to trail in: the wavefront keeps the clearance where it can.
+                    let c = path.min_clearance(fields);
+                    if c < params.clearance && params.fallback {
+                        Err(PlanError::TooNearLand {
+                            clearance: c,
+                            wanted: params.clearance,
+                        })
+                    } else {
+                        Ok(path)
+                    }
+                });
             match pfm {
                 Err(e) if params.fallback => {
                     let mut path = fm()?;
@@ -229,9 +259,11 @@ pub fn plan(
 }
 
 /// Waypoints on the raw path, PCHIP through them, re-timed at the cruise speed; waypoints
-/// closer together while the curve cuts land.
+/// closer together while the curve cuts land, or comes nearer to it than
+/// `params.clearance` where the raw path itself does not.
 fn smooth_raw(
     map: &GridMap,
+    fields: &Fields,
     raw: Vec<Vec2>,
     leader: &LeaderSpec,
     params: &PlannerParams,
@@ -242,7 +274,21 @@ fn smooth_raw(
     loop {
         let waypoints = pick_waypoints(&raw, goal, spacing);
         let timed = TimedPath::smooth(&waypoints, speed, map.resolution().min(1.0) / 2.0);
-        match timed.samples.iter().find(|p| !map.is_water(**p)) {
+        let raw_clear = || {
+            raw.iter()
+                .map(|q| fields.clearance(*q))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let keep = params.clearance.min(raw_clear());
+        let near =
+            |p: &Vec2| !map.is_water(*p) || (keep > 0.0 && fields.clearance(*p) < keep - 1e-9);
+        let hit = timed.samples.iter().find(|p| near(p)).copied();
+        let hit = match hit {
+            // Only too near (on water): at the finest spacing that is the best there is.
+            Some(p) if map.is_water(p) && spacing <= 2.0 * params.step => None,
+            other => other,
+        };
+        match hit {
             None => {
                 return Ok(PlannedPath {
                     raw,

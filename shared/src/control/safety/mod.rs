@@ -190,6 +190,12 @@ impl Guard {
         self.stats
     }
 
+    /// The distance field's value (m) a way must keep for the filter to let a ship sail it:
+    /// its distance from land cell centres and half a metre.
+    pub fn way_clearance(&self) -> f64 {
+        self.land_distance + 0.5
+    }
+
     /// Ships farther than this (m) get no plane: none can close the gap in one step.
     pub fn ships_window(&self) -> f64 {
         ships_window(&self.params, self.other_reach)

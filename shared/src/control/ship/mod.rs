@@ -516,7 +516,7 @@ impl Ship {
                             dt,
                             reference,
                             places,
-                            params.max_speed,
+                            (params.max_speed, fields, safety.guard.way_clearance()),
                             &mut left,
                         )
                     } else {
@@ -547,7 +547,7 @@ impl Ship {
                     }
                     if carrot.is_none() && tracking {
                         let off = (own.pos - (safety.lead_now + own.dev)).norm();
-                        let clear = safety.guard.params().min_clearance;
+                        let clear = safety.guard.way_clearance();
                         let held = safety.trail.held(
                             own.pos,
                             own.t,

@@ -6,9 +6,11 @@
 //! Falling in: after [`HELD`] seconds in which the filter acted every step and the ship
 //! stayed more than [`OFF_PLACE`] metres from its reference, it picks the farthest station
 //! of the plan, behind the leader, that it can sail to in a straight line with the
-//! distance field at `min_clearance` or more all the way (sampled once, at that moment),
-//! or the nearest station if it sees none. A carrot starts there and runs along the
-//! path while the ship keeps up, to `behind` metres of path behind the leader.
+//! distance field at the filter's distance from land cells and a margin all the way
+//! (`Guard::way_clearance`, sampled once, at that moment), or the nearest station if it
+//! sees none. A carrot starts there and runs along the path while the ship keeps up, to
+//! `behind` metres of path behind the leader. A ship held away from its carrot for
+//! [`HELD`] seconds picks it again from where it is.
 //!
 //! Rejoining: once the carrot has arrived, the ship is on it, [`HELD`] seconds have passed,
 //! and the ship's normal (or else safe) place beside the leader lies in the clear disc of
@@ -31,6 +33,9 @@ pub const OFF_PLACE: f64 = 5.0;
 const KEEP_UP: f64 = 3.0;
 /// The margin kept inside a clear disc (m).
 const MARGIN: f64 = 1.5;
+/// A trailing ship that moves less than this (m) in [`HELD`] seconds away from its
+/// carrot is held there, and picks its carrot again from where it is.
+const STUCK_MOVE: f64 = 0.5;
 
 /// A follower's trail state.
 #[derive(Debug, Clone)]
@@ -43,6 +48,8 @@ pub(super) struct Trail {
     /// The carrot's arc length.
     sigma: f64,
     held_since: Option<f64>,
+    /// The last time the ship made headway while trailing, and where.
+    headway: (f64, Vec2),
 }
 
 /// What the trail wants this step.
@@ -63,6 +70,7 @@ impl Trail {
             since: 0.0,
             sigma: 0.0,
             held_since: None,
+            headway: (0.0, Vec2::zeros()),
         }
     }
 
@@ -81,15 +89,24 @@ impl Trail {
         dt: f64,
         plan: &TimedPath,
         places: impl FnOnce() -> [Vec2; 2],
-        max_axis: f64,
+        (max_axis, fields, keep): (f64, &Fields, f64),
         left: &mut bool,
     ) -> Option<Carrot> {
         if !self.on {
             return None;
         }
-        let c = &self.corridor;
         let lead_next = plan.position(t + dt);
-        let goal = (c.station_at(t + dt) - self.behind).max(0.0);
+        let goal = (self.corridor.station_at(t + dt) - self.behind).max(0.0);
+        // Held away from its carrot (the filter lets it no nearer): it picks its carrot
+        // again from where it is.
+        let carrot = plan.position(self.corridor.time_of(self.sigma));
+        if (pos - self.headway.1).norm() > STUCK_MOVE || (pos - carrot).norm() < KEEP_UP {
+            self.headway = (t, pos);
+        } else if t - self.headway.0 >= HELD {
+            self.headway = (t, pos);
+            self.sigma = self.entry(pos, t, plan, fields, keep).min(goal);
+        }
+        let c = &self.corridor;
         let here = plan.position(c.time_of(self.sigma));
         let arrived = self.sigma >= goal - 0.5;
         if arrived && t - self.since >= HELD && (pos - here).norm() < 2.0 {
@@ -99,7 +116,7 @@ impl Trail {
             let fits = places().iter().any(|&d| {
                 let s = lead_s + d.dot(&tangent);
                 let at = plan.position(c.time_of(s));
-                c.holds(s, at, lead_next + d, MARGIN)
+                c.holds(s, at, lead_next + d, keep + MARGIN)
             });
             if fits {
                 self.on = false;
@@ -143,6 +160,7 @@ impl Trail {
         self.held_since = None;
         self.on = true;
         self.since = t;
+        self.headway = (t, pos);
         self.sigma = self.entry(pos, t, plan, fields, clear);
         true
     }
@@ -157,20 +175,30 @@ impl Trail {
             (s, plan.position(c.time_of(s)))
         };
         // A way the filter will let it sail: the field (between cell centres) at least
-        // `min_clearance` all along. (The filter, not this choice, keeps the ship clear.)
+        // `keep`, the filter's own distance from land cells and a margin, all along. (The
+        // filter, not this choice, keeps the ship clear.)
         let keep = clear;
-        // The farthest first: the first clear one is the answer.
-        let seen = (0..=stations)
-            .rev()
-            .map(at)
-            .find(|&(s, p)| c.holds(s, p, pos, MARGIN) || clear_way(fields, pos, p, keep));
         let nearest = || {
             (0..=stations)
                 .map(at)
                 .min_by(|a, b| (pos - a.1).norm().total_cmp(&(pos - b.1).norm()))
                 .map_or(0.0, |(s, _)| s)
         };
-        seen.map_or_else(nearest, |(s, _)| s)
+        self.seen(pos, t, plan, fields, keep)
+            .unwrap_or_else(nearest)
+    }
+
+    /// The farthest station behind the leader in a straight way from `pos` that keeps
+    /// `keep` of the distance field, if any.
+    fn seen(&self, pos: Vec2, t: f64, plan: &TimedPath, fields: &Fields, keep: f64) -> Option<f64> {
+        let c = &self.corridor;
+        let stations = (c.station_at(t) / STATION).floor() as usize;
+        // The farthest first: the first clear one is the answer.
+        (0..=stations).rev().find_map(|i| {
+            let s = i as f64 * STATION;
+            let p = plan.position(c.time_of(s));
+            (c.holds(s, p, pos, keep) || clear_way(fields, pos, p, keep)).then_some(s)
+        })
     }
 }
 

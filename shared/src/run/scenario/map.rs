@@ -40,6 +40,15 @@ fn obstacle(o: RawObstacle) -> Obstacle {
 }
 
 impl MapSpec {
+    /// The map's cell size (m).
+    pub fn resolution(&self) -> f64 {
+        match self {
+            MapSpec::Image { resolution, .. } | MapSpec::Obstacles { resolution, .. } => {
+                *resolution
+            }
+        }
+    }
+
     pub(super) fn validate(raw: RawMap, line: Option<usize>) -> Result<Self> {
         let resolution = positive("map.resolution", raw.resolution)?;
         match (raw.image, raw.size) {

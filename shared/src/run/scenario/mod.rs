@@ -111,6 +111,14 @@ impl Scenario {
         let comms = CommsSpec::validate(raw.comms, raw.seed, &formation.graph)?;
         let dynamics = DynamicsSpec::validate(raw.dynamics)?;
         let environment = dynamics::environment(&raw.environment, &dynamics.model)?;
+        let safety = safety(&raw.safety)?;
+        let mut planner = leader::planner(raw.planner)?;
+        if safety.enabled {
+            // The followers' filter keeps min_clearance from land squares: the plan keeps
+            // as much from the cell centres the field measures, where the water allows.
+            planner.clearance =
+                safety.min_clearance + map.resolution() * std::f64::consts::FRAC_1_SQRT_2;
+        }
         let scenario = Self {
             name: raw.name,
             dt,
@@ -118,11 +126,11 @@ impl Scenario {
             seed: raw.seed,
             map,
             potential: leader::potential(raw.potential)?,
-            planner: leader::planner(raw.planner)?,
+            planner,
             leader,
             formation,
             followers,
-            safety: safety(&raw.safety)?,
+            safety,
             comms,
             dynamics,
             current_file: raw.environment.current_file.clone(),

@@ -189,7 +189,14 @@ fn defaults_are_those_of_each_sections_default() {
             ..CommsSpec::default()
         }
     );
-    assert_eq!(s.planner, PlannerParams::default());
+    // The plan keeps the followers' filter distance (3 m and half a 1 m cell's diagonal).
+    assert_eq!(
+        s.planner,
+        PlannerParams {
+            clearance: 3.0 + std::f64::consts::FRAC_1_SQRT_2 * s.map.resolution(),
+            ..PlannerParams::default()
+        }
+    );
     assert_eq!(s.leader.goal_tolerance, 2.0);
     assert_eq!(s.formation.settle_tolerance, 0.1);
 }
