@@ -37,8 +37,7 @@ pub enum Heard {
     /// The coordinator's picture of a sea-area tile at a step.
     Sea {
         tile: Tile,
-        step: u64,
-        states: Vec<ShipState>,
+        sea: wire::Sea,
     },
     /// A message that was refused.
     Refused(WireError),
@@ -296,7 +295,7 @@ impl Net {
                 move |sample| {
                     let bytes = sample.payload().to_bytes();
                     Some(match wire::decode_sea(&bytes, &run) {
-                        Ok((step, states)) => Heard::Sea { tile, step, states },
+                        Ok(sea) => Heard::Sea { tile, sea },
                         Err(e) => Heard::Refused(e),
                     })
                 },

@@ -305,7 +305,7 @@ fn take_all(core: &mut Core, rx: &mut UnboundedReceiver<Heard>, heard: Heard) {
             Heard::Alive(j, up) => Input::Alive(j, up),
             Heard::Coordinator(up) => Input::Coordinator(up),
             Heard::Refused(e) => Input::Refused(e),
-            Heard::Sea { tile, step, states } => Input::Sea { tile, step, states },
+            Heard::Sea { tile, sea } => Input::Sea { tile, sea },
             Heard::Record { query, reply } => {
                 let _ = reply.send(core.answer(query, measured(), now()));
                 continue;

@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{anyhow, Result};
 use shared::control::faults::FaultCommand;
 use shared::control::graph::ShipId;
-use shared::control::sensing::Tile;
+use shared::control::sensing::Picture;
 use shared::control::ship::ShipState;
 use shared::protocol::keys::Keys;
 use shared::protocol::wire::{
@@ -287,22 +287,16 @@ impl Net {
     /// Publish a step's sea-area pictures, one per tile with a ship in it. In lockstep the
     /// ships wait for them, so each waits for room like a lockstep state; in realtime a
     /// picture is worth nothing once the next exists, and is dropped rather than wait.
-    pub async fn sea(
-        &self,
-        step: u64,
-        t: f64,
-        pictures: &[(Tile, Vec<ShipState>)],
-        clock: Clock,
-    ) -> Result<()> {
+    pub async fn sea(&self, step: u64, t: f64, pictures: &[Picture], clock: Clock) -> Result<()> {
         let (cc, express) = match clock {
             Clock::Lockstep => (CongestionControl::Block, false),
             Clock::Realtime => (CongestionControl::Drop, true),
         };
-        for (tile, states) in pictures {
+        for p in pictures {
             self.session
                 .put(
-                    self.keys.sea(*tile),
-                    wire::encode_sea(&self.run, step, t, states),
+                    self.keys.sea(p.tile),
+                    wire::encode_sea(&self.run, step, t, &p.states, p.quiet),
                 )
                 .congestion_control(cc)
                 .express(express)

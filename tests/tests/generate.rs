@@ -255,4 +255,61 @@ fn fifty_followers_in_fifty_one_processes_equal_simulate_in_lockstep() {
     let sum = summary(out.path());
     assert_eq!(sum["dead_ships"], serde_json::json!([]));
     assert_eq!(sum["agents"].as_array().unwrap().len(), 51);
+    sensing_traffic("51 ships in the open", &sum);
+}
+
+/// Messages per ship-step, printed: the in-neighbour states the law uses against the
+/// sea-area pictures the followers sense through. A follower hears one to four pictures a
+/// step, whatever the fleet's size.
+fn sensing_traffic(name: &str, sum: &serde_json::Value) -> f64 {
+    let agents = sum["agents"].as_array().unwrap();
+    let ship_steps = (agents.len() as f64) * sum["steps"].as_f64().unwrap();
+    let total = |k: &str| agents.iter().map(|a| a[k].as_f64().unwrap()).sum::<f64>() / ship_steps;
+    let (states, pictures, inside) = (
+        total("received"),
+        total("sea_pictures"),
+        total("sea_states"),
+    );
+    eprintln!(
+        "sensing traffic, {name}: per ship-step {states:.2} in-neighbour states, \
+         {pictures:.2} sea-area pictures holding {inside:.1} states"
+    );
+    assert!(
+        pictures > 0.5 && pictures <= 4.0,
+        "{pictures} pictures per ship-step"
+    );
+    pictures
+}
+
+/// Twenty followers among generated islands, where the filter acts (the fleet passes an
+/// island and followers fall in behind the leader), one process each in lockstep: the
+/// simulator's telemetry and events exactly, every follower sensing through the
+/// coordinator's pictures.
+#[test]
+fn twenty_followers_among_islands_with_the_filter_acting_equal_simulate_in_lockstep() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().unwrap();
+    let f = generate(
+        dir.path(),
+        "i21.toml",
+        &["--ships", "21", "--map", "islands", "--seed", "2"],
+    );
+    let sim = simulate(&f);
+    let events = |d: &std::path::Path| std::fs::read_to_string(d.join("events.jsonl")).unwrap();
+    assert!(
+        events(sim.path()).contains("safety_engaged"),
+        "the filter acts"
+    );
+    let out = tempfile::tempdir().unwrap();
+    let run = spawn_run(
+        &f,
+        out.path(),
+        free_port(),
+        &["--no-plots", "--ready-timeout", "120"],
+    );
+    let o = wait_with_deadline(run, "the 21-process run", 600);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_telemetry(sim.path(), out.path());
+    assert_eq!(events(sim.path()), events(out.path()));
+    sensing_traffic("21 ships among islands", &summary(out.path()));
 }

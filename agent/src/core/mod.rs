@@ -19,7 +19,7 @@ use shared::control::ship::{EventAt, Receipt, Ship, ShipState};
 use shared::protocol::record::ShipRecord;
 use shared::protocol::telemetry::{link_sample_every, LinkSample};
 use shared::protocol::wire::{
-    Clock, ControlMsg, RecordMsg, RecordQuery, ShipCounters, StatusMsg, WireError, WINDOW,
+    Clock, ControlMsg, RecordMsg, RecordQuery, Sea, ShipCounters, StatusMsg, WireError, WINDOW,
 };
 
 pub use lateness::Lateness;
@@ -79,8 +79,7 @@ pub enum Input {
     /// The coordinator's picture of a sea-area tile at a step (`SeaMsg`).
     Sea {
         tile: Tile,
-        step: u64,
-        states: Vec<ShipState>,
+        sea: Sea,
     },
     /// The user interrupted the agent.
     Interrupt,
@@ -198,17 +197,19 @@ pub struct Core {
     /// How late the realtime steps came against their schedule.
     late: Lateness,
     /// Sensing through the coordinator's sea-area pictures, when the ship senses.
-    sea: Option<Sea>,
+    sea: Option<Sensing>,
 }
 
 /// A sensing ship's sea-area pictures.
 #[derive(Debug, Clone)]
-struct Sea {
+struct Sensing {
     width: f64,
     /// The tiles the driver is told to hear.
     watched: Vec<Tile>,
     /// Lockstep: the pictures of steps not taken yet.
-    pending: Vec<(u64, Tile, Vec<ShipState>)>,
+    pending: Vec<(Tile, Sea)>,
+    /// Lockstep: the last step that needs no picture (a quiet picture said so).
+    quiet_until: Option<u64>,
     /// Lockstep: the last step whose picture the ship has sensed (or given up on).
     sensed: Option<u64>,
     /// Lockstep: the steps stepped without their picture.
@@ -223,8 +224,9 @@ mod tests;
 
 impl Core {
     pub fn new(ship: Ship, plan: Plan, now: Now) -> Self {
-        let sea = ship.sensing_range().map(|width| Sea {
+        let sea = ship.sensing_range().map(|width| Sensing {
             width,
+            quiet_until: None,
             watched: heard_tiles(ship.state().pos, width),
             pending: Vec::new(),
             sensed: None,
@@ -376,7 +378,7 @@ impl Core {
             }
             Input::Control(c) => self.control(c, now),
             Input::Peers(up) => self.peers(up, now),
-            Input::Sea { tile, step, states } => self.sea(tile, step, states),
+            Input::Sea { tile, sea } => self.sea(tile, sea),
             Input::Interrupt => self.done(Outcome::Interrupted),
         }
     }

@@ -5,10 +5,9 @@
 use std::time::{Duration, Instant};
 
 use shared::protocol::telemetry::LinkSample;
-use shared::protocol::wire::Clock;
+use shared::protocol::wire::{Clock, Sea};
 
 use shared::control::sensing::{heard_tiles, tile_of, Tile};
-use shared::control::ship::ShipState;
 
 use super::{Core, Effect, Now, Outcome, Phase, Shore, Start, WINDOW};
 
@@ -125,45 +124,56 @@ impl Core {
     }
 
     /// A sea-area picture: sensed at once in realtime; in lockstep kept for its step.
-    pub(super) fn sea(&mut self, tile: Tile, step: u64, states: Vec<ShipState>) {
-        let Some(sea) = self.sea.as_mut() else {
+    pub(super) fn sea(&mut self, tile: Tile, sea: Sea) {
+        let Some(sensing) = self.sea.as_mut() else {
             return;
         };
         self.counters.sea_pictures += 1;
-        self.counters.sea_states += states.len() as u64;
+        self.counters.sea_states += sea.states.len() as u64;
         if matches!(self.phase, Phase::Realtime { .. }) {
-            for s in states {
+            for s in sea.states {
                 self.ship.sense(s);
             }
             return;
         }
         let k = self.ship.state().step;
-        if step >= k && sea.sensed.is_none_or(|d| step > d) {
-            sea.pending.retain(|(s, t, _)| (*s, *t) != (step, tile));
-            sea.pending.push((step, tile, states));
+        let step = sea.step;
+        if step >= k && sensing.sensed.is_none_or(|d| step > d) {
+            sensing
+                .pending
+                .retain(|(t, p)| (p.step, *t) != (step, tile));
+            sensing.pending.push((tile, sea));
         }
     }
 
     /// Lockstep: whether the ship has sensed for its current step, taking its tile's
     /// picture of the step when it has come: the same ships within `sensing_range` as the
-    /// simulator hands it, in the same order.
+    /// simulator hands it, in the same order. A step within a quiet picture's promise
+    /// needs none: no ship is near enough to matter to the filter, with or without them.
     fn sensed_ready(&mut self) -> bool {
-        let Some(sea) = self.sea.as_mut() else {
+        let Some(sensing) = self.sea.as_mut() else {
             return true;
         };
         let k = self.ship.state().step;
-        if sea.sensed == Some(k) {
+        if sensing.sensed == Some(k) {
             return true;
         }
-        let tile = tile_of(self.ship.state().pos, sea.width);
-        let Some(i) = (sea.pending.iter()).position(|(s, t, _)| (*s, *t) == (k, tile)) else {
+        if sensing.quiet_until.is_some_and(|q| k <= q) {
+            sensing.sensed = Some(k);
+            sensing.pending.retain(|(_, p)| p.step > k);
+            self.ship.clear_sensed();
+            return true;
+        }
+        let tile = tile_of(self.ship.state().pos, sensing.width);
+        let Some(i) = (sensing.pending.iter()).position(|(t, p)| (p.step, *t) == (k, tile)) else {
             return false;
         };
-        let (_, _, states) = sea.pending.swap_remove(i);
-        sea.pending.retain(|(s, _, _)| *s > k);
-        sea.sensed = Some(k);
+        let (_, sea) = sensing.pending.swap_remove(i);
+        sensing.pending.retain(|(_, p)| p.step > k);
+        sensing.sensed = Some(k);
+        sensing.quiet_until = Some(k + sea.quiet as u64);
         self.ship.clear_sensed();
-        for s in states {
+        for s in sea.states {
             self.ship.sense(s);
         }
         true

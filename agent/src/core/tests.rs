@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 use shared::control::graph::ShipId;
 use shared::control::sensing::{heard_tiles, tile_of};
 use shared::control::ship::ShipState;
-use shared::protocol::wire::{Clock, ControlMsg, RecordQuery};
+use shared::protocol::wire::{Clock, ControlMsg, RecordQuery, Sea};
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
 
@@ -222,6 +222,11 @@ fn lockstep_steps_when_the_inputs_are_in_and_stops_at_the_window_edge() {
 
 /// The coordinator's picture of ship `a`'s own tile at step `k`, holding `ships`.
 fn picture(a: &Agent, k: u64, ships: &[ShipId]) -> Input {
+    quiet_picture(a, k, ships, 0)
+}
+
+/// The same, promising `quiet` steps after it.
+fn quiet_picture(a: &Agent, k: u64, ships: &[ShipId], quiet: u32) -> Input {
     let width = a.s.safety.sensing_range;
     let own = a.core.ship().state().pos;
     let states = ships
@@ -233,8 +238,11 @@ fn picture(a: &Agent, k: u64, ships: &[ShipId]) -> Input {
         .collect();
     Input::Sea {
         tile: tile_of(own, width),
-        step: k,
-        states,
+        sea: Sea {
+            step: k,
+            quiet,
+            states,
+        },
     }
 }
 
@@ -274,6 +282,25 @@ fn a_sensing_lockstep_ship_steps_only_with_its_tiles_picture_and_gives_up_after_
     assert!(said(&e)
         .iter()
         .any(|l| l.contains("no sea-area picture of step 1")));
+}
+
+#[test]
+fn a_quiet_picture_lets_a_sensing_lockstep_ship_step_without_pictures_until_its_promise_ends() {
+    let mut a = Agent::sensing(2);
+    a.drain();
+    a.start(Clock::Lockstep);
+    a.handle(quiet_picture(&a, 0, &[1, 2, 3], 3), 20);
+    let mut published = Vec::new();
+    for k in 0..6 {
+        published.extend(states(&a.handle(a.neighbour(1, k), 20)));
+        published.extend(states(&a.handle(a.neighbour(3, k), 20)));
+    }
+    assert_eq!(
+        published,
+        vec![1, 2, 3, 4],
+        "steps 1-3 quiet, step 4 waits for its picture"
+    );
+    assert_eq!(states(&a.handle(picture(&a, 4, &[1, 2, 3]), 30)), vec![5]);
 }
 
 #[test]

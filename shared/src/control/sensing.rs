@@ -112,25 +112,70 @@ impl Tiles {
     }
 }
 
+/// One tile's picture of a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Picture {
+    pub tile: Tile,
+    /// The states of the ships in the tile and its eight neighbours, in the order given.
+    pub states: Vec<ShipState>,
+    /// For this many steps after this one, no follower in the tile can come within
+    /// `window` of another follower: its filter needs no picture until then.
+    pub quiet: u32,
+}
+
+/// How quiet steps are judged ([`pictures`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quiet {
+    /// The farthest (m) from a ship at which another gives its filter a plane, for every
+    /// follower of the fleet.
+    pub window: f64,
+    /// The farthest (m) any ship moves in a step.
+    pub reach: f64,
+    /// The leader, known to every follower by its plan and not sensed.
+    pub leader: u32,
+}
+
+/// The most quiet steps a picture promises.
+pub const MAX_QUIET: u32 = 64;
+
 /// The coordinator's sea-area pictures of one step: for every tile holding a ship, the
-/// states of the ships in it and its eight neighbours (in the order given). A ship in the
-/// tile finds in it every ship within the tiles' width of itself.
-pub fn pictures(states: &[ShipState], width: f64) -> Vec<(Tile, Vec<ShipState>)> {
+/// states of the ships in it and its eight neighbours (in the order given), and how many
+/// steps stay quiet. A ship in the tile finds in it every ship within the tiles' width of
+/// itself; one outside the block is farther than the width.
+pub fn pictures(states: &[ShipState], width: f64, q: Quiet) -> Vec<Picture> {
     let mut tiles = Tiles::new(width);
     tiles.fill(states.iter().map(|s| s.pos));
-    let mut out: Vec<(Tile, Vec<ShipState>)> = tiles
+    let mut out: Vec<Picture> = tiles
         .occupied()
-        .map(|(t, _)| {
+        .map(|(t, own)| {
             let mut idx: Vec<usize> = block(t)
                 .filter_map(|b| tiles.by_tile.get(&b))
                 .flatten()
                 .copied()
                 .collect();
             idx.sort_unstable();
-            (t, idx.into_iter().map(|i| states[i]).collect())
+            // The nearest two followers, one of them in the tile (beyond the block: the
+            // width at least).
+            let mut nearest = width;
+            for &i in own.iter().filter(|&&i| states[i].ship != q.leader) {
+                for &j in idx
+                    .iter()
+                    .filter(|&&j| j != i && states[j].ship != q.leader)
+                {
+                    nearest = nearest.min((states[i].pos - states[j].pos).norm());
+                }
+            }
+            // Each step two ships close by at most twice the reach; a step's margin.
+            let steps = ((nearest - q.window) / (2.0 * q.reach)).floor() - 1.0;
+            let quiet = steps.clamp(0.0, MAX_QUIET as f64) as u32;
+            Picture {
+                tile: t,
+                states: idx.into_iter().map(|i| states[i]).collect(),
+                quiet,
+            }
         })
         .collect();
-    out.sort_by_key(|(t, _)| *t);
+    out.sort_by_key(|p| p.tile);
     out
 }
 
@@ -189,12 +234,17 @@ mod tests {
                 ShipState::at_rest(i + 1, p, Vec2::zeros())
             })
             .collect();
-        let pics = pictures(&states, 25.0);
+        let q = Quiet {
+            window: 4.0,
+            reach: 0.2,
+            leader: 40,
+        };
+        let pics = pictures(&states, 25.0, q);
         for a in &states {
-            let (_, pic) = pics
-                .iter()
-                .find(|(t, _)| *t == tile_of(a.pos, 25.0))
+            let p = (pics.iter())
+                .find(|p| p.tile == tile_of(a.pos, 25.0))
                 .expect("a picture of its own tile");
+            let pic = &p.states;
             for b in &states {
                 if (a.pos - b.pos).norm() <= 25.0 {
                     assert!(

@@ -172,12 +172,16 @@ pub struct StatusMsg {
 /// neighbours, for the ships in the tile to sense (`safety.sensing_range`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SeaMsg {
+    /// Steps after this one for which the tile's followers need no picture (no ship can
+    /// come near enough to matter to their filters).
+    pub quiet: u32,
     pub states: Vec<(ShipId, StateMsg)>,
 }
 
 impl SeaMsg {
-    pub fn new(states: &[ShipState]) -> Self {
+    pub fn new(states: &[ShipState], quiet: u32) -> Self {
         Self {
+            quiet,
             states: states
                 .iter()
                 .map(|s| (s.ship, StateMsg::from_state(s)))
@@ -187,13 +191,21 @@ impl SeaMsg {
 }
 
 /// Encode a sea-area picture of step `step` at time `t`.
-pub fn encode_sea(run: &str, step: u64, t: f64, states: &[ShipState]) -> Vec<u8> {
-    encode(run, COORDINATOR, step, t, SeaMsg::new(states))
+pub fn encode_sea(run: &str, step: u64, t: f64, states: &[ShipState], quiet: u32) -> Vec<u8> {
+    encode(run, COORDINATOR, step, t, SeaMsg::new(states, quiet))
+}
+
+/// A decoded sea-area picture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sea {
+    pub step: u64,
+    pub quiet: u32,
+    pub states: Vec<ShipState>,
 }
 
 /// Decode a sea-area picture: the coordinator's, every state finite, of the envelope's
 /// step, each ship once.
-pub fn decode_sea(bytes: &[u8], run: &str) -> Result<(u64, Vec<ShipState>), WireError> {
+pub fn decode_sea(bytes: &[u8], run: &str) -> Result<Sea, WireError> {
     let env = decode_limited::<SeaMsg, RECORD_LIMIT>(bytes, run, Some(COORDINATOR))?;
     let mut out = Vec::with_capacity(env.body.states.len());
     for (ship, m) in &env.body.states {
@@ -204,7 +216,11 @@ pub fn decode_sea(bytes: &[u8], run: &str) -> Result<(u64, Vec<ShipState>), Wire
         }
         out.push(m.to_state(*ship, env.step, env.time)?);
     }
-    Ok((env.step, out))
+    Ok(Sea {
+        step: env.step,
+        quiet: env.body.quiet,
+        states: out,
+    })
 }
 
 /// Events from ships (`.../events`).

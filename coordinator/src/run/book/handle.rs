@@ -404,7 +404,7 @@ impl Book {
                 b.have.insert(k);
             }
             if let Some(width) = self.s.sensing_width() {
-                let pictures = shared::control::sensing::pictures(&states, width);
+                let pictures = shared::control::sensing::pictures(&states, width, self.s.quiet());
                 let t = states[0].t;
                 self.actions.push_back(Action::Sea {
                     step: k,

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use shared::control::faults::FaultCommand;
 use shared::control::graph::ShipId;
-use shared::control::sensing::Tile;
+use shared::control::sensing::Picture;
 use shared::control::ship::ShipState;
 use shared::protocol::events::{Kind, Record};
 use shared::protocol::telemetry::LinkSample;
@@ -145,7 +145,7 @@ pub enum Action {
     Sea {
         step: u64,
         t: f64,
-        pictures: Vec<(Tile, Vec<ShipState>)>,
+        pictures: Vec<Picture>,
     },
     /// A line of `events.jsonl`.
     Event(Record),

@@ -308,7 +308,12 @@ impl Ship {
     /// How far (m) this ship senses other ships for its safety filter, or `None` when it
     /// has no filter (the leader, `[safety] enabled = false`, a hull: not filtered yet).
     pub fn sensing_range(&self) -> Option<f64> {
-        self.safety.as_ref().map(|s| s.guard.params().sensing_range)
+        // Only the point model is filtered (docs/safety.md): a hull senses nothing, as the
+        // coordinator publishes no pictures for it (`Scenario::sensing_width`).
+        let filtered = self.kinetic.is_none();
+        (self.safety.as_ref())
+            .filter(|_| filtered)
+            .map(|s| s.guard.params().sensing_range)
     }
 
     /// Hand the safety filter a sensed ship's state (any ship but this one, heard over the

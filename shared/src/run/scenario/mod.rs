@@ -191,6 +191,21 @@ impl Scenario {
         (self.safety.enabled && !self.kinetic()).then_some(self.safety.sensing_range)
     }
 
+    /// How the coordinator judges the steps a sea-area picture may stay quiet: the largest
+    /// ships' window of any follower's filter (and a metre for rounding), the farthest any
+    /// ship moves in a step.
+    pub fn quiet(&self) -> crate::control::sensing::Quiet {
+        let axis = (1..=self.followers.len() as ShipId)
+            .map(|id| self.follower_params(id).max_speed)
+            .fold(0.0, f64::max);
+        let reach = self.fastest_ship().max(axis * std::f64::consts::SQRT_2) * self.dt;
+        crate::control::sensing::Quiet {
+            window: crate::control::safety::ships_window(&self.safety, reach) + 1.0,
+            reach,
+            leader: self.leader_id(),
+        }
+    }
+
     /// Whether the ships move under a kinetic model (telemetry then has `psi` and `r`).
     pub fn kinetic(&self) -> bool {
         !self.dynamics.model.is_point()
