@@ -24,8 +24,9 @@
 //! (exact: a point leader follows its plan), for a follower that does not hear this one
 //! the worst case, its top speed straight at this ship. Such a plane does not hold
 //! `u = 0` within `S + reach/γ`: there the follower moves away, and only land can make
-//! that infeasible. Ships this ship does not hear
-//! are not known to it: only the communication graph's links are sensed.
+//! that infeasible. A follower knows every ship within `sensing_range`, heard or not
+//! ([`crate::control::sensing`]); one sensed at the current step filters against it too
+//! and shares the barrier, one known from an older state is a disc that grows with its age.
 //!
 //! A filter that does not act returns its input bit for bit, so runs where it never acts
 //! (every thesis configuration) are unchanged.

@@ -14,7 +14,7 @@
 //!
 //! Rejoining: once the carrot has arrived, the ship is on it, [`HELD`] seconds have passed,
 //! and the ship's normal (or else safe) place beside the leader lies in the clear disc of
-//! its own station, the law takes over again; the deviation it starts from is the one it
+//! its own station with the filter's way clearance to spare, the law takes over again; the deviation it starts from is the one it
 //! published while trailing, so its reference moves back at the law's deviation rate.
 
 use std::sync::Arc;
@@ -31,8 +31,6 @@ pub const HELD: f64 = 2.0;
 pub const OFF_PLACE: f64 = 5.0;
 /// The carrot runs on only while the ship is this close to it (m).
 const KEEP_UP: f64 = 3.0;
-/// The margin kept inside a clear disc (m).
-const MARGIN: f64 = 1.5;
 /// A trailing ship that moves less than this (m) in [`HELD`] seconds away from its
 /// carrot is held there, and picks its carrot again from where it is.
 const STUCK_MOVE: f64 = 0.5;
@@ -116,7 +114,7 @@ impl Trail {
             let fits = places().iter().any(|&d| {
                 let s = lead_s + d.dot(&tangent);
                 let at = plan.position(c.time_of(s));
-                c.holds(s, at, lead_next + d, keep + MARGIN)
+                c.holds(s, at, lead_next + d, keep)
             });
             if fits {
                 self.on = false;
