@@ -11,6 +11,9 @@ use crate::run::metrics::{Monitor, ShipNetwork, Summary};
 use crate::run::scenario::Scenario;
 use crate::run::world::World;
 
+/// Fleets up to this size find the ships near each other pair by pair, without tiles.
+const BRUTE_FORCE: usize = 32;
+
 /// What the simulator reports as it goes.
 pub trait Observer {
     /// Every step's states (ship 1 first, leader last), step 0 included, and the events of
@@ -52,10 +55,14 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
     let sample_every = link_sample_every(s.dt);
     // Steps until the next link sample (a countdown, not a division every step).
     let mut to_sample = 0;
-    // Every follower with a filter senses every ship within its range (radar, not the
-    // graph: the fault plan does not apply).
+    // Every follower with a filter senses the ships near it, heard or not (radar, not the
+    // graph: the fault plan does not apply). Only those within the fleet's largest ships'
+    // window can change a filter's command, so only those are handed over: the same
+    // commands, bit for bit, as sensing all within `sensing_range` (as the agents do),
+    // at a fraction of the cost.
     let range = ships.iter().find_map(Ship::sensing_range);
-    let mut tiles = range.map(Tiles::new);
+    let window = s.quiet().window;
+    let mut tiles = range.map(|r| Tiles::new(r.max(window)));
     let mut near = Vec::new();
     loop {
         monitor.record(&world.map, &world.fields, &states);
@@ -86,14 +93,26 @@ pub fn simulate_observed(s: &Scenario, world: &World, observer: &mut dyn Observe
                 ship.receive(states[j as usize - 1]);
             }
         }
-        if let (Some(tiles), Some(range)) = (tiles.as_mut(), range) {
-            tiles.fill(states.iter().map(|s| s.pos));
+        if let Some(tiles) = tiles.as_mut() {
+            let small = states.len() <= BRUTE_FORCE;
+            if !small {
+                tiles.fill(states.iter().map(|s| s.pos));
+            }
             for (i, ship) in ships.iter_mut().enumerate() {
                 if ship.sensing_range().is_none() {
                     continue;
                 }
                 ship.clear_sensed();
-                tiles.near(i, range, &mut near);
+                if small {
+                    let p = states[i].pos;
+                    near.clear();
+                    near.extend(
+                        (0..states.len())
+                            .filter(|&j| j != i && (states[j].pos - p).norm() <= window),
+                    );
+                } else {
+                    tiles.near(i, window, &mut near);
+                }
                 for &j in &near {
                     ship.sense(states[j]);
                 }
