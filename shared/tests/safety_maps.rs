@@ -6,6 +6,7 @@
 //! single unsafe run fails.
 
 use shared::geometry::map::Vec2;
+use shared::run::metrics::Summary;
 use shared::run::scenario::Scenario;
 use shared::run::sim::simulate;
 use shared::run::world::World;
@@ -427,19 +428,20 @@ fn the_s_channel_in_world_axes_stays_off_land() {
     assert!(on.reached_goal);
 }
 
-/// Two followers that hear each other and whose S1 places are on each other's side: their
-/// ways cross head on. They pass without touching (the filter shares the barrier and
-/// turns each to starboard) and without freezing face to face: both end in their places.
-#[test]
-fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
-    let text = "name = \"swap\"\ndt = 0.05\nmax_steps = 8000\n\
+/// Two followers whose S1 places are on each other's side, so that their ways cross head
+/// on, over the graph `adjacency` (ship 3 the leader): the scenario's text, the scenario
+/// and its world, the closest they came and the summary.
+fn crossing(name: &str, adjacency: &str) -> (String, Scenario, World, f64, Summary) {
+    let text = format!(
+        "name = \"{name}\"\ndt = 0.05\nmax_steps = 8000\n\
         [map]\nsize = [400, 200]\nresolution = 1.0\n\
         [leader]\nstart = [60, 100]\ngoal = [340, 100]\nspeed = 1.0\ngoal_tolerance = 1.0\n\
-        [formation]\nadjacency = [[0,1,1],[1,0,1],[0,0,0]]\nnormal = \"S1\"\nsafe = \"S2\"\n\
+        [formation]\nadjacency = {adjacency}\nnormal = \"S1\"\nsafe = \"S2\"\n\
         gamma = 1.0\nmax_speed = 4.0\nadaptive = false\n\
         [[follower]]\nstart = [40, 120]\nS1 = [-20, -20]\nS2 = [-20, -20]\n\
-        [[follower]]\nstart = [40, 80]\nS1 = [-20, 20]\nS2 = [-20, 20]\n";
-    let s = Scenario::parse(text).unwrap();
+        [[follower]]\nstart = [40, 80]\nS1 = [-20, 20]\nS2 = [-20, 20]\n"
+    );
+    let s = Scenario::parse(&text).unwrap();
     let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
     let mut closest = f64::INFINITY;
     let sum = simulate(&s, &world, |st, _| {
@@ -455,6 +457,15 @@ fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
         sum.reached_goal && sum.final_formation_error_m < 1.0,
         "{sum:?}"
     );
+    (text, s, world, closest, sum)
+}
+
+/// Two followers that hear each other cross head on. They pass without touching (the
+/// filter shares the barrier and turns each to starboard) and without freezing face to
+/// face: both end in their places.
+#[test]
+fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
+    let (_, s, world, _, _) = crossing("swap", "[[0,1,1],[1,0,1],[0,0,0]]");
     // Without the filter they would have gone straight through each other.
     let mut off = s.clone();
     off.safety.enabled = false;
@@ -470,29 +481,7 @@ fn two_followers_swapping_sides_pass_each_other_without_touching_or_deadlock() {
 /// apart. With a sensing range shorter than the filter's window the scenario is refused.
 #[test]
 fn two_followers_that_do_not_hear_each_other_sense_each_other_and_pass_apart() {
-    let text = "name = \"swap-blind\"\ndt = 0.05\nmax_steps = 8000\n\
-        [map]\nsize = [400, 200]\nresolution = 1.0\n\
-        [leader]\nstart = [60, 100]\ngoal = [340, 100]\nspeed = 1.0\ngoal_tolerance = 1.0\n\
-        [formation]\nadjacency = [[0,0,1],[0,0,1],[0,0,0]]\nnormal = \"S1\"\nsafe = \"S2\"\n\
-        gamma = 1.0\nmax_speed = 4.0\nadaptive = false\n\
-        [[follower]]\nstart = [40, 120]\nS1 = [-20, -20]\nS2 = [-20, -20]\n\
-        [[follower]]\nstart = [40, 80]\nS1 = [-20, 20]\nS2 = [-20, 20]\n";
-    let s = Scenario::parse(text).unwrap();
-    let world = World::prepare(&s, s.build_map(None).unwrap()).unwrap();
-    let mut closest = f64::INFINITY;
-    let sum = simulate(&s, &world, |st, _| {
-        closest = closest.min((st[0].pos - st[1].pos).norm());
-    });
-    eprintln!(
-        "closest {closest:.2} m, end error {:.2} m",
-        sum.final_formation_error_m
-    );
-    assert!(closest >= s.safety.min_separation, "{closest} m");
-    assert!(closest < 10.0, "their ways did cross");
-    assert!(
-        sum.reached_goal && sum.final_formation_error_m < 1.0,
-        "{sum:?}"
-    );
+    let (text, ..) = crossing("swap-blind", "[[0,0,1],[0,0,1],[0,0,0]]");
     let short = text.replace("[formation]", "[safety]\nsensing_range = 3.0\n[formation]");
     let e = Scenario::parse(&short).unwrap_err().to_string();
     assert!(

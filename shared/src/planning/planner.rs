@@ -271,15 +271,18 @@ fn smooth_raw(
 ) -> Result<PlannedPath, PlanError> {
     let (goal, speed) = (leader.goal, leader.speed);
     let mut spacing = params.waypoint_spacing;
+    // The clearance the curve must keep: what was asked, where the raw path itself has it
+    // (sampled once; nothing when nothing was asked).
+    let keep = if params.clearance > 0.0 {
+        (raw.iter())
+            .map(|q| fields.clearance(*q))
+            .fold(params.clearance, f64::min)
+    } else {
+        0.0
+    };
     loop {
         let waypoints = pick_waypoints(&raw, goal, spacing);
         let timed = TimedPath::smooth(&waypoints, speed, map.resolution().min(1.0) / 2.0);
-        let raw_clear = || {
-            raw.iter()
-                .map(|q| fields.clearance(*q))
-                .fold(f64::INFINITY, f64::min)
-        };
-        let keep = params.clearance.min(raw_clear());
         let near =
             |p: &Vec2| !map.is_water(*p) || (keep > 0.0 && fields.clearance(*p) < keep - 1e-9);
         let hit = timed.samples.iter().find(|p| near(p)).copied();

@@ -403,8 +403,8 @@ impl Book {
                 b.last = Some(*st);
                 b.have.insert(k);
             }
-            if let Some(width) = self.s.sensing_width() {
-                let pictures = shared::control::sensing::pictures(&states, width, self.s.quiet());
+            if let Some((width, quiet)) = self.sea {
+                let pictures = shared::control::sensing::pictures(&states, width, quiet);
                 let t = states[0].t;
                 self.actions.push_back(Action::Sea {
                     step: k,

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use shared::control::faults::FaultCommand;
 use shared::control::graph::ShipId;
-use shared::control::sensing::Picture;
+use shared::control::sensing::{Picture, Quiet};
 use shared::control::ship::ShipState;
 use shared::protocol::events::{Kind, Record};
 use shared::protocol::telemetry::LinkSample;
@@ -210,6 +210,9 @@ pub struct Book {
     s: Arc<Scenario>,
     world: Arc<World>,
     settings: Settings,
+    /// The sea-area tiles' width and how quiet steps are judged, when the followers
+    /// sense (from the scenario, once).
+    sea: Option<(f64, Quiet)>,
     phase: Phase,
     ships: Vec<ShipBook>,
     assembler: Assembler,
@@ -264,7 +267,9 @@ impl Book {
             links: Vec::new(),
             fetching: 0,
         };
+        let sea = s.sensing_width().map(|w| (w, s.quiet()));
         Self {
+            sea,
             monitor: Monitor::new(&s, &world.path.timed),
             assembler: Assembler::new(n),
             ships: vec![ship; n],

@@ -165,7 +165,7 @@ impl Trail {
 
     /// Where the carrot starts: the farthest station behind the leader in a straight,
     /// clear line from `pos`, or the nearest station.
-    fn entry(&self, pos: Vec2, t: f64, plan: &TimedPath, fields: &Fields, clear: f64) -> f64 {
+    fn entry(&self, pos: Vec2, t: f64, plan: &TimedPath, fields: &Fields, keep: f64) -> f64 {
         let c = &self.corridor;
         let stations = (c.station_at(t) / STATION).floor() as usize;
         let at = |i: usize| {
@@ -175,7 +175,6 @@ impl Trail {
         // A way the filter will let it sail: the field (between cell centres) at least
         // `keep`, the filter's own distance from land cells and a margin, all along. (The
         // filter, not this choice, keeps the ship clear.)
-        let keep = clear;
         let nearest = || {
             (0..=stations)
                 .map(at)
