@@ -27,8 +27,8 @@ pub enum Kind {
     /// Reported by a ship: its safety filter left the commands untouched for a second;
     /// the largest correction of the episode (m/s).
     SafetyReleased { max_correction: f64 },
-    /// Reported by a ship: no velocity kept every barrier; it kept clear of land only, or
-    /// stood still.
+    /// Reported by a ship: no velocity kept every barrier; it kept clear of land and broke
+    /// the ships' barriers least, or stood still.
     SafetyInfeasible,
     /// Reported by a ship: it fell in behind the leader along its wake (`trailing`), or
     /// rejoined the formation.

@@ -23,8 +23,9 @@
 //! `-n·(u - u_o) dt <= γ (d - S)`: for the leader `u_o` is its plan's next velocity
 //! (exact: a point leader follows its plan), for a follower that does not hear this one
 //! the worst case, its top speed straight at this ship. Such a plane does not hold
-//! `u = 0` within `S + reach/γ`: there the follower moves away, and only land can make
-//! that infeasible. A follower knows every ship within `sensing_range`, heard or not
+//! `u = 0` within `S + reach/γ`: there the follower moves away, and only land, the
+//! command's bound or a disc wider than the gap can make that infeasible; then it keeps
+//! clear of land and breaks the ships' barriers least. A follower knows every ship within `sensing_range`, heard or not
 //! ([`crate::control::sensing`]); one sensed at the current step filters against it too
 //! and shares the barrier, one known from an older state is a disc that grows with its age.
 //!
@@ -119,7 +120,8 @@ pub enum Change {
     /// It left every command untouched for [`RELEASE_AFTER`]; the largest correction of
     /// the episode (m/s).
     Released { max_correction: f64 },
-    /// No velocity met every barrier: the ship kept clear of land only, or stopped.
+    /// No velocity met every barrier: the ship kept clear of land and broke the ships'
+    /// barriers least, or stopped.
     Infeasible,
 }
 
@@ -226,6 +228,13 @@ impl Guard {
             return want;
         }
         let ship_planes = self.planes_for(pos, max_axis, map, land, others, dt);
+        if self.planes.iter().all(|p| p.excess(want) <= 0.0) {
+            // Every barrier kept: nothing to change (nor to turn for; a ship not heard
+            // for a while is a wide disc that need not bind).
+            self.release_if_quiet(t, &mut on);
+            self.infeasible = false;
+            return want;
+        }
         let wish = self.starboard(pos, want, others);
         let got = match qp::nearest(wish, &self.planes) {
             Some(v) => {
@@ -237,10 +246,7 @@ impl Guard {
                     self.infeasible = true;
                     on(Change::Infeasible);
                 }
-                // Land first: without the ships' planes, and at worst stand still (which
-                // every land plane allows while the ship is clear).
-                let land = self.planes.len() - ship_planes;
-                qp::nearest(wish, &self.planes[..land]).unwrap_or_else(Vec2::zeros)
+                self.least_violating(wish, ship_planes)
             }
         };
         let acted = got != want;
@@ -259,6 +265,40 @@ impl Guard {
             self.release_if_quiet(t, &mut on);
         }
         got
+    }
+
+    /// No velocity keeps every barrier: land first, and of the velocities that keep it,
+    /// the one nearest to `wish` that breaks the ships' barriers least (each relaxed by
+    /// the same, smallest amount, found by bisection: a ship inside another's disc moves
+    /// out of it as fast as it can, rather than forget it). At worst it stands still,
+    /// which every land plane allows while the ship is clear.
+    fn least_violating(&mut self, wish: Vec2, ship_planes: usize) -> Vec2 {
+        let land = self.planes.len() - ship_planes;
+        if qp::nearest(Vec2::zeros(), &self.planes[..land]).is_none() {
+            return Vec2::zeros();
+        }
+        // Standing still breaks a ship's plane by `-b`: relaxed by the largest, u = 0
+        // keeps them all.
+        let worst = (self.planes[land..].iter())
+            .map(|p| -p.b)
+            .fold(0.0_f64, f64::max);
+        let mut relaxed = self.planes.clone();
+        let mut solve = |by: f64| {
+            for (r, p) in relaxed[land..].iter_mut().zip(&self.planes[land..]) {
+                r.b = p.b + by;
+            }
+            qp::nearest(wish, &relaxed)
+        };
+        let (mut lo, mut hi) = (0.0, worst);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if solve(mid).is_some() {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        solve(hi).unwrap_or_else(Vec2::zeros)
     }
 
     /// An engaged filter that has left the commands untouched for [`RELEASE_AFTER`] is
@@ -315,10 +355,10 @@ impl Guard {
     }
 
     /// Two ships heading into each other would stop face to face, each holding its half
-    /// of the barrier: a wish that closes on a ship within the ships' window gains a turn
-    /// to starboard as large as its closing speed, so both pass port to port (rule 14's
-    /// way). The barriers still bound the result; a wish that closes on no ship is
-    /// returned as it is.
+    /// of the barrier: a command that breaks a barrier and closes on a ship within the
+    /// ships' window gains a turn to starboard as large as its closing speed, so both
+    /// pass port to port (rule 14's way). The barriers still bound the result; a wish
+    /// that closes on no ship is returned as it is.
     fn starboard(&self, pos: Vec2, want: Vec2, others: &[Other]) -> Vec2 {
         let mut wish = want;
         for (_, _, n) in self.near_ships(pos, others) {

@@ -56,6 +56,44 @@ fn far_from_land_and_ships_the_command_comes_back_bit_for_bit() {
 }
 
 #[test]
+fn a_wide_disc_of_a_ship_unheard_for_a_while_leaves_a_command_it_does_not_bind_untouched() {
+    // A ship last sensed 1.5 s ago, 21 m away: it may be anywhere within 17 m of where it
+    // was, so it is within the ships' window, but at 8 m/s towards it this ship keeps its
+    // barrier for this step. No turn to starboard, no event: the law's command as it is.
+    let (map, fields) = wall();
+    let mut g = guard();
+    let pos = Vec2::new(10.0, 10.0);
+    let other = Other {
+        pos: Vec2::new(10.0, 31.0),
+        vel: Vec2::zeros(),
+        share: Share::Blind {
+            speed: MAX * 2f64.sqrt(),
+        },
+        grow: MAX * 2f64.sqrt() * 1.5,
+    };
+    assert!((other.pos - pos).norm() < g.ships_window() + other.grow);
+    let want = Vec2::new(0.3, MAX);
+    let got = g.filter(pos, want, MAX, &map, &fields, &[other], DT, 0.0, |c| {
+        panic!("no change expected: {c:?}")
+    });
+    assert_eq!(
+        (got.x.to_bits(), got.y.to_bits()),
+        (want.x.to_bits(), want.y.to_bits())
+    );
+    // Nearer, the same command breaks its barrier and is changed (with a turn).
+    let near = Other {
+        pos: Vec2::new(10.0, 30.0),
+        ..other
+    };
+    let mut changes = Vec::new();
+    let got = g.filter(pos, want, MAX, &map, &fields, &[near], DT, 0.0, |c| {
+        changes.push(c)
+    });
+    assert!(got.y < want.y && got.x != want.x, "{got:?}");
+    assert_eq!(changes, vec![Change::Engaged]);
+}
+
+#[test]
 fn a_ship_driven_at_the_shore_at_full_speed_keeps_its_clearance_and_slides_along() {
     let (map, fields) = wall();
     let mut g = guard();
@@ -265,4 +303,39 @@ fn with_no_velocity_keeping_every_barrier_it_keeps_clear_of_land_and_says_so() {
     });
     assert!(changes.contains(&Change::Infeasible), "{changes:?}");
     assert!(land_distance(&map, p + v * DT) >= 3.0 - 1e-9);
+}
+
+#[test]
+fn inside_the_disc_of_a_ship_unheard_for_a_while_it_moves_out_rather_than_forget_it() {
+    // 10 m from where a ship was last sensed 1.5 s ago (it may be anywhere within 17 m):
+    // no velocity keeps that barrier. The law wants to go straight at it; the ship backs
+    // away as fast as its command allows, and says so.
+    let (map, fields) = wall();
+    let mut g = guard();
+    let pos = Vec2::new(20.0, 10.0);
+    let other = Other {
+        pos: Vec2::new(20.0, 20.0),
+        vel: Vec2::zeros(),
+        share: Share::Blind {
+            speed: MAX * 2f64.sqrt(),
+        },
+        grow: MAX * 2f64.sqrt() * 1.5,
+    };
+    let mut changes = Vec::new();
+    let v = g.filter(
+        pos,
+        Vec2::new(0.0, MAX),
+        MAX,
+        &map,
+        &fields,
+        &[other],
+        DT,
+        0.0,
+        |c| changes.push(c),
+    );
+    assert!(changes.contains(&Change::Infeasible), "{changes:?}");
+    assert!(
+        (v.y + MAX).abs() < 1e-6,
+        "straight away at full speed: {v:?}"
+    );
 }

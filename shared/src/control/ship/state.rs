@@ -281,7 +281,8 @@ pub enum ShipEvent {
     SafetyReleased {
         max_correction: f64,
     },
-    /// No velocity kept every barrier: the ship kept clear of land only, or stood still.
+    /// No velocity kept every barrier: the ship kept clear of land and broke the ships'
+    /// barriers least, or stood still.
     SafetyInfeasible,
     /// The follower fell in behind the leader along its wake (`true`), or rejoined the
     /// formation (`false`).
