@@ -160,15 +160,52 @@ fn assert_complete(out: &Path, steps: u64) {
     }
 }
 
-/// The events of ships other than `cut`: only their links from `cut` may be lost.
-fn assert_only_links_from(ev: &[serde_json::Value], cut: u32) {
+/// The events of ships other than `cut`: they may lose and regain their links from `cut`,
+/// and steer clear of it while it is unheard (its last state is then a disc growing at
+/// the fleet's fastest speed, docs/safety.md "Sensing"): their safety filters may act,
+/// and one held back by it may fall in behind the leader (`formation_trail`), from
+/// `max_age` before the first link lost from `cut` on, and each of these episodes ends
+/// before the run does. Nothing else: no other link, no hold, no stop, no infeasible
+/// filter.
+fn assert_others_only_miss_or_avoid(ev: &[serde_json::Value], cut: u32) {
+    let max_age = 1.5; // tests/fixtures/case1-rt.toml
+    let t = |e: &serde_json::Value| e["t"].as_f64().unwrap();
+    let quiet_from = (ev.iter())
+        .filter(|e| e["event"] == "link_lost" && e["from"] == cut)
+        .map(t)
+        .fold(f64::INFINITY, f64::min)
+        - max_age
+        - 0.1;
+    // Per ship and kind, episodes begun and not yet ended.
+    let mut open: BTreeMap<(u32, &str), i32> = BTreeMap::new();
     for e in ev.iter().filter(|e| e["ship"] != cut) {
+        let ship = e["ship"].as_u64().unwrap() as u32;
         let from_cut =
             e["from"] == cut && (e["event"] == "link_lost" || e["event"] == "link_restored");
+        let episode = match (e["event"].as_str(), e["trailing"].as_bool()) {
+            (Some("safety_engaged"), _) => Some(("safety", 1)),
+            (Some("safety_released"), _) => Some(("safety", -1)),
+            (Some("formation_trail"), Some(true)) => Some(("trail", 1)),
+            (Some("formation_trail"), Some(false)) => Some(("trail", -1)),
+            _ => None,
+        };
+        if let Some((kind, d)) = episode {
+            *open.entry((ship, kind)).or_default() += d;
+        }
+        let avoiding = episode.is_some_and(|(_, d)| d < 0 || t(e) >= quiet_from);
         assert!(
-            from_cut,
-            "ship {} should only lose its link from ship {cut}: {e}",
-            e["ship"]
+            from_cut || avoiding,
+            "ship {ship} should only lose its link from ship {cut}, or steer clear of it \
+             once unheard (from t {quiet_from:.2}): {e}\nall events: {}",
+            (ev.iter().map(|e| e.to_string()))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+    }
+    for ((ship, kind), n) in open {
+        assert_eq!(
+            n, 0,
+            "ship {ship}'s {kind} episode ends before the run: {ev:?}"
         );
     }
 }
@@ -215,7 +252,7 @@ fn a_pulled_cable_costs_only_the_links_of_the_ship_behind_it() {
         .unwrap_or_else(|| panic!("ship 2 never came back: {}", run.lines.text()));
     let (sum, _) = run.finish();
     let ev = events(out.path());
-    assert_only_links_from(&ev, 2);
+    assert_others_only_miss_or_avoid(&ev, 2);
     assert!(
         has_event(&ev, 2, "leader_path_lost", None),
         "ship 2 held: {ev:?}"
@@ -354,7 +391,7 @@ fn a_frozen_ship_finds_its_way_back_by_itself() {
     assert!(o.status.success(), "{}", lines.text());
     let sum = summary(out.path());
     let ev = events(out.path());
-    assert_only_links_from(&ev, 2);
+    assert_others_only_miss_or_avoid(&ev, 2);
     assert!(has_event(&ev, 2, "ship_rejoined", None), "{ev:?}");
     // Thawed, it makes up its missed ticks at once with what its sockets held; if that
     // was not enough to keep its links it held, and then it must have come back.

@@ -273,6 +273,7 @@ impl Book {
         let (id, step) = (st.ship, st.step);
         let (max_speed, dt) = (self.s.fastest_ship(), self.s.dt);
         let next = self.assembler.next_step();
+        let realtime = self.settings.clock == Clock::Realtime;
         let Some(b) = self.ship(id) else {
             self.counts.foreign += 1;
             return;
@@ -306,13 +307,19 @@ impl Book {
             b.silent = false;
             b.dead = false;
             b.last_step_heard = None;
-            self.assembler.require_ship(id, step);
+            b.catching_up = realtime && step < next;
+            if !b.catching_up {
+                self.assembler.require_ship(id, step);
+            }
             self.say(format!(
                 "coordinator: ship {id} is heard again at step {step}"
             ));
             self.coordinator_event(Some(id), Kind::ShipRejoined);
             // What it computed while the coordinator did not hear it is in its record.
             self.fetch_gaps(id, step.saturating_sub(1));
+        } else if b.catching_up && step >= next {
+            b.catching_up = false;
+            self.assembler.require_ship(id, step);
         }
         self.counts.received += 1;
         match self.assembler.push(st) {
@@ -367,7 +374,8 @@ impl Book {
             let held_back = self.settings.clock == Clock::Lockstep
                 && b.last_step_heard.is_some_and(|h| h >= window_edge);
             let quiet = now.saturating_duration_since(b.last_heard);
-            if !b.silent && !held_back && self.assembler.requires(id) && quiet > limit {
+            let awaited = self.assembler.requires(id) || b.catching_up;
+            if !b.silent && !held_back && awaited && quiet > limit {
                 self.ships[i].silent = true;
                 self.assembler.release_ship(id);
                 self.say(format!(

@@ -188,6 +188,11 @@ struct ShipBook {
     /// Its launched process has exited: it will not come back.
     exited: bool,
     silent: bool,
+    /// Heard again (realtime) at a step behind the run's front: a thawed process making
+    /// up its missed ticks. Its rows are recorded late, and it is not waited for until it
+    /// reaches the front, so that the others' steps (and the sea-area pictures made of
+    /// them) do not wait for its burst.
+    catching_up: bool,
     last_heard: Instant,
     /// The newest step heard since it was last taken back.
     last_step_heard: Option<u64>,
@@ -258,6 +263,7 @@ impl Book {
             dead: false,
             exited: false,
             silent: false,
+            catching_up: false,
             last_heard: now.at,
             last_step_heard: None,
             last: None,

@@ -255,6 +255,37 @@ fn a_dead_ship_stops_holding_the_others_back_and_is_taken_back_when_heard() {
 }
 
 #[test]
+fn a_thawed_ship_making_up_its_ticks_is_not_waited_for_until_it_reaches_the_front() {
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 320);
+    // Ship 2 freezes after step 0; the others sail on and it goes silent.
+    for k in 1..=4 {
+        run.step(k, &[1, 3], 320 + 20 * k as u64);
+    }
+    let a = run.timeout(900);
+    assert_eq!(recorded(&a), vec![1, 2, 3, 4], "{a:?}");
+    // Thawed, it publishes its missed steps in a burst, from step 1 on.
+    let a = run.step(1, &[2], 910);
+    assert_eq!(events(&a), vec![(Some(2), Kind::ShipRejoined)]);
+    let a = run.step(5, &[1, 3], 920);
+    assert_eq!(recorded(&a), vec![5], "the burst is not waited for");
+    let mut a = Vec::new();
+    for k in 2..=6 {
+        a.extend(run.step(k, &[2], 930));
+    }
+    assert!(recorded(&a).is_empty(), "{a:?}");
+    // At the front it is waited for again.
+    assert_eq!(recorded(&run.step(6, &[1, 3], 940)), vec![6]);
+    assert!(recorded(&run.step(7, &[1, 3], 950)).is_empty());
+    assert_eq!(recorded(&run.step(7, &[2], 960)), vec![7]);
+    assert!(
+        (0..=7).all(|k| run.book.ships[1].have.contains(k)),
+        "every step of ship 2 is in the telemetry"
+    );
+}
+
+#[test]
 fn a_silent_ship_is_noticed_after_its_limit() {
     // Realtime at warp 10: max_age 0.5 s simulated is 50 ms of wall time, so the 0.5 s
     // floor applies; ships are heard from 300 ms after the start on.
