@@ -228,7 +228,7 @@ impl Guard {
             return want;
         }
         let ship_planes = self.planes_for(pos, max_axis, map, land, others, dt);
-        if self.planes.iter().all(|p| p.excess(want) <= 0.0) {
+        if self.planes.iter().all(|p| p.excess(want) <= qp::EPS) {
             // Every barrier kept: nothing to change (nor to turn for; a ship not heard
             // for a while is a wide disc that need not bind).
             self.release_if_quiet(t, &mut on);
@@ -270,18 +270,21 @@ impl Guard {
     /// No velocity keeps every barrier: land first, and of the velocities that keep it,
     /// the one nearest to `wish` that breaks the ships' barriers least (each relaxed by
     /// the same, smallest amount, found by bisection: a ship inside another's disc moves
-    /// out of it as fast as it can, rather than forget it). At worst it stands still,
-    /// which every land plane allows while the ship is clear.
+    /// out of it as fast as it can, rather than forget it). Not clear of land (it cannot
+    /// be, from a clear start): it stands still.
     fn least_violating(&mut self, wish: Vec2, ship_planes: usize) -> Vec2 {
         let land = self.planes.len() - ship_planes;
-        if qp::nearest(Vec2::zeros(), &self.planes[..land]).is_none() {
+        // Land alone: the nearest to the wish (none if the ship is not clear: stand still).
+        let Some(clear) = qp::nearest(wish, &self.planes[..land]) else {
             return Vec2::zeros();
-        }
-        // Standing still breaks a ship's plane by `-b`: relaxed by the largest, u = 0
-        // keeps them all.
+        };
+        // Relaxed by how far `clear` breaks them, the ships' planes all hold it.
         let worst = (self.planes[land..].iter())
-            .map(|p| -p.b)
+            .map(|p| p.excess(clear))
             .fold(0.0_f64, f64::max);
+        if worst <= 0.0 {
+            return clear;
+        }
         let mut relaxed = self.planes.clone();
         let mut solve = |by: f64| {
             for (r, p) in relaxed[land..].iter_mut().zip(&self.planes[land..]) {
@@ -298,7 +301,7 @@ impl Guard {
                 lo = mid;
             }
         }
-        solve(hi).unwrap_or_else(Vec2::zeros)
+        solve(hi).unwrap_or(clear)
     }
 
     /// An engaged filter that has left the commands untouched for [`RELEASE_AFTER`] is

@@ -21,7 +21,7 @@ impl HalfPlane {
 
 /// A little room for rounding: a point this far outside a plane it was put on counts as
 /// on it.
-const EPS: f64 = 1e-9;
+pub(crate) const EPS: f64 = 1e-9;
 
 /// The point of every half-plane nearest to `want`, or `None` when they have no common
 /// point. When `want` satisfies them all it is returned as it is, bit for bit.
