@@ -207,13 +207,18 @@ pub struct Sea {
 /// step, each ship once.
 pub fn decode_sea(bytes: &[u8], run: &str) -> Result<Sea, WireError> {
     let env = decode_limited::<SeaMsg, RECORD_LIMIT>(bytes, run, Some(COORDINATOR))?;
+    // Each ship once, and never the coordinator: sorted ids, so that a picture as big as
+    // the limit allows costs n log n to check, not n².
+    let mut ids: Vec<ShipId> = env.body.states.iter().map(|(ship, _)| *ship).collect();
+    ids.sort_unstable();
+    let twice = ids.windows(2).find(|w| w[0] == w[1]).map(|w| w[0]);
+    if let Some(ship) = twice.or(ids.contains(&COORDINATOR).then_some(COORDINATOR)) {
+        return Err(WireError::Malformed(format!(
+            "ship {ship} in a sea-area picture"
+        )));
+    }
     let mut out = Vec::with_capacity(env.body.states.len());
     for (ship, m) in &env.body.states {
-        if *ship == COORDINATOR || out.iter().any(|s: &ShipState| s.ship == *ship) {
-            return Err(WireError::Malformed(format!(
-                "ship {ship} in a sea-area picture"
-            )));
-        }
         out.push(m.to_state(*ship, env.step, env.time)?);
     }
     Ok(Sea {
@@ -601,6 +606,37 @@ mod tests {
         // After the 32-byte header with a 2-byte run id: u32 variant index 1, then u64.
         assert_eq!(&ctl[32..36], &1u32.to_le_bytes());
         assert_eq!(&ctl[36..44], &7u64.to_le_bytes());
+    }
+
+    #[test]
+    fn a_sea_area_picture_names_each_ship_once_and_never_the_coordinator() {
+        let ships = |ids: &[ShipId]| -> Vec<ShipState> {
+            (ids.iter())
+                .map(|&ship| ShipState { ship, ..state() })
+                .collect()
+        };
+        let good = encode_sea("run-1", 42, 2.1, &ships(&[4, 2, 7]), 3);
+        let sea = decode_sea(&good, "run-1").unwrap();
+        assert_eq!((sea.step, sea.quiet), (42, 3));
+        assert_eq!(sea.states, ships(&[4, 2, 7]), "in the order sent");
+        for bad in [&[4, 2, 4][..], &[5, 0, 1]] {
+            let bytes = encode_sea("run-1", 42, 2.1, &ships(bad), 0);
+            let err = decode_sea(&bytes, "run-1").unwrap_err();
+            assert!(
+                matches!(&err, WireError::Malformed(m) if m.contains("in a sea-area picture")),
+                "{bad:?}: {err:?}"
+            );
+        }
+        // As many states as the limit allows are checked in n log n.
+        let n = 20_000;
+        let many: Vec<ShipId> = (1..=n).rev().chain([n]).collect();
+        let bytes = encode_sea("run-1", 42, 2.1, &ships(&many), 0);
+        assert!(bytes.len() <= RECORD_LIMIT, "{} bytes", bytes.len());
+        let err = decode_sea(&bytes, "run-1").unwrap_err();
+        assert_eq!(
+            err,
+            WireError::Malformed(format!("ship {n} in a sea-area picture"))
+        );
     }
 
     #[test]
