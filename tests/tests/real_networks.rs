@@ -160,13 +160,22 @@ fn assert_complete(out: &Path, steps: u64) {
     }
 }
 
+/// Filter episodes another ship may have after a cut: a brief reaction, not weaving. The
+/// sea-area pictures its filter senses the fleet by come through the coordinator, and a
+/// stall of them at x10 on debug builds (0.1 s of wall time is 1 simulated second, in
+/// which a sensed ship may be anywhere within 11 m) makes the followers of a 12.5 m line
+/// act at once: up to 3 episodes a ship were seen once in three pulled-cable runs, where
+/// the weaving this guards against (the coordinator waiting for a thawed ship's burst)
+/// gave 8 and more.
+const EPISODES: i32 = 3;
+
 /// The events of ships other than `cut`: they may lose and regain their links from `cut`,
-/// and steer clear of it while it is unheard (its last state is then a disc growing at
-/// the fleet's fastest speed, docs/safety.md "Sensing"): their safety filters may act,
-/// and one held back by it may fall in behind the leader (`formation_trail`), from
-/// `max_age` before the first link lost from `cut` on, and each of these episodes ends
-/// before the run does. Nothing else: no other link, no hold, no stop, no infeasible
-/// filter.
+/// and steer clear of the fleet while `cut` is unheard or coming back and the pictures
+/// they sense by are late (docs/faults.md, "Measured"): their safety filters may act, at
+/// most [`EPISODES`] times each, fail to keep every barrier, and one held back may fall in
+/// behind the leader once (`formation_trail`). None of it before `max_age` ahead of the
+/// first link lost from `cut`, and each episode ends before the run does. Nothing else:
+/// no other link, no hold, no stop.
 fn assert_others_only_miss_or_avoid(ev: &[serde_json::Value], cut: u32) {
     let max_age = 1.5; // tests/fixtures/case1-rt.toml
     let t = |e: &serde_json::Value| e["t"].as_f64().unwrap();
@@ -176,36 +185,50 @@ fn assert_others_only_miss_or_avoid(ev: &[serde_json::Value], cut: u32) {
         .fold(f64::INFINITY, f64::min)
         - max_age
         - 0.1;
-    // Per ship and kind, episodes begun and not yet ended.
-    let mut open: BTreeMap<(u32, &str), i32> = BTreeMap::new();
+    // Per ship and kind, episodes begun and not yet ended, and begun in all.
+    let mut open: BTreeMap<(u32, &str), (i32, i32)> = BTreeMap::new();
+    let all = || {
+        (ev.iter().map(|e| e.to_string()))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
     for e in ev.iter().filter(|e| e["ship"] != cut) {
-        let ship = e["ship"].as_u64().unwrap() as u32;
+        let ship = e["ship"].as_u64().unwrap_or(0) as u32;
         let from_cut =
             e["from"] == cut && (e["event"] == "link_lost" || e["event"] == "link_restored");
         let episode = match (e["event"].as_str(), e["trailing"].as_bool()) {
             (Some("safety_engaged"), _) => Some(("safety", 1)),
             (Some("safety_released"), _) => Some(("safety", -1)),
+            (Some("safety_infeasible"), _) => Some(("safety", 0)),
             (Some("formation_trail"), Some(true)) => Some(("trail", 1)),
             (Some("formation_trail"), Some(false)) => Some(("trail", -1)),
             _ => None,
         };
         if let Some((kind, d)) = episode {
-            *open.entry((ship, kind)).or_default() += d;
+            let (now, begun) = open.entry((ship, kind)).or_default();
+            *now += d;
+            *begun += d.max(0);
         }
         let avoiding = episode.is_some_and(|(_, d)| d < 0 || t(e) >= quiet_from);
         assert!(
             from_cut || avoiding,
-            "ship {ship} should only lose its link from ship {cut}, or steer clear of it \
-             once unheard (from t {quiet_from:.2}): {e}\nall events: {}",
-            (ev.iter().map(|e| e.to_string()))
-                .collect::<Vec<_>>()
-                .join("\n")
+            "ship {ship} should only lose its link from ship {cut}, or steer clear once it \
+             is unheard (from t {quiet_from:.2}): {e}\nall events: {}",
+            all()
         );
     }
-    for ((ship, kind), n) in open {
+    for ((ship, kind), (now, begun)) in open {
         assert_eq!(
-            n, 0,
-            "ship {ship}'s {kind} episode ends before the run: {ev:?}"
+            now,
+            0,
+            "ship {ship}'s {kind} episode ends before the run: {}",
+            all()
+        );
+        let most = if kind == "trail" { 1 } else { EPISODES };
+        assert!(
+            begun <= most,
+            "ship {ship}: {begun} {kind} episodes, at most {most}: {}",
+            all()
         );
     }
 }

@@ -274,6 +274,10 @@ impl Book {
         let (max_speed, dt) = (self.s.fastest_ship(), self.s.dt);
         let next = self.assembler.next_step();
         let realtime = self.settings.clock == Clock::Realtime;
+        // A ship within `max_age` of the front is caught up: its state of a step may come
+        // a little after the others' (which release the step without it) every time.
+        let slack = (self.s.comms.max_age / dt).ceil() as u64;
+        let behind = |step: u64| step.saturating_add(slack) < next;
         let Some(b) = self.ship(id) else {
             self.counts.foreign += 1;
             return;
@@ -307,7 +311,7 @@ impl Book {
             b.silent = false;
             b.dead = false;
             b.last_step_heard = None;
-            b.catching_up = realtime && step < next;
+            b.catching_up = realtime && behind(step);
             if !b.catching_up {
                 self.assembler.require_ship(id, step);
             }
@@ -317,7 +321,7 @@ impl Book {
             self.coordinator_event(Some(id), Kind::ShipRejoined);
             // What it computed while the coordinator did not hear it is in its record.
             self.fetch_gaps(id, step.saturating_sub(1));
-        } else if b.catching_up && step >= next {
+        } else if b.catching_up && !behind(step) {
             b.catching_up = false;
             self.assembler.require_ship(id, step);
         }
@@ -337,6 +341,7 @@ impl Book {
             return;
         }
         b.dead = true;
+        b.catching_up = false;
         // A restarted ship may come back anywhere.
         b.reference = None;
         self.deaths.push(Death { ship: id, step });
@@ -377,6 +382,7 @@ impl Book {
             let awaited = self.assembler.requires(id) || b.catching_up;
             if !b.silent && !held_back && awaited && quiet > limit {
                 self.ships[i].silent = true;
+                self.ships[i].catching_up = false;
                 self.assembler.release_ship(id);
                 self.say(format!(
                     "coordinator: ship {id} silent for {:.1} s; not waiting for it",

@@ -256,33 +256,59 @@ fn a_dead_ship_stops_holding_the_others_back_and_is_taken_back_when_heard() {
 
 #[test]
 fn a_thawed_ship_making_up_its_ticks_is_not_waited_for_until_it_reaches_the_front() {
+    // 0.1 s steps, max_age 0.5 s: a ship within 5 steps of the front is caught up.
     let mut run = Run::new(Clock::Realtime);
     run.start();
     run.step(0, &[1, 2, 3], 320);
     // Ship 2 freezes after step 0; the others sail on and it goes silent.
-    for k in 1..=4 {
-        run.step(k, &[1, 3], 320 + 20 * k as u64);
+    for k in 1..=10 {
+        run.step(k, &[1, 3], 320 + 10 * k as u64);
     }
     let a = run.timeout(900);
-    assert_eq!(recorded(&a), vec![1, 2, 3, 4], "{a:?}");
+    assert_eq!(recorded(&a), (1..=10).collect::<Vec<_>>(), "{a:?}");
     // Thawed, it publishes its missed steps in a burst, from step 1 on.
     let a = run.step(1, &[2], 910);
     assert_eq!(events(&a), vec![(Some(2), Kind::ShipRejoined)]);
-    let a = run.step(5, &[1, 3], 920);
-    assert_eq!(recorded(&a), vec![5], "the burst is not waited for");
+    let a = run.step(11, &[1, 3], 920);
+    assert_eq!(recorded(&a), vec![11], "the burst is not waited for");
     let mut a = Vec::new();
     for k in 2..=6 {
         a.extend(run.step(k, &[2], 930));
     }
+    assert_eq!(recorded(&run.step(12, &[1, 3], 935)), vec![12]);
+    // Within max_age of the front it is waited for again, though each of its states
+    // still comes after the others' of the same step.
+    for k in 7..=12 {
+        a.extend(run.step(k, &[2], 940));
+    }
     assert!(recorded(&a).is_empty(), "{a:?}");
-    // At the front it is waited for again.
-    assert_eq!(recorded(&run.step(6, &[1, 3], 940)), vec![6]);
-    assert!(recorded(&run.step(7, &[1, 3], 950)).is_empty());
-    assert_eq!(recorded(&run.step(7, &[2], 960)), vec![7]);
+    assert!(recorded(&run.step(13, &[1, 3], 950)).is_empty());
+    assert_eq!(recorded(&run.step(13, &[2], 960)), vec![13]);
     assert!(
-        (0..=7).all(|k| run.book.ships[1].have.contains(k)),
+        (0..=13).all(|k| run.book.ships[1].have.contains(k)),
         "every step of ship 2 is in the telemetry"
     );
+}
+
+#[test]
+fn a_ship_that_dies_while_catching_up_is_not_called_silent_after() {
+    let mut run = Run::new(Clock::Realtime);
+    run.start();
+    run.step(0, &[1, 2, 3], 320);
+    for k in 1..=10 {
+        run.step(k, &[1, 3], 320 + 10 * k as u64);
+    }
+    run.timeout(900);
+    run.step(1, &[2], 910);
+    let a = run.feed(Input::Alive { ship: 2, up: false }, 920);
+    assert_eq!(events(&a), vec![(Some(2), Kind::ShipDead)]);
+    // The others go on being heard; ship 2 is not.
+    let mut a = Vec::new();
+    for k in 11..=20 {
+        a.extend(run.step(k, &[1, 3], 920 + 100 * (k as u64 - 10)));
+    }
+    a.extend(run.timeout(2100));
+    assert!(events(&a).is_empty(), "{a:?}");
 }
 
 #[test]
