@@ -164,7 +164,7 @@ fn assert_complete(out: &Path, steps: u64) {
 /// sea-area pictures its filter senses the fleet by come through the coordinator, and a
 /// stall of them at x10 on debug builds (0.1 s of wall time is 1 simulated second, in
 /// which a sensed ship may be anywhere within 11 m) makes the followers of a 12.5 m line
-/// act at once: up to 3 episodes a ship were seen once in three pulled-cable runs, where
+/// act at once: up to 3 episodes a ship were seen once in four pulled-cable runs, where
 /// the weaving this guards against (the coordinator waiting for a thawed ship's burst)
 /// gave 8 and more.
 const EPISODES: i32 = 3;
