@@ -216,6 +216,12 @@ enum Run {
         line: String,
         /// Some follower lost its path to the leader (it held, and perhaps stopped).
         held: bool,
+        /// Off land and `min_clearance` clear of it, and the leader arrived.
+        off_land: bool,
+        /// Pair-steps under `min_separation`.
+        pairs: u64,
+        /// Every follower whose S1 place is open water at the end is back in it.
+        back: bool,
     },
 }
 
@@ -277,9 +283,15 @@ fn run_text(seed: u64, twenty: bool, text: String) -> Run {
         && sum.reached_goal
         && min_gap >= s.safety.min_clearance - 1e-9
         && back == in_open;
+    let off_land = sum.obstacle_collisions == 0
+        && sum.reached_goal
+        && min_gap >= s.safety.min_clearance - 1e-9;
     Run::Done {
         safe,
         held,
+        off_land,
+        pairs: sum.ship_collisions,
+        back: back == in_open,
         line: format!(
             "seed {seed:2} {:15} {:>8}: land {:4}, pairs under {} m {:4}, closest to land \
              {min_gap:6.2} m, closest pair {:6.2} m, \
@@ -503,7 +515,10 @@ fn on_random_maps_under_faults_no_ship_touches_land_point_model() {
     let (mut runs, mut unsafe_runs, mut holding) = (0, Vec::new(), 0);
     for seed in 1..=24 {
         let text = scenario(seed, false).replace("[formation]", &format!("{comms}[formation]"));
-        if let Run::Done { safe, line, held } = run_text(seed, false, text) {
+        if let Run::Done {
+            safe, line, held, ..
+        } = run_text(seed, false, text)
+        {
             runs += 1;
             holding += held as usize;
             eprintln!("faults: {line}");
@@ -526,4 +541,81 @@ fn on_random_maps_under_faults_no_ship_touches_land_point_model() {
         "unsafe:\n{}",
         unsafe_runs.join("\n")
     );
+}
+
+/// The hull models the tally runs, with the water they sail in.
+const HULLS: [(&str, &str); 4] = [
+    ("unicycle", "[dynamics]\nmodel = \"unicycle\"\nmax_speed = 3.0\nmax_accel = 0.5\nmax_yaw_rate = 0.5\n"),
+    ("unicycle, current", "[dynamics]\nmodel = \"unicycle\"\nmax_speed = 3.0\nmax_accel = 0.5\nmax_yaw_rate = 0.5\n[environment]\ncurrent = [0.0, 0.3]\n"),
+    ("otter", "[dynamics]\nmodel = \"otter\"\n"),
+    ("otter, current", "[dynamics]\nmodel = \"otter\"\n[environment]\ncurrent = [0.0, 0.3]\n"),
+];
+
+/// Every hull model on the same maps, in still water and in a 0.3 m/s current across the
+/// leader's way: the backstop keeps every hull off land and `min_clearance` clear of it
+/// (docs/safety.md: what is assumed), the leader arrives. Pairs of hulls under
+/// `min_separation` and followers left off S1 are counted and printed: the hull's filter
+/// keeps no guarantee between ships yet.
+#[test]
+fn on_random_maps_no_hull_touches_land() {
+    // One model a thread: the runs are independent.
+    let lines: Vec<Vec<(String, HullRun)>> = std::thread::scope(|scope| {
+        let each: Vec<_> = HULLS
+            .iter()
+            .map(|&(name, model)| {
+                scope.spawn(move || {
+                    (1..=24)
+                        .filter_map(|seed| hull_run(seed, &(scenario(seed, false) + model)))
+                        .map(|r| (name.to_string(), r))
+                        .collect()
+                })
+            })
+            .collect();
+        each.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let (mut runs, mut on_land, mut pairs, mut off_s1) = (0, Vec::new(), 0, 0);
+    for (name, r) in lines.iter().flatten() {
+        runs += 1;
+        eprintln!("{name:18} {}", r.line);
+        pairs += (r.pairs > 0) as usize;
+        off_s1 += !r.back as usize;
+        if !r.off_land {
+            on_land.push(format!("{name}: {}", r.line));
+        }
+    }
+    eprintln!(
+        "hull tally: {runs} runs, {} touching land or within min_clearance, {pairs} with a pair \
+         under min_separation, {off_s1} with a follower in open water not back in S1",
+        on_land.len()
+    );
+    assert!(runs >= 80, "only {runs} runs had a safe plan");
+    assert!(on_land.is_empty(), "on land:\n{}", on_land.join("\n"));
+}
+
+fn hull_run(seed: u64, text: &str) -> Option<HullRun> {
+    match run_text(seed, false, text.to_string()) {
+        Run::NoPath(why) => {
+            eprintln!("seed {seed:2}: no safe plan ({why})");
+            None
+        }
+        Run::Done {
+            line,
+            off_land,
+            pairs,
+            back,
+            ..
+        } => Some(HullRun {
+            line,
+            off_land,
+            pairs,
+            back,
+        }),
+    }
+}
+
+struct HullRun {
+    line: String,
+    off_land: bool,
+    pairs: u64,
+    back: bool,
 }

@@ -32,6 +32,7 @@
 //! A filter that does not act returns its input bit for bit, so runs where it never acts
 //! (every thesis configuration) are unchanged.
 
+pub mod backstop;
 pub mod qp;
 
 use crate::geometry::field::Fields;
@@ -189,6 +190,16 @@ impl Guard {
         &self.params
     }
 
+    /// Keep land cell centres at least `distance` (m) away, if that is farther than now:
+    /// a hull's filter keeps it where its backstop can still anchor
+    /// ([`backstop::Backstop::shore`]).
+    pub fn keep_land(&mut self, distance: f64) {
+        if distance > self.land_distance {
+            self.window += distance - self.land_distance;
+            self.land_distance = distance;
+        }
+    }
+
     pub fn stats(&self) -> SafetyStats {
         self.stats
     }
@@ -220,10 +231,28 @@ impl Guard {
         t: f64,
         mut on: impl FnMut(Change),
     ) -> Vec2 {
+        let got = self.propose(pos, want, max_axis, map, fields, others, dt, &mut on);
+        self.record(want, got, t, &mut on);
+        got
+    }
+
+    /// [`Guard::filter`]'s velocity, without counting it: a hull's backstop may change it
+    /// further ([`Guard::record`] then counts the step once).
+    #[allow(clippy::too_many_arguments)]
+    pub fn propose(
+        &mut self,
+        pos: Vec2,
+        want: Vec2,
+        max_axis: f64,
+        map: &GridMap,
+        fields: &Fields,
+        others: &[Other],
+        dt: f64,
+        on: &mut impl FnMut(Change),
+    ) -> Vec2 {
         let land = self.land_near(pos, map, fields);
         if !land && self.clear_of_edges_and_ships(pos, map, others) {
             // No plane could bind: the law's command as it is.
-            self.release_if_quiet(t, &mut on);
             self.infeasible = false;
             return want;
         }
@@ -231,12 +260,11 @@ impl Guard {
         if self.planes.iter().all(|p| p.excess(want) <= qp::EPS) {
             // Every barrier kept: nothing to change (nor to turn for; a ship not heard
             // for a while is a wide disc that need not bind).
-            self.release_if_quiet(t, &mut on);
             self.infeasible = false;
             return want;
         }
         let wish = self.starboard(pos, want, others);
-        let got = match qp::nearest(wish, &self.planes) {
+        match qp::nearest(wish, &self.planes) {
             Some(v) => {
                 self.infeasible = false;
                 v
@@ -248,9 +276,13 @@ impl Guard {
                 }
                 self.least_violating(wish, ship_planes)
             }
-        };
-        let acted = got != want;
-        if acted {
+        }
+    }
+
+    /// Count a step in which the command `want` became `got` at time `t` (the filter's
+    /// or, for a hull, its backstop's: [`backstop`]).
+    pub fn record(&mut self, want: Vec2, got: Vec2, t: f64, on: &mut impl FnMut(Change)) {
+        if got != want {
             let correction = (got - want).norm();
             self.stats.acting_steps += 1;
             self.stats.max_correction = self.stats.max_correction.max(correction);
@@ -262,9 +294,8 @@ impl Guard {
             self.episode_max = self.episode_max.max(correction);
             self.acted_at = t;
         } else {
-            self.release_if_quiet(t, &mut on);
+            self.release_if_quiet(t, on);
         }
-        got
     }
 
     /// No velocity keeps every barrier: land first, and of the velocities that keep it,

@@ -4,7 +4,10 @@
 use std::sync::Arc;
 
 use crate::control::dynamics::{Body, DynamicsSpec, Environment, Motion};
-use crate::geometry::map::Vec2;
+use crate::control::safety::backstop::Backstop;
+use crate::control::safety::SafetyParams;
+use crate::geometry::field::Fields;
+use crate::geometry::map::{GridMap, Vec2};
 
 use super::state::{Command, ShipState};
 
@@ -55,6 +58,53 @@ impl Kinetic {
             dev_rate: c.dev_rate,
             ..*own
         }
+    }
+
+    /// The hull's top speed through the water (m/s).
+    pub fn top_speed(&self) -> f64 {
+        self.spec.model.max_speed().unwrap_or(f64::INFINITY)
+    }
+
+    /// A backstop for this hull in its water.
+    pub fn backstop(&self, params: &SafetyParams, resolution: f64, dt: f64) -> Backstop {
+        Backstop::new(params, resolution, &self.spec, &self.env, dt)
+    }
+
+    /// A filtered follower's step k -> k+1 under the filter's velocity `cmd`, through the
+    /// backstop; the command the hull was given is returned with the state.
+    #[allow(clippy::too_many_arguments)]
+    pub fn follow_guarded(
+        &mut self,
+        own: &ShipState,
+        cmd: Vec2,
+        (dev, dev_rate): (Vec2, Vec2),
+        backstop: &mut Backstop,
+        map: &GridMap,
+        fields: &Fields,
+        dt: f64,
+    ) -> (ShipState, Vec2) {
+        let (m, _, given) = backstop.step(
+            &self.spec,
+            &self.env,
+            motion(own),
+            &mut self.body,
+            cmd,
+            map,
+            fields,
+            dt,
+        );
+        let next = ShipState {
+            step: own.step + 1,
+            t: (own.step + 1) as f64 * dt,
+            pos: m.pos,
+            vel: m.vel,
+            psi: m.psi,
+            r: m.r,
+            dev,
+            dev_rate,
+            ..*own
+        };
+        (next, given)
     }
 
     /// The leader's step k -> k+1 towards its timed path: `target` is the path's state at

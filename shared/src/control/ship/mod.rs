@@ -39,6 +39,7 @@ use crate::control::dynamics::Environment;
 use crate::control::faults::{FaultCommand, FaultPlan, LiveFaults};
 use crate::control::formation::{to_world, Frame};
 use crate::control::graph::ShipId;
+use crate::control::safety::backstop::Backstop;
 use crate::control::safety::{Change, Guard, Other, Share};
 use crate::geometry::field::Fields;
 use crate::geometry::map::{Corners, GridMap, Vec2};
@@ -143,6 +144,8 @@ struct Safety {
     trail: Trail,
     /// The last state of each ship sensed within `sensing_range`, heard or not.
     sensed: Vec<ShipState>,
+    /// A hull's check that it can still come to rest clear of land.
+    backstop: Option<Backstop>,
 }
 
 impl Ship {
@@ -252,15 +255,25 @@ impl Ship {
     pub fn with_dynamics(mut self, spec: Arc<DynamicsSpec>, env: Environment, psi: f64) -> Self {
         self.kinetic = Some(Box::new(Kinetic::new(spec, env)));
         self.state.psi = psi;
+        self.arm_backstop();
         self
+    }
+
+    /// A filtered hull gets its backstop ([`crate::control::safety::backstop`]).
+    fn arm_backstop(&mut self) {
+        if let (Some(safety), Some(kin)) = (&mut self.safety, &self.kinetic) {
+            let backstop = kin.backstop(safety.guard.params(), safety.map.resolution(), self.dt);
+            safety.guard.keep_land(backstop.shore());
+            safety.backstop = Some(backstop);
+        }
     }
 
     /// Filter a follower's command for safety ([`crate::control::safety`]) on `map`, with
     /// `mutual` the in-neighbours that hear this ship too, and let it fall in `behind`
     /// metres of the plan behind the leader (`corridor`, the plan's clearance) when its
     /// place cannot be reached. The leader is not filtered: its plan keeps
-    /// `min_clearance` from land. Under a kinetic model the filter is not applied (its
-    /// barriers hold for the point model's motion only).
+    /// `min_clearance` from land. Under a kinetic model the filtered command also passes
+    /// the hull's backstop ([`crate::control::safety::backstop`]).
     pub fn with_safety(
         mut self,
         guard: Guard,
@@ -279,7 +292,9 @@ impl Ship {
                 lead_now: Vec2::zeros(),
                 trail: Trail::new(corridor, behind),
                 sensed: Vec::new(),
+                backstop: None,
             }));
+            self.arm_backstop();
         }
         self
     }
@@ -306,14 +321,9 @@ impl Ship {
     }
 
     /// How far (m) this ship senses other ships for its safety filter, or `None` when it
-    /// has no filter (the leader, `[safety] enabled = false`, a hull: not filtered yet).
+    /// has no filter (the leader, `[safety] enabled = false`).
     pub fn sensing_range(&self) -> Option<f64> {
-        // Only the point model is filtered (docs/safety.md): a hull senses nothing, as the
-        // coordinator publishes no pictures for it (`Scenario::sensing_width`).
-        let filtered = self.kinetic.is_none();
-        (self.safety.as_ref())
-            .filter(|_| filtered)
-            .map(|s| s.guard.params().sensing_range)
+        (self.safety.as_ref()).map(|s| s.guard.params().sensing_range)
     }
 
     /// Hand the safety filter a sensed ship's state (any ship but this one, heard over the
@@ -499,82 +509,109 @@ impl Ship {
             Frame::Path => reference.heading((k + 1) as f64 * self.dt),
         };
         let (dt, own) = (self.dt, &self.state);
-        let next = match &mut self.kinetic {
-            None => {
-                let mut next = follower_step(force, heading, params, dt, own, neighbours);
-                if let Some(safety) = &mut self.safety {
-                    let tracking = matches!(mode, Mode::Normal | Mode::Degraded);
-                    // The places the law may take it to: S1 and, adaptive, S2.
-                    let places = || {
-                        let normal = to_world(params.normal, heading);
-                        if params.adapt.adaptive {
-                            [normal, to_world(params.safe, heading)]
-                        } else {
-                            [normal; 2]
-                        }
-                    };
-                    let mut left = false;
-                    let carrot = if tracking && safety.trail.on() {
-                        safety.trail.command(
-                            own.pos,
-                            own.t,
-                            dt,
-                            reference,
-                            places,
-                            (params.max_speed, fields, safety.guard.way_clearance()),
-                            &mut left,
-                        )
+        let c = follower_command(force, heading, params, dt, own, neighbours);
+        let next = match (&mut self.safety, &mut self.kinetic) {
+            (None, None) => {
+                point_state(own, c.u.unwrap_or_else(Vec2::zeros), c.dev, c.dev_rate, dt)
+            }
+            (None, Some(kin)) => kin.follow(own, c, dt),
+            (Some(safety), kinetic) => {
+                let tracking = matches!(mode, Mode::Normal | Mode::Degraded);
+                // The places the law may take it to: S1 and, adaptive, S2.
+                let places = || {
+                    let normal = to_world(params.normal, heading);
+                    if params.adapt.adaptive {
+                        [normal, to_world(params.safe, heading)]
                     } else {
-                        None
-                    };
-                    if left {
-                        log.push(ShipEvent::FormationTrail { trailing: false });
+                        [normal; 2]
                     }
-                    let want = carrot.as_ref().map_or(next.vel, |c| c.want);
-                    let v = safety.filter(
-                        own,
-                        want,
-                        params.max_speed,
-                        fields,
-                        &self.links,
-                        (leader, reference),
-                        (self.policy.max_age, self.policy.max_speed),
+                };
+                let mut left = false;
+                let carrot = if tracking && safety.trail.on() {
+                    safety.trail.command(
+                        own.pos,
+                        own.t,
                         dt,
-                        &mut log,
+                        reference,
+                        places,
+                        (params.max_speed, fields, safety.guard.way_clearance()),
+                        &mut left,
+                    )
+                } else {
+                    None
+                };
+                if left {
+                    log.push(ShipEvent::FormationTrail { trailing: false });
+                }
+                let want = carrot
+                    .as_ref()
+                    .map_or(c.u.unwrap_or_else(Vec2::zeros), |k| k.want);
+                let v = safety.filter(
+                    own,
+                    want,
+                    params.max_speed,
+                    fields,
+                    &self.links,
+                    (leader, reference),
+                    (self.policy.max_age, self.policy.max_speed),
+                    dt,
+                    &mut log,
+                );
+                let (dev, dev_rate) = carrot
+                    .as_ref()
+                    .map_or((c.dev, c.dev_rate), |k| (k.dev, (k.dev - own.dev) / dt));
+                // A hull goes where its backstop lets it (docs/safety.md); the point
+                // model where the filter's velocity takes it.
+                let kinetic_top = kinetic.as_ref().map(|k| k.top_speed());
+                let (next, got) = match (kinetic, &mut safety.backstop) {
+                    (Some(kin), Some(backstop)) => kin.follow_guarded(
+                        own,
+                        v,
+                        (dev, dev_rate),
+                        backstop,
+                        &safety.map,
+                        fields,
+                        dt,
+                    ),
+                    (Some(kin), None) => (
+                        kin.follow(
+                            own,
+                            Command {
+                                u: Some(v),
+                                dev,
+                                dev_rate,
+                            },
+                            dt,
+                        ),
+                        v,
+                    ),
+                    (None, _) => (point_state(own, v, dev, dev_rate, dt), v),
+                };
+                // What a hull cannot make anyway (more than its top speed) is no correction.
+                let (want, got) = match kinetic_top {
+                    Some(top) => (within(want, top), within(got, top)),
+                    None => (want, got),
+                };
+                safety
+                    .guard
+                    .record(want, got, own.t, &mut |c| log.push(change_event(c)));
+                if carrot.is_none() && tracking {
+                    let off = (own.pos - (safety.lead_now + own.dev)).norm();
+                    let clear = safety.guard.way_clearance();
+                    let held = safety.trail.held(
+                        own.pos,
+                        own.t,
+                        reference,
+                        fields,
+                        clear,
+                        got != want,
+                        off,
                     );
-                    if let Some(c) = &carrot {
-                        next.dev = c.dev;
-                        next.dev_rate = (c.dev - own.dev) / dt;
-                    }
-                    if v != next.vel || carrot.is_some() {
-                        next.pos = own.pos + v * dt;
-                        next.vel = v;
-                    }
-                    if carrot.is_none() && tracking {
-                        let off = (own.pos - (safety.lead_now + own.dev)).norm();
-                        let clear = safety.guard.way_clearance();
-                        let held = safety.trail.held(
-                            own.pos,
-                            own.t,
-                            reference,
-                            fields,
-                            clear,
-                            v != want,
-                            off,
-                        );
-                        if held {
-                            log.push(ShipEvent::FormationTrail { trailing: true });
-                        }
+                    if held {
+                        log.push(ShipEvent::FormationTrail { trailing: true });
                     }
                 }
                 next
-            }
-            // (A hull's command is a wish its guidance works towards over several steps:
-            // the point model's barriers do not bound where it goes, so hulls are not
-            // filtered yet.)
-            Some(kin) => {
-                let c = follower_command(force, heading, params, dt, own, neighbours);
-                kin.follow(own, c, dt)
             }
         };
         self.scratch = views;
@@ -673,7 +710,7 @@ impl Safety {
                 grow: fastest * age.min(max_age),
             });
         }
-        self.guard.filter(
+        self.guard.propose(
             own.pos,
             want,
             max_axis,
@@ -681,17 +718,40 @@ impl Safety {
             fields,
             &self.others,
             dt,
-            t,
-            |c| {
-                log.push(match c {
-                    Change::Engaged => ShipEvent::SafetyEngaged,
-                    Change::Released { max_correction } => {
-                        ShipEvent::SafetyReleased { max_correction }
-                    }
-                    Change::Infeasible => ShipEvent::SafetyInfeasible,
-                })
-            },
+            &mut |c| log.push(change_event(c)),
         )
+    }
+}
+
+/// `v` shortened to at most `top` (m/s).
+fn within(v: Vec2, top: f64) -> Vec2 {
+    let n = v.norm();
+    if n > top {
+        v * (top / n)
+    } else {
+        v
+    }
+}
+
+/// The event of a change of the safety filter's state.
+fn change_event(c: Change) -> ShipEvent {
+    match c {
+        Change::Engaged => ShipEvent::SafetyEngaged,
+        Change::Released { max_correction } => ShipEvent::SafetyReleased { max_correction },
+        Change::Infeasible => ShipEvent::SafetyInfeasible,
+    }
+}
+
+/// The point model's step k -> k+1 at velocity `vel` (eq. 3.10's ξ(k+1) = ξ(k) + u dt).
+fn point_state(own: &ShipState, vel: Vec2, dev: Vec2, dev_rate: Vec2, dt: f64) -> ShipState {
+    ShipState {
+        step: own.step + 1,
+        t: (own.step + 1) as f64 * dt,
+        pos: own.pos + vel * dt,
+        vel,
+        dev,
+        dev_rate,
+        ..*own
     }
 }
 

@@ -186,9 +186,9 @@ impl Scenario {
     }
 
     /// The width (m) of the sea-area tiles the followers sense through, `None` when none
-    /// senses (no filter, or hulls: not filtered yet).
+    /// senses (no filter).
     pub fn sensing_width(&self) -> Option<f64> {
-        (self.safety.enabled && !self.kinetic()).then_some(self.safety.sensing_range)
+        self.safety.enabled.then_some(self.safety.sensing_range)
     }
 
     /// How the coordinator judges the steps a sea-area picture may stay quiet: the largest
