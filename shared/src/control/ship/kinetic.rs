@@ -83,7 +83,7 @@ impl Kinetic {
         fields: &Fields,
         dt: f64,
     ) -> (ShipState, Vec2) {
-        let (m, _, given) = backstop.step(
+        let (m, given) = backstop.step(
             &self.spec,
             &self.env,
             motion(own),

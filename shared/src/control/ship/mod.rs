@@ -39,7 +39,7 @@ use crate::control::dynamics::Environment;
 use crate::control::faults::{FaultCommand, FaultPlan, LiveFaults};
 use crate::control::formation::{to_world, Frame};
 use crate::control::graph::ShipId;
-use crate::control::safety::backstop::Backstop;
+use crate::control::safety::backstop::{at_most, Backstop};
 use crate::control::safety::{Change, Guard, Other, Share};
 use crate::geometry::field::Fields;
 use crate::geometry::map::{Corners, GridMap, Vec2};
@@ -308,6 +308,10 @@ impl Ship {
         if let Some(k) = &mut self.kinetic {
             k.resume(&self.state);
         }
+        // A backup under way belonged to the state before.
+        if let Some(b) = self.safety.as_mut().and_then(|s| s.backstop.as_mut()) {
+            b.forget_backup();
+        }
         self.links.iter_mut().for_each(Link::reset);
     }
 
@@ -573,6 +577,7 @@ impl Ship {
                         fields,
                         dt,
                     ),
+                    // (Not taken: every filtered hull is armed with a backstop.)
                     (Some(kin), None) => (
                         kin.follow(
                             own,
@@ -589,7 +594,7 @@ impl Ship {
                 };
                 // What a hull cannot make anyway (more than its top speed) is no correction.
                 let (want, got) = match kinetic_top {
-                    Some(top) => (within(want, top), within(got, top)),
+                    Some(top) => (at_most(want, top), at_most(got, top)),
                     None => (want, got),
                 };
                 safety
@@ -720,16 +725,6 @@ impl Safety {
             dt,
             &mut |c| log.push(change_event(c)),
         )
-    }
-}
-
-/// `v` shortened to at most `top` (m/s).
-fn within(v: Vec2, top: f64) -> Vec2 {
-    let n = v.norm();
-    if n > top {
-        v * (top / n)
-    } else {
-        v
     }
 }
 

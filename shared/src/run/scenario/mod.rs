@@ -290,6 +290,29 @@ impl Scenario {
                 ),
             ));
         }
+        // A hull's backstop reads the distance field as far as its anchors keep from land:
+        // the field reads every distance from the band on as the band (twice the
+        // influence and two cells), where no check could ever pass.
+        if self.kinetic() && self.safety.enabled {
+            let backstop = crate::control::safety::backstop::Backstop::new(
+                &self.safety,
+                map.resolution(),
+                &self.dynamics,
+                &self.environment,
+                self.dt,
+            );
+            let band = 2.0 * self.potential.influence_distance() + 2.0 * map.resolution();
+            if band <= backstop.shore() {
+                return Err(invalid(
+                    "potential.scale",
+                    None,
+                    format!(
+                        "the distance field reads land only up to {band:.1} m (twice the influence distance scale * (d0 - 1) and two cells), but a hull's backstop needs {:.1} m for its anchors: raise potential.scale, or set [safety] enabled = false",
+                        backstop.shore()
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 }

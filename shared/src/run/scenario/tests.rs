@@ -204,18 +204,34 @@ fn defaults_are_those_of_each_sections_default() {
 #[test]
 fn an_influence_wider_than_the_fields_can_hold_is_refused_with_its_size() {
     let text = SMALL.replace("[leader]", "[potential]\nscale = 20000.0\n\n[leader]");
-    let s = Scenario::parse(&text).unwrap();
-    let err = s
-        .check_map(&s.build_map(None).unwrap())
-        .unwrap_err()
-        .to_string();
+    let err = map_check(&text).unwrap_err();
     assert!(
         err.contains("potential.scale") && err.contains("20000 cells"),
         "{err}"
     );
     // The thesis scale is far inside the bound.
-    let s = Scenario::parse(SMALL).unwrap();
-    s.check_map(&s.build_map(None).unwrap()).unwrap();
+    map_check(SMALL).unwrap();
+}
+
+/// The scenario's check against its own map.
+fn map_check(text: &str) -> std::result::Result<(), String> {
+    let s = Scenario::parse(text).unwrap();
+    s.check_map(&s.build_map(None).unwrap())
+        .map_err(|e| e.to_string())
+}
+
+#[test]
+fn a_hull_whose_backstop_cannot_read_the_field_far_enough_is_refused() {
+    let otter = format!("{SMALL}\n[dynamics]\nmodel = \"otter\"\n");
+    let text = otter.replace("[leader]", "[potential]\nscale = 1.0\n\n[leader]");
+    let err = map_check(&text).unwrap_err();
+    assert!(
+        err.contains("potential.scale") && err.contains("backstop"),
+        "{err}"
+    );
+    // Without the filter, or with the thesis's scale, it runs.
+    map_check(&format!("{text}\n[safety]\nenabled = false\n")).unwrap();
+    map_check(&otter).unwrap();
 }
 
 #[test]
