@@ -269,6 +269,10 @@ fn agent_endpoints_of(
         };
         return Ok(vec![e; ships]);
     }
+    // The router's own ports: a peer picked from the system must not get one of them.
+    let router_ports: Vec<u16> = (router.iter())
+        .filter_map(|e| e.rsplit(':').next()?.parse().ok())
+        .collect();
     let listen: Vec<String> = if !args.hosts.is_empty() {
         hosts(&args.hosts, ships)?
             .into_iter()
@@ -276,21 +280,19 @@ fn agent_endpoints_of(
             .collect()
     } else if args.no_launch {
         // Ships started by hand on this host: consecutive ports after the router's.
-        let router_port = (router.first())
-            .and_then(|e| e.rsplit(':').next())
-            .and_then(|p| p.parse::<u16>().ok());
+        let router_port = router_ports.first().copied();
         let base = args
             .peer_base_port
             .or(router_port.map(|p| p.saturating_add(1)));
         let Some(base) = base else {
             bail!("--agent-mode peer with ships started by hand needs --peer-base-port or --host");
         };
-        local_ports(Some(base), ships)?
+        local_ports(Some(base), ships, &router_ports)?
             .into_iter()
             .map(|p| format!("tcp/127.0.0.1:{p}"))
             .collect()
     } else {
-        local_ports(args.peer_base_port, ships)?
+        local_ports(args.peer_base_port, ships, &router_ports)?
             .into_iter()
             .map(|p| format!("tcp/127.0.0.1:{p}"))
             .collect()
@@ -359,28 +361,78 @@ fn hosts(given: &[String], ships: usize) -> Result<Vec<String>> {
     Ok(out.into_iter().flatten().collect())
 }
 
-/// Listen ports for launched peers: consecutive from `base`, or free ones from the system.
-fn local_ports(base: Option<u16>, ships: usize) -> Result<Vec<u16>> {
+/// Listen ports for launched peers: consecutive from `base`, or free ones from the system
+/// other than the router's (`avoid`: the router may bind its port after the peers' are
+/// picked, and the system may just have handed that port out and taken it back).
+fn local_ports(base: Option<u16>, ships: usize, avoid: &[u16]) -> Result<Vec<u16>> {
     if let Some(b) = base {
         if b as usize + ships > u16::MAX as usize {
             bail!("--peer-base-port {b}: {ships} ports from it do not fit below 65536");
         }
         return Ok((0..ships as u16).map(|i| b + i).collect());
     }
-    // Hold every listener until all are picked, so no two ships get the same port.
-    let held = (0..ships)
-        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
-        .collect::<std::io::Result<Vec<_>>>()
-        .context("cannot find free loopback ports for the peer agents")?;
-    held.iter()
-        .map(|l| Ok(l.local_addr()?.port()))
-        .collect::<std::io::Result<Vec<_>>>()
+    free_ports(|| std::net::TcpListener::bind("127.0.0.1:0"), ships, avoid)
         .context("cannot find free loopback ports for the peer agents")
+}
+
+/// `ships` distinct ports from `bind`, none in `avoid`: every listener is held until all
+/// are picked, so no two ships get the same port and an avoided one is not handed out
+/// again.
+fn free_ports(
+    mut bind: impl FnMut() -> std::io::Result<std::net::TcpListener>,
+    ships: usize,
+    avoid: &[u16],
+) -> std::io::Result<Vec<u16>> {
+    let (mut held, mut spare) = (Vec::new(), Vec::new());
+    while held.len() < ships {
+        let l = bind()?;
+        let port = l.local_addr()?.port();
+        if avoid.contains(&port) {
+            spare.push(l);
+            if spare.len() > avoid.len() {
+                return Err(std::io::Error::other(
+                    "the system keeps handing out the router's port",
+                ));
+            }
+        } else {
+            held.push((l, port));
+        }
+    }
+    Ok(held.into_iter().map(|(_, p)| p).collect())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn peers_picked_from_the_system_never_get_the_routers_port() {
+        // Four listeners the "system" hands out in turn; the first is the router's port.
+        let mut given: Vec<_> = (0..4)
+            .map(|_| std::net::TcpListener::bind("127.0.0.1:0").unwrap())
+            .collect();
+        let ports: Vec<u16> = given
+            .iter()
+            .map(|l| l.local_addr().unwrap().port())
+            .collect();
+        given.reverse();
+        let picked = free_ports(|| Ok(given.pop().unwrap()), 3, &ports[..1]).unwrap();
+        assert_eq!(picked, ports[1..]);
+        // Without the router's port among them, the first three.
+        let again: Vec<_> = (0..3)
+            .map(|_| std::net::TcpListener::bind("127.0.0.1:0").unwrap())
+            .collect();
+        let expect: Vec<u16> = again
+            .iter()
+            .map(|l| l.local_addr().unwrap().port())
+            .collect();
+        let mut again = again;
+        again.reverse();
+        assert_eq!(
+            free_ports(|| Ok(again.pop().unwrap()), 3, &[]).unwrap(),
+            expect
+        );
+    }
 
     #[test]
     fn the_peer_mesh_links_each_pair_of_neighbours_once_and_no_other_ships() {
