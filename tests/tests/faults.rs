@@ -236,14 +236,33 @@ fn killed_follower_is_detected_within_a_second_and_the_rest_arrive_without_gaps(
     for l in sum["links"].as_array().unwrap() {
         assert_eq!(l["missing"], 0, "{l}");
     }
+    // Ship 3 takes the link for lost once ship 2's last state is older than max_age (10
+    // steps). The coordinator records the death at the step it was assembling then, which
+    // may lag the ships' own: ship 2's last state may be later, in its rows or in its own
+    // record.
     let killed = sum["dead_ships"][0]["step"].as_u64().unwrap();
+    let own = out.path().join("ships").join("ship-2");
+    let recorded = (per_ship[&2].iter().copied())
+        .chain(
+            own.join("telemetry.csv")
+                .exists()
+                .then(|| telemetry_rows(&own))
+                .into_iter()
+                .flatten()
+                .filter(|r| r.1 == 2)
+                .map(|r| r.0),
+        )
+        .max()
+        .unwrap_or(0);
+    let last = killed.max(recorded);
     let lost = ev
         .iter()
         .find(|e| e["ship"] == 3 && e["event"] == "link_lost" && e["from"] == 2)
         .expect("ship 3 lost its link from ship 2");
+    eprintln!("death recorded at {killed}, ship 2's last state at {recorded}, {lost}");
     assert!(
-        lost["step"].as_u64().unwrap() <= killed + 12,
-        "{lost} vs death at {killed}"
+        lost["step"].as_u64().unwrap() <= last + 12,
+        "{lost} vs death at {killed}, ship 2's last state at {recorded}"
     );
 }
 
