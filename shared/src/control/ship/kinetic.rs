@@ -29,6 +29,21 @@ fn motion(s: &ShipState) -> Motion {
     }
 }
 
+/// A follower's state at k+1: the hull's motion and the deviation it publishes.
+fn followed(own: &ShipState, m: Motion, (dev, dev_rate): (Vec2, Vec2), dt: f64) -> ShipState {
+    ShipState {
+        step: own.step + 1,
+        t: (own.step + 1) as f64 * dt,
+        pos: m.pos,
+        vel: m.vel,
+        psi: m.psi,
+        r: m.r,
+        dev,
+        dev_rate,
+        ..*own
+    }
+}
+
 impl Kinetic {
     pub fn new(spec: Arc<DynamicsSpec>, env: Environment) -> Self {
         Self {
@@ -47,17 +62,7 @@ impl Kinetic {
     /// A follower's step k -> k+1 from its state at k and the law's command.
     pub fn follow(&mut self, own: &ShipState, c: Command, dt: f64) -> ShipState {
         let m = self.advance(own, c.u, dt);
-        ShipState {
-            step: own.step + 1,
-            t: (own.step + 1) as f64 * dt,
-            pos: m.pos,
-            vel: m.vel,
-            psi: m.psi,
-            r: m.r,
-            dev: c.dev,
-            dev_rate: c.dev_rate,
-            ..*own
-        }
+        followed(own, m, (c.dev, c.dev_rate), dt)
     }
 
     /// The hull's top speed through the water (m/s).
@@ -93,18 +98,7 @@ impl Kinetic {
             fields,
             dt,
         );
-        let next = ShipState {
-            step: own.step + 1,
-            t: (own.step + 1) as f64 * dt,
-            pos: m.pos,
-            vel: m.vel,
-            psi: m.psi,
-            r: m.r,
-            dev,
-            dev_rate,
-            ..*own
-        };
-        (next, given)
+        (followed(own, m, (dev, dev_rate), dt), given)
     }
 
     /// The leader's step k -> k+1 towards its timed path: `target` is the path's state at
