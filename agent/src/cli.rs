@@ -50,6 +50,10 @@ pub struct Args {
     /// (0 = wait for ever).
     #[arg(long, default_value_t = 0)]
     pub wait_s: u64,
+    /// Override one key of the scenario (`comms.drop=0.2`); repeatable; must match the
+    /// coordinator's (`coordinator run --set` passes its own on).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<shared::run::scenario::overrides::Override>,
     /// Override the scenario's seed (fault injection); must match the coordinator's.
     #[arg(long)]
     pub seed: Option<u64>,

@@ -30,8 +30,16 @@ use crate::net::{self, Heard, Net};
 fn load(args: &Args) -> Result<(Scenario, String)> {
     let text = std::fs::read_to_string(&args.scenario)
         .with_context(|| format!("cannot read scenario file {}", args.scenario.display()))?;
-    let mut scenario = Scenario::parse(&text)
+    let text = shared::run::scenario::overrides::apply(&text, &args.set)
         .with_context(|| format!("invalid scenario {}", args.scenario.display()))?;
+    let mut scenario = Scenario::parse(&text).with_context(|| {
+        let sets: Vec<String> = args.set.iter().map(|s| format!(" --set {s}")).collect();
+        format!(
+            "invalid scenario {}{}",
+            args.scenario.display(),
+            sets.concat()
+        )
+    })?;
     // Every process reads the current grid from beside its own scenario file, as it
     // reads the scenario itself.
     if let Some(rel) = scenario.current_file.clone() {

@@ -45,6 +45,20 @@ pub enum Command {
         #[arg(long)]
         no_plots: bool,
     },
+    /// Run a study: the scenario in-process over a grid of overridden keys and many
+    /// seeds, on every core, the map, fields and plan computed once where the varied keys
+    /// leave them alone.
+    ///
+    /// Writes DIR/sweep.csv (one row per run: the varied values, the seed, success, how
+    /// the run ended, arrival, clearances, separations, collisions, formation error,
+    /// degraded seconds, the longest hold, safe stops, the filter's seconds, messages
+    /// lost), DIR/sweep.json (per grid point: the success rate with its 95 % Wilson
+    /// interval, mean, standard deviation and worst of every metric, and each failed run
+    /// with the `simulate` command that reproduces it), DIR/sweep.meta.json (the study, for
+    /// --merge) and the plots: success.png and one per --metric against a single varied
+    /// key, success_heatmap.png for two. Success: the run ended settled with no ship on
+    /// land and no pair under `min_separation`. Ctrl-C keeps what finished (exit 130).
+    Sweep(Box<SweepArgs>),
     /// Plan the leader's path and export the fields.
     ///
     /// Writes DIR/path.csv (t,x,y,vx,vy at every dt), DIR/raw_path.csv (the gradient-descent
@@ -270,9 +284,62 @@ impl From<ClockArg> for shared::protocol::wire::Clock {
     }
 }
 
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Scenario file (TOML).
+    #[arg(required_unless_present = "merge")]
+    pub scenario: Option<PathBuf>,
+    /// A key to vary, dotted as in the file: KEY=V1,V2,... (TOML values) or
+    /// KEY=START:STOP:STEP (STOP included within half a step); repeatable, the grid is
+    /// the product.
+    #[arg(long = "vary", value_name = "KEY=LIST|START:STOP:STEP")]
+    pub vary: Vec<String>,
+    /// Override a key in every run (as `simulate --set`), before the varied ones.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<shared::run::scenario::overrides::Override>,
+    /// The seeds every grid point runs with: A..=B (inclusive) or a list 1,2,3.
+    #[arg(long, default_value = "1")]
+    pub seeds: String,
+    /// Runs at once (default: every core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only the K-th (0-based) of N interleaved shares of the runs, for
+    /// `sweep --merge` to join (a cluster's job array: Slurm --array, indexed Jobs).
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Join the shards in these directories into one study in --out.
+    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["scenario", "vary", "set", "shard", "keep_runs"])]
+    pub merge: Vec<PathBuf>,
+    /// Also write these runs as `simulate` would, in DIR/runs/point<P>-seed<S>.
+    #[arg(long, value_enum)]
+    pub keep_runs: Option<KeepRuns>,
+    /// A metric plotted against a single varied key, besides the success rate
+    /// (repeatable; default min_separation_m, final_formation_error_m, longest_hold_s).
+    #[arg(long = "metric")]
+    pub metrics: Vec<String>,
+    /// Output directory (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Draw no plots.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// Which runs `sweep --keep-runs` writes as `simulate` would.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum KeepRuns {
+    Failed,
+    All,
+}
+
 /// Overrides of the scenario's fault plan.
 #[derive(Debug, Clone, Default, Args)]
 pub struct FaultArgs {
+    /// Override one key of the scenario, dotted as in the file (`comms.drop=0.2`,
+    /// `comms.links.0.drop=0.5`, `safety.enabled=false`); repeatable, a later one wins.
+    /// Applied to the file's text before it is validated; launched agents get the same.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<shared::run::scenario::overrides::Override>,
     /// Seed of the fault injection (default: the scenario's `seed`).
     #[arg(long)]
     pub seed: Option<u64>,

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use shared::geometry::map::GridMap;
+use shared::run::scenario::overrides::{self, Override};
 use shared::run::scenario::{MapSpec, Scenario};
 use shared::run::world::World;
 
@@ -19,10 +20,13 @@ pub struct Loaded {
 /// Read and validate a scenario file and build its map (reading the image next to it).
 /// The positions are checked against the map once, by `World::prepare`.
 pub fn load(path: &Path) -> Result<Loaded> {
-    let text = fs::read_to_string(path)
-        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
-    let mut scenario =
-        Scenario::parse(&text).with_context(|| format!("invalid scenario {}", path.display()))?;
+    load_with(path, &[])
+}
+
+/// [`load`] with `--set` overrides applied to the file's text before it is parsed.
+pub fn load_with(path: &Path, sets: &[Override]) -> Result<Loaded> {
+    let text = read_with(path, sets)?;
+    let mut scenario = parse_with(path, &text, sets)?;
     load_current(path, &mut scenario)?;
     let image = match &scenario.map {
         MapSpec::Image { path: rel, .. } => {
@@ -41,6 +45,28 @@ pub fn load(path: &Path) -> Result<Loaded> {
         .build_map(image.as_deref())
         .with_context(|| format!("invalid scenario {}", path.display()))?;
     Ok(Loaded { scenario, map })
+}
+
+/// The scenario file's text with `sets` applied.
+pub fn read_with(path: &Path, sets: &[Override]) -> Result<String> {
+    let text = fs::read_to_string(path)
+        .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+    overrides::apply(&text, sets).with_context(|| format!("invalid scenario {}", path.display()))
+}
+
+/// Parse the (overridden) text of the scenario at `path`; an error names the overrides.
+pub fn parse_with(path: &Path, text: &str, sets: &[Override]) -> Result<Scenario> {
+    Scenario::parse(text).with_context(|| match sets {
+        [] => format!("invalid scenario {}", path.display()),
+        _ => format!(
+            "invalid scenario {} with {}",
+            path.display(),
+            sets.iter()
+                .map(|s| format!("--set {s}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        ),
+    })
 }
 
 /// Read `[environment] current_file`, next to the scenario file, into the scenario.

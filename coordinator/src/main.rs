@@ -2,8 +2,8 @@
 //! it in one process, `plan` exports the leader's path and fields, `check` validates it,
 //! `run` runs it over zenoh with one `agent` process per ship, `router` is a bare zenoh
 //! router for fleets that share one, `fault` sends a live fault command to a running
-//! fleet, `merge` rebuilds a run from the ships' records and `view` replays a finished run
-//! in the browser.
+//! fleet, `merge` rebuilds a run from the ships' records, `view` replays a finished run
+//! in the browser and `sweep` runs a study of many in-process runs.
 
 mod cli;
 mod compose;
@@ -16,6 +16,7 @@ mod offline;
 mod run;
 mod secure;
 mod sink;
+mod sweep;
 
 use std::process::ExitCode;
 use std::time::Duration;
@@ -60,6 +61,7 @@ fn main() -> ExitCode {
             shoal_view::web::replay::view(&dir, serve, shutdown_signal()).await?;
             Ok(ExitCode::SUCCESS)
         }),
+        cli::Command::Sweep(args) => sweep::run(*args),
         command => offline::run(command).map(|()| ExitCode::SUCCESS),
     };
     match result {

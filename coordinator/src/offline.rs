@@ -84,7 +84,11 @@ pub fn run(command: Command) -> Result<()> {
             clock,
             time_warp,
         ),
-        Command::Run(_) | Command::Router { .. } | Command::Fault { .. } | Command::View { .. } => {
+        Command::Run(_)
+        | Command::Router { .. }
+        | Command::Fault { .. }
+        | Command::View { .. }
+        | Command::Sweep(_) => {
             unreachable!("main dispatches the network commands")
         }
     }
@@ -146,7 +150,7 @@ fn compose_cmd(
 
 /// Load, validate and set up a scenario: the one place its positions meet the map.
 fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
-    let mut loaded = files::load(path)?;
+    let mut loaded = files::load_with(path, &faults.set)?;
     faults.apply(&mut loaded.scenario)?;
     let world = World::prepare(&loaded.scenario, loaded.map)
         .with_context(|| format!("invalid scenario {}", path.display()))?;
@@ -157,10 +161,22 @@ fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
 fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Result<()> {
     let started = Instant::now();
     let (s, world) = prepare(path, faults)?;
+    write_simulation(out, &s, &world, plots, started)
+}
+
+/// Simulate `s` on `world` and write the run to `out`, as `simulate` does (`sweep
+/// --keep-runs` too); `started` is when the command began, for the summary's wall time.
+pub fn write_simulation(
+    out: &Path,
+    s: &Scenario,
+    world: &World,
+    plots: bool,
+    started: Instant,
+) -> Result<()> {
     files::out_dir(out)?;
-    files::write_path_csv(out, &s, &world)?;
-    let mut sink = Sink::start(out, &s, &world)?;
-    let mut summary = simulate_observed(&s, &world, &mut sink);
+    files::write_path_csv(out, s, world)?;
+    let mut sink = Sink::start(out, s, world)?;
+    let mut summary = simulate_observed(s, world, &mut sink);
     // The plots are drawn while the writers finish; the writers are waited for whatever
     // happens here (their files are complete or their error is told).
     let (data, events, links, writers) = sink.close();
@@ -170,7 +186,7 @@ fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Res
             std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
         }
         match plots {
-            true => products::plots::write_all(out, &s, &world, &data),
+            true => products::plots::write_all(out, s, world, &data),
             false => Ok(Vec::new()),
         }
     })();

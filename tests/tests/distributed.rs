@@ -171,6 +171,35 @@ fn lockstep_run_with_client_agents_equals_simulate() {
     assert_same_telemetry(sim.path(), out.path());
 }
 
+/// `run --set` reaches every launched agent: a lockstep run with overrides equals
+/// `simulate` with the same overrides, and differs from the run without them.
+#[test]
+fn lockstep_run_with_set_overrides_equals_simulate_with_them() {
+    let _serial = serial();
+    let scenario = fixture("short.toml");
+    let sets = ["--set", "comms.drop=0.25", "--set", "leader.speed=3.0"];
+    let sim = tempfile::tempdir().unwrap();
+    let mut args = vec!["simulate", scenario.to_str().unwrap(), "--no-plots"];
+    args.extend(sets);
+    args.extend(["--out", sim.path().to_str().unwrap()]);
+    let o = shoal_tests::coordinator(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let plain = simulate(&scenario);
+    assert_ne!(
+        summary(sim.path())["arrival_time_s"],
+        summary(plain.path())["arrival_time_s"],
+        "the overrides change the run"
+    );
+    let out = tempfile::tempdir().unwrap();
+    let o = wait_with_deadline(
+        spawn_run(&scenario, out.path(), free_port(), &sets),
+        "run with --set",
+        120,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_same_telemetry(sim.path(), out.path());
+}
+
 /// A kinetic model changes nothing of the above: Otters in a current, one process each,
 /// give the simulator's telemetry (with its heading and yaw-rate columns) exactly.
 #[test]

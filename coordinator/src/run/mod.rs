@@ -328,6 +328,9 @@ async fn launch_agents(
             if let Some(drop) = args.faults.drop {
                 line.push_str(&format!(" --drop {drop}"));
             }
+            for set in &args.faults.set {
+                line.push_str(&format!(" --set '{set}'"));
+            }
             for a in setup.endpoint_args(id) {
                 line.push(' ');
                 line.push_str(&a);

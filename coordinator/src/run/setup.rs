@@ -55,7 +55,7 @@ pub struct Setup {
 
 impl Setup {
     pub fn from_args(args: &RunArgs) -> Result<Self> {
-        let mut loaded = files::load(&args.scenario)?;
+        let mut loaded = files::load_with(&args.scenario, &args.faults.set)?;
         args.faults.apply(&mut loaded.scenario)?;
         let s = loaded.scenario;
         let world = World::prepare(&s, loaded.map)
@@ -169,6 +169,9 @@ impl Setup {
         ];
         if let Some(drop) = args.faults.drop {
             a.extend(["--drop".into(), drop.to_string()]);
+        }
+        for set in &args.faults.set {
+            a.extend(["--set".into(), set.to_string()]);
         }
         // Each ship keeps its own record next to the run's.
         let record = args.out.join("ships").join(format!("ship-{id}"));

@@ -70,6 +70,32 @@ impl World {
         })
     }
 
+    /// The scenario's positions against the map, as [`World::prepare`] checks them
+    /// before it plans.
+    pub fn check(s: &Scenario, map: &GridMap) -> Result<(), SetupError> {
+        check(s, map)
+    }
+
+    /// A world made of parts computed once for many runs of variants of one scenario (a
+    /// sweep): the scenario's positions are checked against the map as in
+    /// [`World::prepare`]; the caller answers for the parts being what `prepare` would
+    /// compute for `s` (the same map, potential, leader and planner).
+    pub fn from_parts(
+        s: &Scenario,
+        map: Arc<GridMap>,
+        fields: Arc<Fields>,
+        path: Arc<PlannedPath>,
+        corridor: Arc<Corridor>,
+    ) -> Result<Self, SetupError> {
+        check(s, &map)?;
+        Ok(Self {
+            map,
+            fields,
+            path,
+            corridor,
+        })
+    }
+
     /// A ship's world from the map and the plan the coordinator made on it: the scenario's
     /// positions checked as in [`World::prepare`], the plan taken as it is (no ship plans
     /// again), and the fields computed as the ship reads them ([`Fields::lazy`]), so that

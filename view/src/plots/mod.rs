@@ -8,6 +8,7 @@
 mod comms;
 mod deviations;
 mod field;
+pub mod sweep;
 mod trajectories;
 
 use std::path::{Path, PathBuf};

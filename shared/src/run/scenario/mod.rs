@@ -11,6 +11,7 @@ mod dynamics;
 mod formation;
 mod leader;
 mod map;
+pub mod overrides;
 mod raw;
 mod values;
 

@@ -1,0 +1,309 @@
+//! What a study varies: `--vary KEY=LIST|START:STOP:STEP`, `--seeds`, `--shard K/N`, and
+//! the grid of points they make.
+
+use anyhow::{bail, Context, Result};
+use shared::run::scenario::overrides::Override;
+
+/// One `--vary`: a key and the values (TOML texts) it takes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vary {
+    pub key: String,
+    pub values: Vec<String>,
+}
+
+/// Keys that only a network run has: varying them in-process would change nothing.
+const NETWORK_ONLY: [(&str, &str); 3] = [
+    (
+        "latency",
+        "the in-process simulator delivers every message within its step",
+    ),
+    (
+        "jitter",
+        "the in-process simulator delivers every message within its step",
+    ),
+    (
+        "lockstep_timeout",
+        "the in-process simulator never waits for a message",
+    ),
+];
+
+/// The most points one `--vary` may have.
+const MAX_VALUES: usize = 10_000;
+
+impl Vary {
+    /// `KEY=V1,V2,...` (each a TOML value; commas inside brackets, braces or quotes do
+    /// not split) or `KEY=START:STOP:STEP` (`START + i·STEP` up to and including STOP
+    /// within half a step).
+    pub fn parse(text: &str) -> Result<Self> {
+        let what = || format!("--vary {text:?}");
+        let (key, list) = text
+            .split_once('=')
+            .with_context(|| format!("{}: expected KEY=LIST or KEY=START:STOP:STEP", what()))?;
+        let key = key.trim().to_string();
+        // The key is checked as an override would be.
+        format!("{key}=0").parse::<Override>().with_context(what)?;
+        let last = key.rsplit('.').next().unwrap_or(&key);
+        if let Some((_, why)) = NETWORK_ONLY.iter().find(|(k, _)| *k == last) {
+            bail!("{}: `{key}` does nothing in a sweep: {why}", what());
+        }
+        if key == "seed" {
+            bail!("{}: the seed is varied by --seeds", what());
+        }
+        let list = list.trim();
+        let values = match range(list).with_context(what)? {
+            Some(v) => v,
+            None => split_top(list),
+        };
+        if values.is_empty() || values.iter().any(|v| v.is_empty()) {
+            bail!("{}: a value is empty", what());
+        }
+        if values.len() > MAX_VALUES {
+            bail!("{}: {} values, at most {MAX_VALUES}", what(), values.len());
+        }
+        Ok(Self { key, values })
+    }
+}
+
+/// `START:STOP:STEP` as values, `None` if `text` is not of that form.
+fn range(text: &str) -> Result<Option<Vec<String>>> {
+    let parts: Vec<&str> = text.split(':').collect();
+    if parts.len() != 3 || text.contains(['[', '{', '"', '\'', ',']) {
+        return Ok(None);
+    }
+    let num = |s: &str, what: &str| -> Result<f64> {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .with_context(|| format!("{what} {s:?} is not a number"))?;
+        if !v.is_finite() {
+            bail!("{what} {s:?} is not finite");
+        }
+        Ok(v)
+    };
+    let (start, stop, step) = (
+        num(parts[0], "START")?,
+        num(parts[1], "STOP")?,
+        num(parts[2], "STEP")?,
+    );
+    if step <= 0.0 {
+        bail!("STEP must be positive, got {step}");
+    }
+    if stop < start {
+        bail!("STOP {stop} is below START {start}");
+    }
+    let n = ((stop - start) / step + 0.5).floor();
+    if n >= MAX_VALUES as f64 {
+        bail!("{} values, at most {MAX_VALUES}", n + 1.0);
+    }
+    // As many decimals as START and STEP are written with, so that 0.1 + 2 × 0.1 is
+    // written 0.3, and integers stay integers.
+    let decimals = |s: &str| s.trim().split_once('.').map_or(0, |(_, d)| d.len());
+    let places = decimals(parts[0]).max(decimals(parts[2]));
+    let ints = places == 0 && [parts[0], parts[2]].iter().all(|p| !p.contains(['e', 'E']));
+    Ok(Some(
+        (0..=n as usize)
+            .map(|i| {
+                let v = start + i as f64 * step;
+                if ints {
+                    format!("{}", v.round() as i64)
+                } else {
+                    let s = format!("{v:.places$}");
+                    // A float, as TOML writes it: at least one decimal.
+                    let s = s.trim_end_matches('0');
+                    if s.ends_with('.') {
+                        format!("{s}0")
+                    } else {
+                        s.to_string()
+                    }
+                }
+            })
+            .collect(),
+    ))
+}
+
+/// `text` split at commas outside brackets, braces and quotes.
+fn split_top(text: &str) -> Vec<String> {
+    let (mut out, mut cur, mut depth, mut quote) = (Vec::new(), String::new(), 0i32, None);
+    for c in text.chars() {
+        match (quote, c) {
+            (Some(q), c) if c == q => quote = None,
+            (Some(_), _) => {}
+            (None, '"' | '\'') => quote = Some(c),
+            (None, '[' | '{') => depth += 1,
+            (None, ']' | '}') => depth -= 1,
+            (None, ',') if depth == 0 => {
+                out.push(cur.trim().to_string());
+                cur.clear();
+                continue;
+            }
+            _ => {}
+        }
+        cur.push(c);
+    }
+    out.push(cur.trim().to_string());
+    out
+}
+
+/// `--seeds`: `A..=B` (inclusive) or a list `1,5,9`.
+pub fn seeds(text: &str) -> Result<Vec<u64>> {
+    let what = || format!("--seeds {text:?}");
+    let text = text.trim();
+    let num = |s: &str| -> Result<u64> {
+        s.trim()
+            .parse()
+            .with_context(|| format!("{}: {s:?} is not a seed (0 to 2^64 - 1)", what()))
+    };
+    let seeds: Vec<u64> = if let Some((a, b)) = text.split_once("..=") {
+        let (a, b) = (num(a)?, num(b)?);
+        if b < a {
+            bail!("{}: the range is empty", what());
+        }
+        if b - a >= 1_000_000 {
+            bail!("{}: more than a million seeds", what());
+        }
+        (a..=b).collect()
+    } else if text.contains("..") {
+        bail!(
+            "{}: write an inclusive range, as 1..=50, or a list, as 1,2,3",
+            what()
+        );
+    } else {
+        text.split(',').map(num).collect::<Result<_>>()?
+    };
+    let mut sorted = seeds.clone();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        bail!("{}: seed {} is given twice", what(), w[0]);
+    }
+    Ok(seeds)
+}
+
+/// `--shard K/N`: the K-th (0-based) of N interleaved shares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Shard {
+    pub k: usize,
+    pub n: usize,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { k: 0, n: 1 };
+
+    pub fn parse(text: &str) -> Result<Self> {
+        let what = || format!("--shard {text:?}: expected K/N with 0 <= K < N");
+        let (k, n) = text.split_once('/').with_context(what)?;
+        let (k, n): (usize, usize) = (
+            k.trim().parse().with_context(what)?,
+            n.trim().parse().with_context(what)?,
+        );
+        if n == 0 || k >= n {
+            bail!("{}", what());
+        }
+        Ok(Self { k, n })
+    }
+
+    /// Whether run `index` (of the whole study, in point-then-seed order) is this shard's.
+    pub fn owns(&self, index: usize) -> bool {
+        index % self.n == self.k
+    }
+}
+
+/// The grid: every combination of the varied values, the first `--vary` slowest.
+pub fn points(vary: &[Vary]) -> Vec<Vec<String>> {
+    let mut out = vec![Vec::new()];
+    for v in vary {
+        out = out
+            .into_iter()
+            .flat_map(|p| {
+                v.values.iter().map(move |x| {
+                    let mut q = p.clone();
+                    q.push(x.clone());
+                    q
+                })
+            })
+            .collect();
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_range_ends_at_stop_whatever_the_float_error() {
+        let v = Vary::parse("comms.drop=0:0.6:0.05").unwrap();
+        assert_eq!(v.values.len(), 13);
+        assert_eq!(v.values[0], "0.0");
+        assert_eq!(v.values[3], "0.15");
+        assert_eq!(v.values[12], "0.6");
+        let v = Vary::parse("comms.drop=0.1:0.3:0.1").unwrap();
+        assert_eq!(v.values, ["0.1", "0.2", "0.3"]);
+        let v = Vary::parse("max_steps=100:400:100").unwrap();
+        assert_eq!(v.values, ["100", "200", "300", "400"]);
+    }
+
+    #[test]
+    fn a_list_splits_only_at_top_level_commas() {
+        let v = Vary::parse("leader.start=[10, 20],[30, 40]").unwrap();
+        assert_eq!(v.values, ["[10, 20]", "[30, 40]"]);
+        let v = Vary::parse("formation.safe=\"S2\",'a,b'").unwrap();
+        assert_eq!(v.values, ["\"S2\"", "'a,b'"]);
+    }
+
+    #[test]
+    fn keys_a_sweep_cannot_vary_are_refused_with_the_reason() {
+        for (text, want) in [
+            ("comms.latency=0,1", "does nothing in a sweep"),
+            ("comms.links.0.jitter=0,1", "does nothing in a sweep"),
+            ("comms.lockstep_timeout=1,2", "never waits"),
+            ("seed=1,2", "--seeds"),
+            ("comms.drop", "expected KEY=LIST"),
+            ("comms.drop=0:1:0", "STEP must be positive"),
+            ("comms.drop=1:0:0.1", "below START"),
+            ("comms.drop=0,,1", "empty"),
+        ] {
+            let err = format!("{:#}", Vary::parse(text).unwrap_err());
+            assert!(err.contains(want), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn seeds_are_an_inclusive_range_or_a_list() {
+        assert_eq!(seeds("1..=4").unwrap(), [1, 2, 3, 4]);
+        assert_eq!(seeds("7, 3,9").unwrap(), [7, 3, 9]);
+        for bad in ["1..4", "4..=1", "1,1", "x", "-1"] {
+            assert!(seeds(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn shards_interleave_and_cover_every_run_once() {
+        let shards: Vec<Shard> = (0..3)
+            .map(|k| Shard::parse(&format!("{k}/3")).unwrap())
+            .collect();
+        for i in 0..20 {
+            assert_eq!(shards.iter().filter(|s| s.owns(i)).count(), 1);
+        }
+        assert!(shards[1].owns(1) && shards[1].owns(4));
+        for bad in ["3/3", "1", "a/2", "0/0"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_grid_is_the_product_first_key_slowest() {
+        let a = Vary {
+            key: "a".into(),
+            values: vec!["1".into(), "2".into()],
+        };
+        let b = Vary {
+            key: "b".into(),
+            values: vec!["x".into(), "y".into(), "z".into()],
+        };
+        let p = points(&[a, b]);
+        assert_eq!(p.len(), 6);
+        assert_eq!(p[0], ["1", "x"]);
+        assert_eq!(p[3], ["2", "x"]);
+        assert_eq!(points(&[]), vec![Vec::<String>::new()]);
+    }
+}
