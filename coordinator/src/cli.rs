@@ -3,7 +3,6 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use shared::control::graph::ShipId;
 
 /// Coordinated path planning for a fleet of unmanned surface ships (potential-field leader
 /// path, consensus formation tracking with adaptive deviations).
@@ -54,7 +53,8 @@ pub enum Command {
     /// degraded seconds, the longest hold, safe stops, the filter's seconds, messages
     /// lost), DIR/sweep.json (per grid point: the success rate with its 95 % Wilson
     /// interval, mean, standard deviation and worst of every metric, and each failed run
-    /// with the `simulate` command that reproduces it), DIR/sweep.meta.json (the study, for
+    /// with the `simulate` command that reproduces it), DIR/failed.txt (those commands),
+    /// DIR/sweep.meta.json (the study, for
     /// --merge) and the plots: success.png and one per --metric against a single varied
     /// key, success_heatmap.png for two. Success: the run ended settled with no ship on
     /// land and no pair under `min_separation`. Ctrl-C keeps what finished (exit 130).
@@ -308,8 +308,14 @@ pub struct SweepArgs {
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
     /// Join the shards in these directories into one study in --out.
-    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["scenario", "vary", "set", "shard", "keep_runs"])]
+    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["scenario", "vary", "set", "shard", "keep_runs", "distributed"])]
     pub merge: Vec<PathBuf>,
+    /// Also run each grid point's first seed as a real fleet (`coordinator run`, lockstep,
+    /// one agent process per ship) and check that its telemetry equals the in-process
+    /// run's; writes DIR/distributed.json and both runs in DIR/distributed/, and fails if
+    /// one differs.
+    #[arg(long)]
+    pub distributed: bool,
     /// Also write these runs as `simulate` would, in DIR/runs/point<P>-seed<S>.
     #[arg(long, value_enum)]
     pub keep_runs: Option<KeepRuns>,
@@ -445,65 +451,11 @@ pub struct RunArgs {
     pub faults: FaultArgs,
 }
 
-/// Parse the words of `coordinator fault`.
+/// A live fault command from the words of the command line (`cut 5->3`), as
+/// [`FaultCommand::parse`] reads it.
 pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::control::faults::FaultCommand> {
-    use anyhow::{anyhow, bail};
-    use shared::control::faults::FaultCommand;
-    let link = |w: Option<&String>| -> anyhow::Result<(ShipId, ShipId)> {
-        let w = w.ok_or_else(|| anyhow!("expected a link like 5->3"))?;
-        let (a, b) = w
-            .split_once("->")
-            .ok_or_else(|| anyhow!("{w:?} is not a link like 5->3"))?;
-        let ship = |x: &str| {
-            x.trim()
-                .parse::<ShipId>()
-                .map_err(|_| anyhow!("{x:?} in {w:?} is not a ship id"))
-        };
-        Ok((ship(a)?, ship(b)?))
-    };
-    let verb = words.first().map(String::as_str).unwrap_or_default();
-    let cmd = match verb {
-        "cut" => {
-            let (from, to) = link(words.get(1))?;
-            FaultCommand::Cut { from, to }
-        }
-        "restore" => {
-            let (from, to) = link(words.get(1))?;
-            FaultCommand::Restore { from, to }
-        }
-        "kill-link-of" | "isolate" => {
-            let w = words.get(1).ok_or_else(|| anyhow!("{verb} needs a ship id"))?;
-            FaultCommand::Isolate {
-                ship: w.parse().map_err(|_| anyhow!("{w:?} is not a ship id"))?,
-            }
-        }
-        "drop" => {
-            let w = words.get(1).ok_or_else(|| anyhow!("drop needs a probability or `off`"))?;
-            let probability = if w == "off" {
-                None
-            } else {
-                match w.parse::<f64>() {
-                    Ok(p) if (0.0..=1.0).contains(&p) => Some(p),
-                    _ => bail!("{w:?} is not a probability in [0, 1]"),
-                }
-            };
-            FaultCommand::Drop { probability }
-        }
-        "restore-all" => FaultCommand::RestoreAll,
-        other => bail!("unknown fault command {other:?} (cut A->B, restore A->B, kill-link-of S, drop P, restore-all)"),
-    };
-    let expected = if matches!(cmd, FaultCommand::RestoreAll) {
-        1
-    } else {
-        2
-    };
-    if words.len() != expected {
-        bail!(
-            "fault command {:?}: unexpected words after it",
-            words.join(" ")
-        );
-    }
-    Ok(cmd)
+    let words: Vec<&str> = words.iter().map(String::as_str).collect();
+    Ok(shared::control::faults::FaultCommand::parse(&words)?)
 }
 
 #[cfg(test)]

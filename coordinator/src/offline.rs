@@ -161,17 +161,19 @@ fn prepare(path: &Path, faults: &FaultArgs) -> Result<(Scenario, World)> {
 fn simulate_cmd(path: &Path, out: &Path, faults: &FaultArgs, plots: bool) -> Result<()> {
     let started = Instant::now();
     let (s, world) = prepare(path, faults)?;
-    write_simulation(out, &s, &world, plots, started)
+    write_simulation(out, &s, &world, plots, started, true)
 }
 
 /// Simulate `s` on `world` and write the run to `out`, as `simulate` does (`sweep
-/// --keep-runs` too); `started` is when the command began, for the summary's wall time.
+/// --keep-runs` too); `started` is when the command began, for the summary's wall time;
+/// with `say`, the summary table is printed.
 pub fn write_simulation(
     out: &Path,
     s: &Scenario,
     world: &World,
     plots: bool,
     started: Instant,
+    say: bool,
 ) -> Result<()> {
     files::out_dir(out)?;
     files::write_path_csv(out, s, world)?;
@@ -195,8 +197,10 @@ pub fn write_simulation(
     written.extend(rest?);
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
-    for line in products::table::summary(&s.name, &summary, None, out, &written).lines() {
-        shoal_io::logging::say(line);
+    if say {
+        for line in products::table::summary(&s.name, &summary, None, out, &written).lines() {
+            shoal_io::logging::say(line);
+        }
     }
     Ok(())
 }

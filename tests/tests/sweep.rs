@@ -255,7 +255,55 @@ fn a_point_that_cannot_run_is_reported_in_its_rows_and_the_sweep_goes_on() {
     let study = json(&out.join("sweep.json"));
     assert_eq!(study["points"][1]["errors"], 2);
     assert_eq!(study["points"][1]["success_rate"], 0.0);
+    let failed = std::fs::read_to_string(out.join("failed.txt")).unwrap();
+    assert_eq!(failed.lines().count(), 2, "{failed}");
+    assert!(
+        failed.lines().all(|l| l.contains("--set comms.drop=1.5")),
+        "{failed}"
+    );
     assert!(out.join("success.png").exists() && out.join("min_separation_m.png").exists());
+    // The leader's speed changes the plan: each point is planned for itself, and its
+    // row is its own `simulate`'s.
+    let speeds = dir.path().join("speeds");
+    let o = coordinator(&[
+        "sweep",
+        s(&scenario),
+        "--vary",
+        "leader.speed=3.0,4.0",
+        "--no-plots",
+        "--out",
+        s(&speeds),
+    ]);
+    ok(&o, "sweep over the leader's speed");
+    let study = json(&speeds.join("sweep.json"));
+    let arrival = |p: usize| {
+        study["points"][p]["metrics"]["arrival_time_s"]["mean"]
+            .as_f64()
+            .unwrap()
+    };
+    let alone = dir.path().join("speed3");
+    ok(
+        &coordinator(&[
+            "simulate",
+            s(&scenario),
+            "--set",
+            "leader.speed=3.0",
+            "--no-plots",
+            "--out",
+            s(&alone),
+        ]),
+        "simulate at 3 m/s",
+    );
+    assert_eq!(
+        arrival(0),
+        summary(&alone)["arrival_time_s"].as_f64().unwrap()
+    );
+    assert!(
+        arrival(0) > arrival(1) + 10.0,
+        "{} {}",
+        arrival(0),
+        arrival(1)
+    );
     // Every point bad: the command is wrong, not the study.
     let o = coordinator(&[
         "sweep",
@@ -477,4 +525,49 @@ fn an_interrupted_sweep_keeps_the_runs_that_finished_and_exits_130() {
         s(&out),
     ]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("interrupted"));
+}
+
+#[test]
+fn a_distributed_sweep_runs_each_points_first_seed_over_zenoh_and_finds_it_equal() {
+    let _serial = shoal_tests::serial();
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = lossy(dir.path());
+    let out = dir.path().join("study");
+    let o = coordinator(&[
+        "sweep",
+        s(&scenario),
+        "--vary",
+        "comms.drop=0,0.3",
+        "--seeds",
+        "5,6",
+        "--distributed",
+        "--no-plots",
+        "--out",
+        s(&out),
+    ]);
+    ok(&o, "distributed sweep");
+    let checks = json(&out.join("distributed.json"));
+    let checks = checks.as_array().unwrap();
+    assert_eq!(checks.len(), 2, "{checks:?}");
+    for (p, c) in checks.iter().enumerate() {
+        assert_eq!(c["point"], p);
+        assert_eq!(c["seed"], 5);
+        assert_eq!(c["equal"], true, "{c}");
+        let run = out.join(format!("distributed/point{p}-seed5"));
+        let rows = std::fs::read_to_string(run.join("run/telemetry.csv")).unwrap();
+        assert!(
+            rows.lines().count() > 100,
+            "a real run: {} rows",
+            rows.lines().count()
+        );
+    }
+    // The lossy point's run over zenoh lost messages as the in-process one did.
+    let lossy_run = summary(&out.join("distributed/point1-seed5/run"));
+    let lost: u64 = lossy_run["links"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["dropped_injected"].as_u64().unwrap())
+        .sum();
+    assert!(lost > 0, "{lossy_run}");
 }

@@ -42,6 +42,8 @@ pub struct Request {
     pub shard: Shard,
     pub out: PathBuf,
     pub keep_runs: Option<KeepRuns>,
+    /// Run each point's first seed over zenoh too, and compare.
+    pub distributed: bool,
     pub plots: bool,
     /// Metrics to plot against a varied key, besides the success rate.
     pub metrics: Vec<String>,
@@ -252,6 +254,7 @@ pub fn run(args: crate::cli::SweepArgs) -> Result<std::process::ExitCode> {
             .map_or(Ok(Shard::WHOLE), Shard::parse)?,
         out: args.out,
         keep_runs: args.keep_runs,
+        distributed: args.distributed,
         plots: !args.no_plots,
         metrics,
     };
@@ -375,6 +378,10 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
     if let Some(keep) = req.keep_runs {
         keep_runs(req, &prepared, &rows, keep)?;
     }
+    let mut differs = Vec::new();
+    if req.distributed && !interrupted {
+        differs = distributed(req, &points, &prepared)?;
+    }
     let ok = rows.iter().filter(|r| r.success()).count();
     shoal_io::say!(
         "sweep: {} runs ({} points x {} seeds{}) in {elapsed:.1} s, {:.1} runs/s on {} jobs, \
@@ -401,7 +408,108 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
             req.out.display()
         );
     }
+    if !differs.is_empty() {
+        bail!(
+            "over zenoh, {} differ from the in-process runs (distributed.json)",
+            differs.join(", ")
+        );
+    }
     Ok(!interrupted)
+}
+
+/// One point's first seed run over zenoh, against the same run in-process.
+#[derive(Debug, Serialize)]
+struct Distributed {
+    point: usize,
+    seed: u64,
+    /// The lockstep run's telemetry equals the in-process run's, byte for byte.
+    equal: bool,
+    /// Where both runs are (`run/`, `simulate/`).
+    dir: String,
+    /// Why the run over zenoh failed, if it did.
+    error: Option<String>,
+}
+
+/// `--distributed`: each point's first seed (of this shard's runs) as a real lockstep
+/// fleet, one agent process per ship, launched by `coordinator run`; its telemetry
+/// against the in-process run's. Writes `distributed.json`; the points that differ.
+fn distributed(
+    req: &Request,
+    points: &[Vec<String>],
+    prepared: &[Option<Result<(Scenario, World), String>>],
+) -> Result<Vec<String>> {
+    let exe = std::env::current_exe().context("the coordinator's own executable")?;
+    let mut out = Vec::new();
+    for (p, values) in points.iter().enumerate() {
+        let Some(Ok((s, world))) = &prepared[p] else {
+            continue;
+        };
+        if !req.shard.owns(p * req.seeds.len()) {
+            continue;
+        }
+        let seed = req.seeds[0];
+        let dir = req.out.join(format!("distributed/point{p}-seed{seed}"));
+        let (sim, net) = (dir.join("simulate"), dir.join("run"));
+        let mut one = s.clone();
+        one.set_seed(seed);
+        crate::offline::write_simulation(&sim, &one, world, false, Instant::now(), false)?;
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .context("a free loopback port for the run's router")?
+            .port();
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.arg("run").arg(&req.scenario);
+        for set in point_sets(&req.set, &req.vary, values)? {
+            cmd.arg("--set").arg(set.to_string());
+        }
+        cmd.args(["--seed", &seed.to_string(), "--no-plots", "--run"])
+            .arg(format!("sweep-point{p}"))
+            .arg("--listen")
+            .arg(format!("tcp/127.0.0.1:{port}"))
+            .arg("--out")
+            .arg(&net);
+        files::out_dir(&dir)?;
+        let log = std::fs::File::create(dir.join("run.log"))
+            .with_context(|| format!("cannot write {}", dir.join("run.log").display()))?;
+        let status = cmd
+            .stdin(std::process::Stdio::null())
+            .stdout(log.try_clone()?)
+            .stderr(log)
+            .status()
+            .context("cannot start `coordinator run`")?;
+        let read = |d: &Path| std::fs::read(d.join("telemetry.csv")).ok();
+        let (error, equal) = if status.success() {
+            (None, read(&sim).is_some() && read(&sim) == read(&net))
+        } else {
+            (
+                Some(format!(
+                    "`coordinator run` exited with {status}; see run.log"
+                )),
+                false,
+            )
+        };
+        shoal_io::say!(
+            "sweep: point {p} seed {seed} over zenoh: {}",
+            match (&error, equal) {
+                (Some(e), _) => e.clone(),
+                (None, true) => "equals the in-process run".into(),
+                (None, false) => "DIFFERS from the in-process run".into(),
+            }
+        );
+        out.push(Distributed {
+            point: p,
+            seed,
+            equal,
+            dir: dir.display().to_string(),
+            error,
+        });
+    }
+    files::write_json(req.out.join("distributed.json"), &out)?;
+    Ok(out
+        .iter()
+        .filter(|d| !d.equal)
+        .map(|d| format!("point {} seed {}", d.point, d.seed))
+        .collect())
 }
 
 /// A progress bar on a terminal (runs done, time left), nothing elsewhere.
@@ -585,7 +693,20 @@ fn write_study(
     };
     files::write_json(out.join("sweep.json"), &json)?;
     files::write_json(out.join("sweep.meta.json"), meta)?;
-    let mut written = vec!["sweep.csv".to_string(), "sweep.json".into()];
+    // Every failed run's reproducing command, one a line, for a shell.
+    let failed: String = json
+        .points
+        .iter()
+        .flat_map(|p| p.failed.iter().map(|f| format!("{}\n", f.command)))
+        .collect();
+    let failed_path = out.join("failed.txt");
+    std::fs::write(&failed_path, failed)
+        .with_context(|| format!("cannot write {}", failed_path.display()))?;
+    let mut written = vec![
+        "sweep.csv".to_string(),
+        "sweep.json".into(),
+        "failed.txt".into(),
+    ];
     if plots {
         written.extend(draw(out, meta, &json.points, metrics)?);
     }
@@ -696,7 +817,7 @@ fn keep_runs(
         let mut s = s.clone();
         s.set_seed(r.seed);
         let dir = req.out.join(run_name(r.point, r.seed));
-        crate::offline::write_simulation(&dir, &s, world, req.plots, Instant::now())?;
+        crate::offline::write_simulation(&dir, &s, world, req.plots, Instant::now(), false)?;
     }
     Ok(())
 }

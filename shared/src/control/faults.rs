@@ -188,6 +188,89 @@ pub enum FaultCommand {
     RestoreAll,
 }
 
+/// Why the words of a fault command are not one.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct FaultCommandError(String);
+
+impl FaultCommand {
+    /// A command from its words, as `coordinator fault` takes them: `cut 5->3`,
+    /// `restore 5->3`, `kill-link-of 2` (or `isolate 2`), `drop 0.2`, `drop off`,
+    /// `restore-all`.
+    pub fn parse(words: &[&str]) -> Result<Self, FaultCommandError> {
+        fn fail<T>(m: String) -> Result<T, FaultCommandError> {
+            Err(FaultCommandError(m))
+        }
+        let link = |w: Option<&&str>| -> Result<(ShipId, ShipId), FaultCommandError> {
+            let Some(w) = w else {
+                return fail("expected a link like 5->3".into());
+            };
+            let Some((a, b)) = w.split_once("->") else {
+                return fail(format!("{w:?} is not a link like 5->3"));
+            };
+            let ship = |x: &str| {
+                x.trim()
+                    .parse::<ShipId>()
+                    .map_err(|_| FaultCommandError(format!("{x:?} in {w:?} is not a ship id")))
+            };
+            Ok((ship(a)?, ship(b)?))
+        };
+        let verb = words.first().copied().unwrap_or_default();
+        let cmd = match verb {
+            "cut" => {
+                let (from, to) = link(words.get(1))?;
+                Self::Cut { from, to }
+            }
+            "restore" => {
+                let (from, to) = link(words.get(1))?;
+                Self::Restore { from, to }
+            }
+            "kill-link-of" | "isolate" => {
+                let Some(w) = words.get(1) else {
+                    return fail(format!("{verb} needs a ship id"));
+                };
+                match w.parse() {
+                    Ok(ship) => Self::Isolate { ship },
+                    Err(_) => return fail(format!("{w:?} is not a ship id")),
+                }
+            }
+            "drop" => {
+                let Some(w) = words.get(1) else {
+                    return fail("drop needs a probability or `off`".into());
+                };
+                let probability = if *w == "off" {
+                    None
+                } else {
+                    match w.parse::<f64>() {
+                        Ok(p) if (0.0..=1.0).contains(&p) => Some(p),
+                        _ => return fail(format!("{w:?} is not a probability in [0, 1]")),
+                    }
+                };
+                Self::Drop { probability }
+            }
+            "restore-all" => Self::RestoreAll,
+            other => {
+                return fail(format!(
+                    "unknown fault command {other:?} (cut A->B, restore A->B, kill-link-of S, \
+                     drop P, restore-all)"
+                ))
+            }
+        };
+        let expected = if matches!(cmd, Self::RestoreAll) {
+            1
+        } else {
+            2
+        };
+        if words.len() != expected {
+            return fail(format!(
+                "fault command {:?}: unexpected words after it",
+                words.join(" ")
+            ));
+        }
+        Ok(cmd)
+    }
+}
+
 /// The live state built from fault commands.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LiveFaults {

@@ -119,6 +119,9 @@ pub enum PlanError {
 /// budget is fifty), and its most waypoints.
 const MAX_PATH_PERIMETERS: f64 = 50.0;
 const MAX_WAYPOINTS: usize = 1 << 20;
+/// The most samples a plan from outside is smoothed into (134 MB of points): with a
+/// map's own resolution, fifty perimeters of a 10 km square map take 2 M.
+const MAX_SAMPLES: f64 = (1u64 << 23) as f64;
 
 /// A planned leader path: the raw descent, the waypoints, and the smoothed timed curve.
 #[derive(Debug, Clone)]
@@ -179,7 +182,18 @@ impl PlannedPath {
                 waypoints.len()
             ));
         }
-        let timed = TimedPath::smooth(&waypoints, speed, map.resolution().min(1.0) / 2.0);
+        // A resolution so small that half of it is zero, or one that makes the samples
+        // too many for memory, is refused here (found by the wire fuzzer: a map message
+        // at 5e-324 m per cell asked for usize::MAX samples).
+        let ds = map.resolution().min(1.0) / 2.0;
+        let samples = (length / ds).ceil();
+        if !(ds > 0.0 && samples <= MAX_SAMPLES) {
+            return bad(format!(
+                "{length:.3} m at {} m per cell would be {samples} samples (at most {MAX_SAMPLES})",
+                map.resolution()
+            ));
+        }
+        let timed = TimedPath::smooth(&waypoints, speed, ds);
         if let Some(p) = timed.samples.iter().find(|p| !map.is_water(**p)) {
             return bad(format!(
                 "it crosses land or leaves the map at ({:.2}, {:.2})",

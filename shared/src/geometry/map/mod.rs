@@ -43,6 +43,10 @@ pub enum MapError {
 /// Largest map accepted, in cells (a 10k x 10k map); guards against absurd sizes in files.
 pub const MAX_CELLS: usize = 100_000_000;
 
+/// The most bytes the image decoder may allocate for a map image: an RGBA image of
+/// [`MAX_CELLS`] pixels, 8 bits a channel.
+pub const IMAGE_ALLOC: u64 = 4 * MAX_CELLS as u64;
+
 /// Vector obstacle shapes, in world metres.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Obstacle {
@@ -200,8 +204,31 @@ impl GridMap {
 
     /// Decode a PNG or BMP (any colour type; converted to greyscale) and threshold it:
     /// luma >= 128 is water.
+    ///
+    /// Memory is bounded before anything is decoded: an image whose header declares more
+    /// than [`MAX_CELLS`] pixels is refused from its header alone, and the decoder's
+    /// allocations are capped at [`IMAGE_ALLOC`] bytes.
     pub fn from_image_bytes(bytes: &[u8], resolution: f64) -> Result<Self, MapError> {
-        let img = image::load_from_memory(bytes).map_err(|e| MapError::Image(e.to_string()))?;
+        let bad = |e: image::ImageError| MapError::Image(e.to_string());
+        let reader = || {
+            let mut r = image::ImageReader::new(std::io::Cursor::new(bytes))
+                .with_guessed_format()
+                .map_err(|e| MapError::Image(e.to_string()))?;
+            let mut limits = image::Limits::default();
+            limits.max_alloc = Some(IMAGE_ALLOC);
+            r.limits(limits);
+            Ok::<_, MapError>(r)
+        };
+        let (w, h) = reader()?.into_dimensions().map_err(bad)?;
+        let (cols, rows) = (w as usize, h as usize);
+        if rows.saturating_mul(cols) > MAX_CELLS {
+            return Err(MapError::TooLarge {
+                rows,
+                cols,
+                max: MAX_CELLS,
+            });
+        }
+        let img = reader()?.decode().map_err(bad)?;
         let luma = img.to_luma8();
         let (cols, rows) = (luma.width() as usize, luma.height() as usize);
         Self::from_luma(rows, cols, resolution, luma.as_raw())
@@ -588,6 +615,33 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A PNG whose header declares 20,000 x 20,000 pixels (4 × MAX_CELLS) and holds
+    /// none: refused from the header, before a byte of its pixels is allocated.
+    #[test]
+    fn a_map_image_whose_header_declares_too_many_cells_is_refused_before_decoding() {
+        let mut bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut bytes, 20_000, 20_000);
+            enc.set_color(png::ColorType::Grayscale);
+            // The header and one row: the writer is dropped before the rest.
+            use std::io::Write;
+            let mut w = enc.write_header().unwrap();
+            let mut stream = w.stream_writer().unwrap();
+            stream.write_all(&[0u8; 20_000]).unwrap();
+            stream.flush().unwrap();
+            std::mem::forget(stream);
+        }
+        assert!(bytes.starts_with(b"\x89PNG"));
+        match GridMap::from_image_bytes(&bytes, 1.0) {
+            Err(MapError::TooLarge {
+                rows: 20_000,
+                cols: 20_000,
+                ..
+            }) => {}
+            other => panic!("{other:?}"),
+        }
+    }
 
     /// Division by a power of two taken as a multiplication gives the division's bits
     /// (a spread of magnitudes, signs, zeros, subnormals and infinities), and other
