@@ -280,6 +280,19 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
         .with_context(|| format!("cannot write {}", out.join("path.csv").display()))
 }
 
+/// `arg` quoted for a POSIX shell where it needs it.
+pub fn shell(arg: &str) -> String {
+    let plain = !arg.is_empty()
+        && arg
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-/:=+@%,".contains(c));
+    if plain {
+        arg.to_string()
+    } else {
+        format!("'{}'", arg.replace('\'', "'\\''"))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

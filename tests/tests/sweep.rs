@@ -571,3 +571,46 @@ fn a_distributed_sweep_runs_each_points_first_seed_over_zenoh_and_finds_it_equal
         .sum();
     assert!(lost > 0, "{lossy_run}");
 }
+
+/// A point whose value the parser refuses with a message over several lines, and a
+/// shard that owns no run: the shards still merge into the whole study.
+#[test]
+fn shards_with_a_refused_point_and_an_empty_shard_merge_into_the_whole_study() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = lossy(dir.path());
+    let study = |out: &Path, shard: Option<&str>| {
+        let mut args = vec![
+            "sweep",
+            s(&scenario),
+            "--vary",
+            "comms.drop=0.1,abc",
+            "--out",
+            s(out),
+        ];
+        if let Some(k) = shard {
+            args.extend(["--shard", k]);
+        }
+        let o = coordinator(&args);
+        ok(&o, "sweep");
+    };
+    let whole = dir.path().join("whole");
+    study(&whole, None);
+    let csv = std::fs::read_to_string(whole.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "one line a row: {csv}");
+    let mut args = vec!["sweep", "--out"];
+    let merged = dir.path().join("merged");
+    args.push(s(&merged));
+    args.push("--merge");
+    let shards: Vec<_> = (0..3).map(|k| dir.path().join(format!("s{k}"))).collect();
+    for (k, d) in shards.iter().enumerate() {
+        study(d, Some(&format!("{k}/3")));
+    }
+    args.extend(shards.iter().map(|d| s(d)));
+    ok(&coordinator(&args), "merge");
+    for f in ["sweep.csv", "sweep.json", "failed.txt"] {
+        assert!(
+            std::fs::read(whole.join(f)).unwrap() == std::fs::read(merged.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}

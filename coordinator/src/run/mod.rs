@@ -329,7 +329,7 @@ async fn launch_agents(
                 line.push_str(&format!(" --drop {drop}"));
             }
             for set in &args.faults.set {
-                line.push_str(&format!(" --set '{set}'"));
+                line.push_str(&format!(" --set {}", files::shell(&set.to_string())));
             }
             for a in setup.endpoint_args(id) {
                 line.push(' ');

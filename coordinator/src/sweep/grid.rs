@@ -98,14 +98,18 @@ fn range(text: &str) -> Result<Option<Vec<String>>> {
     // As many decimals as START and STEP are written with, so that 0.1 + 2 × 0.1 is
     // written 0.3, and integers stay integers.
     let decimals = |s: &str| s.trim().split_once('.').map_or(0, |(_, d)| d.len());
+    let exponent = parts.iter().any(|p| p.contains(['e', 'E']));
     let places = decimals(parts[0]).max(decimals(parts[2]));
-    let ints = places == 0 && [parts[0], parts[2]].iter().all(|p| !p.contains(['e', 'E']));
+    let ints = places == 0 && !exponent;
     Ok(Some(
         (0..=n as usize)
             .map(|i| {
                 let v = start + i as f64 * step;
                 if ints {
                     format!("{}", v.round() as i64)
+                } else if exponent {
+                    // Written as Rust writes floats shortest, which TOML reads.
+                    format!("{v:?}")
                 } else {
                     let s = format!("{v:.places$}");
                     // A float, as TOML writes it: at least one decimal.
@@ -170,9 +174,10 @@ pub fn seeds(text: &str) -> Result<Vec<u64>> {
     } else {
         text.split(',').map(num).collect::<Result<_>>()?
     };
-    let mut sorted = seeds.clone();
-    sorted.sort_unstable();
-    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+    // In order, so that rows are sorted by point and seed whatever order they were given.
+    let mut seeds = seeds;
+    seeds.sort_unstable();
+    if let Some(w) = seeds.windows(2).find(|w| w[0] == w[1]) {
         bail!("{}: seed {} is given twice", what(), w[0]);
     }
     Ok(seeds)
@@ -240,6 +245,10 @@ mod tests {
         assert_eq!(v.values, ["0.1", "0.2", "0.3"]);
         let v = Vary::parse("max_steps=100:400:100").unwrap();
         assert_eq!(v.values, ["100", "200", "300", "400"]);
+        let v = Vary::parse("max_steps=1000:3000:1e3").unwrap();
+        assert_eq!(v.values, ["1000.0", "2000.0", "3000.0"]);
+        let v = Vary::parse("comms.drop=0:1e-1:5e-2").unwrap();
+        assert_eq!(v.values, ["0.0", "0.05", "0.1"]);
     }
 
     #[test]
@@ -270,7 +279,7 @@ mod tests {
     #[test]
     fn seeds_are_an_inclusive_range_or_a_list() {
         assert_eq!(seeds("1..=4").unwrap(), [1, 2, 3, 4]);
-        assert_eq!(seeds("7, 3,9").unwrap(), [7, 3, 9]);
+        assert_eq!(seeds("7, 3,9").unwrap(), [3, 7, 9]);
         for bad in ["1..4", "4..=1", "1,1", "x", "-1"] {
             assert!(seeds(bad).is_err(), "{bad}");
         }

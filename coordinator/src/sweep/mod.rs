@@ -49,6 +49,9 @@ pub struct Request {
     pub metrics: Vec<String>,
 }
 
+/// The most runs one study may have (its rows are held in memory, about 200 bytes each).
+const MAX_RUNS: usize = 10_000_000;
+
 /// The metrics plotted by default.
 pub const DEFAULT_METRICS: [&str; 3] = [
     "min_separation_m",
@@ -184,17 +187,13 @@ fn point_sets(req_set: &[Override], vary: &[Vary], values: &[String]) -> Result<
     Ok(sets)
 }
 
-/// `arg` quoted for a POSIX shell where it needs it.
-fn shell(arg: &str) -> String {
-    let plain = !arg.is_empty()
-        && arg
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._-/:=+@%,".contains(c));
-    if plain {
-        arg.to_string()
-    } else {
-        format!("'{}'", arg.replace('\'', "'\\''"))
-    }
+/// `text` on one line: line breaks and the indentation after them become one space.
+fn one_line(text: &str) -> String {
+    text.split(['\n', '\r'])
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The `simulate` command that reproduces a run, writing it to `out`.
@@ -202,17 +201,17 @@ fn reproduce(scenario: &str, sets: &[String], seed: u64, out: &str) -> String {
     let mut cmd = vec![
         "coordinator".to_string(),
         "simulate".into(),
-        shell(scenario),
+        files::shell(scenario),
     ];
     for s in sets {
         cmd.push("--set".into());
-        cmd.push(shell(s));
+        cmd.push(files::shell(s));
     }
     cmd.extend([
         "--seed".into(),
         seed.to_string(),
         "--out".into(),
-        shell(out),
+        files::shell(out),
     ]);
     cmd.join(" ")
 }
@@ -224,10 +223,19 @@ fn run_name(point: usize, seed: u64) -> String {
 
 /// `coordinator sweep` from its arguments; exit 130 when interrupted.
 pub fn run(args: crate::cli::SweepArgs) -> Result<std::process::ExitCode> {
-    let metrics = match args.metrics.is_empty() {
+    let metrics: Vec<String> = match args.metrics.is_empty() {
         true => DEFAULT_METRICS.iter().map(|m| m.to_string()).collect(),
         false => args.metrics,
     };
+    for m in &metrics {
+        if !METRICS.iter().any(|(k, _)| k == m) {
+            let names: Vec<&str> = METRICS.iter().map(|(k, _)| *k).collect();
+            bail!(
+                "--metric {m:?}: not a metric; the metrics are {}",
+                names.join(", ")
+            );
+        }
+    }
     if !args.merge.is_empty() {
         merge_cmd(&args.merge, &args.out, !args.no_plots, &metrics)?;
         return Ok(std::process::ExitCode::SUCCESS);
@@ -275,21 +283,19 @@ pub fn run(args: crate::cli::SweepArgs) -> Result<std::process::ExitCode> {
 /// `coordinator sweep`: `false` when interrupted (what finished is written).
 pub fn sweep_cmd(req: &Request) -> Result<bool> {
     let started = Instant::now();
-    for m in &req.metrics {
-        if !METRICS.iter().any(|(k, _)| k == m) {
-            let names: Vec<&str> = METRICS.iter().map(|(k, _)| *k).collect();
-            bail!(
-                "--metric {m:?}: not a metric; the metrics are {}",
-                names.join(", ")
-            );
-        }
-    }
     let text = std::fs::read_to_string(&req.scenario)
         .with_context(|| format!("cannot read scenario file {}", req.scenario.display()))?;
     // The fixed overrides must reach their keys (the values are judged with each point's).
     files::read_with(&req.scenario, &req.set)?;
+    let total = req
+        .vary
+        .iter()
+        .try_fold(req.seeds.len(), |n, v| n.checked_mul(v.values.len()))
+        .filter(|&n| n <= MAX_RUNS)
+        .with_context(|| {
+            format!("the grid times the seeds is more than {MAX_RUNS} runs: split the study")
+        })?;
     let points = grid::points(&req.vary);
-    let total = points.len() * req.seeds.len();
     let meta = Meta {
         scenario: req.scenario.display().to_string(),
         sha256: sha256(&text),
@@ -321,12 +327,15 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
         }
         let r = point_sets(&req.set, &req.vary, values)
             .and_then(|sets| cache.point(&req.scenario, &sets))
-            .map_err(|e| format!("{e:#}"));
+            // One line: toml's messages quote the file over several.
+            .map_err(|e| one_line(&format!("{e:#}")));
         prepared.push(Some(r));
     }
     drop(cache);
     // A study none of whose points can run is a mistake in the command, not a finding.
-    if let Some(Some(Err(first))) = prepared.iter().find(|p| p.is_some()) {
+    // (A shard's own points may all be bad in a study that is not: it runs and says so.)
+    let whole = req.shard == Shard::WHOLE;
+    if let (Some(Some(Err(first))), true) = (prepared.iter().find(|p| p.is_some()), whole) {
         if prepared.iter().flatten().all(|p| p.is_err()) {
             bail!("no grid point can run; the first: {first}");
         }
@@ -534,6 +543,11 @@ fn watch_interrupt(stop: Arc<AtomicBool>) {
         };
         rt.block_on(async { shoal_io::signal::shutdown_signal().await });
         stop.store(true, Ordering::Relaxed);
+        shoal_io::say!("sweep: stopping after the runs under way (again to quit at once)");
+        // A second signal ends the process, wherever the sweep is (writing, plotting,
+        // keeping runs, running fleets).
+        rt.block_on(async { shoal_io::signal::shutdown_signal().await });
+        std::process::exit(130);
     });
 }
 
@@ -707,7 +721,7 @@ fn write_study(
         "sweep.json".into(),
         "failed.txt".into(),
     ];
-    if plots {
+    if plots && !json.points.is_empty() {
         written.extend(draw(out, meta, &json.points, metrics)?);
     }
     for p in json.points.iter().filter(|p| !p.failed.is_empty()) {
@@ -836,6 +850,28 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
     }
     let first = metas[0].1.clone();
     let n = first.shard.n;
+    for (d, m) in &metas {
+        let grid_runs = (m.vary.iter()).try_fold(m.seeds.len(), |r, (_, v)| r.checked_mul(v.len()));
+        if m.shard.n == 0 || m.shard.k >= m.shard.n || grid_runs != Some(m.runs) {
+            bail!(
+                "{}: sweep.meta.json is not a sweep's (shard {}/{}, {} runs for the grid)",
+                d.display(),
+                m.shard.k,
+                m.shard.n,
+                m.runs
+            );
+        }
+    }
+    let grid = grid::points(
+        &first
+            .vary
+            .iter()
+            .map(|(key, values)| Vary {
+                key: key.clone(),
+                values: values.clone(),
+            })
+            .collect::<Vec<_>>(),
+    );
     let mut seen = vec![None::<PathBuf>; n];
     for (d, m) in &metas {
         if !m.same_study(&first) {
@@ -901,6 +937,14 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
             let i = row.point * per_point + k;
             if !m.shard.owns(i) || i >= first.runs {
                 bail!("{} line {}: a run of another shard", p.display(), n + 2);
+            }
+            if grid.get(row.point) != Some(&row.values) {
+                bail!(
+                    "{} line {}: point {}'s values are not the grid's",
+                    p.display(),
+                    n + 2,
+                    row.point
+                );
             }
             rows.push((i, row));
             count += 1;

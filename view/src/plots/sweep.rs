@@ -23,12 +23,19 @@ pub struct Line {
 }
 
 impl Line {
+    /// Each value as a finite number, if every one reads as one.
+    fn numbers(&self) -> Option<Vec<f64>> {
+        self.xs
+            .iter()
+            .map(|x| x.parse::<f64>().ok().filter(|v| v.is_finite()))
+            .collect()
+    }
     fn x(&self) -> Vec<f64> {
-        let nums: Option<Vec<f64>> = self.xs.iter().map(|x| x.parse().ok()).collect();
-        nums.unwrap_or_else(|| (0..self.xs.len()).map(|i| i as f64).collect())
+        self.numbers()
+            .unwrap_or_else(|| (0..self.xs.len()).map(|i| i as f64).collect())
     }
     fn numeric(&self) -> bool {
-        self.xs.iter().all(|x| x.parse::<f64>().is_ok())
+        self.numbers().is_some()
     }
 }
 
@@ -45,6 +52,8 @@ impl Figure for Line {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
                 (a.min(v), b.max(v))
             });
+        // No point at all: an empty chart, not an endless one.
+        let (x0, x1) = if x0.is_finite() { (x0, x1) } else { (0.0, 1.0) };
         let xpad = if x1 > x0 { (x1 - x0) * 0.05 } else { 0.5 };
         let ys = self
             .band
