@@ -316,7 +316,7 @@ pub struct SweepArgs {
     /// one differs.
     #[arg(long)]
     pub distributed: bool,
-    /// Also write these runs as `simulate` would, in DIR/runs/point<P>-seed<S>.
+    /// Also write these runs as `simulate` would, in `DIR/runs/point<P>-seed<S>`.
     #[arg(long, value_enum)]
     pub keep_runs: Option<KeepRuns>,
     /// A metric plotted against a single varied key, besides the success rate
@@ -452,7 +452,7 @@ pub struct RunArgs {
 }
 
 /// A live fault command from the words of the command line (`cut 5->3`), as
-/// [`FaultCommand::parse`] reads it.
+/// [`FaultCommand::parse`](shared::control::faults::FaultCommand::parse) reads it.
 pub fn parse_fault(words: &[String]) -> anyhow::Result<shared::control::faults::FaultCommand> {
     let words: Vec<&str> = words.iter().map(String::as_str).collect();
     Ok(shared::control::faults::FaultCommand::parse(&words)?)
