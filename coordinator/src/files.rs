@@ -48,7 +48,7 @@ pub fn load_with(path: &Path, sets: &[Override]) -> Result<Loaded> {
 }
 
 /// The scenario file's text with `sets` applied.
-pub fn read_with(path: &Path, sets: &[Override]) -> Result<String> {
+fn read_with(path: &Path, sets: &[Override]) -> Result<String> {
     let text = fs::read_to_string(path)
         .with_context(|| format!("cannot read scenario file {}", path.display()))?;
     overrides::apply(&text, sets).with_context(|| format!("invalid scenario {}", path.display()))

@@ -55,6 +55,17 @@ fn sweep(scenario: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     coordinator(&args)
 }
 
+/// `sweep --merge` of `dirs` into `out`, with or without plots.
+fn merge<P: AsRef<Path>>(out: &Path, dirs: &[P], plots: bool) -> std::process::Output {
+    let mut args = vec!["sweep", "--out", s(out)];
+    if !plots {
+        args.push("--no-plots");
+    }
+    args.push("--merge");
+    args.extend(dirs.iter().map(|d| s(d.as_ref())));
+    coordinator(&args)
+}
+
 /// The `--set`s of a grid point's reproducing command, split as a shell would.
 fn command_args(command: &str) -> Vec<String> {
     command
@@ -180,9 +191,7 @@ fn merged_shards_equal_the_unsharded_sweep_and_bad_shard_sets_are_refused() {
         shards.push(d);
     }
     let merged = dir.path().join("merged");
-    let mut args = vec!["sweep", "--no-plots", "--out", s(&merged), "--merge"];
-    args.extend(shards.iter().map(|d| s(d)));
-    ok(&coordinator(&args), "merge");
+    ok(&merge(&merged, &shards, false), "merge");
     for f in ["sweep.csv", "sweep.json", "sweep.meta.json"] {
         let (a, b) = (
             std::fs::read(whole.join(f)).unwrap(),
@@ -215,10 +224,7 @@ fn merged_shards_equal_the_unsharded_sweep_and_bad_shard_sets_are_refused() {
         ),
         (vec![&shards[0], &other, &shards[2]], "another study"),
     ] {
-        let out = dir.path().join("bad");
-        let mut args = vec!["sweep", "--no-plots", "--out", s(&out), "--merge"];
-        args.extend(dirs.iter().map(|d| s(d)));
-        let o = coordinator(&args);
+        let o = merge(&dir.path().join("bad"), &dirs, false);
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success() && err.contains(want), "{want}: {err}");
     }
@@ -516,14 +522,7 @@ fn an_interrupted_sweep_keeps_the_runs_that_finished_and_exits_130() {
         "{done} done, {rows} rows"
     );
     // An interrupted shard cannot be merged as if it were whole.
-    let o = coordinator(&[
-        "sweep",
-        "--no-plots",
-        "--out",
-        s(&dir.path().join("m")),
-        "--merge",
-        s(&out),
-    ]);
+    let o = merge(&dir.path().join("m"), &[&out], false);
     assert!(String::from_utf8_lossy(&o.stderr).contains("interrupted"));
 }
 
@@ -597,16 +596,12 @@ fn shards_with_a_refused_point_and_an_empty_shard_merge_into_the_whole_study() {
     study(&whole, None);
     let csv = std::fs::read_to_string(whole.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "one line a row: {csv}");
-    let mut args = vec!["sweep", "--out"];
     let merged = dir.path().join("merged");
-    args.push(s(&merged));
-    args.push("--merge");
     let shards: Vec<_> = (0..3).map(|k| dir.path().join(format!("s{k}"))).collect();
     for (k, d) in shards.iter().enumerate() {
         study(d, Some(&format!("{k}/3")));
     }
-    args.extend(shards.iter().map(|d| s(d)));
-    ok(&coordinator(&args), "merge");
+    ok(&merge(&merged, &shards, true), "merge");
     for f in ["sweep.csv", "sweep.json", "failed.txt"] {
         assert!(
             std::fs::read(whole.join(f)).unwrap() == std::fs::read(merged.join(f)).unwrap(),

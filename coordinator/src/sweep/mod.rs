@@ -20,7 +20,7 @@ use shared::control::ship::{EventAt, ShipState};
 use shared::geometry::field::Fields;
 use shared::geometry::map::GridMap;
 use shared::planning::planner::{plan, PlannedPath};
-use shared::run::scenario::overrides::Override;
+use shared::run::scenario::overrides::{self, Override};
 use shared::run::scenario::{MapSpec, Scenario};
 use shared::run::sim::{simulate_observed, Observer};
 use shared::run::world::World;
@@ -76,9 +76,25 @@ struct Meta {
     interrupted: bool,
 }
 
+/// Runs of a study of `seeds` seeds over a grid of keys with these numbers of values
+/// (`None` past `usize`).
+fn grid_runs(seeds: usize, mut values: impl Iterator<Item = usize>) -> Option<usize> {
+    values.try_fold(seeds, |n, v| n.checked_mul(v))
+}
+
 impl Meta {
     fn keys(&self) -> Vec<String> {
         self.vary.iter().map(|(k, _)| k.clone()).collect()
+    }
+    /// The grid's points, as the sweep made them.
+    fn grid(&self) -> Vec<Vec<String>> {
+        let vary: Vec<Vary> = (self.vary.iter())
+            .map(|(key, values)| Vary {
+                key: key.clone(),
+                values: values.clone(),
+            })
+            .collect();
+        grid::points(&vary)
     }
     /// The same study, whatever the shard.
     fn same_study(&self, o: &Meta) -> bool {
@@ -93,9 +109,9 @@ impl Meta {
 }
 
 /// Everything a point's runs share, computed once per distinct map, potential, leader and
-/// planner.
-#[derive(Default)]
+/// planner, from the scenario file's text read once.
 struct Cache {
+    text: String,
     maps: HashMap<String, Arc<GridMap>>,
     fields: HashMap<String, Arc<Fields>>,
     plans: HashMap<String, (Arc<PlannedPath>, Arc<Corridor>)>,
@@ -105,7 +121,8 @@ struct Cache {
 impl Cache {
     /// The scenario at `path` with `sets`, and its world, from what is cached.
     fn point(&mut self, path: &Path, sets: &[Override]) -> Result<(Scenario, World)> {
-        let text = files::read_with(path, sets)?;
+        let text = overrides::apply(&self.text, sets)
+            .with_context(|| format!("invalid scenario {}", path.display()))?;
         let mut s = files::parse_with(path, &text, sets)?;
         files::load_current(path, &mut s)?;
         let map_key = format!("{:?}", s.map);
@@ -286,11 +303,9 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
     let text = std::fs::read_to_string(&req.scenario)
         .with_context(|| format!("cannot read scenario file {}", req.scenario.display()))?;
     // The fixed overrides must reach their keys (the values are judged with each point's).
-    files::read_with(&req.scenario, &req.set)?;
-    let total = req
-        .vary
-        .iter()
-        .try_fold(req.seeds.len(), |n, v| n.checked_mul(v.values.len()))
+    overrides::apply(&text, &req.set)
+        .with_context(|| format!("invalid scenario {}", req.scenario.display()))?;
+    let total = grid_runs(req.seeds.len(), req.vary.iter().map(|v| v.values.len()))
         .filter(|&n| n <= MAX_RUNS)
         .with_context(|| {
             format!("the grid times the seeds is more than {MAX_RUNS} runs: split the study")
@@ -318,7 +333,13 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
     for &i in &owned {
         wanted[i / req.seeds.len()] = true;
     }
-    let mut cache = Cache::default();
+    let mut cache = Cache {
+        text,
+        maps: HashMap::new(),
+        fields: HashMap::new(),
+        plans: HashMap::new(),
+        images: HashMap::new(),
+    };
     let mut prepared: Vec<Option<Result<(Scenario, World), String>>> = Vec::new();
     for (p, values) in points.iter().enumerate() {
         if !wanted[p] {
@@ -334,9 +355,8 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
     drop(cache);
     // A study none of whose points can run is a mistake in the command, not a finding.
     // (A shard's own points may all be bad in a study that is not: it runs and says so.)
-    let whole = req.shard == Shard::WHOLE;
-    if let (Some(Some(Err(first))), true) = (prepared.iter().find(|p| p.is_some()), whole) {
-        if prepared.iter().flatten().all(|p| p.is_err()) {
+    if req.shard == Shard::WHOLE && prepared.iter().flatten().all(|p| p.is_err()) {
+        if let Some(Err(first)) = prepared.iter().flatten().next() {
             bail!("no grid point can run; the first: {first}");
         }
     }
@@ -851,8 +871,8 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
     let first = metas[0].1.clone();
     let n = first.shard.n;
     for (d, m) in &metas {
-        let grid_runs = (m.vary.iter()).try_fold(m.seeds.len(), |r, (_, v)| r.checked_mul(v.len()));
-        if m.shard.n == 0 || m.shard.k >= m.shard.n || grid_runs != Some(m.runs) {
+        let runs = grid_runs(m.seeds.len(), m.vary.iter().map(|(_, v)| v.len()));
+        if m.shard.n == 0 || m.shard.k >= m.shard.n || runs != Some(m.runs) {
             bail!(
                 "{}: sweep.meta.json is not a sweep's (shard {}/{}, {} runs for the grid)",
                 d.display(),
@@ -862,16 +882,7 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
             );
         }
     }
-    let grid = grid::points(
-        &first
-            .vary
-            .iter()
-            .map(|(key, values)| Vary {
-                key: key.clone(),
-                values: values.clone(),
-            })
-            .collect::<Vec<_>>(),
-    );
+    let grid = first.grid();
     let mut seen = vec![None::<PathBuf>; n];
     for (d, m) in &metas {
         if !m.same_study(&first) {

@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use shared::control::ship::ShipEvent;
-use shared::run::metrics::Summary;
+use shared::run::metrics::{EndRule, Summary};
 
 /// What one run gave.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,14 +39,12 @@ pub struct Row {
     pub outcome: Result<Outcome, String>,
 }
 
-/// How a run ended, as `summary.json`'s fields say it.
-pub fn end_of(s: &Summary) -> &'static str {
-    if s.settled {
-        "settled"
-    } else if s.all_stopped {
-        "safe_stop"
-    } else {
-        "max_steps"
+/// How a run ended, as `summary.json`'s `end` names it.
+fn end_name(end: EndRule) -> &'static str {
+    match end {
+        EndRule::Settled => "settled",
+        EndRule::SafeStop => "safe_stop",
+        EndRule::MaxSteps => "max_steps",
     }
 }
 
@@ -56,8 +54,8 @@ impl Outcome {
     pub fn new(s: &Summary, holds: &Holds) -> Self {
         let collisions = s.ship_collisions + s.obstacle_collisions;
         Self {
-            success: s.settled && collisions == 0,
-            end: end_of(s).to_string(),
+            success: s.end() == EndRule::Settled && collisions == 0,
+            end: end_name(s.end()).to_string(),
             reached: s.reached_goal,
             arrival_time_s: s.arrival_time_s,
             min_clearance_m: s.min_clearance_m,

@@ -114,6 +114,18 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// How the run ended, by the end rule's order ([`Monitor::end`]): every follower in a
+    /// safe stop, else settled, else `max_steps`.
+    pub fn end(&self) -> EndRule {
+        if self.all_stopped {
+            EndRule::SafeStop
+        } else if self.settled {
+            EndRule::Settled
+        } else {
+            EndRule::MaxSteps
+        }
+    }
+
     /// Fill in the network figures: per-link counters and time degraded.
     pub fn add_network(&mut self, ships: &[ShipNetwork]) {
         let sent = |id: ShipId| ships.iter().find(|s| s.ship == id).map_or(0, |s| s.sent);
