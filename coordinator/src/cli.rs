@@ -316,9 +316,11 @@ pub struct SweepArgs {
     /// one differs.
     #[arg(long)]
     pub distributed: bool,
-    /// Also write these runs as `simulate` would, in `DIR/runs/point<P>-seed<S>`.
-    #[arg(long, value_enum)]
-    pub keep_runs: Option<KeepRuns>,
+    /// Also write these runs as `simulate` would, in `DIR/runs/point<P>-seed<S>`: failed,
+    /// all, or chosen points KEY=VALUE[,KEY=VALUE...] over the varied keys and seed
+    /// (repeatable: a run is kept if one matches).
+    #[arg(long, value_name = "failed|all|KEY=VALUE,...")]
+    pub keep_runs: Vec<String>,
     /// A metric plotted against a single varied key, besides the success rate
     /// (repeatable; default min_separation_m, final_formation_error_m, longest_hold_s).
     #[arg(long = "metric")]
@@ -329,13 +331,6 @@ pub struct SweepArgs {
     /// Draw no plots.
     #[arg(long)]
     pub no_plots: bool,
-}
-
-/// Which runs `sweep --keep-runs` writes as `simulate` would.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum KeepRuns {
-    Failed,
-    All,
 }
 
 /// Overrides of the scenario's fault plan.

@@ -2,9 +2,9 @@
 //! invocations, side by side in one run: runs per second of each, the ratio, the sweep's
 //! peak RSS. Release builds: `cargo build --release -p coordinator && cargo bench -p
 //! shoal-tests --bench sweep`. `SHOAL_SWEEP_RUNS` sets the study's size (default 1000);
-//! `SHOAL_SWEEP_SEPARATE` how many of its runs are timed as separate invocations (default
-//! 100: each writes its telemetry, 16 MB, so all 1000 would take minutes and 16 GB; the
-//! rate is per run either way).
+//! `SHOAL_SWEEP_SEPARATE` how many of its runs are timed as separate invocations (default:
+//! all of them; each writes its outputs, 16 MB, removed before the next; the rate is per
+//! run either way).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -34,7 +34,7 @@ fn env(name: &str, default: u64) -> u64 {
 
 fn main() {
     let runs = env("SHOAL_SWEEP_RUNS", 1000);
-    let separate = env("SHOAL_SWEEP_SEPARATE", 100).min(runs);
+    let separate = env("SHOAL_SWEEP_SEPARATE", runs).min(runs);
     let coordinator = release_bin("coordinator");
     let case1 = shoal_tests::config("thesis-4-case1.toml");
     let dir = tempfile::tempdir().unwrap();

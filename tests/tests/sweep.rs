@@ -467,14 +467,141 @@ fn keep_runs_writes_what_simulate_writes() {
                 j
             };
             assert_eq!(strip(&a), strip(&b));
-        } else if name == "telemetry.mcap" {
-            // Its summary section lists schemas and channels in the mcap crate's hash order,
-            // which differs between two `simulate` runs of one scenario too: same length.
-            assert_eq!(a.len(), b.len(), "{name}");
         } else {
             assert!(a == b, "{name} differs");
         }
     }
+}
+
+/// A shard whose runs read another current grid (or map image) than the others' is not
+/// merged: the file is named.
+#[test]
+fn shards_that_read_different_input_files_are_not_merged() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(fixture("short-otter-grid.toml")).unwrap();
+    let scenario = write_scenario(dir.path(), "grid.toml", &text);
+    let csv = dir.path().join("currents-short.csv");
+    let grid = std::fs::read_to_string(fixture("currents-short.csv")).unwrap();
+    std::fs::write(&csv, &grid).unwrap();
+    let shard = |k: &str| {
+        let out = dir.path().join(format!("shard{}", &k[..1]));
+        let o = coordinator(&[
+            "sweep",
+            s(&scenario),
+            "--set",
+            "max_steps=20",
+            "--vary",
+            "leader.speed=1.0,1.5",
+            "--seeds",
+            "1,2",
+            "--shard",
+            k,
+            "--no-plots",
+            "--out",
+            s(&out),
+        ]);
+        ok(&o, "sweep shard");
+        out
+    };
+    let a = shard("0/2");
+    std::fs::write(&csv, grid.replacen("0.25", "0.35", 1)).unwrap();
+    let b = shard("1/2");
+    let o = merge(&dir.path().join("merged"), &[&a, &b], false);
+    assert!(!o.status.success());
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        said.contains("another currents-short.csv than the other shards'"),
+        "{said}"
+    );
+}
+
+/// `--keep-runs KEY=VALUE,seed=N` writes exactly the chosen runs (repeatable: the union),
+/// and a choice the study does not have is refused before anything runs.
+#[test]
+fn keep_runs_of_chosen_points_writes_those_runs_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = lossy(dir.path());
+    let out = dir.path().join("study");
+    let o = sweep(
+        &scenario,
+        &out,
+        &[
+            "--keep-runs",
+            "comms.drop=0.30,comms.hold_time=10",
+            "--keep-runs",
+            "comms.drop=0,seed=2",
+        ],
+    );
+    ok(&o, "sweep");
+    let mut kept: Vec<String> = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kept.sort();
+    // The grid: drop 0, 0.3, 0.6 (slowest) x hold_time 1, 10; point 3 is (0.3, 10).
+    assert_eq!(
+        kept,
+        [
+            "point0-seed2",
+            "point1-seed2",
+            "point3-seed1",
+            "point3-seed2",
+            "point3-seed3"
+        ]
+    );
+    for d in &kept {
+        assert!(
+            out.join("runs").join(d).join("telemetry.csv").is_file(),
+            "{d}"
+        );
+    }
+    let bad = sweep(
+        &scenario,
+        &dir.path().join("bad"),
+        &["--keep-runs", "comms.drop=0.5"],
+    );
+    assert!(!bad.status.success());
+    let said = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        said.contains("--keep-runs comms.drop=0.5: comms.drop takes 0.0, 0.3, 0.6"),
+        "{said}"
+    );
+    assert!(!dir.path().join("bad").join("sweep.csv").exists());
+}
+
+/// With several varied keys, each metric is plotted against each key, pooled over the
+/// others' values (a main-effects plot); two keys also give the heat map.
+#[test]
+fn a_study_of_three_keys_plots_each_key_pooled_over_the_others() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = lossy(dir.path());
+    let out = dir.path().join("study");
+    let o = coordinator(&[
+        "sweep",
+        s(&scenario),
+        "--vary",
+        "comms.drop=0,0.4",
+        "--vary",
+        "comms.hold_time=1,10",
+        "--vary",
+        "comms.max_age=0.5,1",
+        "--seeds",
+        "1,2",
+        "--metric",
+        "min_separation_m",
+        "--out",
+        s(&out),
+    ]);
+    ok(&o, "sweep");
+    for key in ["comms.drop", "comms.hold_time", "comms.max_age"] {
+        for what in ["success", "min_separation_m"] {
+            let png = out.join(format!("{what}_by_{key}.png"));
+            let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+            assert!(bytes.starts_with(b"\x89PNG"), "{}", png.display());
+        }
+    }
+    assert!(!out.join("success_heatmap.png").exists());
+    assert!(!out.join("success.png").exists());
 }
 
 #[test]

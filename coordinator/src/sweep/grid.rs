@@ -212,6 +212,92 @@ impl Shard {
     }
 }
 
+/// Which runs one `--keep-runs` writes: `failed`, `all`, or the runs of chosen points
+/// and seeds, `KEY=VALUE[,KEY=VALUE...]` over varied keys and `seed` (every condition
+/// holds).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Keep {
+    Failed,
+    All,
+    Where(Vec<(String, String)>),
+}
+
+/// Two values of a key as the same value: equal numbers (`0.10` is `0.1`), else equal
+/// texts (quotes aside).
+fn same(a: &str, b: &str) -> bool {
+    match (a.trim().parse::<f64>(), b.trim().parse::<f64>()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a.trim().trim_matches('"') == b.trim().trim_matches('"'),
+    }
+}
+
+impl Keep {
+    pub fn parse(text: &str) -> Result<Self> {
+        match text {
+            "failed" => return Ok(Self::Failed),
+            "all" => return Ok(Self::All),
+            _ => {}
+        }
+        let mut conds = Vec::new();
+        for c in split_top(text) {
+            let Some((k, v)) = c.split_once('=') else {
+                bail!(
+                    "--keep-runs {text:?}: {c:?} is not KEY=VALUE; write failed, all, or \
+                     KEY=VALUE[,KEY=VALUE...] over the varied keys and seed"
+                );
+            };
+            let (k, v) = (k.trim(), v.trim());
+            if k.is_empty() || v.is_empty() {
+                bail!("--keep-runs {text:?}: {c:?} needs a key and a value");
+            }
+            conds.push((k.to_string(), v.to_string()));
+        }
+        Ok(Self::Where(conds))
+    }
+
+    /// A chosen point must be one of the study's: every key varied (or `seed`), every
+    /// value one it takes.
+    pub fn check(&self, vary: &[Vary], seeds: &[u64]) -> Result<()> {
+        let Self::Where(conds) = self else {
+            return Ok(());
+        };
+        for (k, v) in conds {
+            if k == "seed" {
+                if !seeds.iter().any(|s| same(&s.to_string(), v)) {
+                    bail!("--keep-runs {k}={v}: the study has no seed {v}");
+                }
+                continue;
+            }
+            let Some(vy) = vary.iter().find(|x| &x.key == k) else {
+                let keys: Vec<&str> = vary.iter().map(|x| x.key.as_str()).collect();
+                bail!(
+                    "--keep-runs {k}={v}: {k} is not varied; the varied keys are {} (and seed)",
+                    keys.join(", ")
+                );
+            };
+            if !vy.values.iter().any(|x| same(x, v)) {
+                bail!(
+                    "--keep-runs {k}={v}: {k} takes {} in this study",
+                    vy.values.join(", ")
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the run of `values` (of the keys `keys`) and `seed` is kept.
+    pub fn keeps(&self, keys: &[String], values: &[String], seed: u64, success: bool) -> bool {
+        match self {
+            Self::Failed => !success,
+            Self::All => true,
+            Self::Where(conds) => conds.iter().all(|(k, v)| match k.as_str() {
+                "seed" => same(&seed.to_string(), v),
+                _ => (keys.iter().zip(values)).any(|(key, x)| key == k && same(x, v)),
+            }),
+        }
+    }
+}
+
 /// The grid: every combination of the varied values, the first `--vary` slowest.
 pub fn points(vary: &[Vary]) -> Vec<Vec<String>> {
     let mut out = vec![Vec::new()];
@@ -233,6 +319,38 @@ pub fn points(vary: &[Vary]) -> Vec<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn keep_runs_chooses_points_by_value_and_seed_and_names_what_is_not_in_the_study() {
+        let vary = vec![
+            Vary::parse("comms.drop=0:0.2:0.1").unwrap(),
+            Vary::parse("comms.max_age=0.5,1").unwrap(),
+        ];
+        let keys: Vec<String> = vary.iter().map(|v| v.key.clone()).collect();
+        let v = |a: &str, b: &str| vec![a.to_string(), b.to_string()];
+        let k = Keep::parse("comms.drop=0.10,seed=3").unwrap();
+        k.check(&vary, &[1, 3]).unwrap();
+        assert!(k.keeps(&keys, &v("0.1", "1"), 3, true));
+        assert!(!k.keeps(&keys, &v("0.1", "1"), 1, false));
+        assert!(!k.keeps(&keys, &v("0.2", "1"), 3, true));
+        assert!(Keep::parse("failed")
+            .unwrap()
+            .keeps(&keys, &v("0", "1"), 1, false));
+        assert!(!Keep::parse("failed")
+            .unwrap()
+            .keeps(&keys, &v("0", "1"), 1, true));
+        let err = |t: &str| {
+            Keep::parse(t)
+                .and_then(|k| k.check(&vary, &[1, 3]))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = err("comms.drop=0.33");
+        assert!(e.contains("takes 0.0, 0.1, 0.2"), "{e}");
+        assert!(err("leader.speed=2").contains("not varied"));
+        assert!(err("seed=7").contains("no seed 7"));
+        assert!(err("comms.drop").contains("not KEY=VALUE"));
+    }
 
     #[test]
     fn a_range_ends_at_stop_whatever_the_float_error() {

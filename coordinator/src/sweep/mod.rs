@@ -7,7 +7,7 @@
 mod grid;
 mod stats;
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -25,9 +25,8 @@ use shared::run::scenario::{MapSpec, Scenario};
 use shared::run::sim::{simulate_observed, Observer};
 use shared::run::world::World;
 
-use crate::cli::KeepRuns;
 use crate::files;
-pub use grid::{Shard, Vary};
+pub use grid::{Keep, Shard, Vary};
 use stats::{Holds, Outcome, Row, Spread, METRICS};
 
 /// What `coordinator sweep` was asked.
@@ -41,7 +40,8 @@ pub struct Request {
     pub jobs: usize,
     pub shard: Shard,
     pub out: PathBuf,
-    pub keep_runs: Option<KeepRuns>,
+    /// `--keep-runs`: a run is written as `simulate` would if one of these keeps it.
+    pub keep_runs: Vec<Keep>,
     /// Run each point's first seed over zenoh too, and compare.
     pub distributed: bool,
     pub plots: bool,
@@ -65,6 +65,10 @@ struct Meta {
     scenario: String,
     /// SHA-256 of the scenario file's text.
     sha256: String,
+    /// SHA-256 of every file the runs read besides it (map images, current grids), by
+    /// the path the scenario gives: shards made from other files do not merge.
+    #[serde(default)]
+    inputs: BTreeMap<String, String>,
     set: Vec<String>,
     vary: Vec<(String, Vec<String>)>,
     seeds: Vec<u64>,
@@ -96,6 +100,12 @@ impl Meta {
             .collect();
         grid::points(&vary)
     }
+    /// A file both studies read whose contents differ.
+    fn differing_input(&self, o: &Meta) -> Option<&str> {
+        (self.inputs.iter())
+            .find(|(path, hash)| o.inputs.get(*path).is_some_and(|h| h != *hash))
+            .map(|(path, _)| path.as_str())
+    }
     /// The same study, whatever the shard.
     fn same_study(&self, o: &Meta) -> bool {
         (
@@ -116,6 +126,8 @@ struct Cache {
     fields: HashMap<String, Arc<Fields>>,
     plans: HashMap<String, (Arc<PlannedPath>, Arc<Corridor>)>,
     images: HashMap<String, Vec<u8>>,
+    /// What [`Meta::inputs`] records.
+    inputs: BTreeMap<String, String>,
 }
 
 impl Cache {
@@ -125,6 +137,15 @@ impl Cache {
             .with_context(|| format!("invalid scenario {}", path.display()))?;
         let mut s = files::parse_with(path, &text, sets)?;
         files::load_current(path, &mut s)?;
+        if let Some(rel) = &s.current_file {
+            if !self.inputs.contains_key(rel) {
+                let full = files::resolve(path, rel);
+                let bytes = std::fs::read(&full).with_context(|| {
+                    format!("environment.current_file: cannot read {}", full.display())
+                })?;
+                self.inputs.insert(rel.clone(), sha256(&bytes));
+            }
+        }
         let map_key = format!("{:?}", s.map);
         let map = match self.maps.get(&map_key) {
             Some(m) => m.clone(),
@@ -137,6 +158,7 @@ impl Cache {
                             let bytes = std::fs::read(&full).with_context(|| {
                                 format!("map.image: cannot read {}", full.display())
                             })?;
+                            self.inputs.insert(rel.clone(), sha256(&bytes));
                             self.images.insert(key.clone(), bytes);
                         }
                         Some(self.images[&key].as_slice())
@@ -278,7 +300,11 @@ pub fn run(args: crate::cli::SweepArgs) -> Result<std::process::ExitCode> {
             .as_deref()
             .map_or(Ok(Shard::WHOLE), Shard::parse)?,
         out: args.out,
-        keep_runs: args.keep_runs,
+        keep_runs: args
+            .keep_runs
+            .iter()
+            .map(|k| Keep::parse(k))
+            .collect::<Result<_>>()?,
         distributed: args.distributed,
         plots: !args.no_plots,
         metrics,
@@ -290,6 +316,9 @@ pub fn run(args: crate::cli::SweepArgs) -> Result<std::process::ExitCode> {
         .find_map(|(i, k)| keys[..i].contains(k).then_some(k))
     {
         bail!("--vary {k}: the key is varied twice");
+    }
+    for k in &req.keep_runs {
+        k.check(&req.vary, &req.seeds)?;
     }
     Ok(match sweep_cmd(&req)? {
         true => std::process::ExitCode::SUCCESS,
@@ -314,6 +343,7 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
     let meta = Meta {
         scenario: req.scenario.display().to_string(),
         sha256: sha256(&text),
+        inputs: BTreeMap::new(),
         set: req.set.iter().map(|s| s.to_string()).collect(),
         vary: req
             .vary
@@ -339,6 +369,7 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
         fields: HashMap::new(),
         plans: HashMap::new(),
         images: HashMap::new(),
+        inputs: BTreeMap::new(),
     };
     let mut prepared: Vec<Option<Result<(Scenario, World), String>>> = Vec::new();
     for (p, values) in points.iter().enumerate() {
@@ -352,7 +383,10 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
             .map_err(|e| one_line(&format!("{e:#}")));
         prepared.push(Some(r));
     }
-    drop(cache);
+    let meta = Meta {
+        inputs: cache.inputs,
+        ..meta
+    };
     // A study none of whose points can run is a mistake in the command, not a finding.
     // (A shard's own points may all be bad in a study that is not: it runs and says so.)
     if req.shard == Shard::WHOLE && prepared.iter().flatten().all(|p| p.is_err()) {
@@ -404,8 +438,8 @@ pub fn sweep_cmd(req: &Request) -> Result<bool> {
     };
     let elapsed = started.elapsed().as_secs_f64();
     let written = write_study(&req.out, &meta, &rows, req.plots, &req.metrics)?;
-    if let Some(keep) = req.keep_runs {
-        keep_runs(req, &prepared, &rows, keep)?;
+    if !req.keep_runs.is_empty() {
+        keep_runs(req, &prepared, &rows)?;
     }
     let mut differs = Vec::new();
     if req.distributed && !interrupted {
@@ -571,9 +605,9 @@ fn watch_interrupt(stop: Arc<AtomicBool>) {
     });
 }
 
-fn sha256(text: &str) -> String {
+fn sha256(bytes: impl AsRef<[u8]>) -> String {
     use sha2::Digest;
-    let d = sha2::Sha256::digest(text.as_bytes());
+    let d = sha2::Sha256::digest(bytes.as_ref());
     d.iter().map(|b| format!("{b:02x}")).collect()
 }
 
@@ -742,7 +776,7 @@ fn write_study(
         "failed.txt".into(),
     ];
     if plots && !json.points.is_empty() {
-        written.extend(draw(out, meta, &json.points, metrics)?);
+        written.extend(draw(out, meta, rows, &json.points, metrics)?);
     }
     for p in json.points.iter().filter(|p| !p.failed.is_empty()) {
         for f in p.failed.iter().take(3) {
@@ -765,71 +799,131 @@ fn write_study(
     Ok(written)
 }
 
-/// The plots: the success rate and `metrics` against the varied key (one key), or the
-/// success rate as a heat map (two keys).
-fn draw(out: &Path, meta: &Meta, points: &[PointStats], metrics: &[String]) -> Result<Vec<String>> {
-    use shoal_view::plots::sweep::{Heat, Line};
-    let mut written = Vec::new();
+/// The plots: the success rate and `metrics` against the varied key (one key); with
+/// several keys, the same against each key, pooled over the others' values (a main-effects
+/// plot), and for two keys the success rate as a heat map too.
+fn draw(
+    out: &Path,
+    meta: &Meta,
+    rows: &[Row],
+    points: &[PointStats],
+    metrics: &[String],
+) -> Result<Vec<String>> {
+    use shoal_view::plots::sweep::Heat;
     let keys = meta.keys();
-    match keys.len() {
-        1 => {
-            let key = &keys[0];
-            let xs: Vec<String> = points
+    if keys.len() == 1 {
+        return draw_against(out, &keys[0], None, points, metrics);
+    }
+    let mut written = Vec::new();
+    for (i, key) in keys.iter().enumerate() {
+        let others: Vec<&str> = (keys.iter().enumerate())
+            .filter(|&(j, _)| j != i)
+            .map(|(_, k)| k.as_str())
+            .collect();
+        let pooled = pool_by(meta, rows, i);
+        written.extend(draw_against(
+            out,
+            key,
+            Some(&others.join(", ")),
+            &pooled,
+            metrics,
+        )?);
+    }
+    if keys.len() == 2 {
+        let (kx, ky) = (&keys[1], &keys[0]);
+        let (xs, ys) = (&meta.vary[1].1, &meta.vary[0].1);
+        let mut rate = vec![vec![None; xs.len()]; ys.len()];
+        for p in points {
+            let (iy, ix) = (p.point / xs.len(), p.point % xs.len());
+            rate[iy][ix] = Some(p.success_rate);
+        }
+        let heat = Heat {
+            xkey: kx.clone(),
+            ykey: ky.clone(),
+            xs: xs.clone(),
+            ys: ys.clone(),
+            rate,
+        };
+        shoal_view::plots::render_png(&heat, &out.join("success_heatmap.png"))?;
+        written.push("success_heatmap.png".to_string());
+    }
+    Ok(written)
+}
+
+/// The statistics of the study's rows grouped by the value of varied key `i` alone,
+/// pooled over the other keys' values (the value's index as the point).
+fn pool_by(meta: &Meta, rows: &[Row], i: usize) -> Vec<PointStats> {
+    let (key, values) = &meta.vary[i];
+    let index = |v: &String| values.iter().position(|x| x == v).unwrap_or(usize::MAX);
+    let mut pooled: Vec<Row> = rows
+        .iter()
+        .map(|r| Row {
+            point: index(&r.values[i]),
+            values: vec![r.values[i].clone()],
+            ..r.clone()
+        })
+        .collect();
+    // Stable: within a value, the rows keep the study's order of points and seeds.
+    pooled.sort_by_key(|r| r.point);
+    let one = Meta {
+        vary: vec![(key.clone(), values.clone())],
+        ..meta.clone()
+    };
+    point_stats(&one, &pooled)
+}
+
+/// The success rate and `metrics` against `key`, one plot each: `success.png` and
+/// `<metric>.png` for a single key, `success_by_<key>.png` and `<metric>_by_<key>.png`
+/// pooled over the keys `others`.
+fn draw_against(
+    out: &Path,
+    key: &str,
+    others: Option<&str>,
+    points: &[PointStats],
+    metrics: &[String],
+) -> Result<Vec<String>> {
+    use shoal_view::plots::sweep::Line;
+    let mut written = Vec::new();
+    let suffix = others.map_or(String::new(), |_| format!("_by_{key}"));
+    let pooled = others.map(str::to_string);
+    let xs: Vec<String> = points
+        .iter()
+        .map(|p| p.values[key].as_str().unwrap_or("").to_string())
+        .collect();
+    let success = Line {
+        key: key.to_string(),
+        ylabel: "success rate (95 % Wilson interval)".into(),
+        xs: xs.clone(),
+        mean: points.iter().map(|p| Some(p.success_rate)).collect(),
+        band: points.iter().map(|p| Some(p.wilson95)).collect(),
+        worst: None,
+        runs: points.iter().map(|p| p.runs).collect(),
+        pooled: pooled.clone(),
+    };
+    let name = format!("success{suffix}.png");
+    shoal_view::plots::render_png(&success, &out.join(&name))?;
+    written.push(name);
+    for m in metrics {
+        let spread = |p: &PointStats, f: &str| p.metrics[m][f].as_f64();
+        let line = Line {
+            key: key.to_string(),
+            ylabel: format!("{m} (mean ± std, worst)"),
+            xs: xs.clone(),
+            mean: points.iter().map(|p| spread(p, "mean")).collect(),
+            band: points
                 .iter()
-                .map(|p| p.values[key].as_str().unwrap_or("").to_string())
-                .collect();
-            let success = Line {
-                key: key.clone(),
-                ylabel: "success rate (95 % Wilson interval)".into(),
-                xs: xs.clone(),
-                mean: points.iter().map(|p| Some(p.success_rate)).collect(),
-                band: points.iter().map(|p| Some(p.wilson95)).collect(),
-                worst: None,
-                runs: points.iter().map(|p| p.runs).collect(),
-            };
-            shoal_view::plots::render_png(&success, &out.join("success.png"))?;
-            written.push("success.png".to_string());
-            for m in metrics {
-                let spread = |p: &PointStats, f: &str| p.metrics[m][f].as_f64();
-                let line = Line {
-                    key: key.clone(),
-                    ylabel: format!("{m} (mean ± std, worst)"),
-                    xs: xs.clone(),
-                    mean: points.iter().map(|p| spread(p, "mean")).collect(),
-                    band: points
-                        .iter()
-                        .map(|p| {
-                            let (m, s) = (spread(p, "mean")?, spread(p, "std").unwrap_or(0.0));
-                            Some((m - s, m + s))
-                        })
-                        .collect(),
-                    worst: Some(points.iter().map(|p| spread(p, "worst")).collect()),
-                    runs: points.iter().map(|p| p.runs).collect(),
-                };
-                let name = format!("{m}.png");
-                shoal_view::plots::render_png(&line, &out.join(&name))?;
-                written.push(name);
-            }
-        }
-        2 => {
-            let (kx, ky) = (&keys[1], &keys[0]);
-            let (xs, ys) = (&meta.vary[1].1, &meta.vary[0].1);
-            let mut rate = vec![vec![None; xs.len()]; ys.len()];
-            for p in points {
-                let (iy, ix) = (p.point / xs.len(), p.point % xs.len());
-                rate[iy][ix] = Some(p.success_rate);
-            }
-            let heat = Heat {
-                xkey: kx.clone(),
-                ykey: ky.clone(),
-                xs: xs.clone(),
-                ys: ys.clone(),
-                rate,
-            };
-            shoal_view::plots::render_png(&heat, &out.join("success_heatmap.png"))?;
-            written.push("success_heatmap.png".to_string());
-        }
-        _ => {}
+                .map(|p| {
+                    let (m, s) = (spread(p, "mean")?, spread(p, "std").unwrap_or(0.0));
+                    Some((m - s, m + s))
+                })
+                .collect(),
+            worst: Some(points.iter().map(|p| spread(p, "worst")).collect()),
+            runs: points.iter().map(|p| p.runs).collect(),
+            pooled: pooled.clone(),
+        };
+        let name = format!("{m}{suffix}.png");
+        shoal_view::plots::render_png(&line, &out.join(&name))?;
+        written.push(name);
     }
     Ok(written)
 }
@@ -839,10 +933,11 @@ fn keep_runs(
     req: &Request,
     prepared: &[Option<Result<(Scenario, World), String>>],
     rows: &[Row],
-    keep: KeepRuns,
 ) -> Result<()> {
+    let keys: Vec<String> = req.vary.iter().map(|v| v.key.clone()).collect();
     for r in rows {
-        if keep == KeepRuns::Failed && r.success() {
+        let kept = (req.keep_runs.iter()).any(|k| k.keeps(&keys, &r.values, r.seed, r.success()));
+        if !kept {
             continue;
         }
         let Some(Ok((s, world))) = &prepared[r.point] else {
@@ -891,6 +986,12 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
                  shard count differ)",
                 d.display(),
                 metas[0].0.display()
+            );
+        }
+        if let Some(file) = metas.iter().find_map(|(_, o)| m.differing_input(o)) {
+            bail!(
+                "{}: its runs read another {file} than the other shards' (its SHA-256 differs)",
+                d.display()
             );
         }
         if let Some(other) = &seen[m.shard.k] {
@@ -976,10 +1077,12 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
         );
     }
     let rows: Vec<Row> = rows.into_iter().map(|(_, r)| r).collect();
+    let inputs = (metas.iter()).flat_map(|(_, m)| m.inputs.clone()).collect();
     let meta = Meta {
         shard: Shard::WHOLE,
         done: rows.len(),
         interrupted: false,
+        inputs,
         ..first
     };
     files::out_dir(out)?;
@@ -1011,5 +1114,68 @@ mod tests {
             "coordinator simulate 'configs/a b.toml' --set comms.drop=0.2 \
              --set 'leader.start=[1, 2]' --seed 7 --out runs/point0-seed7"
         );
+    }
+
+    /// Pooled by one key, a value's statistics are those of every run with that value,
+    /// whatever the other keys: successes counted over them, metrics over all their runs.
+    #[test]
+    fn pooling_by_a_key_counts_every_run_with_its_value() {
+        let meta = Meta {
+            scenario: "s.toml".into(),
+            sha256: String::new(),
+            set: Vec::new(),
+            vary: vec![
+                ("a".into(), vec!["1".into(), "2".into()]),
+                ("b".into(), vec!["x".into(), "y".into()]),
+            ],
+            seeds: vec![1, 2],
+            inputs: BTreeMap::new(),
+            shard: Shard::WHOLE,
+            runs: 8,
+            done: 8,
+            interrupted: false,
+        };
+        let outcome = |success: bool, sep: f64| Outcome {
+            success,
+            end: if success { "settled" } else { "max_steps" }.into(),
+            reached: true,
+            arrival_time_s: Some(10.0),
+            min_clearance_m: 5.0,
+            min_separation_m: sep,
+            ship_collisions: 0,
+            obstacle_collisions: 0,
+            final_formation_error_m: 0.1,
+            degraded_s: 0.0,
+            longest_hold_s: 0.0,
+            safe_stops: 0,
+            safety_s: 0.0,
+            messages_lost: 0,
+        };
+        let mut rows = Vec::new();
+        for (p, values) in meta.grid().into_iter().enumerate() {
+            for seed in [1, 2] {
+                // Only a = 2, b = y, seed 2 fails; separation 10 * point + seed.
+                let fail = p == 3 && seed == 2;
+                rows.push(Row {
+                    point: p,
+                    values: values.clone(),
+                    seed,
+                    outcome: Ok(outcome(!fail, 10.0 * p as f64 + seed as f64)),
+                });
+            }
+        }
+        let by_a = pool_by(&meta, &rows, 0);
+        assert_eq!(by_a.len(), 2);
+        assert_eq!((by_a[0].runs, by_a[0].successes), (4, 4));
+        assert_eq!((by_a[1].runs, by_a[1].successes), (4, 3));
+        assert_eq!(by_a[1].values["a"], "2");
+        // a = 2 is points 2 and 3: separations 21, 22, 31, 32.
+        assert_eq!(by_a[1].metrics["min_separation_m"]["mean"], 26.5);
+        assert_eq!(by_a[1].metrics["min_separation_m"]["worst"], 21.0);
+        let by_b = pool_by(&meta, &rows, 1);
+        assert_eq!((by_b[1].runs, by_b[1].successes), (4, 3));
+        assert_eq!(by_b[1].values["b"], "y");
+        // b = y is points 1 and 3: separations 11, 12, 31, 32.
+        assert_eq!(by_b[1].metrics["min_separation_m"]["mean"], 21.5);
     }
 }

@@ -1,6 +1,7 @@
 //! A sweep's figures: one metric against one varied key, its mean with a band (the
 //! success rate's 95 % Wilson interval, or a metric's ± one standard deviation) and its
-//! worst; and the success rate over two varied keys as a heat map.
+//! worst, for one key or pooled over the others; and the success rate over two varied
+//! keys as a heat map.
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -20,6 +21,8 @@ pub struct Line {
     pub worst: Option<Vec<Option<f64>>>,
     /// Runs per point, shown in the caption.
     pub runs: Vec<usize>,
+    /// The other varied keys, when each value's runs are pooled over theirs.
+    pub pooled: Option<String>,
 }
 
 impl Line {
@@ -73,13 +76,17 @@ impl Figure for Line {
             (Some(a), Some(b)) => format!("{a}-{b} runs per point"),
             _ => String::new(),
         };
+        let caption = match &self.pooled {
+            None => format!("{} against {} ({runs})", self.ylabel, self.key),
+            Some(o) => {
+                let what = self.ylabel.split(" (").next().unwrap_or_default();
+                format!("{what} against {}, pooled over {o} ({runs})", self.key)
+            }
+        };
         let mut chart = ChartBuilder::on(root)
             .margin(12)
             .margin_right(RIGHT_MARGIN)
-            .caption(
-                format!("{} against {} ({runs})", self.ylabel, self.key),
-                (FONT, 18),
-            )
+            .caption(&caption, (FONT, if caption.len() > 90 { 14 } else { 18 }))
             .x_label_area_size(44)
             .y_label_area_size(64)
             .build_cartesian_2d((x0 - xpad)..(x1 + xpad), (y0 - ypad)..(y1 + ypad))
