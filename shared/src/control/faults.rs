@@ -129,8 +129,15 @@ impl FaultPlan {
         sender: Vec2,
         receiver: Vec2,
     ) -> Option<Cause> {
-        if live.is_empty() && self.drops_nothing() {
-            return None;
+        if live.is_empty() && self.outages.is_empty() && self.range.is_none() {
+            // The common cases, judged without the rest: no faults at all, or one loss
+            // rate on every link (the same verdicts as below, in the same order).
+            let l = self.link(from, to);
+            if l.burst.is_none() {
+                let drop = l.drop;
+                let lost = drop > 0.0 && uniform(self.seed, from, to, step, Stream::Drop) < drop;
+                return lost.then_some(Cause::Random);
+            }
         }
         if live.cuts(from, to) {
             return Some(Cause::Cut);
