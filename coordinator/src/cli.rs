@@ -321,8 +321,8 @@ pub struct SweepArgs {
     /// (repeatable: a run is kept if one matches).
     #[arg(long, value_name = "failed|all|KEY=VALUE,...")]
     pub keep_runs: Vec<String>,
-    /// A metric plotted against a single varied key, besides the success rate
-    /// (repeatable; default min_separation_m, final_formation_error_m, longest_hold_s).
+    /// A metric plotted against each varied key, besides the success rate (repeatable;
+    /// default min_separation_m, final_formation_error_m, longest_hold_s).
     #[arg(long = "metric")]
     pub metrics: Vec<String>,
     /// Output directory (created if missing).

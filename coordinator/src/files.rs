@@ -69,10 +69,11 @@ pub fn parse_with(path: &Path, text: &str, sets: &[Override]) -> Result<Scenario
     })
 }
 
-/// Read `[environment] current_file`, next to the scenario file, into the scenario.
-pub fn load_current(path: &Path, scenario: &mut Scenario) -> Result<()> {
+/// Read `[environment] current_file`, next to the scenario file, into the scenario; the
+/// text read, if there is such a file.
+pub fn load_current(path: &Path, scenario: &mut Scenario) -> Result<Option<String>> {
     let Some(rel) = scenario.current_file.clone() else {
-        return Ok(());
+        return Ok(None);
     };
     let full = resolve(path, &rel);
     let text = fs::read_to_string(&full).with_context(|| {
@@ -84,7 +85,8 @@ pub fn load_current(path: &Path, scenario: &mut Scenario) -> Result<()> {
     })?;
     scenario
         .set_current_csv(&text)
-        .with_context(|| format!("invalid scenario {} ({})", path.display(), full.display()))
+        .with_context(|| format!("invalid scenario {} ({})", path.display(), full.display()))?;
+    Ok(Some(text))
 }
 
 /// A path in the scenario file, relative to the file's directory.

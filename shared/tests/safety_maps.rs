@@ -558,14 +558,34 @@ const HULLS: [(&str, &str); 4] = [
 /// keeps no guarantee between ships yet.
 #[test]
 fn on_random_maps_no_hull_touches_land() {
-    // One model a thread: the runs are independent.
+    hull_tally("hull tally", false);
+}
+
+/// The generated 20-ship V of the point tally as hulls, on the same maps, every model in
+/// still water and in the current: the same criteria as the hull tally (no hull on land
+/// or within `min_clearance`, the leader arrives; pairs and followers off S1 counted).
+/// Slow (hulls near land roll their backups out every step, 20 of them): run by hand,
+/// `cargo test --release -p shared --test safety_maps -- --ignored twenty --nocapture`;
+/// its last measured tally is in docs/safety.md.
+#[test]
+#[ignore = "slow: 96 runs of 20 hulls; run by hand in release"]
+fn on_random_maps_no_hull_of_a_twenty_ship_fleet_touches_land() {
+    hull_tally("twenty-hull tally", true);
+}
+
+/// Every hull model on the 24 maps with case 1's fleet or the 20-ship V (one model a
+/// thread: the runs are independent): prints each run and the tally, and fails on a
+/// hull on land or within `min_clearance`, or a leader that did not arrive.
+fn hull_tally(label: &str, twenty: bool) {
     let lines: Vec<Vec<(String, HullRun)>> = std::thread::scope(|scope| {
         let each: Vec<_> = HULLS
             .iter()
             .map(|&(name, model)| {
                 scope.spawn(move || {
                     (1..=24)
-                        .filter_map(|seed| hull_run(seed, &(scenario(seed, false) + model)))
+                        .filter_map(|seed| {
+                            hull_run(seed, twenty, &(scenario(seed, twenty) + model))
+                        })
                         .map(|r| (name.to_string(), r))
                         .collect()
                 })
@@ -584,7 +604,7 @@ fn on_random_maps_no_hull_touches_land() {
         }
     }
     eprintln!(
-        "hull tally: {runs} runs, {} touching land or within min_clearance, {pairs} with a pair \
+        "{label}: {runs} runs, {} touching land or within min_clearance, {pairs} with a pair \
          under min_separation, {off_s1} with a follower in open water not back in S1",
         on_land.len()
     );
@@ -592,8 +612,8 @@ fn on_random_maps_no_hull_touches_land() {
     assert!(on_land.is_empty(), "on land:\n{}", on_land.join("\n"));
 }
 
-fn hull_run(seed: u64, text: &str) -> Option<HullRun> {
-    match run_text(seed, false, text.to_string()) {
+fn hull_run(seed: u64, twenty: bool, text: &str) -> Option<HullRun> {
+    match run_text(seed, twenty, text.to_string()) {
         Run::NoPath(why) => {
             eprintln!("seed {seed:2}: no safe plan ({why})");
             None

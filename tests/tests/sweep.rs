@@ -473,8 +473,9 @@ fn keep_runs_writes_what_simulate_writes() {
     }
 }
 
-/// A shard whose runs read another current grid (or map image) than the others' is not
-/// merged: the file is named.
+/// A study whose runs read a current grid: its shards merge into the whole study byte for
+/// byte (the grid's SHA-256 in the meta, once); a shard whose runs read another grid
+/// than the others' is not merged, and both shards and the file are named.
 #[test]
 fn shards_that_read_different_input_files_are_not_merged() {
     let dir = tempfile::tempdir().unwrap();
@@ -483,9 +484,8 @@ fn shards_that_read_different_input_files_are_not_merged() {
     let csv = dir.path().join("currents-short.csv");
     let grid = std::fs::read_to_string(fixture("currents-short.csv")).unwrap();
     std::fs::write(&csv, &grid).unwrap();
-    let shard = |k: &str| {
-        let out = dir.path().join(format!("shard{}", &k[..1]));
-        let o = coordinator(&[
+    let study = |out: &Path, shard: Option<&str>| {
+        let mut args = vec![
             "sweep",
             s(&scenario),
             "--set",
@@ -494,23 +494,52 @@ fn shards_that_read_different_input_files_are_not_merged() {
             "leader.speed=1.0,1.5",
             "--seeds",
             "1,2",
-            "--shard",
-            k,
             "--no-plots",
             "--out",
-            s(&out),
-        ]);
-        ok(&o, "sweep shard");
-        out
+            s(out),
+        ];
+        if let Some(k) = shard {
+            args.extend(["--shard", k]);
+        }
+        ok(&coordinator(&args), "sweep");
     };
-    let a = shard("0/2");
+    let (whole, a, b) = (
+        dir.path().join("whole"),
+        dir.path().join("shard0"),
+        dir.path().join("shard1"),
+    );
+    study(&whole, None);
+    study(&a, Some("0/2"));
+    study(&b, Some("1/2"));
+    let merged = dir.path().join("merged");
+    ok(&merge(&merged, &[&a, &b], false), "merge");
+    for f in ["sweep.csv", "sweep.json", "sweep.meta.json"] {
+        let (x, y) = (
+            std::fs::read(whole.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+        );
+        assert!(
+            x == y,
+            "{f} differs between the whole study and its merged shards"
+        );
+    }
+    let meta = json(&whole.join("sweep.meta.json"));
+    assert_eq!(
+        meta["inputs"]
+            .as_object()
+            .map(|o| o.keys().cloned().collect::<Vec<_>>()),
+        Some(vec!["currents-short.csv".to_string()])
+    );
     std::fs::write(&csv, grid.replacen("0.25", "0.35", 1)).unwrap();
-    let b = shard("1/2");
-    let o = merge(&dir.path().join("merged"), &[&a, &b], false);
+    let changed = dir.path().join("shard1-changed");
+    study(&changed, Some("1/2"));
+    let o = merge(&dir.path().join("bad"), &[&a, &changed], false);
     assert!(!o.status.success());
     let said = String::from_utf8_lossy(&o.stderr);
     assert!(
-        said.contains("another currents-short.csv than the other shards'"),
+        said.contains("their runs read different currents-short.csv")
+            && said.contains("shard0")
+            && said.contains("shard1-changed"),
         "{said}"
     );
 }
@@ -570,38 +599,44 @@ fn keep_runs_of_chosen_points_writes_those_runs_only() {
 }
 
 /// With several varied keys, each metric is plotted against each key, pooled over the
-/// others' values (a main-effects plot); two keys also give the heat map.
+/// others' values (a main-effects plot); two keys also give the heat map, one key the
+/// plain plots.
 #[test]
-fn a_study_of_three_keys_plots_each_key_pooled_over_the_others() {
+fn studies_of_two_and_three_keys_plot_each_key_pooled_over_the_others() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = lossy(dir.path());
-    let out = dir.path().join("study");
-    let o = coordinator(&[
-        "sweep",
-        s(&scenario),
-        "--vary",
+    let all = [
         "comms.drop=0,0.4",
-        "--vary",
         "comms.hold_time=1,10",
-        "--vary",
         "comms.max_age=0.5,1",
-        "--seeds",
-        "1,2",
-        "--metric",
-        "min_separation_m",
-        "--out",
-        s(&out),
-    ]);
-    ok(&o, "sweep");
-    for key in ["comms.drop", "comms.hold_time", "comms.max_age"] {
-        for what in ["success", "min_separation_m"] {
-            let png = out.join(format!("{what}_by_{key}.png"));
-            let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
-            assert!(bytes.starts_with(b"\x89PNG"), "{}", png.display());
+    ];
+    for n in [2, 3] {
+        let out = dir.path().join(format!("study{n}"));
+        let mut args = vec!["sweep", s(&scenario)];
+        for v in &all[..n] {
+            args.extend(["--vary", v]);
         }
+        args.extend([
+            "--seeds",
+            "1,2",
+            "--metric",
+            "min_separation_m",
+            "--out",
+            s(&out),
+        ]);
+        ok(&coordinator(&args), "sweep");
+        for v in &all[..n] {
+            let key = v.split('=').next().unwrap();
+            for what in ["success", "min_separation_m"] {
+                let png = out.join(format!("{what}_by_{key}.png"));
+                let bytes =
+                    std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+                assert!(bytes.starts_with(b"\x89PNG"), "{}", png.display());
+            }
+        }
+        assert_eq!(out.join("success_heatmap.png").exists(), n == 2, "{n} keys");
+        assert!(!out.join("success.png").exists());
     }
-    assert!(!out.join("success_heatmap.png").exists());
-    assert!(!out.join("success.png").exists());
 }
 
 #[test]

@@ -1,5 +1,5 @@
-//! What a study varies: `--vary KEY=LIST|START:STOP:STEP`, `--seeds`, `--shard K/N`, and
-//! the grid of points they make.
+//! What a study varies: `--vary KEY=LIST|START:STOP:STEP`, `--seeds`, `--shard K/N`, the
+//! grid of points they make, and which of its runs `--keep-runs` writes.
 
 use anyhow::{bail, Context, Result};
 use shared::run::scenario::overrides::Override;
@@ -222,12 +222,42 @@ pub enum Keep {
     Where(Vec<(String, String)>),
 }
 
-/// Two values of a key as the same value: equal numbers (`0.10` is `0.1`), else equal
-/// texts (quotes aside).
+/// Two values of a key as the same value: as TOML values, numbers equal as numbers
+/// (`0.10` is `0.1`, `1` is `1.0`, NaN is NaN), arrays and tables element by element;
+/// texts that are not TOML values equal as texts.
 fn same(a: &str, b: &str) -> bool {
-    match (a.trim().parse::<f64>(), b.trim().parse::<f64>()) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => a.trim().trim_matches('"') == b.trim().trim_matches('"'),
+    let value = |t: &str| {
+        format!("v = {t}")
+            .parse::<toml::Table>()
+            .ok()
+            .and_then(|mut table| table.remove("v"))
+    };
+    match (value(a), value(b)) {
+        (Some(x), Some(y)) => same_value(&x, &y),
+        _ => a.trim() == b.trim(),
+    }
+}
+
+fn same_value(a: &toml::Value, b: &toml::Value) -> bool {
+    use toml::Value::{Array, Float, Integer, Table};
+    let number = |v: &toml::Value| match v {
+        Integer(i) => Some(*i as f64),
+        Float(f) => Some(*f),
+        _ => None,
+    };
+    match (a, b) {
+        (Array(x), Array(y)) => {
+            x.len() == y.len() && x.iter().zip(y).all(|(p, q)| same_value(p, q))
+        }
+        (Table(x), Table(y)) => {
+            x.len() == y.len()
+                && x.iter()
+                    .all(|(k, v)| y.get(k).is_some_and(|w| same_value(v, w)))
+        }
+        _ => match (number(a), number(b)) {
+            (Some(x), Some(y)) => x == y || (x.is_nan() && y.is_nan()),
+            _ => a == b,
+        },
     }
 }
 
@@ -250,6 +280,15 @@ impl Keep {
             if k.is_empty() || v.is_empty() {
                 bail!("--keep-runs {text:?}: {c:?} needs a key and a value");
             }
+            if conds.iter().any(|(key, _)| key == k) {
+                bail!(
+                    "--keep-runs {text:?}: {k} is given twice (every condition must hold); \
+                     repeat --keep-runs to keep either"
+                );
+            }
+            if k == "seed" && v.parse::<u64>().is_err() {
+                bail!("--keep-runs {text:?}: seed={v} is not a seed (0 to 2^64 - 1)");
+            }
             conds.push((k.to_string(), v.to_string()));
         }
         Ok(Self::Where(conds))
@@ -263,7 +302,7 @@ impl Keep {
         };
         for (k, v) in conds {
             if k == "seed" {
-                if !seeds.iter().any(|s| same(&s.to_string(), v)) {
+                if !seeds.iter().any(|s| v.parse() == Ok(*s)) {
                     bail!("--keep-runs {k}={v}: the study has no seed {v}");
                 }
                 continue;
@@ -291,7 +330,7 @@ impl Keep {
             Self::Failed => !success,
             Self::All => true,
             Self::Where(conds) => conds.iter().all(|(k, v)| match k.as_str() {
-                "seed" => same(&seed.to_string(), v),
+                "seed" => v.parse() == Ok(seed),
                 _ => (keys.iter().zip(values)).any(|(key, x)| key == k && same(x, v)),
             }),
         }
@@ -350,6 +389,14 @@ mod tests {
         assert!(err("leader.speed=2").contains("not varied"));
         assert!(err("seed=7").contains("no seed 7"));
         assert!(err("comms.drop").contains("not KEY=VALUE"));
+        assert!(err("comms.drop=0,comms.drop=0.1").contains("given twice"));
+        assert!(err("seed=1.5").contains("not a seed"));
+        // Values as TOML values: arrays element by element, NaN, strings not numbers.
+        assert!(same("[0.10, 1]", "[0.1,1.0]"));
+        assert!(same("nan", "nan"));
+        assert!(same("'a'", "\"a\""));
+        assert!(!same("\"1\"", "1"));
+        assert!(!same("[1, 2]", "[1, 2, 3]"));
     }
 
     #[test]

@@ -136,15 +136,9 @@ impl Cache {
         let text = overrides::apply(&self.text, sets)
             .with_context(|| format!("invalid scenario {}", path.display()))?;
         let mut s = files::parse_with(path, &text, sets)?;
-        files::load_current(path, &mut s)?;
-        if let Some(rel) = &s.current_file {
-            if !self.inputs.contains_key(rel) {
-                let full = files::resolve(path, rel);
-                let bytes = std::fs::read(&full).with_context(|| {
-                    format!("environment.current_file: cannot read {}", full.display())
-                })?;
-                self.inputs.insert(rel.clone(), sha256(&bytes));
-            }
+        if let Some(text) = files::load_current(path, &mut s)? {
+            let rel = s.current_file.clone().expect("a current grid was read");
+            self.inputs.insert(rel, sha256(text));
         }
         let map_key = format!("{:?}", s.map);
         let map = match self.maps.get(&map_key) {
@@ -671,41 +665,17 @@ fn why(row: &Row) -> String {
 
 /// The statistics of every point from rows sorted by point and seed.
 fn point_stats(meta: &Meta, rows: &[Row]) -> Vec<PointStats> {
-    let mut out: Vec<PointStats> = Vec::new();
     let keys = meta.keys();
+    let mut out: Vec<PointStats> = Vec::new();
     let mut at = 0;
     while at < rows.len() {
         let p = rows[at].point;
         let end = at + rows[at..].iter().take_while(|r| r.point == p).count();
-        let group = &rows[at..end];
+        let group: Vec<&Row> = rows[at..end].iter().collect();
         at = end;
-        let successes = group.iter().filter(|r| r.success()).count();
-        let errors = group.iter().filter(|r| r.outcome.is_err()).count();
-        let mut metrics = serde_json::Map::new();
-        for (name, worse) in METRICS {
-            let v: Vec<f64> = group
-                .iter()
-                .filter_map(|r| r.outcome.as_ref().ok()?.metric(name))
-                .collect();
-            metrics.insert(
-                name.into(),
-                serde_json::to_value(Spread::of(&v, worse)).expect("plain numbers"),
-            );
-        }
-        let values = keys
-            .iter()
-            .zip(&group[0].values)
-            .map(|(k, v)| (k.clone(), serde_json::Value::String(v.clone())))
-            .collect();
-        let sets: Vec<String> = meta
-            .set
-            .iter()
-            .cloned()
-            .chain(
-                keys.iter()
-                    .zip(&group[0].values)
-                    .map(|(k, v)| format!("{k}={v}")),
-            )
+        let values = &group[0].values;
+        let sets: Vec<String> = (meta.set.iter().cloned())
+            .chain(keys.iter().zip(values).map(|(k, v)| format!("{k}={v}")))
             .collect();
         let failed = group
             .iter()
@@ -716,19 +686,45 @@ fn point_stats(meta: &Meta, rows: &[Row]) -> Vec<PointStats> {
                 command: reproduce(&meta.scenario, &sets, r.seed, &run_name(p, r.seed)),
             })
             .collect();
-        out.push(PointStats {
-            point: p,
-            values,
-            runs: group.len(),
-            successes,
-            errors,
-            success_rate: successes as f64 / group.len() as f64,
-            wilson95: stats::wilson(successes, group.len()),
-            metrics,
-            failed,
-        });
+        out.push(stats_of(p, &keys, values, &group, failed));
     }
     out
+}
+
+/// The statistics of the runs `group`, point `p` with `values` of `keys`.
+fn stats_of(
+    p: usize,
+    keys: &[String],
+    values: &[String],
+    group: &[&Row],
+    failed: Vec<Failed>,
+) -> PointStats {
+    let successes = group.iter().filter(|r| r.success()).count();
+    let errors = group.iter().filter(|r| r.outcome.is_err()).count();
+    let mut metrics = serde_json::Map::new();
+    for (name, worse) in METRICS {
+        let v: Vec<f64> = group
+            .iter()
+            .filter_map(|r| r.outcome.as_ref().ok()?.metric(name))
+            .collect();
+        metrics.insert(
+            name.into(),
+            serde_json::to_value(Spread::of(&v, worse)).expect("plain numbers"),
+        );
+    }
+    PointStats {
+        point: p,
+        values: (keys.iter().zip(values))
+            .map(|(k, v)| (k.clone(), serde_json::Value::String(v.clone())))
+            .collect(),
+        runs: group.len(),
+        successes,
+        errors,
+        success_rate: successes as f64 / group.len() as f64,
+        wilson95: stats::wilson(successes, group.len()),
+        metrics,
+        failed,
+    }
 }
 
 /// Write `sweep.csv`, `sweep.json`, `sweep.meta.json` and the plots from `rows` (sorted
@@ -851,25 +847,21 @@ fn draw(
 }
 
 /// The statistics of the study's rows grouped by the value of varied key `i` alone,
-/// pooled over the other keys' values (the value's index as the point).
+/// pooled over the other keys' values (the value's index as the point; no failed runs
+/// listed: the plots do not show them).
 fn pool_by(meta: &Meta, rows: &[Row], i: usize) -> Vec<PointStats> {
     let (key, values) = &meta.vary[i];
-    let index = |v: &String| values.iter().position(|x| x == v).unwrap_or(usize::MAX);
-    let mut pooled: Vec<Row> = rows
-        .iter()
-        .map(|r| Row {
-            point: index(&r.values[i]),
-            values: vec![r.values[i].clone()],
-            ..r.clone()
-        })
-        .collect();
-    // Stable: within a value, the rows keep the study's order of points and seeds.
-    pooled.sort_by_key(|r| r.point);
-    let one = Meta {
-        vary: vec![(key.clone(), values.clone())],
-        ..meta.clone()
-    };
-    point_stats(&one, &pooled)
+    let mut groups: Vec<Vec<&Row>> = vec![Vec::new(); values.len()];
+    for r in rows {
+        if let Some(v) = values.iter().position(|x| *x == r.values[i]) {
+            groups[v].push(r);
+        }
+    }
+    let keys = [key.clone()];
+    (groups.iter().enumerate())
+        .filter(|(_, g)| !g.is_empty())
+        .map(|(v, g)| stats_of(v, &keys, std::slice::from_ref(&values[v]), g, Vec::new()))
+        .collect()
 }
 
 /// The success rate and `metrics` against `key`, one plot each: `success.png` and
@@ -988,9 +980,11 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, plots: bool, metrics: &[String]) 
                 metas[0].0.display()
             );
         }
-        if let Some(file) = metas.iter().find_map(|(_, o)| m.differing_input(o)) {
+        let differs = (metas.iter()).find_map(|(od, o)| Some((od, m.differing_input(o)?)));
+        if let Some((od, file)) = differs {
             bail!(
-                "{}: its runs read another {file} than the other shards' (its SHA-256 differs)",
+                "{} and {}: their runs read different {file} (its SHA-256 differs)",
+                od.display(),
                 d.display()
             );
         }
@@ -1114,6 +1108,19 @@ mod tests {
             "coordinator simulate 'configs/a b.toml' --set comms.drop=0.2 \
              --set 'leader.start=[1, 2]' --seed 7 --out runs/point0-seed7"
         );
+    }
+
+    /// A meta written before the input files' hashes were recorded still reads, with
+    /// none.
+    #[test]
+    fn a_meta_without_input_hashes_still_reads() {
+        let meta: Meta = serde_json::from_str(
+            r#"{"scenario": "s.toml", "sha256": "ab", "set": [], "vary": [["a", ["1"]]],
+                "seeds": [1], "shard": {"k": 0, "n": 1}, "runs": 1, "done": 1,
+                "interrupted": false}"#,
+        )
+        .unwrap();
+        assert!(meta.inputs.is_empty());
     }
 
     /// Pooled by one key, a value's statistics are those of every run with that value,

@@ -129,15 +129,13 @@ impl FaultPlan {
         sender: Vec2,
         receiver: Vec2,
     ) -> Option<Cause> {
-        if live.is_empty() && self.outages.is_empty() && self.range.is_none() {
-            // The common cases, judged without the rest: no faults at all, or one loss
-            // rate on every link (the same verdicts as below, in the same order).
-            let l = self.link(from, to);
-            if l.burst.is_none() {
-                let drop = l.drop;
-                let lost = drop > 0.0 && uniform(self.seed, from, to, step, Stream::Drop) < drop;
-                return lost.then_some(Cause::Random);
-            }
+        let l = self.link(from, to);
+        if live.is_empty() && self.outages.is_empty() && self.range.is_none() && l.burst.is_none() {
+            // The common case, judged without the checks that cannot apply (no live
+            // fault, outage, range or burst): the link's loss rate alone, the same verdict
+            // as below.
+            let lost = l.drop > 0.0 && uniform(self.seed, from, to, step, Stream::Drop) < l.drop;
+            return lost.then_some(Cause::Random);
         }
         if live.cuts(from, to) {
             return Some(Cause::Cut);
@@ -152,7 +150,6 @@ impl FaultPlan {
         if self.range.is_some_and(|r| (sender - receiver).norm() > r) {
             return Some(Cause::Range);
         }
-        let l = self.link(from, to);
         if let Some(ge) = &l.burst {
             let bad = chain.state_at(self.seed, from, to, step, ge);
             let loss = if bad { ge.loss_bad } else { ge.loss_good };
@@ -515,6 +512,122 @@ mod tests {
         );
         live.apply(FaultCommand::RestoreAll);
         assert_eq!(live, LiveFaults::default());
+    }
+
+    /// `judge` with every check in order and no shortcut, as it was written before the
+    /// shortcut for the common case.
+    #[allow(clippy::too_many_arguments)]
+    fn judge_in_full(
+        plan: &FaultPlan,
+        live: &LiveFaults,
+        chain: &mut BurstChain,
+        (from, to): (ShipId, ShipId),
+        step: u64,
+        t: f64,
+        sender: Vec2,
+        receiver: Vec2,
+    ) -> Option<Cause> {
+        if live.is_empty() && plan.drops_nothing() {
+            return None;
+        }
+        if live.cuts(from, to) {
+            return Some(Cause::Cut);
+        }
+        if (plan.outages.iter()).any(|o| o.scope.covers(from, to) && t >= o.from && t < o.to) {
+            return Some(Cause::Outage);
+        }
+        if plan.range.is_some_and(|r| (sender - receiver).norm() > r) {
+            return Some(Cause::Range);
+        }
+        let l = plan.link(from, to);
+        if let Some(ge) = &l.burst {
+            let bad = chain.state_at(plan.seed, from, to, step, ge);
+            let loss = if bad { ge.loss_bad } else { ge.loss_good };
+            if uniform(plan.seed, from, to, step, Stream::BurstLoss) < loss {
+                return Some(Cause::Burst);
+            }
+        }
+        let drop = live.drop.unwrap_or(l.drop);
+        if drop > 0.0 && uniform(plan.seed, from, to, step, Stream::Drop) < drop {
+            return Some(Cause::Random);
+        }
+        None
+    }
+
+    /// The shortcut for plans without live faults, outages, range or bursts gives every
+    /// message the verdict the full checks give, on plans with and without each of them.
+    #[test]
+    fn the_shortcut_judges_every_message_as_the_full_checks_do() {
+        let burst = GilbertElliott {
+            p_enter: 0.05,
+            p_leave: 0.3,
+            loss_good: 0.05,
+            loss_bad: 0.9,
+        };
+        let drop = |p: f64| LinkFaults {
+            drop: p,
+            ..LinkFaults::default()
+        };
+        let mut plans = Vec::new();
+        for default in [
+            drop(0.0),
+            drop(0.2),
+            LinkFaults {
+                burst: Some(burst),
+                ..drop(0.1)
+            },
+        ] {
+            for links in [
+                vec![],
+                vec![((1, 2), drop(0.5))],
+                vec![(
+                    (2, 1),
+                    LinkFaults {
+                        burst: Some(burst),
+                        ..drop(0.0)
+                    },
+                )],
+            ] {
+                let mut p = FaultPlan::none(11);
+                p.default = default;
+                p.links = links;
+                plans.push(p.clone());
+                p.outages.push(Outage {
+                    scope: Scope::Ship(3),
+                    from: 10.0,
+                    to: 20.0,
+                });
+                plans.push(p.clone());
+                p.outages.clear();
+                p.range = Some(30.0);
+                plans.push(p);
+            }
+        }
+        let mut lives = vec![
+            LiveFaults::default(),
+            LiveFaults::default(),
+            LiveFaults::default(),
+        ];
+        lives[1].apply(FaultCommand::Cut { from: 2, to: 3 });
+        lives[2].drop = Some(0.4);
+        let mut judged = 0;
+        for plan in &plans {
+            for live in &lives {
+                for link in [(1, 2), (2, 1), (2, 3), (3, 1)] {
+                    let (mut a, mut b) = (BurstChain::default(), BurstChain::default());
+                    for k in 0..600 {
+                        let t = k as f64 * 0.05;
+                        let far = Vec2::new(k as f64 * 0.1, 0.0);
+                        let (s, r) = (Vec2::zeros(), far);
+                        let quick = plan.judge(live, &mut a, link.0, link.1, k, t, s, r);
+                        let full = judge_in_full(plan, live, &mut b, link, k, t, s, r);
+                        assert_eq!(quick, full, "{plan:?} {live:?} {link:?} step {k}");
+                        judged += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(judged, plans.len() * 3 * 4 * 600);
     }
 
     #[test]

@@ -71,9 +71,14 @@ impl Figure for Line {
         });
         let (y0, y1) = if y0.is_finite() { (y0, y1) } else { (0.0, 1.0) };
         let ypad = ((y1 - y0) * 0.08).max(0.05);
+        let per = if self.pooled.is_some() {
+            "value"
+        } else {
+            "point"
+        };
         let runs = match (self.runs.iter().min(), self.runs.iter().max()) {
-            (Some(a), Some(b)) if a == b => format!("{a} runs per point"),
-            (Some(a), Some(b)) => format!("{a}-{b} runs per point"),
+            (Some(a), Some(b)) if a == b => format!("{a} runs per {per}"),
+            (Some(a), Some(b)) => format!("{a}-{b} runs per {per}"),
             _ => String::new(),
         };
         let caption = match &self.pooled {
@@ -86,7 +91,10 @@ impl Figure for Line {
         let mut chart = ChartBuilder::on(root)
             .margin(12)
             .margin_right(RIGHT_MARGIN)
-            .caption(&caption, (FONT, if caption.len() > 90 { 14 } else { 18 }))
+            .caption(
+                &caption,
+                (FONT, if caption.chars().count() > 90 { 14 } else { 18 }),
+            )
             .x_label_area_size(44)
             .y_label_area_size(64)
             .build_cartesian_2d((x0 - xpad)..(x1 + xpad), (y0 - ypad)..(y1 + ypad))
