@@ -138,7 +138,8 @@ impl Cache {
         let mut s = files::parse_with(path, &text, sets)?;
         if let Some(text) = files::load_current(path, &mut s)? {
             let rel = s.current_file.clone().expect("a current grid was read");
-            self.inputs.insert(rel, sha256(text));
+            // Hashed once a study: every point reads the same file.
+            self.inputs.entry(rel).or_insert_with(|| sha256(text));
         }
         let map_key = format!("{:?}", s.map);
         let map = match self.maps.get(&map_key) {
