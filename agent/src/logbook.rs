@@ -83,6 +83,7 @@ impl Logbook {
         map: &GridMap,
         resume: bool,
         kinetic: bool,
+        georef: Option<shared::geometry::chart::Georef>,
     ) -> Result<Self> {
         std::fs::create_dir_all(dir).with_context(|| {
             format!(
@@ -96,7 +97,7 @@ impl Logbook {
         };
         write("scenario.toml", scenario_text.as_bytes())?;
         write("map.png", &map.to_png())?;
-        let rows = telemetry::Writer::with_capacity(kinetic, 256);
+        let rows = telemetry::Writer::with_capacity(kinetic, 256).with_georef(georef);
         let telemetry = Out::open(dir.join("telemetry.csv"), resume, Some(rows.header()))?;
         let events = Out::open(dir.join("events.jsonl"), resume, None)?;
         let links = Out::open(dir.join("links.csv"), resume, Some(LINKS_HEADER))?;

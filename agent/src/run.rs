@@ -230,7 +230,15 @@ fn open_logbook(
         counters: None,
     };
     let kinetic = scenario.kinetic();
-    let book = Logbook::create(&dir, meta, text, &world.map, args.rejoin, kinetic)?;
+    let book = Logbook::create(
+        &dir,
+        meta,
+        text,
+        &world.map,
+        args.rejoin,
+        kinetic,
+        scenario.map.georef(),
+    )?;
     // The record keeps the current grid beside its scenario, as the run used it.
     if let Some(rel) = &scenario.current_file {
         let from = args.scenario.parent().unwrap_or(Path::new(".")).join(rel);

@@ -28,23 +28,33 @@ pub fn load_with(path: &Path, sets: &[Override]) -> Result<Loaded> {
     let text = read_with(path, sets)?;
     let mut scenario = parse_with(path, &text, sets)?;
     load_current(path, &mut scenario)?;
-    let image = match &scenario.map {
-        MapSpec::Image { path: rel, .. } => {
+    let image = match map_file(&scenario.map) {
+        Some((key, rel)) => {
             let full = resolve(path, rel);
             Some(fs::read(&full).with_context(|| {
                 format!(
-                    "invalid scenario {}: map.image: cannot read {}",
+                    "invalid scenario {}: {key}: cannot read {}",
                     path.display(),
                     full.display()
                 )
             })?)
         }
-        MapSpec::Obstacles { .. } => None,
+        None => None,
     };
     let map = scenario
         .build_map(image.as_deref())
         .with_context(|| format!("invalid scenario {}", path.display()))?;
     Ok(Loaded { scenario, map })
+}
+
+/// The file a map is built from, with its key (`map.image` or `map.chart`), relative to
+/// the scenario file; `None` for a map drawn from obstacles.
+pub fn map_file(map: &MapSpec) -> Option<(&'static str, &str)> {
+    match map {
+        MapSpec::Image { path, .. } => Some(("map.image", path)),
+        MapSpec::Chart { path, .. } => Some(("map.chart", path)),
+        MapSpec::Obstacles { .. } => None,
+    }
 }
 
 /// The scenario file's text with `sets` applied.
@@ -249,10 +259,15 @@ pub fn say_plan(world: &shared::run::world::World) {
     }
 }
 
-/// `path.csv`: the leader's timed path at every step, `t,x,y,vx,vy`.
+/// `path.csv`: the leader's timed path at every step, `t,x,y,vx,vy` (and `lat,lon` on a
+/// chart's map).
 pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
     let timed = &world.path.timed;
-    let mut text = String::from("t,x,y,vx,vy\n");
+    let geo = crate::geo::columns(s);
+    let mut text = String::from(match geo {
+        Some(_) => "t,x,y,vx,vy,lat,lon\n",
+        None => "t,x,y,vx,vy\n",
+    });
     let steps = (timed.duration() / s.dt).ceil() as u64 + 1;
     // One cursor along the path for every step, each position kept for the next step's
     // velocity: the same states as `leader_state` at each step on its own.
@@ -275,6 +290,9 @@ pub fn write_path_csv(out: &Path, s: &Scenario, world: &World) -> Result<()> {
                 text.push(',');
             }
             shared::protocol::decimal::push_f64(&mut text, v);
+        }
+        if let Some(geo) = &geo {
+            geo(&mut text, st.pos);
         }
         text.push('\n');
     }

@@ -9,6 +9,7 @@ mod cli;
 mod compose;
 mod files;
 mod generate;
+mod geo;
 mod launch;
 mod merge;
 mod net;

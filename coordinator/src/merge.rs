@@ -11,6 +11,7 @@ use anyhow::{bail, Context, Result};
 use serde::Serialize;
 use shared::control::graph::ShipId;
 use shared::control::ship::ShipState;
+use shared::geometry::map::GridMap;
 use shared::protocol::events::Record;
 use shared::protocol::record::ShipMeta;
 use shared::protocol::telemetry;
@@ -87,7 +88,8 @@ pub fn write_telemetry(
 ) -> Result<(Summary, Option<u64>, Option<EndRule>)> {
     let tmp = path.with_extension("csv.part");
     let mut out = Output::create(tmp.clone())?;
-    let mut writer = telemetry::Writer::with_capacity(s.kinetic(), 1 << 16);
+    let mut writer =
+        telemetry::Writer::with_capacity(s.kinetic(), 1 << 16).with_georef(s.map.georef());
     out.write(writer.header_line())?;
     let mut monitor = Monitor::new(s, &world.path.timed);
     let (mut step, mut last) = (Vec::new(), None);
@@ -180,19 +182,18 @@ fn scenario_of(first: &Path, explicit: Option<&Path>) -> Result<(Scenario, World
                 s.set_current_csv(&csv)
                     .with_context(|| format!("invalid {}", csv_path.display()))?;
             }
-            let image = match &s.map {
-                MapSpec::Image { .. } => {
-                    let png = first.join("map.png");
-                    Some(
-                        std::fs::read(&png)
-                            .with_context(|| format!("cannot read {}", png.display()))?,
-                    )
+            let png = first.join("map.png");
+            let read_png =
+                || std::fs::read(&png).with_context(|| format!("cannot read {}", png.display()));
+            let map = match &s.map {
+                MapSpec::Image { .. } => s.build_map(Some(&read_png()?)).map_err(Into::into),
+                // The ship's record holds the chart's grid as it was rasterised.
+                MapSpec::Chart { resolution, .. } => {
+                    GridMap::from_image_bytes(&read_png()?, *resolution).map_err(Into::into)
                 }
-                MapSpec::Obstacles { .. } => None,
-            };
-            let map = s
-                .build_map(image.as_deref())
-                .with_context(|| format!("invalid scenario {}", path.display()))?;
+                MapSpec::Obstacles { .. } => s.build_map(None).map_err(anyhow::Error::from),
+            }
+            .with_context(|| format!("invalid scenario {}", path.display()))?;
             (s, map)
         }
     };
@@ -338,6 +339,7 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: b
     };
     files::write_json(out.join("summary.json"), &summary)?;
     shoal_view::write(out, &s, &world, plots)?;
+    crate::geo::write_run(out, &s, &world)?;
     let (run, steps) = (&summary.run, summary.base.steps + 1);
     shoal_io::say!(
         "{run}: merged {} ship records, {steps} steps ({}), {} events -> {}",

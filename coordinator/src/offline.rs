@@ -183,6 +183,8 @@ pub fn write_simulation(
     // happens here (their files are complete or their error is told).
     let (data, events, links, writers) = sink.close();
     let rest = (|| {
+        crate::geo::write_tracks(out, s, world, &data)?;
+        crate::geo::write_mission(out, s, world)?;
         for (name, text) in [("events.jsonl", &events), ("links.csv", &links)] {
             let p = out.join(name);
             std::fs::write(&p, text).with_context(|| format!("cannot write {}", p.display()))?;
@@ -195,6 +197,9 @@ pub fn write_simulation(
     let mcap = writers.wait();
     let mut written = vec![mcap?];
     written.extend(rest?);
+    if s.map.georef().is_some() {
+        written.extend([out.join("tracks.geojson"), out.join("mission.waypoints")]);
+    }
     summary.wall_time_s = started.elapsed().as_secs_f64();
     files::write_json(out.join("summary.json"), &summary)?;
     if say {
@@ -209,13 +214,23 @@ fn plan_cmd(path: &Path, out: &Path, plots: bool) -> Result<()> {
     let (s, world) = prepare(path, &FaultArgs::default())?;
     files::out_dir(out)?;
     files::write_path_csv(out, &s, &world)?;
+    crate::geo::write_mission(out, &s, &world)?;
     for (name, pts) in [
         ("raw_path.csv", &world.path.raw),
         ("waypoints.csv", &world.path.waypoints),
     ] {
-        let mut text = String::from("x,y\n");
+        let geo = crate::geo::columns(&s);
+        let mut text = String::from(if geo.is_some() {
+            "x,y,lat,lon\n"
+        } else {
+            "x,y\n"
+        });
         for p in pts.iter() {
-            let _ = writeln!(text, "{:?},{:?}", p.x, p.y);
+            let _ = write!(text, "{:?},{:?}", p.x, p.y);
+            if let Some(geo) = &geo {
+                geo(&mut text, *p);
+            }
+            text.push('\n');
         }
         std::fs::write(out.join(name), text)
             .with_context(|| format!("cannot write {}", out.join(name).display()))?;
@@ -268,6 +283,14 @@ fn check_cmd(path: &Path) -> Result<()> {
     );
     match &s.map {
         MapSpec::Image { path: p, .. } => println!("map: image {p}"),
+        MapSpec::Chart { path: p, bbox, .. } => {
+            let scale = s.map.georef().map_or(0.0, |g| g.scale_error());
+            println!(
+                "map: chart {p}, bbox [{}, {}, {}, {}] (lon/lat), transverse Mercator \
+                 centred on it, scale error at most {:.1e}",
+                bbox.west, bbox.south, bbox.east, bbox.north, scale
+            )
+        }
         MapSpec::Obstacles { obstacles, .. } => {
             println!("map: {} vector obstacles", obstacles.len())
         }

@@ -60,7 +60,8 @@ impl Sink {
     /// Start writing `telemetry.csv` and `telemetry.mcap` in `out`.
     pub fn start(out: &Path, s: &Scenario, world: &World) -> Result<Self> {
         let mut csv = Output::create(out.join("telemetry.csv"))?;
-        let rows = telemetry::Writer::with_capacity(s.kinetic(), 1 << 17);
+        let rows =
+            telemetry::Writer::with_capacity(s.kinetic(), 1 << 17).with_georef(s.map.georef());
         csv.write(rows.header_line())?;
         let (csv_tx, csv_rx) = sync_channel::<Block>(IN_FLIGHT);
         let csv = spawn("csv writer", move || write_csv(csv, rows, csv_rx))?;

@@ -239,6 +239,26 @@ fn seeds() -> Vec<(&'static str, String, Vec<u8>)> {
         b"x,y,u,v\n0,0,0.1,0\n10,0,0.2,0\n0,10,0.1,0.1\n10,10,0,0\n".to_vec(),
     ));
     out.push((
+        "scenario",
+        "chart-islands.toml".into(),
+        std::fs::read(root.join("tests/fixtures/chart/islands.toml")).unwrap(),
+    ));
+    out.push((
+        "chart",
+        "islands.geojson".into(),
+        std::fs::read(root.join("tests/fixtures/chart/islands.geojson")).unwrap(),
+    ));
+    out.push((
+        "chart",
+        "geometry.geojson".into(),
+        br#"{"type":"MultiPolygon","coordinates":[[[[10.31,63.433],[10.32,63.433],[10.32,63.437],[10.31,63.433]],[[10.314,63.4335],[10.316,63.4335],[10.316,63.434],[10.314,63.4335]]]]}"#.to_vec(),
+    ));
+    out.push((
+        "chart",
+        "feature.geojson".into(),
+        br#"{"type":"Feature","id":3,"properties":{"name":"skerry"},"geometry":{"type":"Polygon","coordinates":[[[10.2,63.42],[10.305,63.42],[10.305,63.435],[10.2,63.42]]]}}"#.to_vec(),
+    ));
+    out.push((
         "current_csv",
         "header-only.csv".into(),
         b"x,y,u,v\n".to_vec(),

@@ -34,6 +34,8 @@ pub enum Tool {
     Netns,
     /// `script` (util-linux), which gives a child a terminal.
     Tty,
+    /// Python's `pymavlink`, whose `mavwp` reads the mission files.
+    Mavlink,
 }
 
 impl Tool {
@@ -47,6 +49,7 @@ impl Tool {
             Tool::Openssl => "SHOAL_OPENSSL",
             Tool::Netns => "SHOAL_NETNS",
             Tool::Tty => "SHOAL_TTY",
+            Tool::Mavlink => "SHOAL_MAVLINK",
         }
     }
 
@@ -94,6 +97,8 @@ impl Tool {
             Tool::Netns => None,
             Tool::Tty => (!runs("script", &["--version"]))
                 .then(|| "`script` is missing to give the run a terminal (util-linux)".into()),
+            Tool::Mavlink => (!runs("python3", &["-c", "from pymavlink import mavwp"]))
+                .then(|| "Python's pymavlink is missing (pip install pymavlink==2.4.50)".into()),
         }
     }
 }

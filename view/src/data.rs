@@ -22,15 +22,23 @@ pub fn read_rows(path: &Path) -> Result<Rows> {
     let f = File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
     let path = path.to_path_buf();
     let mut lines = BufReader::new(f).lines().enumerate();
-    match lines.next() {
-        Some((_, Ok(h))) if h == telemetry::HEADER || h == telemetry::KINETIC_HEADER => {}
-        Some((_, Ok(h))) => bail!("{}: not a telemetry file (header {h:?})", path.display()),
+    let geo = match lines.next() {
+        Some((_, Ok(h))) => {
+            let (base, geo) = match h.strip_suffix(telemetry::GEO_COLUMNS) {
+                Some(base) => (base, true),
+                None => (h.as_str(), false),
+            };
+            if base != telemetry::HEADER && base != telemetry::KINETIC_HEADER {
+                bail!("{}: not a telemetry file (header {h:?})", path.display());
+            }
+            geo
+        }
         Some((_, Err(e))) => bail!("cannot read {}: {e}", path.display()),
         None => return Ok(Box::new(std::iter::empty())),
-    }
+    };
     Ok(Box::new(lines.map(move |(i, line)| {
         let line = line.with_context(|| format!("cannot read {}", path.display()))?;
-        telemetry::parse_row(&line)
+        telemetry::parse_row_with(&line, geo)
             .map_err(|e| anyhow::anyhow!("{} line {}: {e}", path.display(), i + 1))
     })))
 }

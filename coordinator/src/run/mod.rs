@@ -75,7 +75,7 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     let s = &setup.s;
     let expected = ((setup.world.path.timed.duration() + 10.0) / s.dt).ceil() as u64;
     let mut sinks = Sinks {
-        rec: Records::new(&args.out, s.kinetic()),
+        rec: Records::new(&args.out, s.kinetic(), s.map.georef()),
         live,
         progress: Progress::new(expected, s.max_steps, s.ships()),
     };
@@ -99,7 +99,9 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     files::write_json(args.out.join("summary.json"), &report)?;
     let written = if book.started() {
         shoal_view::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
-        shoal_view::write(&args.out, s, &setup.world, !args.no_plots)?
+        let mut written = shoal_view::write(&args.out, s, &setup.world, !args.no_plots)?;
+        written.extend(crate::geo::write_run(&args.out, s, &setup.world)?);
+        written
     } else {
         Vec::new()
     };
@@ -366,11 +368,11 @@ struct Records {
 }
 
 impl Records {
-    fn new(out: &Path, kinetic: bool) -> Self {
+    fn new(out: &Path, kinetic: bool, georef: Option<shared::geometry::chart::Georef>) -> Self {
         Self {
             out: out.to_path_buf(),
             files: None,
-            rows: telemetry::Writer::with_capacity(kinetic, 1 << 16),
+            rows: telemetry::Writer::with_capacity(kinetic, 1 << 16).with_georef(georef),
             last_flush: Instant::now(),
         }
     }

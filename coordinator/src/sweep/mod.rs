@@ -21,7 +21,7 @@ use shared::geometry::field::Fields;
 use shared::geometry::map::GridMap;
 use shared::planning::planner::{plan, PlannedPath};
 use shared::run::scenario::overrides::{self, Override};
-use shared::run::scenario::{MapSpec, Scenario};
+use shared::run::scenario::Scenario;
 use shared::run::sim::{simulate_observed, Observer};
 use shared::run::world::World;
 
@@ -145,20 +145,20 @@ impl Cache {
         let map = match self.maps.get(&map_key) {
             Some(m) => m.clone(),
             None => {
-                let image = match &s.map {
-                    MapSpec::Image { path: rel, .. } => {
+                let image = match files::map_file(&s.map) {
+                    Some((what, rel)) => {
                         let full = files::resolve(path, rel);
                         let key = full.display().to_string();
                         if !self.images.contains_key(&key) {
                             let bytes = std::fs::read(&full).with_context(|| {
-                                format!("map.image: cannot read {}", full.display())
+                                format!("{what}: cannot read {}", full.display())
                             })?;
-                            self.inputs.insert(rel.clone(), sha256(&bytes));
+                            self.inputs.insert(rel.to_string(), sha256(&bytes));
                             self.images.insert(key.clone(), bytes);
                         }
                         Some(self.images[&key].as_slice())
                     }
-                    MapSpec::Obstacles { .. } => None,
+                    None => None,
                 };
                 let m = Arc::new(s.build_map(image).context("invalid scenario")?);
                 self.maps.insert(map_key.clone(), m.clone());

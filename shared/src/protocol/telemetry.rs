@@ -5,6 +5,7 @@
 //! Floats use Rust's shortest round-trip form (`{:?}`, printed fast by [`crate::protocol::decimal`]),
 //! so a parsed value is the exact f64.
 
+use crate::geometry::chart::Georef;
 use crate::geometry::map::Vec2;
 use crate::protocol::decimal::{push_f64, push_u64};
 use serde::{Deserialize, Serialize};
@@ -29,6 +30,10 @@ pub const HEADER: &str = point_columns!();
 /// (it has no heading, and its files stay as they were).
 pub const KINETIC_HEADER: &str = concat!(point_columns!(), ",psi,r");
 
+/// On a map from a chart, two more columns at the end: the ship's `lat` and `lon`
+/// (degrees, WGS 84) of its `x, y`. Other maps keep the header as it was.
+pub const GEO_COLUMNS: &str = ",lat,lon";
+
 /// A state's eight motion columns in the header's order: `x, y, vx, vy, dx, dy, ddx, ddy`.
 pub fn motion_columns(s: &ShipState) -> [f64; 8] {
     [
@@ -51,6 +56,8 @@ pub fn motion_columns(s: &ShipState) -> [f64; 8] {
 pub struct Writer {
     /// Rows with `psi` and `r`.
     kinetic: bool,
+    /// Rows with `lat` and `lon`, on a map from a chart.
+    georef: Option<Georef>,
     text: String,
 }
 
@@ -64,8 +71,16 @@ impl Writer {
     pub fn with_capacity(kinetic: bool, bytes: usize) -> Self {
         Self {
             kinetic,
+            georef: None,
             text: String::with_capacity(bytes),
         }
+    }
+
+    /// The same writer with `lat` and `lon` columns when `georef` is given (a map from a
+    /// chart).
+    pub fn with_georef(mut self, georef: Option<Georef>) -> Self {
+        self.georef = georef;
+        self
     }
 
     /// Whether the rows carry `psi` and `r`.
@@ -73,21 +88,20 @@ impl Writer {
         self.kinetic
     }
 
-    /// The header (without newline): [`KINETIC_HEADER`] or [`HEADER`].
+    /// The header (without newline): [`KINETIC_HEADER`] or [`HEADER`], and
+    /// [`GEO_COLUMNS`] on a chart's map.
     pub fn header(&self) -> &'static str {
-        if self.kinetic {
-            KINETIC_HEADER
-        } else {
-            HEADER
-        }
+        let line = self.header_line();
+        &line[..line.len() - 1]
     }
 
     /// The header as the file's first line, with its newline.
     pub fn header_line(&self) -> &'static str {
-        if self.kinetic {
-            concat!(point_columns!(), ",psi,r\n")
-        } else {
-            concat!(point_columns!(), "\n")
+        match (self.kinetic, self.georef.is_some()) {
+            (true, false) => concat!(point_columns!(), ",psi,r\n"),
+            (false, false) => concat!(point_columns!(), "\n"),
+            (true, true) => concat!(point_columns!(), ",psi,r,lat,lon\n"),
+            (false, true) => concat!(point_columns!(), ",lat,lon\n"),
         }
     }
 
@@ -112,6 +126,15 @@ impl Writer {
             push_f64(out, s.psi);
             out.push(',');
             push_f64(out, s.r);
+        }
+        if let Some(g) = &self.georef {
+            // A position the projection cannot take back (none on the map) is written
+            // as NaN rather than dropping the row.
+            let (lon, lat) = g.to_lonlat(s.pos).unwrap_or((f64::NAN, f64::NAN));
+            out.push(',');
+            push_f64(out, lat);
+            out.push(',');
+            push_f64(out, lon);
         }
         out.push('\n');
     }
@@ -140,10 +163,29 @@ impl Writer {
 
 /// Read a row back (without its newline): the exact state [`Writer::row`] wrote.
 pub fn parse_row(line: &str) -> Result<ShipState, String> {
-    let f: Vec<&str> = line.split(',').collect();
+    parse_row_with(line, false)
+}
+
+/// [`parse_row`] of a file whose header ends in [`GEO_COLUMNS`] when `geo`: its last two
+/// fields (`lat`, `lon`, derived from `x, y`) are checked to be numbers and left out.
+pub fn parse_row_with(line: &str, geo: bool) -> Result<ShipState, String> {
+    let mut f: Vec<&str> = line.split(',').collect();
+    if geo {
+        if f.len() < 2 {
+            return Err(format!(
+                "expected lat and lon at the end, got {} fields",
+                f.len()
+            ));
+        }
+        for v in f.split_off(f.len() - 2) {
+            v.parse::<f64>()
+                .map_err(|_| format!("lat or lon ({v:?}) is not a number"))?;
+        }
+    }
     if f.len() != 13 && f.len() != 15 {
         return Err(format!(
-            "expected 13 fields (15 with psi and r), got {}",
+            "expected 13 fields (15 with psi and r){}, got {}",
+            if geo { " before lat and lon" } else { "" },
             f.len()
         ));
     }

@@ -6,6 +6,7 @@
 
 use crate::control::dynamics::current::CurrentGrid;
 use crate::control::faults::FaultCommand;
+use crate::geometry::chart::{chart_map, Bbox, Georef};
 use crate::geometry::map::GridMap;
 use crate::protocol::wire::{self, ControlMsg, EventMsg, RecordQuery, StatusMsg, COORDINATOR};
 use crate::run::scenario::overrides::{self, Override};
@@ -18,13 +19,14 @@ pub const RUN: &str = "fuzz";
 pub type Body = fn(&[u8]);
 
 /// Every target: its name (the directory of its corpus) and its body.
-pub const TARGETS: [(&str, Body); 6] = [
+pub const TARGETS: [(&str, Body); 7] = [
     ("wire", wire),
     ("record", record),
     ("scenario", scenario),
     ("map_image", map_image),
     ("fault_command", fault_command),
     ("current_csv", current_csv),
+    ("chart", chart),
 ];
 
 /// The wire decoders a ship or the coordinator runs on what the network brings; the
@@ -130,4 +132,15 @@ pub fn current_csv(data: &[u8]) {
         return;
     };
     let _ = CurrentGrid::from_csv(text);
+}
+
+/// `[map] chart`: a GeoJSON chart of land over a 1.5 km x 1.1 km bbox at 10 m a cell: a
+/// map on the bbox's grid, or an error.
+pub fn chart(data: &[u8]) {
+    let bbox = Bbox::new([10.30, 63.43, 10.33, 63.44]).expect("a valid bbox");
+    if let Ok(c) = chart_map(data, bbox, 10.0) {
+        let (rows, cols) = Georef::new(bbox).unwrap().grid(10.0).unwrap();
+        assert_eq!((c.map.rows(), c.map.cols()), (rows, cols));
+        assert!(c.map.land().count() > 0, "outside the bbox is land");
+    }
 }

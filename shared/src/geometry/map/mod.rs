@@ -300,6 +300,32 @@ impl GridMap {
         Self::from_mask(rows, cols, resolution, land)
     }
 
+    /// Build a `rows` x `cols` map whose land is the union of `polygons`, each a list of
+    /// rings in world metres (an outer ring and its holes, any order and winding: even-odd
+    /// over one polygon's rings), a cell being land when its centre is inside.
+    pub fn from_rings(
+        rows: usize,
+        cols: usize,
+        resolution: f64,
+        polygons: &[Vec<Vec<Vec2>>],
+    ) -> Result<Self, MapError> {
+        if !(resolution.is_finite() && resolution > 0.0) {
+            return Err(MapError::BadResolution(resolution));
+        }
+        if rows == 0 || cols == 0 {
+            return Err(MapError::Empty);
+        }
+        if rows.saturating_mul(cols) > MAX_CELLS {
+            return Err(MapError::TooLarge {
+                rows,
+                cols,
+                max: MAX_CELLS,
+            });
+        }
+        let land = raster::rasterise_rings(rows, cols, resolution, polygons);
+        Self::from_mask(rows, cols, resolution, land)
+    }
+
     pub fn rows(&self) -> usize {
         self.rows
     }

@@ -1,7 +1,7 @@
 //! Vector obstacles to a land mask, row by row: each obstacle's runs of cells on a row
 //! come from its crossings of the row's centre line, exactly as the per-cell test.
 
-use super::{cell_centre, Obstacle};
+use super::{cell_centre, Obstacle, Vec2};
 use crate::geometry::mask::LandMask;
 
 /// The land mask of `obstacles`, row by row: each obstacle's runs of cells on a row are
@@ -59,6 +59,70 @@ pub(crate) fn rasterise(rows: usize, cols: usize, res: f64, obstacles: &[Obstacl
                     fill_polygon_row(&mut land, base, cols, x_of, &crossings);
                 }
             }
+        }
+    }
+    land
+}
+
+/// The land mask of `polygons`, each a list of rings (an outer ring and its holes, in any
+/// order and winding): a cell is land when its centre is inside an odd number of one
+/// polygon's rings (the even-odd rule over the rings, with [`Obstacle::contains`]'s
+/// comparisons), for any polygon. The crossings are bucketed edge by edge into the rows
+/// they cross, so a long coastline costs its crossings, not its edges times the rows.
+pub(crate) fn rasterise_rings(
+    rows: usize,
+    cols: usize,
+    res: f64,
+    polygons: &[Vec<Vec<Vec2>>],
+) -> LandMask {
+    let mut land = LandMask::water(rows * cols);
+    let x_of = |c: usize| (c as f64 + 0.5) * res;
+    let y_of = |r: usize| cell_centre(rows, res, r, 0).y;
+    let mut crossings: Vec<(usize, f64)> = Vec::new();
+    let mut row: Vec<f64> = Vec::new();
+    for polygon in polygons {
+        crossings.clear();
+        for ring in polygon {
+            let n = ring.len();
+            if n < 2 {
+                continue;
+            }
+            let mut j = n - 1;
+            for i in 0..n {
+                let (a, b) = (ring[i], ring[j]);
+                j = i;
+                let (lo, hi) = (a.y.min(b.y), a.y.max(b.y));
+                // A level edge (or one with a NaN end) crosses no row centre.
+                if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
+                    continue;
+                }
+                // Rows whose centre may lie in [lo, hi), widened by one each way; the exact
+                // test decides.
+                let top = rows as f64 - 0.5 - hi / res - 1.0;
+                let bottom = rows as f64 - 0.5 - lo / res + 1.0;
+                if bottom < 0.0 || top > rows as f64 {
+                    continue;
+                }
+                let first = top.max(0.0) as usize;
+                let last = (bottom.min(rows as f64 - 1.0)).max(0.0) as usize;
+                for r in first..=last {
+                    let y = y_of(r);
+                    if (a.y > y) != (b.y > y) {
+                        crossings.push((r, a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y)));
+                    }
+                }
+            }
+        }
+        crossings.sort_by(|p, q| p.0.cmp(&q.0).then(p.1.total_cmp(&q.1)));
+        let mut k = 0;
+        while k < crossings.len() {
+            let r = crossings[k].0;
+            row.clear();
+            while k < crossings.len() && crossings[k].0 == r {
+                row.push(crossings[k].1);
+                k += 1;
+            }
+            fill_polygon_row(&mut land, r * cols, cols, x_of, &row);
         }
     }
     land
@@ -176,5 +240,62 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The ring rasteriser against the even-odd rule over each polygon's rings, cell by
+    /// cell, on random polygons of one to three rings (crossing each other, leaving the
+    /// grid, edges on cell centres) and rings of two points or one.
+    #[test]
+    fn rasterised_rings_match_the_even_odd_rule_over_each_polygons_rings() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move |scale: f64| {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            ((seed >> 11) % (scale as u64 * 4 + 1)) as f64 * 0.25
+        };
+        let (rows, cols, res) = (29, 41, 1.0);
+        let (mut rings, mut land) = (0, 0);
+        for _ in 0..300 {
+            // next(2.0) as usize is 0, 1 or 2.
+            let polygons: Vec<Vec<Vec<Vec2>>> = (0..1 + next(2.0) as usize)
+                .map(|_| {
+                    (0..1 + next(2.0) as usize)
+                        .map(|_| {
+                            (0..1 + next(2.0) as usize * 3)
+                                .map(|_| Vec2::new(next(50.0) - 5.0, next(36.0) - 4.0))
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect();
+            let fast = rasterise_rings(rows, cols, res, &polygons);
+            for r in 0..rows {
+                for c in 0..cols {
+                    let p = cell_centre(rows, res, r, c);
+                    let slow = polygons.iter().any(|rings| {
+                        rings
+                            .iter()
+                            .filter(|ring| ring.len() >= 3)
+                            .filter(|ring| {
+                                Obstacle::Polygon {
+                                    points: ring.to_vec(),
+                                }
+                                .contains(p)
+                            })
+                            .count()
+                            % 2
+                            == 1
+                    });
+                    assert_eq!(fast.get(r * cols + c), slow, "{polygons:?} at {r},{c}");
+                    land += usize::from(slow);
+                }
+            }
+            rings += polygons.iter().map(Vec::len).sum::<usize>();
+        }
+        assert!(
+            rings > 600 && land > 10_000,
+            "{rings} rings, {land} land cells"
+        );
     }
 }

@@ -8,7 +8,8 @@ use crate::control::graph::{Graph, ShipId};
 use crate::geometry::map::Vec2;
 
 use super::raw::{RawFormation, RawPoint};
-use super::values::{invalid, non_negative, point, positive, required, Result, Text};
+use super::values::{invalid, non_negative, point, position, positive, required, Result, Text};
+use crate::geometry::chart::Georef;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct FormationSpec {
@@ -46,6 +47,7 @@ impl FormationSpec {
         section: Option<usize>,
         dt: f64,
         text: Text,
+        geo: Option<&Georef>,
     ) -> Result<(Self, Vec<FollowerSpec>)> {
         let adjacency = required("formation.adjacency", section, raw.adjacency)?;
         let adj_line = text.line_of(&adjacency);
@@ -66,7 +68,7 @@ impl FormationSpec {
         let followers = followers
             .into_iter()
             .enumerate()
-            .map(|(i, table)| follower(i as ShipId + 1, table, text))
+            .map(|(i, table)| follower(i as ShipId + 1, table, text, geo))
             .collect::<Result<Vec<_>>>()?;
         let shapes = same_shapes(&followers)?;
         let normal = shape_name("formation.normal", section, raw.normal, &shapes)?;
@@ -108,7 +110,12 @@ impl FormationSpec {
 }
 
 /// One `[[follower]]` table: its start and one deviation per shape name.
-fn follower(id: ShipId, table: RawFollower, text: Text) -> Result<FollowerSpec> {
+fn follower(
+    id: ShipId,
+    table: RawFollower,
+    text: Text,
+    geo: Option<&Georef>,
+) -> Result<FollowerSpec> {
     let key = format!("follower[{id}]");
     let Some(start) = table.get("start") else {
         let first = table.values().map(|v| text.line(v.span().start)).min();
@@ -119,7 +126,7 @@ fn follower(id: ShipId, table: RawFollower, text: Text) -> Result<FollowerSpec> 
         ));
     };
     let line = text.line_of(start);
-    let start = point(&format!("{key}.start"), text, start)?;
+    let start = position(&format!("{key}.start"), text, start, geo)?;
     let shapes = table
         .iter()
         .filter(|(name, _)| *name != "start")

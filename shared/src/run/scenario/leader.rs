@@ -1,11 +1,12 @@
 //! `[potential]`, `[planner]` and `[leader]`: what the leader's path is planned with,
 //! validated.
 
+use crate::geometry::chart::Georef;
 use crate::geometry::field::PotentialParams;
 use crate::planning::planner::{LeaderSpec, PlannerParams};
 
 use super::raw::RawLeader;
-use super::values::{invalid, point, positive, required, Result, Text};
+use super::values::{invalid, position, positive, required, Result, Text};
 
 /// Lines of the leader's positions, for errors found against the map later.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -44,6 +45,7 @@ impl LeaderSpec {
         raw: &RawLeader,
         section: Option<usize>,
         text: Text,
+        geo: Option<&Georef>,
     ) -> Result<(Self, LeaderLines)> {
         let start = required("leader.start", section, raw.start.as_ref())?;
         let goal = required("leader.goal", section, raw.goal.as_ref())?;
@@ -52,8 +54,8 @@ impl LeaderSpec {
             goal: text.line_of(goal),
         };
         let spec = LeaderSpec {
-            start: point("leader.start", text, start)?,
-            goal: point("leader.goal", text, goal)?,
+            start: position("leader.start", text, start, geo)?,
+            goal: position("leader.goal", text, goal, geo)?,
             speed: positive(
                 "leader.speed",
                 required("leader.speed", section, raw.speed)?,

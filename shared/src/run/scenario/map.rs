@@ -1,5 +1,6 @@
 //! `[map]`: where the map comes from, validated, and building it.
 
+use crate::geometry::chart::{chart_map, Bbox, Georef};
 use crate::geometry::map::{GridMap, Obstacle, Vec2};
 
 use super::raw::{RawMap, RawObstacle};
@@ -10,6 +11,13 @@ use super::values::{invalid, positive, Result};
 pub enum MapSpec {
     /// A PNG or BMP, path relative to the scenario file.
     Image { path: String, resolution: f64 },
+    /// A GeoJSON chart of land in WGS 84 lon/lat (path relative to the scenario file),
+    /// projected and rasterised over `bbox` ([`crate::geometry::chart`]).
+    Chart {
+        path: String,
+        bbox: Bbox,
+        resolution: f64,
+    },
     /// Vector obstacles on a `width` x `height` metre map.
     Obstacles {
         width: f64,
@@ -43,21 +51,65 @@ impl MapSpec {
     /// The map's cell size (m).
     pub fn resolution(&self) -> f64 {
         match self {
-            MapSpec::Image { resolution, .. } | MapSpec::Obstacles { resolution, .. } => {
-                *resolution
-            }
+            MapSpec::Image { resolution, .. }
+            | MapSpec::Chart { resolution, .. }
+            | MapSpec::Obstacles { resolution, .. } => *resolution,
+        }
+    }
+
+    /// The projection of a chart's map (derived from its bbox alone), `None` for other
+    /// maps.
+    pub fn georef(&self) -> Option<Georef> {
+        match self {
+            // Checked when the scenario was validated.
+            MapSpec::Chart { bbox, .. } => Georef::new(*bbox).ok(),
+            _ => None,
         }
     }
 
     pub(super) fn validate(raw: RawMap, line: Option<usize>) -> Result<Self> {
         let resolution = positive("map.resolution", raw.resolution)?;
+        if let Some(path) = raw.chart {
+            let others = [
+                (raw.image.is_some(), "image"),
+                (raw.size.is_some(), "size"),
+                (raw.obstacles.is_some(), "obstacles"),
+            ];
+            if let Some((_, key)) = others.iter().find(|(given, _)| *given) {
+                return Err(invalid(
+                    "map",
+                    line,
+                    format!("give either `chart` (with `bbox`) or `{key}`, not both"),
+                ));
+            }
+            let Some(b) = raw.bbox else {
+                return Err(invalid(
+                    "map.bbox",
+                    line,
+                    "a chart needs `bbox = [lon_min, lat_min, lon_max, lat_max]`",
+                ));
+            };
+            let bbox = Bbox::new(b).map_err(|e| invalid("map.bbox", line, e.to_string()))?;
+            let georef = Georef::new(bbox).map_err(|e| invalid("map.bbox", line, e.to_string()))?;
+            georef
+                .grid(resolution)
+                .map_err(|e| invalid("map", line, e.to_string()))?;
+            return Ok(MapSpec::Chart {
+                path,
+                bbox,
+                resolution,
+            });
+        }
+        if raw.bbox.is_some() {
+            return Err(invalid("map.bbox", line, "`bbox` goes with `chart`"));
+        }
         match (raw.image, raw.size) {
             (Some(_), Some(_)) => Err(invalid(
                 "map",
                 line,
                 "give either `image` or `size` (with `obstacles`), not both",
             )),
-            (None, None) => Err(invalid("map", line, "needs `image` or `size`")),
+            (None, None) => Err(invalid("map", line, "needs `image`, `chart` or `size`")),
             (Some(_), None) if raw.obstacles.is_some() => Err(invalid(
                 "map.obstacles",
                 line,
@@ -78,10 +130,23 @@ impl MapSpec {
         }
     }
 
-    /// Build the map: from the image bytes for an image map (the caller reads the file),
-    /// by rasterising obstacles otherwise.
-    pub fn build(&self, image: Option<&[u8]>) -> Result<GridMap> {
-        match (self, image) {
+    /// Build the map: from the file's bytes for an image or a chart (the caller reads the
+    /// file), by rasterising obstacles otherwise.
+    pub fn build(&self, file: Option<&[u8]>) -> Result<GridMap> {
+        match (self, file) {
+            (
+                MapSpec::Chart {
+                    bbox, resolution, ..
+                },
+                Some(bytes),
+            ) => Ok(chart_map(bytes, *bbox, *resolution)
+                .map_err(|e| invalid("map.chart", None, e.to_string()))?
+                .map),
+            (MapSpec::Chart { path, .. }, None) => Err(invalid(
+                "map.chart",
+                None,
+                format!("the chart {path:?} was not provided"),
+            )),
             (MapSpec::Image { resolution, .. }, Some(bytes)) => {
                 Ok(GridMap::from_image_bytes(bytes, *resolution)?)
             }

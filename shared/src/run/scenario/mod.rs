@@ -99,8 +99,13 @@ impl Scenario {
         }
         let map_line = text.line_of(&raw.map);
         let map = MapSpec::validate(raw.map.into_inner(), map_line)?;
-        let (leader, leader_lines) =
-            LeaderSpec::validate(raw.leader.get_ref(), text.line_of(&raw.leader), text)?;
+        let georef = map.georef();
+        let (leader, leader_lines) = LeaderSpec::validate(
+            raw.leader.get_ref(),
+            text.line_of(&raw.leader),
+            text,
+            georef.as_ref(),
+        )?;
         let formation_line = text.line_of(&raw.formation);
         let (formation, followers) = FormationSpec::validate(
             raw.formation.into_inner(),
@@ -108,6 +113,7 @@ impl Scenario {
             formation_line,
             dt,
             text,
+            georef.as_ref(),
         )?;
         let comms = CommsSpec::validate(raw.comms, raw.seed, &formation.graph)?;
         let dynamics = DynamicsSpec::validate(raw.dynamics)?;

@@ -14,7 +14,53 @@ use crate::geometry::field::PotentialParams;
 use crate::planning::planner::PlannerParams;
 
 /// A `[x, y]` pair as written, with its position in the file.
-pub type RawPoint = Spanned<Vec<f64>>;
+pub type RawPoint = Spanned<RawPos>;
+
+/// A point as written: `[x, y]` in metres, or `{ lon = .., lat = .. }` in degrees on a
+/// chart's map. Deserialised by hand: `#[serde(untagged)]` buffers its input, which loses
+/// the span that `Spanned` needs for line numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RawPos {
+    Xy(Vec<f64>),
+    LonLat { lon: f64, lat: f64 },
+}
+
+impl<'de> Deserialize<'de> for RawPos {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::{Error, MapAccess, SeqAccess, Visitor};
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = RawPos;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("[x, y] in metres or { lon = ..., lat = ... } in degrees")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<RawPos, A::Error> {
+                let mut v = Vec::new();
+                while let Some(x) = seq.next_element::<f64>()? {
+                    v.push(x);
+                }
+                Ok(RawPos::Xy(v))
+            }
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<RawPos, A::Error> {
+                let (mut lon, mut lat) = (None, None);
+                while let Some(k) = map.next_key::<String>()? {
+                    match k.as_str() {
+                        "lon" if lon.is_none() => lon = Some(map.next_value::<f64>()?),
+                        "lat" if lat.is_none() => lat = Some(map.next_value::<f64>()?),
+                        "lon" | "lat" => return Err(A::Error::duplicate_field("lon or lat")),
+                        other => return Err(A::Error::unknown_field(other, &["lon", "lat"])),
+                    }
+                }
+                match (lon, lat) {
+                    (Some(lon), Some(lat)) => Ok(RawPos::LonLat { lon, lat }),
+                    (None, _) => Err(A::Error::missing_field("lon")),
+                    (_, None) => Err(A::Error::missing_field("lat")),
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -48,6 +94,10 @@ pub struct RawScenario {
 #[serde(default, deny_unknown_fields)]
 pub struct RawMap {
     pub image: Option<String>,
+    /// A GeoJSON chart of land in WGS 84 lon/lat, with `bbox`.
+    pub chart: Option<String>,
+    /// `[lon_min, lat_min, lon_max, lat_max]` of a chart.
+    pub bbox: Option<[f64; 4]>,
     /// Metres per cell.
     pub resolution: f64,
     pub size: Option<[f64; 2]>,
@@ -58,6 +108,8 @@ impl Default for RawMap {
     fn default() -> Self {
         Self {
             image: None,
+            chart: None,
+            bbox: None,
             resolution: 1.0,
             size: None,
             obstacles: None,

@@ -383,3 +383,78 @@ fn a_current_file_is_kept_for_the_caller_and_excludes_a_uniform_current() {
         .to_string()
         .contains("point model"));
 }
+
+/// The synthetic chart fixture: positions in lon/lat, deviations in metres.
+const CHART: &str = include_str!("../../../../tests/fixtures/chart/islands.toml");
+const CHART_JSON: &[u8] = include_bytes!("../../../../tests/fixtures/chart/islands.geojson");
+
+#[test]
+fn a_chart_map_takes_positions_in_lon_lat_and_builds_from_the_chart() {
+    let s = Scenario::parse(CHART).unwrap();
+    let MapSpec::Chart { path, bbox, .. } = &s.map else {
+        panic!("{:?}", s.map)
+    };
+    assert_eq!(path, "islands.geojson");
+    assert_eq!(bbox.west, 10.30);
+    let g = s.map.georef().unwrap();
+    let start = g.to_world(10.303, 63.4355).unwrap();
+    assert_eq!(s.leader.start, start);
+    // A follower's start is projected, its deviations stay metres.
+    assert_eq!(s.follower_params(1).normal, Vec2::new(-30.0, 30.0));
+    let f1 = g.to_lonlat(s.followers[0].start).unwrap();
+    assert!(
+        (f1.0 - 10.3024).abs() < 1e-9 && (f1.1 - 63.4358).abs() < 1e-9,
+        "{f1:?}"
+    );
+    let map = s.build_map(Some(CHART_JSON)).unwrap();
+    assert_eq!((map.cols(), map.rows()), (749, 558));
+    s.check_map(&map).unwrap();
+    let err = s.build_map(None).unwrap_err().to_string();
+    assert!(
+        err.contains("map.chart") && err.contains("not provided"),
+        "{err}"
+    );
+}
+
+#[test]
+fn chart_keys_and_lon_lat_positions_are_checked_with_their_line() {
+    let err = |from: &str, to: &str| {
+        assert!(CHART.contains(from), "{from}");
+        Scenario::parse(&CHART.replace(from, to))
+            .unwrap_err()
+            .to_string()
+    };
+    let e = err("bbox = [10.30, 63.430, 10.33, 63.440]", "");
+    assert!(e.contains("map.bbox") && e.contains("needs `bbox"), "{e}");
+    let e = err(
+        "bbox = [10.30, 63.430, 10.33, 63.440]",
+        "bbox = [179.9, 63.43, -179.9, 63.44]",
+    );
+    assert!(e.contains("antimeridian") && e.contains("line 10"), "{e}");
+    let e = err("resolution = 2.0", "resolution = 2.0\nsize = [100, 100]");
+    assert!(e.contains("`chart` (with `bbox`) or `size`"), "{e}");
+    let e = err("resolution = 2.0", "resolution = 0.01");
+    assert!(e.contains("too large"), "{e}");
+    let e = err("goal = { lon = 10.327,", "goal = { lon = 10.337,");
+    assert!(
+        e.contains("leader.goal") && e.contains("outside the map's bbox") && e.contains("line 17"),
+        "{e}"
+    );
+    let e = err("goal = { lon = 10.327,", "goal = { lon = 10.327, alt = 3,");
+    assert!(e.contains("alt") && e.contains("lon"), "{e}");
+    let e = err(
+        "goal = { lon = 10.327, lat = 63.4355 }",
+        "goal = { lon = 10.327 }",
+    );
+    assert!(e.contains("lat"), "{e}");
+    let e = err("S1 = [-60, 0]", "S1 = { lon = 10.3, lat = 63.435 }");
+    assert!(
+        e.contains("follower[3].S1") && e.contains("deviation is metres"),
+        "{e}"
+    );
+    // Without a chart, lon/lat has nothing to be projected with.
+    let e = Scenario::parse(&SMALL.replacen("start = [", "start = { lon = 1, lat = 2 }\n#[", 1))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("needs a map from a chart"), "{e}");
+}

@@ -3,7 +3,8 @@
 
 use crate::geometry::map::{MapError, Vec2};
 
-use super::raw::RawPoint;
+use super::raw::{RawPoint, RawPos};
+use crate::geometry::chart::Georef;
 
 /// A scenario problem, naming where it is.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -117,8 +118,38 @@ pub fn at_most(key: &str, v: f64, max: f64) -> Result<f64> {
 }
 
 /// One finite `[x, y]` pair.
+/// A position: `[x, y]` metres, or `{ lon, lat }` degrees on a chart's map (`geo`),
+/// projected into the world frame; errors name the key and its line.
+pub fn position(key: &str, text: Text, raw: &RawPoint, geo: Option<&Georef>) -> Result<Vec2> {
+    let RawPos::LonLat { lon, lat } = *raw.get_ref() else {
+        return point(key, text, raw);
+    };
+    let line = text.line_of(raw);
+    let Some(geo) = geo else {
+        return Err(invalid(
+            key,
+            line,
+            "{ lon, lat } needs a map from a chart (`map.chart` with `map.bbox`); write [x, y] \
+             in metres",
+        ));
+    };
+    geo.to_world(lon, lat)
+        .map_err(|e| invalid(key, line, e.to_string()))
+}
+
+/// A point in metres, `[x, y]`; errors name the key and its line.
 pub fn point(key: &str, text: Text, raw: &RawPoint) -> Result<Vec2> {
-    let (line, a) = (text.line_of(raw), raw.get_ref());
+    let line = text.line_of(raw);
+    let a = match raw.get_ref() {
+        RawPos::Xy(a) => a,
+        RawPos::LonLat { .. } => {
+            return Err(invalid(
+                key,
+                line,
+                "a deviation is metres in the formation's frame: write [x, y]",
+            ))
+        }
+    };
     if a.len() != 2 {
         return Err(invalid(
             key,

@@ -1,0 +1,138 @@
+//! A run on a chart, in lon/lat: the telemetry's lat/lon columns are the projection of its
+//! metres, `tracks.geojson` is RFC 7946 GeoJSON of every ship and the plan, the mission
+//! file loads in pymavlink, and one process per ship in lockstep equals `simulate`.
+
+use serde_json::Value;
+use shared::geometry::chart::Georef;
+use shared::geometry::map::Vec2;
+use shared::run::scenario::Scenario;
+use shoal_tests::*;
+
+fn scenario() -> (std::path::PathBuf, Scenario, Georef) {
+    let path = fixture("chart/islands.toml");
+    let s = Scenario::parse(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let g = s.map.georef().unwrap();
+    (path, s, g)
+}
+
+#[test]
+fn a_run_on_a_chart_writes_lat_lon_columns_and_geojson_tracks_of_every_ship_and_the_plan() {
+    let (path, s, g) = scenario();
+    let run = simulate(&path);
+    let dir = run.path();
+    let csv = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines.next().unwrap().ends_with(",mode,leader_hops,lat,lon"));
+    let mut rows = 0;
+    for line in lines.step_by(97) {
+        let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        let (lon, lat) = g.to_lonlat(Vec2::new(f[3], f[4])).unwrap();
+        assert_eq!((f[13], f[14]), (lat, lon), "{line}");
+        assert!(g.bbox().contains(lon, lat));
+        rows += 1;
+    }
+    assert!(rows > 100);
+    let path_csv = std::fs::read_to_string(dir.join("path.csv")).unwrap();
+    assert!(path_csv.starts_with("t,x,y,vx,vy,lat,lon\n"));
+
+    let tracks: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("tracks.geojson")).unwrap())
+            .unwrap();
+    assert_eq!(tracks["type"], "FeatureCollection");
+    let features = tracks["features"].as_array().unwrap();
+    assert_eq!(features.len(), s.ships() + 1, "every ship and the plan");
+    let b = g.bbox();
+    for f in features {
+        assert_eq!(f["type"], "Feature");
+        assert_eq!(f["geometry"]["type"], "LineString");
+        let role = f["properties"]["role"].as_str().unwrap();
+        assert!(["leader", "follower", "plan"].contains(&role), "{role}");
+        assert!(f["properties"]["colour"].as_str().unwrap().starts_with('#'));
+        let coords = f["geometry"]["coordinates"].as_array().unwrap();
+        assert!(coords.len() >= 2);
+        for c in coords {
+            // RFC 7946: longitude first.
+            let (lon, lat) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+            assert!(b.contains(lon, lat), "[{lon}, {lat}] outside {b:?}");
+        }
+        if role == "leader" {
+            let first = &coords[0];
+            let start = g.to_world(first[0].as_f64().unwrap(), first[1].as_f64().unwrap());
+            assert!((start.unwrap() - s.leader.start).norm() < 0.01);
+        }
+    }
+    // A map in metres writes neither.
+    let plain = simulate(&fixture("two-ships.toml"));
+    assert!(!plain.path().join("tracks.geojson").exists());
+    assert!(!plain.path().join("mission.waypoints").exists());
+}
+
+/// The exported mission as an autopilot's ground station reads it: pymavlink's `mavwp`
+/// loads it, item 0 is home at the leader's start, item 1 sets the ground speed to the
+/// leader's, and the last waypoint is the goal.
+#[test]
+fn the_leaders_plan_exports_as_a_mission_that_pymavlink_loads() {
+    if !available(Tool::Mavlink) {
+        return;
+    }
+    let (path, s, g) = scenario();
+    let run = simulate(&path);
+    let mission = run.path().join("mission.waypoints");
+    let script = r#"
+import sys
+from pymavlink import mavwp
+w = mavwp.MAVWPLoader()
+n = w.load(sys.argv[1])
+items = [w.wp(i) for i in range(w.count())]
+print(n)
+for it in items:
+    print(it.seq, it.command, it.frame, it.param1, it.param2, repr(it.x), repr(it.y))
+"#;
+    let o = std::process::Command::new("python3")
+        .args(["-c", script])
+        .arg(&mission)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let mut lines = text.lines();
+    let n: usize = lines.next().unwrap().parse().unwrap();
+    let items: Vec<Vec<String>> = lines
+        .map(|l| l.split(' ').map(String::from).collect())
+        .collect();
+    assert_eq!(n, items.len());
+    assert!(n >= 4, "{text}");
+    let ll = |it: &Vec<String>| (it[6].parse::<f64>().unwrap(), it[5].parse::<f64>().unwrap());
+    let near = |(lon, lat): (f64, f64), p: Vec2| (g.to_world(lon, lat).unwrap() - p).norm() < 0.01;
+    assert_eq!(items[0][1], "16", "home is a waypoint");
+    assert!(near(ll(&items[0]), s.leader.start));
+    assert_eq!((items[1][1].as_str(), items[1][3].as_str()), ("178", "1.0"));
+    assert_eq!(items[1][4].parse::<f64>().unwrap(), s.leader.speed);
+    let last = items.last().unwrap();
+    assert_eq!(last[1], "16");
+    assert!(near(ll(last), s.leader.goal));
+    for (i, it) in items.iter().enumerate() {
+        assert_eq!(it[0], i.to_string());
+    }
+}
+
+/// One process per ship on a chart: the agents build the map from the coordinator's, as
+/// on any map, and the run's telemetry, lat/lon columns included, is `simulate`'s.
+#[test]
+fn lockstep_run_on_a_chart_equals_simulate() {
+    let _serial = serial();
+    let (path, _, _) = scenario();
+    let sim = simulate(&path);
+    let out = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let o = wait_with_deadline(spawn_run(&path, out.path(), port, &[]), "chart run", 300);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_telemetry(sim.path(), out.path());
+    for file in ["tracks.geojson", "mission.waypoints", "path.csv"] {
+        assert_eq!(
+            std::fs::read(sim.path().join(file)).unwrap(),
+            std::fs::read(out.path().join(file)).unwrap(),
+            "{file}"
+        );
+    }
+}
