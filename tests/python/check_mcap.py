@@ -1,6 +1,6 @@
 """Check a run's telemetry.mcap with readers that are not this project's own.
 
-    python3 check_mcap.py RUN_DIR SCENE_SCHEMA.json
+    python3 check_mcap.py RUN_DIR SCENE_SCHEMA.json [LOCATION_FIX_SCHEMA.json]
 
 RUN_DIR holds telemetry.csv, events.jsonl and telemetry.mcap; SCENE_SCHEMA.json is the
 official foxglove.SceneUpdate JSON schema (from the @foxglove/schemas npm package).
@@ -11,7 +11,9 @@ Reads the MCAP file with the `mcap` package from PyPI and validates with `jsonsc
   (shoal_msgs/msg/ShipState, ros2msg) by `mcap-ros2-support`'s decoder;
 - every /fleet/scene message is valid against the official foxglove.SceneUpdate schema,
   and the frames show every ship;
-- /fleet/events holds exactly the lines of events.jsonl.
+- /fleet/events holds exactly the lines of events.jsonl;
+- on a chart's map, every /ship/<id>/fix message is valid against the official
+  foxglove.LocationFix schema and holds the lat/lon of that ship's telemetry row then.
 
 Prints one JSON object with what it counted; exits 1 with the reasons on any mismatch.
 """
@@ -37,6 +39,12 @@ def main():
     with open(scene_schema_path) as f:
         scene_schema = json.load(f)
     scene_validator = jsonschema.validators.validator_for(scene_schema)(scene_schema)
+    fix_validator = None
+    if len(sys.argv) > 3:
+        with open(sys.argv[3]) as f:
+            fix_schema = json.load(f)
+        fix_validator = jsonschema.validators.validator_for(fix_schema)(fix_schema)
+    fixes = 0
 
     with open(f"{run_dir}/telemetry.csv") as f:
         reader = csv.reader(f)
@@ -48,6 +56,7 @@ def main():
             if key in rows:
                 problem(f"telemetry.csv has step {key[0]} of ship {key[1]} twice")
             rows[key] = row
+    by_time = {(sh, round(float(r["t"]) * 1e9)): r for (_, sh), r in rows.items()}
     with open(f"{run_dir}/events.jsonl") as f:
         events = [json.loads(line) for line in f if line.strip()]
 
@@ -89,6 +98,8 @@ def main():
                     problem(f"{topic}: step {key[0]} is not in telemetry.csv")
                     continue
                 for name, text in row.items():
+                    if name in ("lat", "lon"):
+                        continue  # a chart's map: checked against the fixes below
                     want = float(text) if name in ("t", "x", "y", "vx", "vy", "dx", "dy", "ddx", "ddy", "psi", "r") else int(text)
                     if body.get(name) != want:
                         problem(f"{topic} step {key[0]}: {name} = {body.get(name)!r}, telemetry.csv says {text}")
@@ -99,6 +110,23 @@ def main():
                 problem(f"{topic}: message encoding {channel.message_encoding!r}, not json")
                 continue
             body = json.loads(message.data)
+            if topic.startswith("/ship/") and topic.endswith("/fix"):
+                fixes += 1
+                if schema is None or schema.name != "foxglove.LocationFix":
+                    problem(f"{topic}: schema {schema and schema.name!r}")
+                if fix_validator is None:
+                    problem(f"{topic}: no LocationFix schema given to check it against")
+                else:
+                    for e in fix_validator.iter_errors(body):
+                        problem(f"{topic} message {message.sequence}: {e.message} at {list(e.absolute_path)}")
+                ship = int(topic.split("/")[2])
+                t = message.log_time
+                row = by_time.get((ship, t))
+                if row is None or "lat" not in row:
+                    problem(f"{topic}: no telemetry row with lat/lon at {t} ns")
+                elif (body["latitude"], body["longitude"]) != (float(row["lat"]), float(row["lon"])):
+                    problem(f"{topic} at {t} ns: ({body['latitude']}, {body['longitude']}), telemetry.csv says ({row['lat']}, {row['lon']})")
+                continue
             if topic == "/fleet/scene":
                 if schema is None or schema.name != "foxglove.SceneUpdate":
                     problem(f"{topic}: schema {schema and schema.name!r}")
@@ -128,6 +156,7 @@ def main():
         "rows": len(rows),
         "states": sum(seen.values()),
         "scenes": scenes,
+        "fixes": fixes,
         "events": len(mcap_events),
         "ships": ships,
         "scene_texts": sorted(scene_ships),

@@ -136,3 +136,47 @@ fn lockstep_run_on_a_chart_equals_simulate() {
         );
     }
 }
+
+/// The MCAP log of a run on a chart, read by Python's `mcap` and validated with
+/// `jsonschema` against the official Foxglove schemas: every state as on any map, and a
+/// `foxglove.LocationFix` per ship at each scene frame's step, with the telemetry's
+/// lat/lon, for Foxglove's Map panel.
+#[test]
+fn telemetry_mcap_on_a_chart_has_location_fixes_valid_against_the_foxglove_schema() {
+    if !available(Tool::Web) {
+        return;
+    }
+    let (path, s, _) = scenario();
+    let run = simulate(&path);
+    let dir = tempfile::tempdir().unwrap();
+    let schema = |name: &str| {
+        let o = std::process::Command::new("node")
+            .arg(workspace_root().join("tests/web/foxglove-schema.js"))
+            .arg(name)
+            .output()
+            .expect("node runs");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let p = dir.path().join(format!("{name}.json"));
+        std::fs::write(&p, &o.stdout).unwrap();
+        p
+    };
+    let (scene, fix) = (
+        schema("foxglove.SceneUpdate"),
+        schema("foxglove.LocationFix"),
+    );
+    let o = std::process::Command::new("python3")
+        .arg(workspace_root().join("tests/python/check_mcap.py"))
+        .args([run.path(), &scene, &fix])
+        .output()
+        .expect("python3 runs");
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    let report: Value = serde_json::from_str(text.trim())
+        .unwrap_or_else(|_| panic!("no report: {text}\n{}", String::from_utf8_lossy(&o.stderr)));
+    assert!(o.status.success(), "{report:#}");
+    let sum = summary(run.path());
+    let steps = sum["steps"].as_u64().unwrap();
+    // Every ship at every step whose number is a multiple of the scene's 10 steps.
+    let frames = steps / 10 + 1;
+    assert_eq!(report["fixes"], frames * s.ships() as u64, "{report:#}");
+    assert_eq!(report["topics"]["/ship/1/fix"], frames);
+}

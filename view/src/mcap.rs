@@ -2,7 +2,9 @@
 //! run's simulated time. Channels: `/ship/<id>/state` (every telemetry row, CDR with the
 //! ROS 2 schema of [`cdr`]), and in JSON with their JSON schemas `/fleet/scene`
 //! (`foxglove.SceneUpdate`, about twice per simulated second), `/fleet/events` and
-//! `/fleet/links` (the ships' link counters). Attachments `overview.json` and `map.png` make the file enough for
+//! `/fleet/links` (the ships' link counters); on a map from a chart also
+//! `/ship/<id>/fix` (`foxglove.LocationFix`, at each scene frame's step), for Foxglove's
+//! Map panel. Attachments `overview.json` and `map.png` make the file enough for
 //! `coordinator view`, which reads it back with [`read`].
 
 use std::collections::BTreeMap;
@@ -33,6 +35,7 @@ pub const FILE: &str = "telemetry.mcap";
 const EVENT_SCHEMA: &str = include_str!("../assets/schemas/shoal.Event.json");
 const LINKS_SCHEMA: &str = include_str!("../assets/schemas/shoal.LinkSample.json");
 const SCENE_SCHEMA: &str = include_str!("../assets/schemas/foxglove.SceneUpdate.json");
+const FIX_SCHEMA: &str = include_str!("../assets/schemas/foxglove.LocationFix.json");
 
 /// Simulated seconds between two scene frames.
 const SCENE_EVERY_S: f64 = 0.5;
@@ -216,6 +219,11 @@ pub struct Stream {
     ships: usize,
     /// The step and time of the last state logged.
     last: Option<(u64, f64)>,
+    /// A chart's projection, for the fixes, and each ship's colour.
+    georef: Option<shared::geometry::chart::Georef>,
+    colours: Vec<[f64; 3]>,
+    /// Whether the ships have a heading (a kinetic model).
+    kinetic: bool,
 }
 
 impl Stream {
@@ -253,7 +261,7 @@ impl Stream {
                 serde_json::to_vec(&overview)?,
             )?;
             attach(&mut log, "map.png", "image/png", map_png(&world.map))?;
-            let channels = Channels::declare(&mut log, s.ships())?;
+            let channels = Channels::declare(&mut log, s.ships(), s.map.georef().is_some())?;
             let background = scene::background(&world.map, &overview);
             log.put_scene(channels.scene, 0.0, &background)?;
             Ok::<_, anyhow::Error>(channels)
@@ -270,6 +278,18 @@ impl Stream {
             leader: s.leader_id(),
             ships: s.ships(),
             last: None,
+            georef: s.map.georef(),
+            kinetic: s.kinetic(),
+            colours: (1..=s.ships())
+                .map(|id| {
+                    let c = if id as ShipId == s.leader_id() {
+                        plotters::style::RGBColor(0, 0, 0)
+                    } else {
+                        crate::plots::Palette::new(s).follower(id)
+                    };
+                    [c.0, c.1, c.2].map(|v| f64::from(v) / 255.0)
+                })
+                .collect(),
         })
     }
 
@@ -331,7 +351,40 @@ impl Stream {
         let r = self.log.put_bytes(ch, st.t, &buf);
         self.log.buf = buf;
         self.last = Some((st.step, st.t));
-        self.context(r)
+        self.context(r)?;
+        if st.step.is_multiple_of(self.scene_every) {
+            let r = self.fix(st);
+            self.context(r)?;
+        }
+        Ok(())
+    }
+
+    /// A ship's `foxglove.LocationFix` on a chart's map: its lat/lon, velocity east and
+    /// north, heading (clockwise from north) under a kinetic model, and colour.
+    fn fix(&mut self, st: &ShipState) -> Result<()> {
+        let (Some(g), Some(&ch)) = (&self.georef, self.channels.fixes.get(st.ship as usize - 1))
+        else {
+            return Ok(());
+        };
+        let (lon, lat) = g.to_lonlat(st.pos)?;
+        let t = ns(st.t);
+        let [r, gr, b] = self.colours[st.ship as usize - 1];
+        let mut fix = serde_json::json!({
+            "timestamp": { "sec": t / 1_000_000_000, "nsec": t % 1_000_000_000 },
+            "frame_id": format!("ship-{}", st.ship),
+            "latitude": lat,
+            "longitude": lon,
+            "altitude": 0.0,
+            "position_covariance": ([0.0_f64; 9]),
+            "position_covariance_type": 0,
+            "velocity": { "x": st.vel.x, "y": st.vel.y, "z": 0.0 },
+            "color": { "r": r, "g": gr, "b": b, "a": 1.0 },
+        });
+        if self.kinetic {
+            let heading = (std::f64::consts::FRAC_PI_2 - st.psi).rem_euclid(std::f64::consts::TAU);
+            fix["heading"] = heading.into();
+        }
+        self.log.put_bytes(ch, st.t, &serde_json::to_vec(&fix)?)
     }
 
     /// The last scene frame, then the summary and the end of the file.
@@ -376,11 +429,13 @@ struct Channels {
     links: u16,
     /// Each ship's state channel, at its id - 1.
     ships: Vec<u16>,
+    /// Each ship's fix channel on a chart's map, at its id - 1 (else empty).
+    fixes: Vec<u16>,
 }
 
 impl Channels {
     /// Add the schemas, then the channels of the fleet and of each of its `ships` ships.
-    fn declare<W: Write + Seek>(log: &mut Log<W>, ships: usize) -> Result<Self> {
+    fn declare<W: Write + Seek>(log: &mut Log<W>, ships: usize, geo: bool) -> Result<Self> {
         let state_schema = log
             .w
             .add_schema(cdr::NAME, "ros2msg", cdr::SCHEMA.as_bytes())?;
@@ -398,14 +453,29 @@ impl Channels {
         let scene = log.channel("/fleet/scene", scene_schema, "json")?;
         let events = log.channel("/fleet/events", event_schema, "json")?;
         let links = log.channel("/fleet/links", links_schema, "json")?;
-        let ships = (1..=ships as ShipId)
+        let count = ships;
+        let ships: Vec<u16> = (1..=count as ShipId)
             .map(|id| log.channel(&format!("/ship/{id}/state"), state_schema, "cdr"))
             .collect::<Result<_>>()?;
+        let fixes = match geo {
+            false => Vec::new(),
+            true => {
+                let schema = log.w.add_schema(
+                    "foxglove.LocationFix",
+                    "jsonschema",
+                    FIX_SCHEMA.as_bytes(),
+                )?;
+                (1..=count as ShipId)
+                    .map(|id| log.channel(&format!("/ship/{id}/fix"), schema, "json"))
+                    .collect::<Result<_>>()?
+            }
+        };
         Ok(Self {
             scene,
             events,
             links,
             ships,
+            fixes,
         })
     }
 }
