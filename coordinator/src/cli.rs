@@ -252,6 +252,52 @@ pub enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
     },
+    /// Crop a land chart (GeoJSON in WGS 84 lon/lat) to a bbox and rasterise it as a
+    /// scenario's `[map] chart` would be.
+    ///
+    /// A FeatureCollection is read feature by feature: features whose extent misses the
+    /// bbox are skipped, not kept. Writes DIR/land.geojson (the features that meet the
+    /// bbox, clipped to it: a chart for `[map] chart` with this bbox), DIR/map.png (water
+    /// white, land black, one pixel a cell), DIR/map.pgw and DIR/map.prj (a world file and
+    /// the projection, for GIS tools) and DIR/chart.json (the report it prints: cells,
+    /// land fraction and, with --from and --to, the route the leader would plan and the
+    /// narrowest passage on it).
+    Chart {
+        /// The land chart (GeoJSON).
+        chart: PathBuf,
+        /// lon_min,lat_min,lon_max,lat_max (degrees).
+        #[arg(
+            long,
+            value_name = "W,S,E,N",
+            value_delimiter = ',',
+            allow_negative_numbers = true
+        )]
+        bbox: Vec<f64>,
+        /// Metres per cell.
+        #[arg(long, default_value_t = 1.0)]
+        resolution: f64,
+        /// The route's start, LON,LAT.
+        #[arg(
+            long,
+            value_name = "LON,LAT",
+            value_delimiter = ',',
+            allow_negative_numbers = true,
+            requires = "to"
+        )]
+        from: Option<Vec<f64>>,
+        /// The route's goal, LON,LAT.
+        #[arg(
+            long,
+            value_name = "LON,LAT",
+            value_delimiter = ',',
+            allow_negative_numbers = true,
+            requires = "from"
+        )]
+        to: Option<Vec<f64>>,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// Clock of a distributed run.

@@ -27,9 +27,14 @@ fn lon_lat(g: &Georef, p: Vec2) -> Result<Value> {
     Ok(json!([degrees(lon), degrees(lat)]))
 }
 
-/// Positions a LineString keeps of a track: every `every`-th, and the last.
+/// At most `most` positions of a track, evenly spaced by index, the first and the last
+/// among them.
 fn thinned<T: Copy>(pts: &[T], most: usize) -> Vec<T> {
-    let every = pts.len().div_ceil(most.max(1)).max(1);
+    if pts.len() <= most {
+        return pts.to_vec();
+    }
+    // Indices 0, every, 2 every, ... and the last: at most `most` in all.
+    let every = (pts.len() - 1).div_ceil(most.max(3) - 2);
     let mut out: Vec<T> = pts.iter().copied().step_by(every).collect();
     if let Some(&last) = pts.last() {
         if !(pts.len() - 1).is_multiple_of(every) {
@@ -165,17 +170,29 @@ pub fn write_mission(out: &Path, s: &Scenario, world: &World) -> Result<()> {
         [1.0, s.leader.speed, -1.0, 0.0],
         (0.0, 0.0),
     );
+    // The plan's first waypoint is home itself.
     let mut pts: Vec<Vec2> = world.path.waypoints.to_vec();
+    if pts.first() == Some(&s.leader.start) {
+        pts.remove(0);
+    }
     if pts.last() != Some(&s.leader.goal) {
         pts.push(s.leader.goal);
     }
+    let last = pts.len() - 1;
     for (k, p) in pts.into_iter().enumerate() {
+        // Acceptance radius (param 2): the autopilot's own on the way, the leader's goal
+        // tolerance at the goal.
+        let radius = if k == last {
+            s.leader.goal_tolerance
+        } else {
+            0.0
+        };
         item(
             &mut text,
             k + 2,
             FRAME_RELATIVE,
             NAV_WAYPOINT,
-            [0.0; 4],
+            [0.0, radius, 0.0, 0.0],
             ll(p)?,
         );
     }
@@ -205,7 +222,7 @@ mod tests {
         for n in [0usize, 1, 2, 5, 4999, 5000, 5001, 12_345] {
             let pts: Vec<usize> = (0..n).collect();
             let t = thinned(&pts, 5000);
-            assert!(t.len() <= 5001 && t.len() <= n, "{n}: {}", t.len());
+            assert!(t.len() <= 5000 && t.len() <= n, "{n}: {}", t.len());
             assert_eq!(t.first(), pts.first());
             assert_eq!(t.last(), pts.last());
             assert!(t.windows(2).all(|w| w[0] < w[1]));

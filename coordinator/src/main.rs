@@ -3,8 +3,10 @@
 //! `run` runs it over zenoh with one `agent` process per ship, `router` is a bare zenoh
 //! router for fleets that share one, `fault` sends a live fault command to a running
 //! fleet, `merge` rebuilds a run from the ships' records, `view` replays a finished run
-//! in the browser and `sweep` runs a study of many in-process runs.
+//! in the browser, `sweep` runs a study of many in-process runs and `chart` crops and
+//! rasterises a land chart in lon/lat.
 
+mod chart;
 mod cli;
 mod compose;
 mod files;

@@ -31,6 +31,14 @@ pub fn run(command: Command) -> Result<()> {
             no_plots,
         } => plan_cmd(&scenario, &out, !no_plots),
         Command::Check { scenario } => check_cmd(&scenario),
+        Command::Chart {
+            chart,
+            bbox,
+            resolution,
+            from,
+            to,
+            out,
+        } => crate::chart::chart_cmd(&chart, &bbox, resolution, from.zip(to), &out),
         Command::Merge {
             records,
             out,

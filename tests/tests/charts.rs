@@ -180,3 +180,120 @@ fn telemetry_mcap_on_a_chart_has_location_fixes_valid_against_the_foxglove_schem
     assert_eq!(report["fixes"], frames * s.ships() as u64, "{report:#}");
     assert_eq!(report["topics"]["/ship/1/fix"], frames);
 }
+
+/// `coordinator chart` on the fixture's chart: the cropped chart gives the same map as
+/// the whole one, the image is that map, its world file and projection place it, and the
+/// report names the narrowest passage on the route; bad input is refused with the reason.
+#[test]
+fn coordinator_chart_crops_rasterises_and_reports_the_narrowest_passage() {
+    use shared::geometry::chart::{chart_map, Bbox};
+    let out = tempfile::tempdir().unwrap();
+    let chart = fixture("chart/islands.geojson");
+    let o = coordinator(&[
+        "chart",
+        chart.to_str().unwrap(),
+        "--bbox",
+        "10.30,63.43,10.33,63.44",
+        "--resolution",
+        "2",
+        "--from",
+        "10.303,63.4355",
+        "--to",
+        "10.327,63.4355",
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bbox = Bbox::new([10.30, 63.43, 10.33, 63.44]).unwrap();
+    let whole = chart_map(&std::fs::read(&chart).unwrap(), bbox, 2.0).unwrap();
+    let cropped = chart_map(
+        &std::fs::read(out.path().join("land.geojson")).unwrap(),
+        bbox,
+        2.0,
+    )
+    .unwrap();
+    assert!(
+        cropped.map.land() == whole.map.land(),
+        "the cropped chart's map differs"
+    );
+    let png = shared::geometry::map::GridMap::from_image_bytes(
+        &std::fs::read(out.path().join("map.png")).unwrap(),
+        2.0,
+    )
+    .unwrap();
+    assert!(png.land() == whole.map.land());
+    let pgw: Vec<f64> = std::fs::read_to_string(out.path().join("map.pgw"))
+        .unwrap()
+        .lines()
+        .map(|l| l.parse().unwrap())
+        .collect();
+    let o0 = whole.georef.origin();
+    assert_eq!(pgw[..4], [2.0, 0.0, 0.0, -2.0]);
+    assert_eq!(pgw[4], o0.x + 1.0);
+    assert_eq!(pgw[5], o0.y + (whole.map.rows() as f64 - 0.5) * 2.0);
+    let prj = std::fs::read_to_string(out.path().join("map.prj")).unwrap();
+    assert!(prj.contains("Transverse_Mercator") && prj.contains("\"Central_Meridian\",10.315"));
+    let report = summary_of(&out.path().join("chart.json"));
+    assert_eq!(report["cells"], whole.map.rows() * whole.map.cols());
+    let fraction = whole.map.land().count() as f64 / (whole.map.rows() * whole.map.cols()) as f64;
+    assert_eq!(report["land_fraction"].as_f64().unwrap(), fraction);
+    let route = &report["route"];
+    let narrowest = route["narrowest_passage_m"].as_f64().unwrap();
+    let clearance = route["min_clearance_m"].as_f64().unwrap();
+    // Across the route, water reaches at least its clearance each way (less a cell's
+    // half-diagonal and a half-cell step, as the field and the rays are sampled), and the
+    // channel between the holm and the shores is under 800 m.
+    assert!(
+        narrowest >= 2.0 * clearance - 5.0 && narrowest < 800.0,
+        "{route}"
+    );
+
+    let bad = |args: &[&str]| {
+        let mut all = vec!["chart", chart.to_str().unwrap()];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["--out", out.path().to_str().unwrap()]);
+        let o = coordinator(&all);
+        assert!(!o.status.success());
+        String::from_utf8_lossy(&o.stderr).to_string()
+    };
+    let e = bad(&["--bbox", "179.9,63.43,-179.9,63.44"]);
+    assert!(e.contains("antimeridian"), "{e}");
+    let e = bad(&["--bbox", "10.30,63.43,10.33"]);
+    assert!(e.contains("four numbers"), "{e}");
+    let e = bad(&[
+        "--bbox",
+        "10.30,63.43,10.33,63.44",
+        "--from",
+        "10.315,63.4355",
+        "--to",
+        "10.327,63.4355",
+    ]);
+    assert!(e.contains("--from") && e.contains("on land"), "{e}");
+    // A collection is read feature by feature: a bad one is named by its index.
+    let dir = tempfile::tempdir().unwrap();
+    let broken = dir.path().join("broken.geojson");
+    let text = std::fs::read_to_string(&chart).unwrap().replacen(
+        r#""type": "Polygon""#,
+        r#""type": "LineString""#,
+        1,
+    );
+    std::fs::write(&broken, text).unwrap();
+    let o = coordinator(&[
+        "chart",
+        broken.to_str().unwrap(),
+        "--bbox",
+        "10.30,63.43,10.33,63.44",
+        "--out",
+        out.path().to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("feature 0") && e.contains("broken.geojson"),
+        "{e}"
+    );
+}
+
+fn summary_of(p: &std::path::Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}

@@ -16,7 +16,9 @@
 //! ground is the projection's scale, `k = 1 + x²/(2R²)` to first order at a distance `x`
 //! from the central meridian (`R` the Earth's radius): 1.2 × 10⁻⁶ at 10 km, 1.2 × 10⁻⁴
 //! (0.012 %) at 100 km. A bbox whose farthest point lies so far east or west that the
-//! scale there exceeds [`MAX_SCALE_ERROR`] is refused. Along the meridians the scale is 1.
+//! scale there exceeds [`MAX_SCALE_ERROR`] is refused, and so is one whose grid north
+//! would be more than [`MAX_CONVERGENCE_DEG`] off true north at a corner. Along the
+//! central meridian the scale is 1 and grid north is true north.
 //!
 //! **Rasterising.** Each feature's rings are clipped to the bbox (widened by
 //! [`CLIP_MARGIN_DEG`], so that the clip's own edges fall where the map is land anyway),
@@ -36,9 +38,16 @@ const EARTH_RADIUS: f64 = 6_371_008.8;
 pub const DENSIFY_DEG: f64 = 0.0005;
 /// How far (degrees) beyond the bbox features are clipped.
 pub const CLIP_MARGIN_DEG: f64 = 0.01;
-/// The most vertices a chart may have inside its bbox once densified: about 320 MB of
-/// projected points and crossings at most.
+/// The most vertices a chart may have inside its bbox once densified (160 MB of projected
+/// points).
 pub const MAX_VERTICES: usize = 10_000_000;
+/// The most crossings of an edge with a row of cells the rasteriser may hold (320 MB): a
+/// fine grid under long north-south edges can ask for far more than its vertices.
+pub const MAX_CROSSINGS: usize = 20_000_000;
+/// The most grid north may differ from true north anywhere on the map (degrees): the
+/// meridians' convergence `atan(tan(Δλ) sin φ)` at the bbox's corners, `Δλ` from the
+/// central meridian.
+pub const MAX_CONVERGENCE_DEG: f64 = 1.0;
 /// The largest scale error `k - 1` accepted at the map's farthest point from the central
 /// meridian (0.05 %: about 250 km east or west of it).
 pub const MAX_SCALE_ERROR: f64 = 5e-4;
@@ -95,6 +104,14 @@ impl Bbox {
                  supported; split the chart at 180°"
             ));
         }
+        if east - west >= 180.0 {
+            return bad(format!(
+                "[{west}, {south}, {east}, {north}] spans {}° of longitude: a bbox must span \
+                 less than 180° (one across the antimeridian is not supported; split the \
+                 chart at 180°)",
+                east - west
+            ));
+        }
         if west == east || south >= north {
             return bad(format!(
                 "[{west}, {south}, {east}, {north}] is empty: give [lon_min, lat_min, lon_max, \
@@ -123,8 +140,10 @@ impl Bbox {
         ]
     }
 
-    /// The box's boundary, counter-clockwise from the south-west corner, with no edge
-    /// longer than [`DENSIFY_DEG`] (at most 4,000 points a side).
+    /// The box's boundary, counter-clockwise from the south-west corner, closed, with no
+    /// edge longer than [`DENSIFY_DEG`], and a point where each side's projection may be
+    /// farthest out (the central meridian on the parallels, the equator on the
+    /// meridians), so that the envelope of the samples is the projected box's.
     fn ring(&self) -> Vec<(f64, f64)> {
         let corners = [
             (self.west, self.south),
@@ -133,17 +152,30 @@ impl Bbox {
             (self.west, self.north),
             (self.west, self.south),
         ];
+        let lon0 = (self.west + self.east) / 2.0;
         let mut out = Vec::new();
         for w in corners.windows(2) {
-            let span = (w[1].0 - w[0].0).abs().max((w[1].1 - w[0].1).abs());
-            let n = ((span / DENSIFY_DEG).ceil() as usize).clamp(1, 4000);
-            for k in 0..n {
-                let f = k as f64 / n as f64;
-                out.push((
-                    w[0].0 + (w[1].0 - w[0].0) * f,
-                    w[0].1 + (w[1].1 - w[0].1) * f,
-                ));
+            let (a, b) = (w[0], w[1]);
+            let span = (b.0 - a.0).abs().max((b.1 - a.1).abs());
+            let n = ((span / DENSIFY_DEG).ceil() as usize).max(1);
+            let mut side: Vec<(f64, f64)> = (0..n)
+                .map(|k| {
+                    let f = k as f64 / n as f64;
+                    (a.0 + (b.0 - a.0) * f, a.1 + (b.1 - a.1) * f)
+                })
+                .collect();
+            // Where the side's projection is farthest out, exactly.
+            let extreme = if a.1 == b.1 {
+                Some((lon0, a.1))
+            } else {
+                (a.1.min(b.1) < 0.0 && a.1.max(b.1) > 0.0).then_some((a.0, 0.0))
+            };
+            if let Some(e) = extreme {
+                let along = |p: &(f64, f64)| (p.0 - a.0).abs() + (p.1 - a.1).abs();
+                let at = side.partition_point(|p| along(p) < along(&e));
+                side.insert(at, e);
             }
+            out.extend(side);
         }
         out.push(corners[0]);
         out
@@ -212,6 +244,18 @@ impl Georef {
         }
         g.origin = lo;
         g.size = hi - lo;
+        let half = ((bbox.east - bbox.west) / 2.0).to_radians();
+        let steepest = bbox.south.abs().max(bbox.north.abs()).to_radians();
+        let convergence = (half.tan() * steepest.sin()).atan().to_degrees();
+        if convergence > MAX_CONVERGENCE_DEG {
+            return Err(ChartError::Bbox(format!(
+                "{:.2}° of longitude wide at latitude {:.1}°: grid north would be {convergence:.2}° \
+                 off true north at its corners, more than the {MAX_CONVERGENCE_DEG}° allowed \
+                 (it would turn currents, courses and headings); use a narrower box",
+                bbox.east - bbox.west,
+                bbox.south.abs().max(bbox.north.abs())
+            )));
+        }
         g.scale_error = farthest * farthest / (2.0 * EARTH_RADIUS * EARTH_RADIUS);
         if g.scale_error > MAX_SCALE_ERROR {
             return Err(ChartError::Bbox(format!(
@@ -229,14 +273,38 @@ impl Georef {
         self.bbox
     }
 
+    /// The projection's centre, (lon, lat) degrees: the bbox's.
+    pub fn centre(&self) -> (f64, f64) {
+        let b = self.bbox;
+        ((b.west + b.east) / 2.0, (b.south + b.north) / 2.0)
+    }
+
+    /// Easting and northing (m) of the world frame's origin, the map's south-west corner,
+    /// in the projection of [`Georef::wkt`].
+    pub fn origin(&self) -> Vec2 {
+        self.origin
+    }
+
+    /// The projection as OGC WKT 1 (an ESRI `.prj` file's text): the transverse Mercator
+    /// on WGS 84 centred on the bbox, scale 1, no false easting or northing.
+    pub fn wkt(&self) -> String {
+        let (lon0, lat0) = self.centre();
+        format!(
+            "PROJCS[\"shoal transverse Mercator {lat0} {lon0}\",GEOGCS[\"GCS_WGS_1984\",\
+             DATUM[\"D_WGS_1984\",SPHEROID[\"WGS_1984\",6378137.0,298.257223563]],\
+             PRIMEM[\"Greenwich\",0.0],UNIT[\"Degree\",0.0174532925199433]],\
+             PROJECTION[\"Transverse_Mercator\"],PARAMETER[\"False_Easting\",0.0],\
+             PARAMETER[\"False_Northing\",0.0],PARAMETER[\"Central_Meridian\",{lon0}],\
+             PARAMETER[\"Scale_Factor\",1.0],PARAMETER[\"Latitude_Of_Origin\",{lat0}],\
+             UNIT[\"Meter\",1.0]]"
+        )
+    }
+
     /// The map's width and height (m): the projected bbox's envelope.
     pub fn size(&self) -> (f64, f64) {
         (self.size.x, self.size.y)
     }
 
-    /// The most vertices a chart may have inside its bbox once densified: about 320 MB of
-    /// projected points and crossings at most.
-    pub const MAX_VERTICES: usize = 10_000_000;
     /// The largest scale error `k - 1` of the projection over the map.
     pub fn scale_error(&self) -> f64 {
         self.scale_error
@@ -305,7 +373,7 @@ impl Georef {
 }
 
 /// A polygon in lon/lat: its rings, each closed (first point = last).
-type Rings = Vec<Vec<(f64, f64)>>;
+pub type Rings = Vec<Vec<(f64, f64)>>;
 
 /// How a feature is named in errors: its index, and its `id` and `name` if it has them.
 fn feature_name(index: Option<usize>, f: Option<&Feature>) -> String {
@@ -404,47 +472,98 @@ fn polygons(value: &GeometryValue, what: &str) -> Result<Vec<Rings>, ChartError>
     }
 }
 
-/// Every land polygon of a chart (a FeatureCollection, a Feature or a single geometry of
-/// Polygons and MultiPolygons), checked, keeping those whose extent meets `bbox`
-/// widened by [`CLIP_MARGIN_DEG`]; and how many polygons were skipped.
-pub fn read_chart(bytes: &[u8], bbox: &Bbox) -> Result<(Vec<Rings>, usize), ChartError> {
-    let json: GeoJson =
-        serde_json::from_slice(bytes).map_err(|e| ChartError::Json(e.to_string()))?;
-    let mut all = Vec::new();
-    let feature = |i: Option<usize>, f: &Feature| -> Result<Vec<Rings>, ChartError> {
-        let what = feature_name(i, Some(f));
-        match &f.geometry {
-            Some(g) => polygons(&g.value, &what),
+/// A chart's land that meets the bbox: each polygon's rings in lon/lat, and which feature
+/// it came from (its index in the file, 0 for a lone Feature or geometry).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Land {
+    pub polygons: Vec<(usize, Rings)>,
+    /// Polygons read whose extent misses the bbox.
+    pub skipped: usize,
+}
+
+impl Land {
+    /// Keep the polygons of feature `index` (named `what` in errors) that meet `bbox`
+    /// widened by [`CLIP_MARGIN_DEG`], after checking them all.
+    pub fn add(
+        &mut self,
+        index: usize,
+        value: &GeometryValue,
+        what: &str,
+        bbox: &Bbox,
+    ) -> Result<(), ChartError> {
+        let [w, s, e, n] = bbox.widened(CLIP_MARGIN_DEG);
+        for p in polygons(value, what)? {
+            let (mut lo, mut hi) = (
+                (f64::INFINITY, f64::INFINITY),
+                (f64::NEG_INFINITY, f64::NEG_INFINITY),
+            );
+            for &(lon, lat) in p.iter().flatten() {
+                lo = (lo.0.min(lon), lo.1.min(lat));
+                hi = (hi.0.max(lon), hi.1.max(lat));
+            }
+            if hi.0 >= w && lo.0 <= e && hi.1 >= s && lo.1 <= n {
+                self.polygons.push((index, p));
+            } else {
+                self.skipped += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Keep the polygons of `feature`, the `index`-th of a collection (`None`: a lone
+    /// Feature).
+    pub fn add_feature(
+        &mut self,
+        index: Option<usize>,
+        feature: &Feature,
+        bbox: &Bbox,
+    ) -> Result<(), ChartError> {
+        let what = feature_name(index, Some(feature));
+        match &feature.geometry {
+            Some(g) => self.add(index.unwrap_or(0), &g.value, &what, bbox),
             None => Err(ChartError::Feature {
                 what,
                 reason: "has no geometry".into(),
             }),
         }
-    };
+    }
+
+    /// The polygons clipped to `bbox` widened by [`CLIP_MARGIN_DEG`] (rings left with
+    /// nothing inside dropped), with their feature's index.
+    pub fn clipped(&self, bbox: &Bbox) -> Vec<(usize, Rings)> {
+        let window = bbox.widened(CLIP_MARGIN_DEG);
+        self.polygons
+            .iter()
+            .map(|(i, polygon)| {
+                let rings: Rings = polygon
+                    .iter()
+                    .map(|ring| clip(ring, window))
+                    .filter(|r| !r.is_empty())
+                    .collect();
+                (*i, rings)
+            })
+            .filter(|(_, rings)| !rings.is_empty())
+            .collect()
+    }
+}
+
+/// Every land polygon of a chart (a FeatureCollection, a Feature or a single geometry of
+/// Polygons and MultiPolygons) held in memory, checked, keeping those whose extent meets
+/// `bbox` widened by [`CLIP_MARGIN_DEG`].
+pub fn read_chart(bytes: &[u8], bbox: &Bbox) -> Result<Land, ChartError> {
+    let json: GeoJson =
+        serde_json::from_slice(bytes).map_err(|e| ChartError::Json(e.to_string()))?;
+    let mut land = Land::default();
     match &json {
         GeoJson::FeatureCollection(fc) => {
             for (i, f) in fc.features.iter().enumerate() {
-                all.extend(feature(Some(i), f)?);
+                land.add_feature(Some(i), f, bbox)?;
             }
         }
-        GeoJson::Feature(f) => all.extend(feature(None, f)?),
-        GeoJson::Geometry(g) => all.extend(polygons(&g.value, &feature_name(None, None))?),
+        GeoJson::Feature(f) => land.add_feature(None, f, bbox)?,
+        GeoJson::Geometry(g) => land.add(0, &g.value, &feature_name(None, None), bbox)?,
     }
-    let [w, s, e, n] = bbox.widened(CLIP_MARGIN_DEG);
-    let total = all.len();
-    all.retain(|p: &Rings| {
-        let (mut lo, mut hi) = (
-            (f64::INFINITY, f64::INFINITY),
-            (f64::NEG_INFINITY, f64::NEG_INFINITY),
-        );
-        for &(lon, lat) in p.iter().flatten() {
-            lo = (lo.0.min(lon), lo.1.min(lat));
-            hi = (hi.0.max(lon), hi.1.max(lat));
-        }
-        hi.0 >= w && lo.0 <= e && hi.1 >= s && lo.1 <= n
-    });
-    let skipped = total - all.len();
-    Ok((all, skipped))
+    Ok(land)
 }
 
 /// `ring` (closed) clipped to the rectangle `[w, s, e, n]` (Sutherland-Hodgman, straight
@@ -524,29 +643,21 @@ pub struct ChartMap {
 /// The map of a chart (GeoJSON bytes) over `bbox` at `resolution` m a cell.
 pub fn chart_map(bytes: &[u8], bbox: Bbox, resolution: f64) -> Result<ChartMap, ChartError> {
     let georef = Georef::new(bbox)?;
+    // The grid's size is checked before the chart is read.
+    georef.grid(resolution)?;
+    let land = read_chart(bytes, &bbox)?;
+    land_map(&land, georef, resolution)
+}
+
+/// The map of `land` (read from a chart over `georef`'s bbox) at `resolution` m a cell.
+pub fn land_map(land: &Land, georef: Georef, resolution: f64) -> Result<ChartMap, ChartError> {
+    let bbox = georef.bbox();
     let (rows, cols) = georef.grid(resolution)?;
-    let (lonlat, skipped) = read_chart(bytes, &bbox)?;
-    let window = bbox.widened(CLIP_MARGIN_DEG);
-    let project = |ring: &[(f64, f64)]| -> Result<Vec<Vec2>, ChartError> {
-        densify(ring)
-            .into_iter()
-            .map(|(lon, lat)| georef.to_world_unchecked(lon, lat))
-            .collect()
-    };
-    let clipped: Vec<Rings> = lonlat
-        .iter()
-        .map(|polygon| {
-            polygon
-                .iter()
-                .map(|ring| clip(ring, window))
-                .filter(|r| !r.is_empty())
-                .collect()
-        })
-        .collect();
+    let clipped = land.clipped(&bbox);
     // Counted before anything is densified: a few long edges could ask for millions.
     let vertices: f64 = clipped
         .iter()
-        .flatten()
+        .flat_map(|(_, rings)| rings)
         .flat_map(|ring| ring.windows(2))
         .map(|w| {
             let span = (w[1].0 - w[0].0).abs().max((w[1].1 - w[0].1).abs());
@@ -562,15 +673,37 @@ pub fn chart_map(bytes: &[u8], bbox: Bbox, resolution: f64) -> Result<ChartMap, 
             ),
         });
     }
+    let project = |ring: &[(f64, f64)]| -> Result<Vec<Vec2>, ChartError> {
+        densify(ring)
+            .into_iter()
+            .map(|(lon, lat)| georef.to_world_unchecked(lon, lat))
+            .collect()
+    };
     let mut world: Vec<Vec<Vec<Vec2>>> = Vec::with_capacity(clipped.len() + 1);
-    for polygon in &clipped {
-        let rings = polygon
-            .iter()
-            .map(|ring| project(ring))
-            .collect::<Result<Vec<_>, _>>()?;
-        if !rings.is_empty() {
-            world.push(rings);
-        }
+    for (_, polygon) in &clipped {
+        world.push(
+            polygon
+                .iter()
+                .map(|ring| project(ring))
+                .collect::<Result<Vec<_>, _>>()?,
+        );
+    }
+    // Each edge is bucketed into every row it crosses: counted before any is.
+    let crossings: f64 = world
+        .iter()
+        .flatten()
+        .flat_map(|ring| ring.windows(2))
+        .map(|e| ((e[1].y - e[0].y).abs() / resolution + 1.0).min(rows as f64 + 1.0))
+        .sum();
+    if crossings > MAX_CROSSINGS as f64 {
+        return Err(ChartError::Feature {
+            what: "the chart".into(),
+            reason: format!(
+                "its edges cross rows of cells {crossings:.0} times at {resolution} m a cell, \
+                 more than the {MAX_CROSSINGS} allowed: use a coarser resolution or a \
+                 simpler chart"
+            ),
+        });
     }
     // Outside the bbox is land: the grid's rectangle (a cell wider) with the bbox as its
     // hole.
@@ -589,8 +722,8 @@ pub fn chart_map(bytes: &[u8], bbox: Bbox, resolution: f64) -> Result<ChartMap, 
     Ok(ChartMap {
         map,
         georef,
-        polygons: lonlat.len(),
-        skipped,
+        polygons: land.polygons.len(),
+        skipped: land.skipped,
     })
 }
 

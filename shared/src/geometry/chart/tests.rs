@@ -108,8 +108,59 @@ fn bad_boxes_are_refused_with_the_reason() {
     assert!(err([f64::NAN, 63.0, 10.5, 63.5]).contains("finite"));
     assert!(err([10.0, 63.0, 190.0, 63.5]).contains("[-180, 180]"));
     assert!(err([10.0, 63.0, 11.0, 89.5]).contains("[-89, 89]"));
+    assert!(err([-180.0, 88.5, 180.0, 89.0]).contains("less than 180"));
     let wide = Georef::new(Bbox::new([0.0, 0.0, 8.0, 1.0]).unwrap()).unwrap_err();
     assert!(wide.to_string().contains("scale error"), "{wide}");
+    // Narrow enough for the scale, not for grid north: 9.4° off at 80.5° N.
+    let turned = Georef::new(Bbox::new([0.0, 80.0, 19.0, 80.5]).unwrap()).unwrap_err();
+    assert!(turned.to_string().contains("off true north"), "{turned}");
+    assert!(Georef::new(Bbox::new([0.0, 80.0, 0.3, 80.5]).unwrap()).is_ok());
+}
+
+/// The envelope is the projected box's exactly: the west and east edges' farthest points
+/// (on the equator for a box across it) are on the map, not a micrometre off it.
+#[test]
+fn the_map_covers_the_projected_bbox_to_its_farthest_points() {
+    let b = Bbox::new([-1.0, -0.0007, 1.0, 0.0007]).unwrap();
+    let g = Georef::new(b).unwrap();
+    let (w, h) = g.size();
+    for (lon, lat) in [
+        (-1.0, 0.0),
+        (1.0, 0.0),
+        (0.0, -0.0007),
+        (0.0, 0.0007),
+        (-1.0, 0.0007),
+    ] {
+        let p = g.to_world(lon, lat).unwrap();
+        assert!(
+            p.x >= 0.0 && p.y >= 0.0 && p.x <= w && p.y <= h,
+            "{lon}, {lat}: {p:?} of {w} x {h}"
+        );
+    }
+}
+
+/// A small chart whose edges run north and south across a fine grid many times asks for
+/// crossings far beyond its vertices: refused before they are made, not out of memory.
+#[test]
+fn a_chart_whose_edges_would_cross_too_many_rows_is_refused() {
+    let teeth = 400;
+    let mut pts = Vec::new();
+    for k in 0..teeth {
+        let lon = 10.0 + 0.0015 * k as f64 / teeth as f64;
+        pts.push(format!("[{lon},{}]", if k % 2 == 0 { 60.0 } else { 60.08 }));
+    }
+    pts.push(pts[0].clone());
+    let chart = format!(
+        r#"{{"type":"Polygon","coordinates":[[{}]]}}"#,
+        pts.join(",")
+    );
+    let b = Bbox::new([10.0, 60.0, 10.0015, 60.08]).unwrap();
+    let e = chart_map(chart.as_bytes(), b, 0.1).unwrap_err().to_string();
+    assert!(
+        e.contains("cross rows of cells") && e.contains("coarser"),
+        "{e}"
+    );
+    assert!(chart_map(chart.as_bytes(), b, 5.0).is_ok());
 }
 
 fn square(lon: f64, lat: f64, half: f64) -> String {
@@ -297,13 +348,22 @@ fn features_across_the_bbox_are_clipped_those_outside_skipped_and_outside_is_lan
 /// land cells on a row), and read back as a chart: the same cells.
 #[test]
 fn a_map_drawn_in_metres_and_charted_in_lon_lat_gives_the_same_land_cells() {
-    let b = Bbox::new([10.30, 63.40, 10.33, 63.41]).unwrap();
+    // North and east of Greenwich, and south and west of it.
+    for b in [
+        [10.30, 63.40, 10.33, 63.41],
+        [-70.62, -33.05, -70.59, -33.04],
+    ] {
+        same_land_cells(Bbox::new(b).unwrap());
+    }
+}
+
+fn same_land_cells(b: Bbox) {
     let g = Georef::new(b).unwrap();
     let res = 2.0;
     let (rows, cols) = g.grid(res).unwrap();
     // A window of the map, inside the projected bbox, with islands and a mole.
     let (r0, c0, h, w) = (60usize, 60usize, 380usize, 560usize);
-    assert!(r0 + h + 60 < rows && c0 + w + 60 < cols, "{rows} x {cols}");
+    assert!(r0 + h + 40 < rows && c0 + w + 40 < cols, "{rows} x {cols}");
     let drawn = GridMap::from_obstacles(
         w as f64 * res,
         h as f64 * res,
@@ -369,7 +429,10 @@ fn a_map_drawn_in_metres_and_charted_in_lon_lat_gives_the_same_land_cells() {
                 usize::from(c.map.land()[(r0 + r) * cols + c0 + col] != drawn.land()[r * w + col]);
         }
     }
-    eprintln!("{} land cells drawn, {differ} differ", drawn.land().count());
+    eprintln!(
+        "{b:?}: {} land cells drawn, {differ} differ",
+        drawn.land().count()
+    );
     assert!(drawn.land().count() > 20_000);
     assert_eq!(differ, 0);
 }

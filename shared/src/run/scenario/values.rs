@@ -117,7 +117,6 @@ pub fn at_most(key: &str, v: f64, max: f64) -> Result<f64> {
     }
 }
 
-/// One finite `[x, y]` pair.
 /// A position: `[x, y]` metres, or `{ lon, lat }` degrees on a chart's map (`geo`),
 /// projected into the world frame; errors name the key and its line.
 pub fn position(key: &str, text: Text, raw: &RawPoint, geo: Option<&Georef>) -> Result<Vec2> {
@@ -137,7 +136,7 @@ pub fn position(key: &str, text: Text, raw: &RawPoint, geo: Option<&Georef>) -> 
         .map_err(|e| invalid(key, line, e.to_string()))
 }
 
-/// A point in metres, `[x, y]`; errors name the key and its line.
+/// A point in metres, one finite `[x, y]` pair; errors name the key and its line.
 pub fn point(key: &str, text: Text, raw: &RawPoint) -> Result<Vec2> {
     let line = text.line_of(raw);
     let a = match raw.get_ref() {
