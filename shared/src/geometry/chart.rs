@@ -462,10 +462,19 @@ fn polygons(value: &GeometryValue, what: &str) -> Result<Vec<Rings>, ChartError>
             .enumerate()
             .map(|(i, p)| rings(p, &format!("{what}, polygon {i}")))
             .collect(),
+        // As the geo-maps land files are: a collection of (multi)polygons.
+        GeometryValue::GeometryCollection { geometries } => {
+            let mut out = Vec::new();
+            for (i, g) in geometries.iter().enumerate() {
+                out.extend(polygons(&g.value, &format!("{what}, geometry {i}"))?);
+            }
+            Ok(out)
+        }
         other => Err(ChartError::Feature {
             what: what.to_string(),
             reason: format!(
-                "a {}, not a Polygon or MultiPolygon: a chart holds land areas only",
+                "a {}, not a Polygon or MultiPolygon (or a collection of them): a chart holds \
+                 land areas only",
                 other.type_name()
             ),
         }),

@@ -236,6 +236,30 @@ fn bad_charts_are_refused_naming_the_feature() {
         e.contains("the feature (id 7)") && e.contains("no geometry"),
         "{e}"
     );
+    // A collection of geometries (as the geo-maps land files are) is read as its
+    // polygons; anything else in it is named.
+    let gc = |second: &str| {
+        format!(
+            r#"{{"type":"GeometryCollection","geometries":[{{"type":"Polygon","coordinates":[{}]}},{second}]}}"#,
+            square(10.01, 60.005, 0.001)
+        )
+        .into_bytes()
+    };
+    let c = chart_map(
+        &gc(&format!(
+            r#"{{"type":"MultiPolygon","coordinates":[[{}]]}}"#,
+            square(10.005, 60.005, 0.001)
+        )),
+        b,
+        5.0,
+    )
+    .unwrap();
+    assert_eq!(c.polygons, 2);
+    let e = err(gc(r#"{"type":"Point","coordinates":[10.0,60.0]}"#));
+    assert!(
+        e.contains("the geometry, geometry 1") && e.contains("a Point"),
+        "{e}"
+    );
     let huge = chart_map(
         &collection(&[ok]),
         Bbox::new([10.0, 60.0, 12.0, 62.0]).unwrap(),
