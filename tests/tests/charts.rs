@@ -297,3 +297,68 @@ fn coordinator_chart_crops_rasterises_and_reports_the_narrowest_passage() {
 fn summary_of(p: &std::path::Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
+
+/// The replay of a run on a chart in a browser: under the cursor the page shows the
+/// point's metres and its lat/lon (from the server's affine fit of the projection,
+/// within the fit's stated error of the projection itself), and a scale bar in metres.
+#[test]
+fn the_replay_shows_lat_lon_under_the_cursor_and_a_scale_in_metres() {
+    use std::io::BufRead;
+    if !available(Tool::Web) {
+        return;
+    }
+    let (path, _, g) = scenario();
+    let run = simulate(&path);
+    let mut child = std::process::Command::new(bin("coordinator"))
+        .arg("view")
+        .arg(run.path())
+        .args(["--serve", "127.0.0.1:0"])
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let addr = loop {
+        let line = lines.next().expect("view said where it serves").unwrap();
+        if let Some(rest) = line.split(" at http://").nth(1) {
+            break rest.split('/').next().unwrap().to_string();
+        }
+    };
+    let o = std::process::Command::new("node")
+        .arg(workspace_root().join("tests/web/cursor.js"))
+        .arg(format!("http://{addr}/"))
+        .args(["0.5,0.5", "0.2,0.3", "0.8,0.7", "0.01,0.01"])
+        .output()
+        .unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    let report: Value = serde_json::from_str(text.trim())
+        .unwrap_or_else(|_| panic!("{text}\n{}", String::from_utf8_lossy(&o.stderr)));
+    assert!(o.status.success() && report["ok"] == true, "{report:#}");
+    assert_eq!(report["errors"], serde_json::json!([]));
+    let fit = report["geo"]["max_error_m"].as_f64().unwrap();
+    assert!(fit < 0.5, "the fit is {fit} m off");
+    let points = report["points"].as_array().unwrap();
+    let mut on_map = 0;
+    for p in points {
+        let Some(x) = p["x"].as_str() else {
+            // Off the map (the canvas's padding): nothing to say.
+            assert_eq!(p["text"], "–", "{p}");
+            continue;
+        };
+        on_map += 1;
+        let num = |k: &str| p[k].as_str().unwrap().parse::<f64>().unwrap();
+        let (x, y) = (x.parse::<f64>().unwrap(), num("y"));
+        let (lon, lat) = g.to_lonlat(Vec2::new(x, y)).unwrap();
+        let shown = g.to_world(num("lon"), num("lat")).unwrap();
+        // The page's own x, y are rounded to a centimetre, its lon/lat to 1e-7 degree.
+        let off = (shown - Vec2::new(x, y)).norm();
+        assert!(off <= fit + 0.05, "{p}: {off} m from ({lon}, {lat})");
+        assert!(p["text"].as_str().unwrap().contains("°N"), "{p}");
+    }
+    assert!(on_map >= 3, "{report:#}");
+    // A fifth of the 1,498 m map, rounded down to 1, 2 or 5 times a power of ten.
+    assert_eq!(report["scale_m"], 200.0);
+}

@@ -69,6 +69,73 @@ function px(x, y) {
   return [v.ox + x * v.scale, v.oy + (S.sc.map.height_m - y) * v.scale];
 }
 
+// Canvas pixels (CSS, from the element's corner) to world metres.
+function world(cx, cy) {
+  const v = S.view;
+  return [(cx * v.dpr - v.ox) / v.scale, S.sc.map.height_m - (cy * v.dpr - v.oy) / v.scale];
+}
+
+// lon/lat of world metres on a map from a chart: the server's affine fits of the
+// projection, one per tile (S.sc.map.geo, with their stated error), not a projection of
+// the page's own.
+function lonLat(x, y) {
+  const a = S.sc.map.geo;
+  const at = (v, len, n) => Math.min(n - 1, Math.max(0, Math.floor(v / len)));
+  const f = a.fits[at(y, a.tile_m[1], a.tiles[1]) * a.tiles[0] + at(x, a.tile_m[0], a.tiles[0])];
+  return [f[0] + f[1] * x + f[2] * y, f[3] + f[4] * x + f[5] * y];
+}
+
+// The pointer's place on the map under the HUD's "cursor": metres, and lat/lon on a chart.
+function onPointer(ev) {
+  const el = $('cursor');
+  const r = $('map').getBoundingClientRect();
+  const [x, y] = world(ev.clientX - r.left, ev.clientY - r.top);
+  const m = S.sc.map;
+  if (x < 0 || y < 0 || x > m.width_m || y > m.height_m) {
+    el.textContent = '–';
+    el.removeAttribute('data-x');
+    return;
+  }
+  el.dataset.x = x.toFixed(2);
+  el.dataset.y = y.toFixed(2);
+  let text = `${x.toFixed(0)}, ${y.toFixed(0)} m`;
+  if (m.geo) {
+    const [lon, lat] = lonLat(x, y);
+    el.dataset.lon = lon.toFixed(7);
+    el.dataset.lat = lat.toFixed(7);
+    text += ` · ${Math.abs(lat).toFixed(5)}°${lat < 0 ? 'S' : 'N'} ${Math.abs(lon).toFixed(5)}°${lon < 0 ? 'W' : 'E'}`;
+    el.title = `lat/lon from affine fits of the map's projection, within ${m.geo.max_error_m.toFixed(2)} m`;
+  }
+  el.textContent = text;
+}
+
+// On a chart's map, a scale bar of a round length (1, 2 or 5 times a power of ten metres)
+// about a fifth of the map's drawn width, at its lower left.
+function drawScale(g) {
+  const v = S.view;
+  const m = S.sc.map;
+  if (!m.geo) return;
+  const want = m.width_m / 5;
+  const p = 10 ** Math.floor(Math.log10(want));
+  const len = [5, 2, 1].map((k) => k * p).find((l) => l <= want) || p;
+  const [x0, y0] = [v.ox + 12 * v.dpr, v.oy + m.height_m * v.scale - 14 * v.dpr];
+  const w = len * v.scale;
+  g.fillStyle = 'rgba(255,255,255,0.8)';
+  g.fillRect(x0 - 4 * v.dpr, y0 - 16 * v.dpr, w + 8 * v.dpr, 24 * v.dpr);
+  g.strokeStyle = '#222';
+  g.lineWidth = 2 * v.dpr;
+  g.beginPath();
+  g.moveTo(x0, y0 - 4 * v.dpr);
+  g.lineTo(x0, y0);
+  g.lineTo(x0 + w, y0);
+  g.lineTo(x0 + w, y0 - 4 * v.dpr);
+  g.stroke();
+  g.fillStyle = '#222';
+  g.font = `${Math.round(11 * v.dpr)}px system-ui, sans-serif`;
+  g.fillText(len >= 1000 ? `${len / 1000} km` : `${len} m`, x0, y0 - 6 * v.dpr);
+  $('status').dataset.scaleM = len;
+}
+
 function shipSize() {
   return Math.max(4, Math.min(9, 600 / Math.sqrt(S.sc.ships.length * 40))) * S.view.dpr;
 }
@@ -95,6 +162,7 @@ function draw() {
     drawLinks(g, S.frame);
     drawShips(g, S.frame);
   }
+  drawScale(g);
   // How long a redraw takes, for anyone checking that a large fleet stays smooth.
   const ms = performance.now() - began;
   S.draws = (S.draws || 0) + 1;
@@ -489,6 +557,7 @@ async function main() {
   resize();
   draw();
   window.addEventListener('resize', resize);
+  $('map').addEventListener('mousemove', onPointer);
   connect();
 }
 

@@ -366,6 +366,7 @@ mod tests {
                 rows: 10,
                 resolution: 1.0,
                 png: "/api/map.png".into(),
+                geo: None,
             },
             leader: 1,
             ships: Vec::new(),

@@ -160,19 +160,7 @@ impl GridMap {
         resolution: f64,
         land: LandMask,
     ) -> Result<Self, MapError> {
-        if !(resolution.is_finite() && resolution > 0.0) {
-            return Err(MapError::BadResolution(resolution));
-        }
-        if rows == 0 || cols == 0 {
-            return Err(MapError::Empty);
-        }
-        if rows.saturating_mul(cols) > MAX_CELLS {
-            return Err(MapError::TooLarge {
-                rows,
-                cols,
-                max: MAX_CELLS,
-            });
-        }
+        check_grid(rows, cols, resolution)?;
         if land.len() != rows * cols {
             return Err(MapError::LengthMismatch {
                 got: land.len(),
@@ -309,19 +297,8 @@ impl GridMap {
         resolution: f64,
         polygons: &[Vec<Vec<Vec2>>],
     ) -> Result<Self, MapError> {
-        if !(resolution.is_finite() && resolution > 0.0) {
-            return Err(MapError::BadResolution(resolution));
-        }
-        if rows == 0 || cols == 0 {
-            return Err(MapError::Empty);
-        }
-        if rows.saturating_mul(cols) > MAX_CELLS {
-            return Err(MapError::TooLarge {
-                rows,
-                cols,
-                max: MAX_CELLS,
-            });
-        }
+        // Checked before the rasteriser allocates the mask.
+        check_grid(rows, cols, resolution)?;
         let land = raster::rasterise_rings(rows, cols, resolution, polygons);
         Self::from_mask(rows, cols, resolution, land)
     }
@@ -579,6 +556,25 @@ where
     acc += term(weights[2], v2);
     acc += term(weights[3], v3);
     acc
+}
+
+/// A grid of `rows` x `cols` cells of `resolution` m: a positive finite cell size, some
+/// cells, at most [`MAX_CELLS`].
+fn check_grid(rows: usize, cols: usize, resolution: f64) -> Result<(), MapError> {
+    if !(resolution.is_finite() && resolution > 0.0) {
+        return Err(MapError::BadResolution(resolution));
+    }
+    if rows == 0 || cols == 0 {
+        return Err(MapError::Empty);
+    }
+    if rows.saturating_mul(cols) > MAX_CELLS {
+        return Err(MapError::TooLarge {
+            rows,
+            cols,
+            max: MAX_CELLS,
+        });
+    }
+    Ok(())
 }
 
 /// The four cells from the top-left one, clamped to the grid, in [`corners`]' order.
