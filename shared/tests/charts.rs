@@ -1,5 +1,5 @@
-//! Charts end to end: a map drawn in metres and the same map charted in lon/lat give the
-//! same grid and the same run, and the chart fixture is sailed safely by points and hulls.
+//! Charts end to end: a map drawn in metres, the same map as a PNG and charted in lon/lat
+//! give the same grid and the same run, and the chart fixture is sailed safely by points and hulls.
 
 use shared::geometry::chart::Georef;
 use shared::geometry::map::{GridMap, Vec2};
@@ -49,7 +49,7 @@ fn drawn(map: &str, ox: f64, oy: f64) -> String {
 }
 
 #[test]
-fn a_map_drawn_in_metres_and_the_same_map_charted_give_the_same_grid_and_the_same_run() {
+fn a_map_drawn_in_metres_as_a_png_and_charted_gives_the_same_grid_and_the_same_run() {
     let bbox = [10.375, 63.428, 10.4035, 63.4335];
     let g = Georef::new(shared::geometry::chart::Bbox::new(bbox).unwrap()).unwrap();
     let (rows, cols) = g.grid(1.0).unwrap();
@@ -158,6 +158,20 @@ fn a_map_drawn_in_metres_and_the_same_map_charted_give_the_same_grid_and_the_sam
     );
     assert_eq!(differ, 0);
 
+    // The same map as a PNG image, as a user's map file would be.
+    let png = by_metres.to_png();
+    let imaged = Scenario::parse(&drawn(
+        "[map]\nimage = \"drawn.png\"\nresolution = 1.0\n",
+        ox,
+        oy,
+    ))
+    .unwrap();
+    let by_image = imaged.build_map(Some(&png)).unwrap();
+    assert!(
+        by_image.land() == by_chart.land(),
+        "the PNG and the chart differ"
+    );
+    let c = run(&imaged, by_image);
     let (a, b) = (run(&metres, by_metres), run(&charted, by_chart));
     eprintln!(
         "metres: reached {} in {} steps, clearance {:.2} m; chart: reached {} in {} steps, \
@@ -170,6 +184,7 @@ fn a_map_drawn_in_metres_and_the_same_map_charted_give_the_same_grid_and_the_sam
         ..s.clone()
     };
     assert_eq!(same(&a), same(&b));
+    assert_eq!(same(&c), same(&b));
 }
 
 /// The synthetic chart fixture (a holm with a tarn and an islet, a rock, a mole), with
