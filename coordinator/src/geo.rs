@@ -44,14 +44,18 @@ fn thinned<T: Copy>(pts: &[T], most: usize) -> Vec<T> {
     out
 }
 
-/// After `run` or `merge` on a chart's map: `tracks.geojson` from the run's telemetry and
+/// After `run` or `merge` on a chart's map: `tracks.geojson` from the run's `data` and
 /// `mission.waypoints`, with their paths; nothing on other maps.
-pub fn write_run(out: &Path, s: &Scenario, world: &World) -> Result<Vec<std::path::PathBuf>> {
+pub fn write_run(
+    out: &Path,
+    s: &Scenario,
+    world: &World,
+    data: &RunData,
+) -> Result<Vec<std::path::PathBuf>> {
     if s.map.georef().is_none() {
         return Ok(Vec::new());
     }
-    let data = RunData::load(out, s.ships())?;
-    write_tracks(out, s, world, &data)?;
+    write_tracks(out, s, world, data)?;
     write_mission(out, s, world)?;
     Ok(vec![
         out.join("tracks.geojson"),

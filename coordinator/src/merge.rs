@@ -338,8 +338,8 @@ pub fn merge_cmd(dirs: &[PathBuf], out: &Path, scenario: Option<&Path>, plots: b
             .collect(),
     };
     files::write_json(out.join("summary.json"), &summary)?;
-    shoal_view::write(out, &s, &world, plots)?;
-    crate::geo::write_run(out, &s, &world)?;
+    let (_, data) = shoal_view::write(out, &s, &world, plots)?;
+    crate::geo::write_run(out, &s, &world, &data)?;
     let (run, steps) = (&summary.run, summary.base.steps + 1);
     shoal_io::say!(
         "{run}: merged {} ship records, {steps} steps ({}), {} events -> {}",

@@ -24,12 +24,17 @@ use shared::run::world::World;
 use data::RunData;
 
 /// Write the products of the run in `out` (the plots unless `plots` is false); the files
-/// written.
-pub fn write(out: &Path, s: &Scenario, world: &World, plots: bool) -> Result<Vec<PathBuf>> {
+/// written, and the run's data as read from them, for anything else made of it.
+pub fn write(
+    out: &Path,
+    s: &Scenario,
+    world: &World,
+    plots: bool,
+) -> Result<(Vec<PathBuf>, RunData)> {
     let data = RunData::load(out, s.ships())?;
     let mut written = vec![mcap::write(out, s, world, &data)?];
     if plots {
         written.extend(plots::write_all(out, s, world, &data)?);
     }
-    Ok(written)
+    Ok((written, data))
 }

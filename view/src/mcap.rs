@@ -267,6 +267,7 @@ impl Stream {
             Ok::<_, anyhow::Error>(channels)
         })();
         let channels = start.with_context(|| format!("cannot write {}", path.display()))?;
+        let palette = crate::plots::Palette::new(s);
         Ok(Self {
             log,
             path,
@@ -285,7 +286,7 @@ impl Stream {
                     let c = if id as ShipId == s.leader_id() {
                         plotters::style::RGBColor(0, 0, 0)
                     } else {
-                        crate::plots::Palette::new(s).follower(id)
+                        palette.follower(id)
                     };
                     [c.0, c.1, c.2].map(|v| f64::from(v) / 255.0)
                 })

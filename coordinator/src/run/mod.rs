@@ -99,8 +99,8 @@ pub async fn run(args: RunArgs, shutdown: impl Future<Output = ()>) -> Result<En
     files::write_json(args.out.join("summary.json"), &report)?;
     let written = if book.started() {
         shoal_view::data::write_links(&args.out.join("links.csv"), book.link_samples())?;
-        let mut written = shoal_view::write(&args.out, s, &setup.world, !args.no_plots)?;
-        written.extend(crate::geo::write_run(&args.out, s, &setup.world)?);
+        let (mut written, data) = shoal_view::write(&args.out, s, &setup.world, !args.no_plots)?;
+        written.extend(crate::geo::write_run(&args.out, s, &setup.world, &data)?);
         written
     } else {
         Vec::new()
