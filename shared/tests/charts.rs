@@ -224,3 +224,85 @@ fn the_chart_fixture_is_sailed_without_touching_land_or_each_other_by_every_mode
         assert!(sum.min_clearance_m >= s.safety.min_clearance, "{model}");
     }
 }
+
+/// The chart fixture with a rock and a small square written in `{ lon, lat }`, or the
+/// same two in metres.
+fn with_obstacles(text: &str, rock: &str, square: &[String]) -> String {
+    text.replace(
+        "resolution = 2.0\n",
+        &format!(
+            "resolution = 2.0\nobstacles = [\n  {{ type = \"circle\", center = {rock}, radius = 12 }},\n  \
+             {{ type = \"polygon\", points = [{}] }},\n]\n",
+            square.join(", ")
+        ),
+    )
+}
+
+#[test]
+fn obstacles_in_lon_lat_on_a_chart_are_the_same_land_as_in_metres_and_the_fleet_goes_round_them() {
+    let text = String::from_utf8(fixture("chart/islands.toml")).unwrap();
+    let chart = fixture("chart/islands.geojson");
+    let bare = Scenario::parse(&text).unwrap();
+    let g = bare.map.georef().unwrap();
+    let corners = [
+        (10.3215, 63.4353),
+        (10.3221, 63.4353),
+        (10.3221, 63.4357),
+        (10.3215, 63.4357),
+    ];
+    let lonlat = with_obstacles(
+        &text,
+        "{ lon = 10.309, lat = 63.4355 }",
+        &corners.map(|(lon, lat)| format!("{{ lon = {lon}, lat = {lat} }}")),
+    );
+    let m = |lon: f64, lat: f64| {
+        let p = g.to_world(lon, lat).unwrap();
+        format!("[{:?}, {:?}]", p.x, p.y)
+    };
+    let metres = with_obstacles(
+        &text,
+        &m(10.309, 63.4355),
+        &corners.map(|(lon, lat)| m(lon, lat)),
+    );
+    let (s, s_m) = (
+        Scenario::parse(&lonlat).unwrap(),
+        Scenario::parse(&metres).unwrap(),
+    );
+    let map = s.build_map(Some(&chart)).unwrap();
+    assert_eq!(map, s_m.build_map(Some(&chart)).unwrap());
+    // Both lie in open water on the chart alone and are land with them, and the leader's
+    // straight line crosses both.
+    let plain = bare.build_map(Some(&chart)).unwrap();
+    let rock = g.to_world(10.309, 63.4355).unwrap();
+    let square = g.to_world(10.3218, 63.4355).unwrap();
+    for p in [rock, square] {
+        assert!(plain.is_water(p) && !map.is_water(p), "{p:?}");
+    }
+    let added = map.land().count() - plain.land().count();
+    // The rock's 452 m² and the square's about 1,340 m², on 4 m² cells.
+    assert!((400..=500).contains(&added), "{added} cells");
+
+    let world = World::prepare(&s, map).unwrap();
+    let passes = |c: Vec2, r: f64| {
+        let path = &world.path.timed;
+        (0..=1000)
+            .map(|i| path.position(path.duration() * i as f64 / 1000.0))
+            .map(|p| (p - c).norm())
+            .fold(f64::INFINITY, f64::min)
+            > r
+    };
+    assert!(passes(rock, 12.0 + s.safety.min_clearance), "the rock");
+    assert!(passes(square, 15.0), "the square");
+    let sum = simulate(&s, &world, |_, _| {});
+    eprintln!(
+        "reached {}, clearance {:.2} m, separation {:.2} m, {} on land, {} pair-steps",
+        sum.reached_goal,
+        sum.min_clearance_m,
+        sum.min_separation_m,
+        sum.obstacle_collisions,
+        sum.ship_collisions
+    );
+    assert!(sum.reached_goal);
+    assert_eq!((sum.obstacle_collisions, sum.ship_collisions), (0, 0));
+    assert!(sum.min_clearance_m >= s.safety.min_clearance);
+}

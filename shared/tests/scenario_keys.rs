@@ -344,8 +344,30 @@ fn a_wrong_default_gives_another_scenario() {
     assert_ne!(a, b);
 }
 
+/// `base` without the tables (`[name]` and what follows up to the next header) that
+/// `fragment` writes again, followed by `fragment`.
+fn with_fragment(base: &str, fragment: &str) -> String {
+    let headers: BTreeSet<&str> = (fragment.lines())
+        .map(str::trim)
+        .filter(|l| l.starts_with('[') && !l.starts_with("[["))
+        .collect();
+    let mut kept = String::new();
+    let mut skipping = false;
+    for line in base.lines() {
+        let l = line.trim();
+        if l.starts_with('[') {
+            skipping = headers.contains(l);
+        }
+        if !skipping {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    format!("{kept}\n{fragment}")
+}
+
 /// The ```toml blocks of the documents: a whole scenario (one with `name`) parses as it
-/// is; a section parses added to `configs/thesis-4-case1.toml`.
+/// is; a section parses in `configs/thesis-4-case1.toml`, in place of the one there.
 #[test]
 fn every_toml_example_in_the_documents_parses() {
     let base = read("configs/thesis-4-case1.toml");
@@ -371,7 +393,7 @@ fn every_toml_example_in_the_documents_parses() {
                     let text = if whole {
                         toml
                     } else {
-                        format!("{base}\n{toml}")
+                        with_fragment(&base, &toml)
                     };
                     if let Err(e) = Scenario::parse(&text) {
                         panic!("{doc}:{at}: the example does not parse: {e}");

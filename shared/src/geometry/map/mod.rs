@@ -288,6 +288,22 @@ impl GridMap {
         Self::from_mask(rows, cols, resolution, land)
     }
 
+    /// This map with `obstacles` (world metres) as land too, rasterised on its grid as
+    /// [`GridMap::from_obstacles`] does.
+    pub fn with_obstacles(mut self, obstacles: &[Obstacle]) -> Result<Self, MapError> {
+        for (i, o) in obstacles.iter().enumerate() {
+            o.validate(i)?;
+        }
+        if obstacles.is_empty() {
+            return Ok(self);
+        }
+        let extra = raster::rasterise(self.rows, self.cols, self.resolution, obstacles);
+        for i in (0..extra.len()).filter(|&i| extra.get(i)) {
+            self.land.set(i);
+        }
+        Ok(self)
+    }
+
     /// Build a `rows` x `cols` map whose land is the union of `polygons`, each a list of
     /// rings in world metres (an outer ring and its holes, any order and winding: even-odd
     /// over one polygon's rings), a cell being land when its centre is inside.

@@ -3,7 +3,7 @@
 use crate::geometry::chart::{chart_map, Bbox, Georef};
 use crate::geometry::map::{GridMap, Obstacle, Vec2};
 
-use super::raw::{RawMap, RawObstacle};
+use super::raw::{RawMap, RawObstacle, RawPos};
 use super::values::{invalid, positive, Result};
 
 /// Where the map comes from.
@@ -17,6 +17,9 @@ pub enum MapSpec {
         path: String,
         bbox: Bbox,
         resolution: f64,
+        /// Vector obstacles in world metres (written in metres or lon/lat), land on top
+        /// of the chart's.
+        obstacles: Vec<Obstacle>,
     },
     /// Vector obstacles on a `width` x `height` metre map.
     Obstacles {
@@ -27,24 +30,78 @@ pub enum MapSpec {
     },
 }
 
-fn vec2(a: [f64; 2]) -> Vec2 {
-    Vec2::new(a[0], a[1])
+/// One corner, centre or vertex of obstacle `i` in world metres: `[x, y]`, or
+/// `{ lon, lat }` projected with `geo` (a chart's map only; not for a rectangle's corners,
+/// `metres_only`).
+fn corner(
+    i: usize,
+    p: &RawPos,
+    line: Option<usize>,
+    geo: Option<&Georef>,
+    metres_only: bool,
+) -> Result<Vec2> {
+    let key = format!("map.obstacles[{i}]");
+    match *p {
+        RawPos::Xy(ref a) if a.len() == 2 => Ok(Vec2::new(a[0], a[1])),
+        RawPos::Xy(ref a) => Err(invalid(
+            &key,
+            line,
+            format!("expected one [x, y] pair, got {} numbers {a:?}", a.len()),
+        )),
+        RawPos::LonLat { .. } if metres_only => Err(invalid(
+            &key,
+            line,
+            "a rect is axis-aligned in metres: write its corners as [x, y], or give a \
+             polygon with { lon, lat } points",
+        )),
+        RawPos::LonLat { lon, lat } => match geo {
+            Some(geo) => geo
+                .to_world(lon, lat)
+                .map_err(|e| invalid(&key, line, e.to_string())),
+            None => Err(invalid(
+                &key,
+                line,
+                "{ lon, lat } needs a map from a chart (`map.chart` with `map.bbox`); write \
+                 [x, y] in metres",
+            )),
+        },
+    }
 }
 
-fn obstacle(o: RawObstacle) -> Obstacle {
-    match o {
+/// Obstacle `i` in world metres (finite values and shapes are checked when the map is
+/// built).
+fn obstacle(
+    i: usize,
+    o: RawObstacle,
+    line: Option<usize>,
+    geo: Option<&Georef>,
+) -> Result<Obstacle> {
+    Ok(match o {
         RawObstacle::Rect { min, max } => Obstacle::Rect {
-            min: vec2(min),
-            max: vec2(max),
+            min: corner(i, &min, line, geo, true)?,
+            max: corner(i, &max, line, geo, true)?,
         },
         RawObstacle::Circle { center, radius } => Obstacle::Circle {
-            center: vec2(center),
+            center: corner(i, &center, line, geo, false)?,
             radius,
         },
         RawObstacle::Polygon { points } => Obstacle::Polygon {
-            points: points.into_iter().map(vec2).collect(),
+            points: (points.iter())
+                .map(|p| corner(i, p, line, geo, false))
+                .collect::<Result<_>>()?,
         },
-    }
+    })
+}
+
+/// `map.obstacles` in world metres.
+fn obstacles(
+    raw: Option<Vec<RawObstacle>>,
+    line: Option<usize>,
+    geo: Option<&Georef>,
+) -> Result<Vec<Obstacle>> {
+    (raw.unwrap_or_default().into_iter().enumerate())
+        .map(|(i, o)| obstacle(i, o, line, geo))
+        .collect()
 }
 
 impl MapSpec {
@@ -70,11 +127,7 @@ impl MapSpec {
     pub(super) fn validate(raw: RawMap, line: Option<usize>) -> Result<Self> {
         let resolution = positive("map.resolution", raw.resolution)?;
         if let Some(path) = raw.chart {
-            let others = [
-                (raw.image.is_some(), "image"),
-                (raw.size.is_some(), "size"),
-                (raw.obstacles.is_some(), "obstacles"),
-            ];
+            let others = [(raw.image.is_some(), "image"), (raw.size.is_some(), "size")];
             if let Some((_, key)) = others.iter().find(|(given, _)| *given) {
                 return Err(invalid(
                     "map",
@@ -98,6 +151,7 @@ impl MapSpec {
                 path,
                 bbox,
                 resolution,
+                obstacles: obstacles(raw.obstacles, line, Some(&georef))?,
             });
         }
         if raw.bbox.is_some() {
@@ -113,19 +167,14 @@ impl MapSpec {
             (Some(_), None) if raw.obstacles.is_some() => Err(invalid(
                 "map.obstacles",
                 line,
-                "obstacles go with `size`, not with `image`",
+                "obstacles go with `size` or `chart`, not with `image`",
             )),
             (Some(path), None) => Ok(MapSpec::Image { path, resolution }),
             (None, Some([width, height])) => Ok(MapSpec::Obstacles {
                 width: positive("map.size[0]", width)?,
                 height: positive("map.size[1]", height)?,
                 resolution,
-                obstacles: raw
-                    .obstacles
-                    .unwrap_or_default()
-                    .into_iter()
-                    .map(obstacle)
-                    .collect(),
+                obstacles: obstacles(raw.obstacles, line, None)?,
             }),
         }
     }
@@ -136,12 +185,16 @@ impl MapSpec {
         match (self, file) {
             (
                 MapSpec::Chart {
-                    bbox, resolution, ..
+                    bbox,
+                    resolution,
+                    obstacles,
+                    ..
                 },
                 Some(bytes),
             ) => Ok(chart_map(bytes, *bbox, *resolution)
                 .map_err(|e| invalid("map.chart", None, e.to_string()))?
-                .map),
+                .map
+                .with_obstacles(obstacles)?),
             (MapSpec::Chart { path, .. }, None) => Err(invalid(
                 "map.chart",
                 None,

@@ -120,9 +120,20 @@ impl Default for RawMap {
 #[derive(Debug, Deserialize)]
 #[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum RawObstacle {
-    Rect { min: [f64; 2], max: [f64; 2] },
-    Circle { center: [f64; 2], radius: f64 },
-    Polygon { points: Vec<[f64; 2]> },
+    /// Corners in metres only: a rectangle is axis-aligned in the world frame.
+    Rect {
+        min: RawPos,
+        max: RawPos,
+    },
+    /// `center` and `points` in metres, or in lon/lat on a chart's map (not spanned: an
+    /// internally tagged enum buffers its input, so errors give the map's line).
+    Circle {
+        center: RawPos,
+        radius: f64,
+    },
+    Polygon {
+        points: Vec<RawPos>,
+    },
 }
 
 #[derive(Debug, Deserialize)]

@@ -3,6 +3,7 @@
 use super::*;
 use crate::control::faults::{FaultPlan, Scope};
 use crate::control::formation::AdaptParams;
+use crate::geometry::map::Obstacle;
 
 /// Two ships past a rock and a buoy: the fixture the CLI's tests use too.
 const SMALL: &str = include_str!("../../../../tests/fixtures/two-ships.toml");
@@ -457,4 +458,57 @@ fn chart_keys_and_lon_lat_positions_are_checked_with_their_line() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("needs a map from a chart"), "{e}");
+}
+
+#[test]
+fn obstacles_take_lon_lat_on_a_chart_only_and_rects_take_metres_only() {
+    let on_chart = |obstacles: &str| {
+        Scenario::parse(&CHART.replace(
+            "resolution = 2.0\n",
+            &format!("resolution = 2.0\nobstacles = [{obstacles}]\n"),
+        ))
+    };
+    let s = on_chart(
+        "{ type = \"circle\", center = { lon = 10.309, lat = 63.4355 }, radius = 12 }, \
+         { type = \"rect\", min = [100, 100], max = [120, 110] }",
+    )
+    .unwrap();
+    let MapSpec::Chart { obstacles, .. } = &s.map else {
+        panic!("{:?}", s.map)
+    };
+    let centre = s.map.georef().unwrap().to_world(10.309, 63.4355).unwrap();
+    assert_eq!(
+        obstacles[0],
+        Obstacle::Circle {
+            center: centre,
+            radius: 12.0
+        }
+    );
+    let e = on_chart("{ type = \"rect\", min = { lon = 10.31, lat = 63.435 }, max = [9, 9] }")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("map.obstacles[0]")
+            && e.contains("axis-aligned in metres")
+            && e.contains("line 10"),
+        "{e}"
+    );
+    let e = on_chart("{ type = \"circle\", center = [1, 2], radius = 1 }, { type = \"polygon\", points = [[1, 2, 3]] }")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("map.obstacles[1]") && e.contains("3 numbers"),
+        "{e}"
+    );
+    let e = on_chart("{ type = \"circle\", center = { lon = 10.4, lat = 63.435 }, radius = 1 }")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("map.obstacles[0]") && e.contains("bbox"), "{e}");
+    // On a map in metres, lon/lat has nothing to be projected with.
+    let small = SMALL.replacen("center = [150, 80]", "center = { lon = 1, lat = 2 }", 1);
+    let e = Scenario::parse(&small).unwrap_err().to_string();
+    assert!(
+        e.contains("map.obstacles[1]") && e.contains("needs a map from a chart"),
+        "{e}"
+    );
 }
