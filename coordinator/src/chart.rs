@@ -3,7 +3,7 @@
 //! route) and the files GIS tools read (the cropped chart, the map image, its world file
 //! and projection).
 
-use std::io::{BufReader, Read};
+use std::io::BufReader;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
@@ -14,10 +14,6 @@ use shared::geometry::map::{GridMap, Vec2};
 use shared::planning::planner::{self, LeaderSpec, PlannerParams};
 
 use crate::files;
-
-/// Bytes at the head of a chart searched for `"FeatureCollection"`: a collection is read
-/// feature by feature, anything else whole.
-const HEAD: usize = 4096;
 
 /// The farthest (m) a passage's width is measured to each side of the route.
 const MAX_SIDE: f64 = 5000.0;
@@ -89,29 +85,109 @@ pub fn chart_cmd(
 
 /// The chart's land that meets `bbox` and how many features were read: a
 /// FeatureCollection feature by feature (what misses the bbox is not kept), anything
-/// else whole.
-fn read(path: &Path, bbox: &Bbox) -> Result<(Land, usize)> {
+/// else (a Feature, a geometry: no `features` member) whole.
+pub(crate) fn read(path: &Path, bbox: &Bbox) -> Result<(Land, usize)> {
     let open = || {
         std::fs::File::open(path).with_context(|| format!("cannot read chart {}", path.display()))
     };
-    let mut head = Vec::with_capacity(HEAD);
-    open()?.take(HEAD as u64).read_to_end(&mut head)?;
     let invalid = || format!("invalid chart {}", path.display());
-    if !String::from_utf8_lossy(&head).contains("\"FeatureCollection\"") {
+    let reader = BufReader::with_capacity(1 << 16, open()?);
+    let mut de = serde_json::Deserializer::from_reader(reader);
+    let mut stream = Stream {
+        bbox,
+        land: Land::default(),
+        read: 0,
+        features: false,
+        failed: None,
+    };
+    let parsed =
+        serde::de::DeserializeSeed::deserialize(&mut stream, &mut de).and_then(|()| de.end());
+    if let Some(e) = stream.failed {
+        return Err(e).with_context(invalid);
+    }
+    if !stream.features {
+        // Not a collection (or not GeoJSON: the whole reader says why).
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
         let land = read_chart(&bytes, bbox).with_context(invalid)?;
         return Ok((land, 1));
     }
-    let reader = geojson::FeatureReader::from_reader(BufReader::with_capacity(1 << 16, open()?));
-    let mut land = Land::default();
-    let mut read = 0;
-    for (i, f) in reader.features().enumerate() {
-        let f = f.with_context(|| format!("{}: feature {i}", invalid()))?;
-        land.add_feature(Some(i), &f, bbox).with_context(invalid)?;
-        read += 1;
+    parsed.with_context(|| format!("{}: after {} features", invalid(), stream.read))?;
+    Ok((stream.land, stream.read))
+}
+
+/// A FeatureCollection read as it streams in: each feature of `features` is deserialised
+/// and added to `land` (or dropped, missing the bbox) before the next is read; every other
+/// member (`type`, `bbox`, foreign members), in any order, is skipped.
+struct Stream<'a> {
+    bbox: &'a Bbox,
+    land: Land,
+    read: usize,
+    /// Whether it had a `features` member.
+    features: bool,
+    /// The chart's own error (a bad feature), which serde's cannot carry.
+    failed: Option<anyhow::Error>,
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for &mut Stream<'_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_map(self)
     }
-    Ok((land, read))
+}
+
+impl<'de> serde::de::Visitor<'de> for &mut Stream<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a GeoJSON FeatureCollection")
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+        while let Some(key) = map.next_key::<String>()? {
+            if key == "features" {
+                self.features = true;
+                map.next_value_seed(Features(&mut *self))?;
+            } else {
+                map.next_value::<serde::de::IgnoredAny>()?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The `features` array of a [`Stream`].
+struct Features<'s, 'a>(&'s mut Stream<'a>);
+
+impl<'de> serde::de::DeserializeSeed<'de> for Features<'_, '_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_seq(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for Features<'_, '_> {
+    type Value = ();
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("an array of GeoJSON Features")
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        let s = self.0;
+        loop {
+            let i = s.read;
+            let feature = match seq.next_element::<geojson::Feature>() {
+                Ok(Some(f)) => f,
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    return Err(serde::de::Error::custom(format!("feature {i}: {e}")));
+                }
+            };
+            if let Err(e) = s.land.add_feature(Some(i), &feature, s.bbox) {
+                // Reading stops here; the caller reports this error, not serde's.
+                s.failed = Some(e.into());
+                return Err(serde::de::Error::custom("a bad feature"));
+            }
+            s.read += 1;
+        }
+    }
 }
 
 /// `land.geojson`: each feature that meets the bbox as a MultiPolygon of its polygons

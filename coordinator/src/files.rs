@@ -28,6 +28,18 @@ pub fn load_with(path: &Path, sets: &[Override]) -> Result<Loaded> {
     let text = read_with(path, sets)?;
     let mut scenario = parse_with(path, &text, sets)?;
     load_current(path, &mut scenario)?;
+    if let MapSpec::Chart {
+        path: rel, bbox, ..
+    } = &scenario.map
+    {
+        // Feature by feature: a national coastline is not read whole for a harbour.
+        let (land, _) = crate::chart::read(&resolve(path, rel), bbox)
+            .with_context(|| format!("invalid scenario {}: map.chart", path.display()))?;
+        let map = scenario
+            .build_map_from_land(&land)
+            .with_context(|| format!("invalid scenario {}", path.display()))?;
+        return Ok(Loaded { scenario, map });
+    }
     let image = match map_file(&scenario.map) {
         Some((key, rel)) => {
             let full = resolve(path, rel);
@@ -374,5 +386,51 @@ mod tests {
         out.keep();
         drop(out);
         assert_eq!(names(&dir), ["path.csv"]);
+    }
+
+    #[test]
+    fn a_scenarios_chart_is_read_feature_by_feature_into_the_map_the_whole_file_gives() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/chart");
+        let loaded = load(&root.join("islands.toml")).unwrap();
+        let bytes = fs::read(root.join("islands.geojson")).unwrap();
+        assert_eq!(loaded.map, loaded.scenario.build_map(Some(&bytes)).unwrap());
+        // A missing chart is named, with the scenario.
+        let dir = tempfile::tempdir().unwrap();
+        let text = fs::read_to_string(root.join("islands.toml")).unwrap();
+        fs::write(dir.path().join("s.toml"), text).unwrap();
+        let e = format!("{:#}", load(&dir.path().join("s.toml")).err().unwrap());
+        assert!(
+            e.contains("s.toml") && e.contains("map.chart") && e.contains("islands.geojson"),
+            "{e}"
+        );
+    }
+
+    /// Members in any order (OpenStreetMap extracts put `bbox` first and `type` last),
+    /// and a bad feature named by its index as it streams by.
+    #[test]
+    fn a_streamed_chart_takes_its_members_in_any_order_and_names_a_bad_feature() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/chart");
+        let text = fs::read_to_string(root.join("islands.toml")).unwrap();
+        let chart: serde_json::Value =
+            serde_json::from_slice(&fs::read(root.join("islands.geojson")).unwrap()).unwrap();
+        let features = chart["features"].clone();
+        let dir = tempfile::tempdir().unwrap();
+        fs::write(dir.path().join("s.toml"), &text).unwrap();
+        let write = |features: &serde_json::Value| {
+            let body = format!(
+                "{{\"bbox\": [10.3, 63.43, 10.33, 63.44], \"features\": {features}, \
+                 \"name\": \"x\", \"type\": \"FeatureCollection\"}}"
+            );
+            fs::write(dir.path().join("islands.geojson"), body).unwrap();
+        };
+        write(&features);
+        let streamed = load(&dir.path().join("s.toml")).unwrap();
+        let whole = load(&root.join("islands.toml")).unwrap();
+        assert_eq!(streamed.map, whole.map);
+        let mut bad = features.clone();
+        bad[1]["geometry"] = serde_json::json!({"type": "LineString", "coordinates": [[10.31, 63.435], [10.32, 63.436]]});
+        write(&bad);
+        let e = format!("{:#}", load(&dir.path().join("s.toml")).err().unwrap());
+        assert!(e.contains("feature 1") && e.contains("LineString"), "{e}");
     }
 }

@@ -1,6 +1,6 @@
 //! `[map]`: where the map comes from, validated, and building it.
 
-use crate::geometry::chart::{chart_map, Bbox, Georef};
+use crate::geometry::chart::{chart_map, land_map, Bbox, Georef, Land};
 use crate::geometry::map::{GridMap, Obstacle, Vec2};
 
 use super::raw::{RawMap, RawObstacle, RawPos};
@@ -177,6 +177,25 @@ impl MapSpec {
                 obstacles: obstacles(raw.obstacles, line, None)?,
             }),
         }
+    }
+
+    /// Build a chart's map from its `land`, already read (feature by feature, keeping only
+    /// what meets the bbox: `coordinator` streams big charts so), and its obstacles.
+    pub fn build_from_land(&self, land: &Land) -> Result<GridMap> {
+        let MapSpec::Chart {
+            bbox,
+            resolution,
+            obstacles,
+            ..
+        } = self
+        else {
+            return Err(invalid("map.chart", None, "the map is not a chart's"));
+        };
+        let georef = Georef::new(*bbox).map_err(|e| invalid("map.bbox", None, e.to_string()))?;
+        Ok(land_map(land, georef, *resolution)
+            .map_err(|e| invalid("map.chart", None, e.to_string()))?
+            .map
+            .with_obstacles(obstacles)?)
     }
 
     /// Build the map: from the file's bytes for an image or a chart (the caller reads the

@@ -258,6 +258,11 @@ impl Scenario {
         self.map.build(image)
     }
 
+    /// A chart's map from its land already read ([`MapSpec::build_from_land`]).
+    pub fn build_map_from_land(&self, land: &crate::geometry::chart::Land) -> Result<GridMap> {
+        self.map.build_from_land(land)
+    }
+
     /// Check the positions of the scenario against its map: every start and the goal on
     /// water inside the map.
     pub fn check_map(&self, map: &GridMap) -> Result<()> {
