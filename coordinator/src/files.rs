@@ -33,7 +33,7 @@ pub fn load_with(path: &Path, sets: &[Override]) -> Result<Loaded> {
     } = &scenario.map
     {
         // Feature by feature: a national coastline is not read whole for a harbour.
-        let (land, _) = crate::chart::read(&resolve(path, rel), bbox)
+        let (land, _) = crate::landfile::read(&resolve(path, rel), bbox)
             .with_context(|| format!("invalid scenario {}: map.chart", path.display()))?;
         let map = scenario
             .build_map_from_land(&land)

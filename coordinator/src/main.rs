@@ -12,6 +12,7 @@ mod compose;
 mod files;
 mod generate;
 mod geo;
+mod landfile;
 mod launch;
 mod merge;
 mod net;
