@@ -12,7 +12,7 @@ use shared::geometry::field::{Fields, PotentialParams};
 use shared::geometry::map::{GridMap, Vec2};
 use shared::planning::planner::{self, LeaderSpec, PlannerParams};
 
-use crate::{files, landfile};
+use crate::{files, geo, landfile};
 
 /// The farthest (m) a passage's width is measured to each side of the route.
 const MAX_SIDE: f64 = 5000.0;
@@ -104,14 +104,7 @@ fn write_cropped(out: &Path, land: &Land, bbox: &Bbox) -> Result<()> {
             })
         })
         .collect();
-    let doc = json!({
-        "type": "FeatureCollection",
-        "bbox": [bbox.west, bbox.south, bbox.east, bbox.north],
-        "features": features,
-    });
-    let p = out.join("land.geojson");
-    std::fs::write(&p, serde_json::to_string(&doc)?)
-        .with_context(|| format!("cannot write {}", p.display()))
+    geo::write_geojson(out.join("land.geojson"), bbox, features)
 }
 
 /// `map.png` with its world file (`map.pgw`: the pixel size and the centre of the

@@ -3,11 +3,11 @@
 //! columns of `path.csv` and `waypoints.csv`. Nothing is written for other maps.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde_json::{json, Value};
-use shared::geometry::chart::Georef;
+use shared::geometry::chart::{Bbox, Georef};
 use shared::geometry::map::Vec2;
 use shared::run::scenario::Scenario;
 use shared::run::world::World;
@@ -44,14 +44,20 @@ fn thinned<T: Copy>(pts: &[T], most: usize) -> Vec<T> {
     out
 }
 
+/// Write `features` as a GeoJSON FeatureCollection over `bbox` (one line).
+pub fn write_geojson(path: PathBuf, bbox: &Bbox, features: Vec<serde_json::Value>) -> Result<()> {
+    let doc = json!({
+        "type": "FeatureCollection",
+        "bbox": [bbox.west, bbox.south, bbox.east, bbox.north],
+        "features": features,
+    });
+    std::fs::write(&path, serde_json::to_string(&doc)?)
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
 /// After `run` or `merge` on a chart's map: `tracks.geojson` from the run's `data` and
 /// `mission.waypoints`, with their paths; nothing on other maps.
-pub fn write_run(
-    out: &Path,
-    s: &Scenario,
-    world: &World,
-    data: &RunData,
-) -> Result<Vec<std::path::PathBuf>> {
+pub fn write_run(out: &Path, s: &Scenario, world: &World, data: &RunData) -> Result<Vec<PathBuf>> {
     if s.map.georef().is_none() {
         return Ok(Vec::new());
     }
@@ -109,15 +115,7 @@ pub fn write_tracks(out: &Path, s: &Scenario, world: &World, data: &RunData) -> 
             },
         }));
     }
-    let b = g.bbox();
-    let doc = json!({
-        "type": "FeatureCollection",
-        "bbox": [b.west, b.south, b.east, b.north],
-        "features": features,
-    });
-    let p = out.join("tracks.geojson");
-    std::fs::write(&p, serde_json::to_string(&doc)?)
-        .with_context(|| format!("cannot write {}", p.display()))
+    write_geojson(out.join("tracks.geojson"), &g.bbox(), features)
 }
 
 /// MAVLink's `MAV_CMD_NAV_WAYPOINT`.

@@ -11,11 +11,10 @@ use shared::geometry::chart::{read_chart, Bbox, Land};
 /// FeatureCollection feature by feature (what misses the bbox is not kept), anything
 /// else (a Feature, a geometry: no `features` member) whole.
 pub fn read(path: &Path, bbox: &Bbox) -> Result<(Land, usize)> {
-    let open = || {
-        std::fs::File::open(path).with_context(|| format!("cannot read chart {}", path.display()))
-    };
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot read chart {}", path.display()))?;
     let invalid = || format!("invalid chart {}", path.display());
-    let reader = BufReader::with_capacity(1 << 16, open()?);
+    let reader = BufReader::with_capacity(1 << 16, file);
     let mut de = serde_json::Deserializer::from_reader(reader);
     let mut stream = Stream {
         bbox,

@@ -1,6 +1,6 @@
 //! `[map]`: where the map comes from, validated, and building it.
 
-use crate::geometry::chart::{chart_map, land_map, Bbox, Georef, Land};
+use crate::geometry::chart::{land_map, read_chart, Bbox, Georef, Land};
 use crate::geometry::map::{GridMap, Obstacle, Vec2};
 
 use super::raw::{RawMap, RawObstacle, RawPos};
@@ -202,18 +202,11 @@ impl MapSpec {
     /// file), by rasterising obstacles otherwise.
     pub fn build(&self, file: Option<&[u8]>) -> Result<GridMap> {
         match (self, file) {
-            (
-                MapSpec::Chart {
-                    bbox,
-                    resolution,
-                    obstacles,
-                    ..
-                },
-                Some(bytes),
-            ) => Ok(chart_map(bytes, *bbox, *resolution)
-                .map_err(|e| invalid("map.chart", None, e.to_string()))?
-                .map
-                .with_obstacles(obstacles)?),
+            (MapSpec::Chart { bbox, .. }, Some(bytes)) => {
+                let land = read_chart(bytes, bbox)
+                    .map_err(|e| invalid("map.chart", None, e.to_string()))?;
+                self.build_from_land(&land)
+            }
             (MapSpec::Chart { path, .. }, None) => Err(invalid(
                 "map.chart",
                 None,
